@@ -1,0 +1,128 @@
+"""The ``surfaceflow`` command line.
+
+Bad input (a parameter out of range, a malformed option) prints one line on stderr,
+``surfaceflow: error: ...``, and exits with status 2, without a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+import numpy as np
+
+from .analytical import REGIMES, solve_analytical, stopping_angle, stopping_height
+from .parameters import InvalidParameter, TheoryParameters
+
+EXIT_BAD_INPUT = 2
+
+
+class UsageError(Exception):
+    """Bad command-line input; the message is printed as one line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, no usage dump
+        raise UsageError(message)
+
+
+def _add_theory_parameters(p: argparse.ArgumentParser) -> None:
+    ref = TheoryParameters()
+    p.add_argument("--e", type=float, default=ref.e, help=f"effective restitution, 0 < e < 1 (default {ref.e})")
+    p.add_argument("--alpha", type=float, default=ref.alpha,
+                   help=f"stress ratio at the bed, 0 < alpha < k(e) (default {ref.alpha})")
+    p.add_argument("--c", type=float, default=ref.c, help=f"correlation-length coefficient, c > 0 (default {ref.c})")
+    p.add_argument("--mu-w", type=float, default=ref.mu_w, help=f"sidewall friction, mu_w > 0 (default {ref.mu_w})")
+    p.add_argument("--W", type=float, default=ref.W, help=f"gap between the sidewalls in d, W > 0 (default {ref.W:g})")
+
+
+def _theory_parameters(args) -> TheoryParameters:
+    return TheoryParameters(e=args.e, alpha=args.alpha, c=args.c, mu_w=args.mu_w, W=args.W)
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="surfaceflow", description="DEM verification of granular surface flows "
+                     "against the Berzi & Jenkins (2011) kinetic theory.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    predict = sub.add_parser("predict", help="the theory's prediction for given inclinations")
+    predict.add_argument("--tan-theta", type=float, nargs="+", required=True, metavar="T",
+                         help="inclinations tan(theta) >= 0")
+    _add_theory_parameters(predict)
+    predict.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    predict.set_defaults(func=_cmd_predict)
+
+    figure = sub.add_parser("figure", help="draw the theory side of the paper's Figs. 2-4")
+    figure.add_argument("name", choices=("fig2", "fig3", "fig4"))
+    figure.add_argument("-o", "--output", required=True, help="output file (.png, .pdf or .svg)")
+    _add_theory_parameters(figure)
+    figure.set_defaults(func=_cmd_figure)
+    return parser
+
+
+def _prediction(params: TheoryParameters, tan_theta) -> dict:
+    sol = solve_analytical(params, tan_theta)
+    rows = [
+        {"tan_theta": float(sol.tan_theta[i]), "regime": REGIMES[sol.regime[i]],
+         **{name: float(getattr(sol, name)[i]) for name in ("H", "h", "p_0", "p_H", "G_bar", "u_H", "q_H", "q")}}
+        for i in range(sol.tan_theta.size)
+    ]
+    return {"parameters": params.as_dict(), "k": sol.k,
+            "h_stop": float(stopping_height(params.e, params.alpha)),
+            "tan_theta_stop": float(stopping_angle(params)), "solutions": rows}
+
+
+def _format_table(result: dict) -> str:
+    par = result["parameters"]
+    lines = [
+        "Berzi & Jenkins (2011) analytical solution (units: d, rho_p, g)",
+        "parameters: " + ", ".join(f"{k}={v:g}" for k, v in par.items()),
+        f"k = {result['k']:.4f}   h_stop = {result['h_stop']:.4f}   tan(theta_stop) = {result['tan_theta_stop']:.4f}"
+        f"   (theta_stop = {math.degrees(math.atan(result['tan_theta_stop'])):.2f} deg)",
+        "",
+    ]
+    cols = ("tan_theta", "H", "h", "p_0", "p_H", "u_H", "q_H", "q")
+    lines.append(f"{'tan_theta':>9} {'deg':>6} {'regime':>13} " + " ".join(f"{c:>11}" for c in cols[1:]))
+    for row in result["solutions"]:
+        lines.append(f"{row['tan_theta']:9.4f} {math.degrees(math.atan(row['tan_theta'])):6.2f} {row['regime']:>13} "
+                     + " ".join(f"{row[c]:11.5g}" for c in cols[1:]))
+    return "\n".join(lines)
+
+
+def _cmd_predict(args) -> int:
+    result = _prediction(_theory_parameters(args), np.asarray(args.tan_theta))
+    if args.json:
+        print(json.dumps(result, allow_nan=False))
+    else:
+        print(_format_table(result))
+    return 0
+
+
+def _cmd_figure(args) -> int:
+    from . import figures  # matplotlib is imported only for the commands that draw
+
+    params = _theory_parameters(args)
+    if args.name == "fig2":
+        fig = figures.figure2(params)
+    elif args.name == "fig3":
+        from .mu_i import MuIRheology
+        fig = figures.figure3(params, MuIRheology(mu_w=params.mu_w, W=params.W))
+    else:
+        fig = figures.figure4(params)
+    figures.save_figure(fig, args.output)
+    print(f"wrote {args.output}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = _build_parser().parse_args(argv)
+        return args.func(args)
+    except (UsageError, InvalidParameter) as exc:
+        print(f"surfaceflow: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

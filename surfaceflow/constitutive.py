@@ -1,0 +1,154 @@
+"""Constitutive relations of the extended kinetic theory (Berzi & Jenkins 2011, Table I).
+
+Everything is dimensionless: lengths in particle diameters d, stresses in ρ_p g d, velocities in
+(g d)^½, the granular temperature T in g d (one third of the mean square velocity fluctuation).
+Every function takes numpy arrays (or scalars) and broadcasts; none loops in Python.
+
+Names follow the paper: ``nu`` is the volume fraction ν, ``G`` is ν times the radial distribution
+function at contact, ``e`` the (effective) coefficient of restitution.
+
+The Q row of Table I (energy flux) is missing from the paper's text; ``conductivity`` implements the
+Garzó–Dufty form recorded in THEORY.md §2, whose dense limit is exactly the paper's M₀ (Eq. 21).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+SQRT_PI = np.sqrt(np.pi)
+
+#: Volume fraction at which the paper switches from Carnahan–Starling to the modified Torquato G.
+NU_SWITCH = 0.49
+#: Volume fraction at which G diverges (the paper's random close packing for sheared spheres).
+NU_SINGULAR = 0.60
+#: The paper's coefficient of the dense branch of G (Table I). It leaves a small jump at ν = 0.49.
+G_DENSE_COEFFICIENT = 0.63
+
+
+def radial_distribution(nu, dense_coefficient: float = G_DENSE_COEFFICIENT):
+    """G(ν) = ν g₀(ν) of Table I.
+
+    G = ν(1 − ν/2)/(1 − ν)³ for ν ≤ 0.49 (Carnahan–Starling) and G = a ν/(0.60 − ν) for
+    0.49 < ν < 0.60 with a = 0.63 (the paper's value). The two branches do not join at ν = 0.49
+    (2.789 against 2.806); ``dense_coefficient`` is exposed so that a solver can choose the
+    continuous value explicitly (THEORY.md §1), never silently.
+    """
+    nu = np.asarray(nu, dtype=float)
+    carnahan_starling = nu * (1.0 - 0.5 * nu) / (1.0 - nu) ** 3
+    with np.errstate(divide="ignore", invalid="ignore"):
+        torquato = dense_coefficient * nu / (NU_SINGULAR - nu)
+    return np.where(nu <= NU_SWITCH, carnahan_starling, torquato)
+
+
+def pressure_function(e, G):
+    """F = (1 + e)/2 + 1/(4G) (Table I), so that p = 4 ν G F T."""
+    return 0.5 * (1.0 + e) + 0.25 / np.asarray(G, dtype=float)
+
+
+def _j_denominator(e):
+    # 24 − 6(1−e)² − 5(1−e²) = 13 + 12e − e², written as in Table I.
+    return 24.0 - 6.0 * (1.0 - e) ** 2 - 5.0 * (1.0 - e * e)
+
+
+def viscosity_function(e, G):
+    """J(e, G) of Table I, so that the shear viscosity is η = (2J/5π^½) p/(F T^½).
+
+    J = (1+e)/2 + (π/32)[5 + 2(1+e)(3e−1)G][5 + 4(1+e)G] / {[24 − 6(1−e)² − 5(1−e²)] G²}.
+    """
+    G = np.asarray(G, dtype=float)
+    numerator = (5.0 + 2.0 * (1.0 + e) * (3.0 * e - 1.0) * G) * (5.0 + 4.0 * (1.0 + e) * G)
+    return 0.5 * (1.0 + e) + (np.pi / 32.0) * numerator / (_j_denominator(e) * G * G)
+
+
+def viscosity_function_dense(e):
+    """J_H, the dense limit G → ∞ of J (below Eq. 8).
+
+    J_H = (1+e)/2 + (π/4)(3e−1)(1+e)²/[24 − (1−e)(11−e)].
+    """
+    e = np.asarray(e, dtype=float)
+    return 0.5 * (1.0 + e) + 0.25 * np.pi * (3.0 * e - 1.0) * (1.0 + e) ** 2 / (
+        24.0 - (1.0 - e) * (11.0 - e))
+
+
+def viscosity_function_dilute(e, nu):
+    """Dilute limit of J (ν → 0, G → ν): J → 25π / {32 [24 − 6(1−e)² − 5(1−e²)] ν²} (Sec. III D)."""
+    nu = np.asarray(nu, dtype=float)
+    return 25.0 * np.pi / (32.0 * _j_denominator(e) * nu * nu)
+
+
+def _m_denominator(e):
+    return 16.0 - 7.0 * (1.0 - e)
+
+
+def conductivity_function(e, G):
+    """M(e, G) of THEORY.md §2, so that the conductivity is κ = (4/π^½) ν G M T^½.
+
+    M = (1+e)/2 + (π/16)[5 + 3(1+e)²(2e−1)G][5 + 6(1+e)G] / {(1+e)[16 − 7(1−e)] G²}.
+    """
+    G = np.asarray(G, dtype=float)
+    numerator = (5.0 + 3.0 * (1.0 + e) ** 2 * (2.0 * e - 1.0) * G) * (5.0 + 6.0 * (1.0 + e) * G)
+    return 0.5 * (1.0 + e) + (np.pi / 16.0) * numerator / ((1.0 + e) * _m_denominator(e) * G * G)
+
+
+def conductivity_function_dense(e):
+    """M₀, the dense limit of M (Eq. 21): M₀ = (1+e)/2 + 9π(1+e)²(2e−1)/{8[16 − 7(1−e)]}."""
+    e = np.asarray(e, dtype=float)
+    return 0.5 * (1.0 + e) + 9.0 * np.pi * (1.0 + e) ** 2 * (2.0 * e - 1.0) / (8.0 * _m_denominator(e))
+
+
+def conductivity_function_dilute(e, nu):
+    """Dilute limit of M (ν → 0, G → ν): M → 25π / [16 (1+e)(9+7e) ν²] (THEORY.md §2)."""
+    nu = np.asarray(nu, dtype=float)
+    return 25.0 * np.pi / (16.0 * (1.0 + e) * _m_denominator(e) * nu * nu)
+
+
+def pressure(nu, G, e, T):
+    """Particle pressure p = 4 ν G F T (Table I)."""
+    return 4.0 * nu * G * pressure_function(e, G) * T
+
+
+def shear_viscosity(nu, G, e, T):
+    """η = (2J/5π^½) p/(F T^½) = (8J/5π^½) ν G T^½ (Table I); s = η du/dy."""
+    return 8.0 * viscosity_function(e, G) / (5.0 * SQRT_PI) * nu * G * np.sqrt(T)
+
+
+def conductivity(nu, G, e, T):
+    """κ = (4/π^½) ν G M T^½ (THEORY.md §2); Q = −κ dT/dy."""
+    return 4.0 / SQRT_PI * nu * G * conductivity_function(e, G) * np.sqrt(T)
+
+
+def dissipation_rate(nu, G, e, T, L):
+    """Rate of collisional dissipation Γ = (12/π^½)(ν G / L)(1 − e²) T^{3/2} (Table I)."""
+    return 12.0 / SQRT_PI * nu * G / L * (1.0 - e * e) * np.asarray(T, dtype=float) ** 1.5
+
+
+def correlation_length(G, shear_rate, T, c):
+    """L = max[1, (c/2) G^{1/3} (du/dy)/T^{1/2}] (Table I, in the reading of THEORY.md §1).
+
+    The text copy of the paper prints "1/2^c"; the form c/2 is the one consistent with Eqs. (5),
+    (6) and (8), and the tests check that consistency.
+    """
+    return np.maximum(1.0, 0.5 * c * np.cbrt(G) * np.abs(shear_rate) / np.sqrt(T))
+
+
+def effective_restitution(normal_restitution, tangential_restitution):
+    """Effective e of frictional spheres from e_n and β₀ (Table I; Herbst et al. 2000).
+
+    (1−e²)/4 = (1−e_n²)/4 + (1+β₀)/7 − ((1+β₀)/7)² [1 + 5(1+β₀)/(14 − 5(1+β₀))].
+
+    Valid for 0 < e_n ≤ 1 and −1 ≤ β₀ ≤ 1. Combinations that dissipate more than a perfectly
+    inelastic collision (1 − e² > 1) have no effective restitution and raise ``ValueError``.
+    """
+    en = np.asarray(normal_restitution, dtype=float)
+    beta = np.asarray(tangential_restitution, dtype=float)
+    if not np.all(np.isfinite(en)) or np.any(en <= 0.0) or np.any(en > 1.0):
+        raise ValueError(f"normal restitution e_n must lie in (0, 1]; got {en}")
+    if not np.all(np.isfinite(beta)) or np.any(beta < -1.0) or np.any(beta > 1.0):
+        raise ValueError(f"tangential restitution beta_0 must lie in [-1, 1]; got {beta}")
+    b = (1.0 + beta) / 7.0
+    quarter_loss = 0.25 * (1.0 - en * en) + b - b * b * (1.0 + 5.0 * (1.0 + beta) / (14.0 - 5.0 * (1.0 + beta)))
+    e_squared = 1.0 - 4.0 * quarter_loss
+    if np.any(e_squared < 0.0):
+        raise ValueError(
+            "e_n and beta_0 dissipate more than a perfectly inelastic collision: "
+            f"1 - e^2 = {1.0 - e_squared} > 1 (raise e_n or move beta_0 towards -1 or 1)")
+    return np.sqrt(e_squared)

@@ -1,0 +1,77 @@
+"""The command line: JSON shape, table, figures, and bad input (one line, exit 2, no traceback)."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "surfaceflow", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_predict_json_is_one_object_with_the_documented_keys():
+    out = run("predict", "--tan-theta", "0.3", "0.5", "0.7", "--json")
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)  # exactly one JSON document
+    assert set(result) == {"parameters", "k", "h_stop", "tan_theta_stop", "solutions"}
+    assert result["parameters"] == {"e": 0.6, "alpha": 0.4, "c": 0.5, "mu_w": 0.25, "W": 57.0, "delta": 0.0}
+    assert round(result["k"], 3) == 0.580
+    assert [s["regime"] for s in result["solutions"]] == ["no_flow", "dense", "dense+diffuse"]
+    for s in result["solutions"]:
+        assert {"tan_theta", "regime", "H", "h", "p_0", "p_H", "u_H", "q_H", "q"} <= set(s)
+    assert result["solutions"][0]["h"] == 0.0 and result["solutions"][0]["q"] == 0.0
+
+
+def test_predict_parameters_are_passed_through():
+    out = run("predict", "--tan-theta", "0.6", "--json", "--e", "0.7", "--alpha", "0.35", "--c", "1",
+              "--mu-w", "0.3", "--W", "20")
+    result = json.loads(out.stdout)
+    assert result["parameters"] == {"e": 0.7, "alpha": 0.35, "c": 1.0, "mu_w": 0.3, "W": 20.0, "delta": 0.0}
+
+
+def test_predict_table_is_readable():
+    out = run("predict", "--tan-theta", "0.5", "0.65")
+    assert out.returncode == 0
+    assert "k = 0.5801" in out.stdout and "dense+diffuse" in out.stdout
+
+
+@pytest.mark.parametrize("args, field", [
+    (["--e", "1.0"], "e="), (["--e", "-0.2"], "e="), (["--c", "0"], "c="), (["--mu-w", "0"], "mu_w="),
+    (["--W", "-3"], "W="), (["--W", "nan"], "W="), (["--alpha", "inf"], "alpha="), (["--e", "0.95"], "e="),
+    (["--tan-theta", "-1"], "tan_theta="), (["--tan-theta", "nan"], "tan_theta="), (["--e", "x"], "--e"),
+])
+def test_bad_input_is_one_line_exit_2_no_traceback(args, field):
+    base = ["predict", "--tan-theta", "0.5"] if "--tan-theta" not in args else ["predict"]
+    out = run(*base, *args)
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("surfaceflow: error:"), out.stderr
+    assert field in lines[0] and "Traceback" not in out.stderr
+    assert out.stdout == ""
+
+
+def test_k_below_alpha_names_the_range():
+    out = run("predict", "--tan-theta", "0.5", "--e", "0.9")
+    assert out.returncode == 2
+    assert "allowed (0, 0.824" in out.stderr and "dense layer" in out.stderr
+
+
+@pytest.mark.parametrize("name", ["fig2", "fig3", "fig4"])
+def test_figures_are_written_as_png(tmp_path, name):
+    target = tmp_path / f"{name}.png"
+    out = run("figure", name, "-o", str(target))
+    assert out.returncode == 0, out.stderr
+    assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert [p.name for p in tmp_path.iterdir()] == [target.name]  # no temporary left behind
+
+
+def test_failed_figure_does_not_damage_an_existing_file(tmp_path):
+    target = tmp_path / "fig.png"
+    target.write_bytes(b"previous good file")
+    out = run("figure", "fig2", "-o", str(target), "--e", "2")
+    assert out.returncode == 2
+    assert target.read_bytes() == b"previous good file"
+    bad_suffix = run("figure", "fig4", "-o", str(tmp_path / "fig.gif"))
+    assert bad_suffix.returncode == 2 and "-o=" in bad_suffix.stderr
+    assert not (tmp_path / "fig.gif").exists()

@@ -1,0 +1,102 @@
+"""Table I and THEORY.md §2: values the paper and the notes state, and the limits of each function."""
+import numpy as np
+import pytest
+
+from surfaceflow import constitutive as ct
+
+E = np.array([0.3, 0.45, 0.6, 0.8, 0.95])
+
+
+def test_dense_limits_at_e_0_6_match_the_stated_values():
+    assert ct.viscosity_function_dense(0.6) == pytest.approx(0.8811, abs=5e-5)
+    assert ct.conductivity_function_dense(0.6) == pytest.approx(0.9371, abs=5e-5)
+
+
+@pytest.mark.parametrize("G, expected", [(1.0, 1.687), (5.0, 1.050), (20.0, 0.9636)])
+def test_conductivity_function_at_stated_G(G, expected):
+    assert ct.conductivity_function(0.6, G) == pytest.approx(expected, abs=6e-4)
+
+
+def test_M_tends_to_the_papers_M0_as_G_grows():
+    for G in (1e6, 1e9):
+        np.testing.assert_allclose(ct.conductivity_function(E, G), ct.conductivity_function_dense(E), rtol=1e-5)
+    # and the approach is monotone in 1/G: the error falls by ~10x per decade of G
+    err = np.abs(ct.conductivity_function(0.6, np.array([1e2, 1e3, 1e4])) - ct.conductivity_function_dense(0.6))
+    assert np.all(np.diff(np.log10(err)) < -0.9)
+
+
+def test_J_tends_to_J_H_as_G_grows():
+    np.testing.assert_allclose(ct.viscosity_function(E, 1e9), ct.viscosity_function_dense(E), rtol=1e-7)
+
+
+def test_elastic_limit_is_classical_enskog():
+    G = np.array([0.05, 0.5, 3.0, 40.0])
+    np.testing.assert_allclose(ct.viscosity_function(1.0, G), 1.0 + np.pi / 12.0 * (1.0 + 5.0 / (8.0 * G)) ** 2)
+    np.testing.assert_allclose(ct.conductivity_function(1.0, G), 1.0 + 9.0 * np.pi / 32.0 * (1.0 + 5.0 / (12.0 * G)) ** 2)
+
+
+def test_dilute_limits_of_J_M_eta_kappa_gamma():
+    nu = np.array([1e-4, 1e-6])
+    G = ct.radial_distribution(nu)
+    np.testing.assert_allclose(G, nu, rtol=3e-4)  # G → ν
+    for e in E:
+        np.testing.assert_allclose(ct.viscosity_function(e, nu), ct.viscosity_function_dilute(e, nu), rtol=1e-3)
+        np.testing.assert_allclose(ct.conductivity_function(e, nu), ct.conductivity_function_dilute(e, nu), rtol=1e-3)
+        T = 2.0
+        eta0 = 5.0 * np.sqrt(np.pi * T) / (4.0 * (13.0 + 12.0 * e - e * e))
+        kappa0 = 25.0 * np.sqrt(np.pi * T) / (4.0 * (1.0 + e) * (9.0 + 7.0 * e))
+        np.testing.assert_allclose(ct.shear_viscosity(nu, G, e, T), eta0, rtol=1e-3)
+        np.testing.assert_allclose(ct.conductivity(nu, G, e, T), kappa0, rtol=1e-3)
+        gamma = ct.dissipation_rate(nu, G, e, T, 1.0)
+        np.testing.assert_allclose(gamma / nu ** 2, 12.0 / np.sqrt(np.pi) * (1 - e * e) * T ** 1.5, rtol=1e-3)
+    # F → 1/(4ν): p → ν T, the ideal gas
+    np.testing.assert_allclose(ct.pressure(nu, G, 0.6, 1.7), nu * 1.7, rtol=1e-3)
+
+
+def test_J_denominator_is_13_plus_12e_minus_e2():
+    # the printed forms 24 − 6(1−e)² − 5(1−e²) and 24 − (1−e)(11−e) are the same number
+    J_inf = ct.viscosity_function(E, 1e12)
+    expected = (1 + E) / 2 + np.pi / 4 * (3 * E - 1) * (1 + E) ** 2 / (13 + 12 * E - E * E)
+    np.testing.assert_allclose(J_inf, expected, rtol=1e-9)
+
+
+def test_radial_distribution_branches_and_the_jump_at_0_49():
+    assert ct.radial_distribution(0.49) == pytest.approx(0.49 * (1 - 0.245) / 0.51 ** 3)
+    assert ct.radial_distribution(0.49) == pytest.approx(2.789, abs=5e-4)
+    assert ct.radial_distribution(0.49 + 1e-12) == pytest.approx(2.806, abs=5e-4)
+    assert ct.radial_distribution(0.49 + 1e-12, dense_coefficient=0.6261) == pytest.approx(2.789, abs=1e-3)
+    nu = np.linspace(0.01, 0.599, 200)
+    assert np.all(np.diff(ct.radial_distribution(nu)) > 0)
+
+
+def test_viscosity_form_p_over_F_equals_nu_G_form():
+    nu, e, T = 0.55, 0.7, 0.3
+    G = ct.radial_distribution(nu)
+    p = ct.pressure(nu, G, e, T)
+    eta_p = 2 * ct.viscosity_function(e, G) / (5 * np.sqrt(np.pi)) * p / (ct.pressure_function(e, G) * np.sqrt(T))
+    assert ct.shear_viscosity(nu, G, e, T) == pytest.approx(eta_p)
+
+
+def test_correlation_length_is_at_least_one():
+    assert ct.correlation_length(10.0, 1e-9, 1.0, 0.5) == 1.0
+    assert ct.correlation_length(8.0, 4.0, 1.0, 0.5) == pytest.approx(0.25 * 2.0 * 4.0)
+
+
+def test_effective_restitution_limits_and_closed_form():
+    en = np.array([0.5, 0.8, 0.95, 1.0])
+    np.testing.assert_allclose(ct.effective_restitution(en, -1.0), en)
+    assert ct.effective_restitution(1.0, 1.0) == pytest.approx(1.0)
+    # (1+β)/7 − ((1+β)/7)²[1 + 5(1+β)/(14−5(1+β))] = x(2−x)/(14−5x), x = 1+β
+    beta = np.linspace(-1, 1, 9)
+    x = 1 + beta
+    e = ct.effective_restitution(0.95, beta)
+    np.testing.assert_allclose((1 - e ** 2) / 4, (1 - 0.95 ** 2) / 4 + x * (2 - x) / (14 - 5 * x), rtol=1e-12)
+
+
+def test_effective_restitution_rejects_impossible_combinations():
+    with pytest.raises(ValueError, match="perfectly inelastic"):
+        ct.effective_restitution(0.5, 0.0)
+    with pytest.raises(ValueError, match="e_n"):
+        ct.effective_restitution(1.2, 0.0)
+    with pytest.raises(ValueError, match="beta_0"):
+        ct.effective_restitution(0.9, 1.5)

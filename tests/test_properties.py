@@ -1,0 +1,44 @@
+"""Property-based checks over the documented parameter ranges (issue: e ∈ [0.3, 0.95], α ∈ [0.2, 0.6],
+c ∈ [0.2, 2], μ_w ∈ [0.02, 1], W ∈ [3, 10⁴], tan θ ∈ [0, 3])."""
+import numpy as np
+from hypothesis import given, settings, strategies as st
+
+from surfaceflow.analytical import solve_analytical
+from surfaceflow.parameters import InvalidParameter, TheoryParameters
+
+FIELDS = ("H", "h", "p_H", "p_0", "G_bar", "A", "u_H", "q_H", "q")
+
+params = st.builds(
+    TheoryParameters,
+    e=st.floats(0.3, 0.95), alpha=st.floats(0.2, 0.6), c=st.floats(0.2, 2.0),
+    mu_w=st.floats(0.02, 1.0), W=st.floats(3.0, 1e4))
+angles = st.lists(st.floats(0.0, 3.0), min_size=1, max_size=40)
+
+
+@settings(max_examples=300, deadline=None)
+@given(params, angles)
+def test_results_are_finite_non_negative_or_a_named_error(p, t):
+    try:
+        sol = solve_analytical(p, t)
+    except InvalidParameter as exc:
+        assert exc.name == "e" and "allowed" in str(exc) and "alpha" in str(exc)
+        return
+    for name in FIELDS:
+        x = getattr(sol, name)
+        assert np.all(np.isfinite(x)) and np.all(x >= 0), name
+    prof = sol.profiles(n_dense=8, n_diffuse=4)
+    for name in ("y", "nu", "p", "stress_ratio", "u", "T", "L"):
+        x = getattr(prof, name)
+        assert np.all(np.isfinite(x)) and np.all(x >= 0), name
+
+
+@settings(max_examples=300, deadline=None)
+@given(params, angles)
+def test_flow_rate_never_decreases_with_inclination(p, t):
+    t = np.sort(np.asarray(t))
+    try:
+        sol = solve_analytical(p, t)
+    except InvalidParameter:
+        return
+    assert np.all(np.diff(sol.q) >= -1e-12 * np.maximum(sol.q[1:], 1.0))
+    assert np.all(np.diff(sol.h) >= -1e-12 * np.maximum(sol.h[1:], 1.0))
