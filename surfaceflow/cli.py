@@ -13,7 +13,7 @@ import sys
 import numpy as np
 
 from .analytical import REGIMES, solve_analytical, stopping_angle, stopping_height
-from .parameters import InvalidParameter, TheoryParameters
+from .parameters import InputError, TheoryParameters
 
 EXIT_BAD_INPUT = 2
 
@@ -58,6 +58,25 @@ def _build_parser() -> argparse.ArgumentParser:
     figure.add_argument("-o", "--output", required=True, help="output file (.png, .pdf or .svg)")
     _add_theory_parameters(figure)
     figure.set_defaults(func=_cmd_figure)
+
+    scene = sub.add_parser("scene", help="the built-in scenes")
+    scene_sub = scene.add_subparsers(dest="scene_command", required=True, parser_class=_Parser)
+    scene_sub.add_parser("list", help="list the built-in scenes").set_defaults(func=_cmd_scene_list)
+    show = scene_sub.add_parser("show", help="print a scene's TOML (built-in name or file)")
+    show.add_argument("name")
+    show.set_defaults(func=_cmd_scene_show)
+
+    render = sub.add_parser("render", help="write the LIGGGHTS inputs of a scene")
+    render.add_argument("scene", help="a built-in scene name or a scene TOML file")
+    render.add_argument("-o", "--output", required=True, help="run directory")
+    render.set_defaults(func=_cmd_render)
+
+    run = sub.add_parser("run", help="render a scene and run it in LIGGGHTS")
+    run.add_argument("scene", help="a built-in scene name or a scene TOML file")
+    run.add_argument("-o", "--output", required=True, help="run directory")
+    run.add_argument("--np", type=int, default=1, help="MPI ranks of the flow stage (default 1)")
+    run.add_argument("--quiet", action="store_true", help="no progress lines")
+    run.set_defaults(func=_cmd_run)
     return parser
 
 
@@ -115,11 +134,59 @@ def _cmd_figure(args) -> int:
     return 0
 
 
+def _cmd_scene_list(args) -> int:
+    from dem_cases import builtin_scene_names, builtin_scene_text
+
+    for name in builtin_scene_names():
+        first = builtin_scene_text(name).splitlines()[0]
+        print(f"{name:20s} {first.lstrip('# ') if first.startswith('#') else ''}")
+    return 0
+
+
+def _cmd_scene_show(args) -> int:
+    from dem_cases import builtin_scene_names, builtin_scene_text, get_scene
+
+    if args.name in builtin_scene_names():
+        print(builtin_scene_text(args.name), end="")
+    else:
+        print(get_scene(args.name).to_toml(), end="")
+    return 0
+
+
+def _cmd_render(args) -> int:
+    from pathlib import Path
+
+    from dem_cases import get_scene
+    from liggghts_inputs.render import render
+    from liggghts_inputs.run import write_inputs
+
+    scene = get_scene(args.scene)
+    rendered = render(scene)
+    write_inputs(rendered, scene, Path(args.output))
+    plan = rendered.plan
+    print(f"wrote {args.output}/{{scene.toml,prepare.in,flow.in}}: {plan.pile.particles} particles, "
+          f"timestep {plan.timestep['timestep']:.4g} s, {plan.settle_steps} + {plan.flow_steps} steps")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from dem_cases import get_scene
+    from liggghts_inputs.run import run_scene
+
+    record = run_scene(get_scene(args.scene), args.output, np_ranks=args.np, progress=not args.quiet)
+    if record["status"] != "completed":
+        print(f"surfaceflow: run failed: {record['reason']} (see {args.output}/run.json)", file=sys.stderr)
+        return 1
+    print(f"run completed in {record['wall_time_s']:.1f} s ({record['atom_steps_per_s']:.3g} atom-steps/s); "
+          f"{record['steady']['message']}; wrote {args.output}/run.json")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = _build_parser().parse_args(argv)
         return args.func(args)
-    except (UsageError, InvalidParameter) as exc:
+    except (UsageError, InputError) as exc:
         print(f"surfaceflow: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT
 

@@ -9,7 +9,12 @@ import math
 from dataclasses import dataclass, asdict
 
 
-class InvalidParameter(ValueError):
+class InputError(ValueError):
+    """Bad user input. Its message is one line naming what is wrong and what is allowed; the CLI
+    prints it as ``surfaceflow: error: <message>`` and exits with status 2."""
+
+
+class InvalidParameter(InputError):
     """A parameter outside its valid range; ``name`` is the parameter's name."""
 
     def __init__(self, name: str, value, allowed: str, why: str = ""):

@@ -1,0 +1,285 @@
+"""Scenes: what one DEM heap-flow simulation is, read from TOML and validated.
+
+A scene has the sections ``material``, ``sidewalls``, ``geometry``, ``inclination``, ``numerics``,
+``outputs`` and ``sizing`` (every key of each is listed in ``SCHEMA`` with its unit, range and default)
+and a top-level ``name``. Lengths are in particle diameters d and times in (d/g)^½, except the
+material, which is in SI; :mod:`dem_cases.units` converts, in one place.
+
+Validation is strict: an unknown key is rejected with the nearest valid name, every number is
+checked against its range, and every error is one line naming the field (``InputError``). No free
+text of a scene ever reaches a LIGGGHTS input: the only string fields are the name (letters, digits,
+``-`` and ``_``) and choices from fixed lists.
+"""
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from surfaceflow.parameters import InputError
+
+REQUIRED = object()
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+
+
+@dataclass(frozen=True)
+class Field:
+    """One scene key: its type (float, int, bool, choice), range, default, unit and meaning."""
+
+    kind: str
+    default: object = REQUIRED  # REQUIRED, None (optional: absent unless given) or a value
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    choices: tuple = ()
+    unit: str = ""
+    doc: str = ""
+
+    def allowed(self) -> str:
+        if self.kind == "bool":
+            return "true or false"
+        if self.kind == "choice":
+            return "one of " + ", ".join(f'"{c}"' for c in self.choices)
+        left = "(" if self.low_open or self.low is None else "["
+        right = ")" if self.high_open or self.high is None else "]"
+        low = "-inf" if self.low is None else f"{self.low:g}"
+        high = "inf" if self.high is None else f"{self.high:g}"
+        kind = "an integer" if self.kind == "int" else "a number"
+        return f"{kind} in {left}{low}, {high}{right}" + (f" {self.unit}" if self.unit else "")
+
+    def check(self, where: str, value):
+        """Return the validated value or raise ``InputError`` naming ``where``."""
+        if self.kind == "bool":
+            if not isinstance(value, bool):
+                raise InputError(f"{where}={value!r}: expected {self.allowed()}")
+            return value
+        if self.kind == "choice":
+            if not isinstance(value, str) or value not in self.choices:
+                raise InputError(f"{where}={value!r}: expected {self.allowed()}")
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError(f"{where}={value!r}: expected {self.allowed()}")
+        if self.kind == "int":
+            if not isinstance(value, int):
+                raise InputError(f"{where}={value!r}: expected {self.allowed()}")
+        elif not math.isfinite(value):
+            raise InputError(f"{where}={value!r} is out of range: allowed {self.allowed()}")
+        if self.low is not None and (value <= self.low if self.low_open else value < self.low):
+            raise InputError(f"{where}={value!r} is out of range: allowed {self.allowed()}")
+        if self.high is not None and (value >= self.high if self.high_open else value > self.high):
+            raise InputError(f"{where}={value!r} is out of range: allowed {self.allowed()}")
+        return float(value) if self.kind == "float" else value
+
+
+def _f(default=REQUIRED, low=None, high=None, *, lo_open=False, hi_open=False, unit="", doc=""):
+    return Field("float", default, low, high, lo_open, hi_open, unit=unit, doc=doc)
+
+
+def _i(default=REQUIRED, low=None, high=None, *, unit="", doc=""):
+    return Field("int", default, low, high, unit=unit, doc=doc)
+
+
+SIDEWALL_KINDS = ("frictional", "frictionless", "none")
+SNAPSHOT_FORMATS = ("text", "binary")
+
+#: Every section and key of a scene. Lengths in d and times in (d/g)^½ unless the unit says SI.
+SCHEMA: dict[str, dict[str, Field]] = {
+    "material": {
+        "diameter": _f(1e-3, 0.0, 1.0, lo_open=True, unit="m", doc="particle diameter d"),
+        "density": _f(2500.0, 0.0, 1e5, lo_open=True, unit="kg/m^3", doc="particle density rho_p"),
+        "youngs_modulus": _f(5e6, 1e4, 1e12, unit="Pa", doc="Young's modulus of the Hertz contact"),
+        "poisson_ratio": _f(0.45, 0.0, 0.5, lo_open=True, hi_open=True, doc="Poisson ratio"),
+        "restitution": _f(0.6, 0.0, 1.0, lo_open=True, doc="normal coefficient of restitution e_n"),
+        "friction": _f(0.5, 0.0, 10.0, doc="particle-particle Coulomb friction coefficient"),
+        "rolling_friction": _f(None, 0.0, 10.0, doc="rolling friction coefficient (model cdt); absent: none"),
+    },
+    "sidewalls": {
+        "kind": Field("choice", "frictional", choices=SIDEWALL_KINDS,
+                      doc="frictional walls, frictionless walls, or none (z periodic)"),
+        "gap": _f(REQUIRED, 2.0, 1000.0, unit="d", doc="W, the distance between the sidewalls (or the z period)"),
+        "friction": _f(None, 0.0, 10.0, lo_open=True, doc="particle-wall friction; required for frictional walls only"),
+        "restitution": _f(None, 0.0, 1.0, lo_open=True, doc="particle-wall restitution; default: the material's"),
+    },
+    "geometry": {
+        "length": _f(20.0, 3.0, 1000.0, unit="d", doc="period of the box along the flow direction x"),
+        "base_thickness": _f(2.0, 1.0, 10.0, unit="d", doc="thickness of the rough base of frozen particles"),
+        "depth": _f(None, 3.0, 1000.0, unit="d", doc="pile depth; absent: sized from the theory"),
+        "particles": _i(None, 10, 10_000_000, doc="number of particles; absent: from the depth"),
+        "bed_margin": _f(10.0, 0.0, 1000.0, unit="d", doc="creeping bed kept below the predicted flowing depth"),
+    },
+    "inclination": {
+        "tan_theta": _f(None, 0.0, 1.5, lo_open=True, doc="tan of the inclination (give this or degrees)"),
+        "degrees": _f(None, 0.0, math.degrees(math.atan(1.5)), lo_open=True, unit="deg",
+                      doc="inclination in degrees (give this or tan_theta)"),
+    },
+    "numerics": {
+        "timestep_fraction": _f(0.15, 0.0, 0.25, lo_open=True,
+                                doc="timestep as a fraction of the collision time min(Rayleigh, Hertz)"),
+        "skin": _f(0.5, 0.05, 2.0, unit="d", doc="neighbour-list skin"),
+        "seed": _i(1, 1, 1_000_000, doc="random seed (mapped to LIGGGHTS' prime seeds)"),
+        "settle_time": _f(40.0, 1.0, 1e5, unit="(d/g)^1/2", doc="settling under normal gravity"),
+        "flow_time": _f(300.0, 1.0, 1e6, unit="(d/g)^1/2", doc="duration of the inclined flow stage"),
+        "thermo_interval": _f(0.5, 0.001, 100.0, unit="(d/g)^1/2", doc="interval of thermo output"),
+    },
+    "outputs": {
+        "snapshots": Field("bool", True, doc="particle snapshots (dump custom)"),
+        "snapshot_interval": _f(1.0, 0.001, 1e4, unit="(d/g)^1/2", doc="interval between snapshots"),
+        "snapshot_start": _f(0.0, 0.0, 1e6, unit="(d/g)^1/2", doc="flow time of the first snapshot"),
+        "snapshot_format": Field("choice", "text", choices=SNAPSHOT_FORMATS, doc="dump custom as text or binary"),
+        "contacts": Field("bool", False, doc="contact forces (needed for contact stresses)"),
+        "wall_forces": Field("bool", False, doc="sidewall forces (needed for the wall-friction check)"),
+    },
+    "sizing": {
+        "e": _f(0.6, 0.0, 1.0, lo_open=True, hi_open=True, doc="theory restitution used to size the pile"),
+        "alpha": _f(0.4, 0.0, 2.0, lo_open=True, doc="theory bed stress ratio used to size the pile"),
+        "c": _f(0.5, 0.0, 10.0, lo_open=True, doc="theory correlation-length coefficient used to size the pile"),
+        "wall_mobilisation": _f(0.5, 0.0, 1.0, lo_open=True,
+                                doc="mu_w used for sizing = this x the particle-wall friction"),
+    },
+}
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene: ``values[section][key]`` for every key of ``SCHEMA`` (None where absent)."""
+
+    name: str
+    values: dict
+
+    def __getitem__(self, dotted: str):
+        section, key = dotted.split(".")
+        return self.values[section][key]
+
+    @property
+    def tan_theta(self) -> float:
+        incl = self.values["inclination"]
+        return incl["tan_theta"] if incl["tan_theta"] is not None else math.tan(math.radians(incl["degrees"]))
+
+    @property
+    def wall_friction(self) -> float:
+        """Particle-wall friction coefficient: 0 for frictionless walls and no walls."""
+        walls = self.values["sidewalls"]
+        return walls["friction"] if walls["kind"] == "frictional" else 0.0
+
+    @property
+    def wall_restitution(self) -> float:
+        walls = self.values["sidewalls"]
+        return walls["restitution"] if walls["restitution"] is not None else self.values["material"]["restitution"]
+
+    def as_dict(self) -> dict:
+        """The scene as plain data (absent optional keys left out), as it would be written in TOML."""
+        return {"name": self.name, **{s: {k: v for k, v in sec.items() if v is not None}
+                                      for s, sec in self.values.items()}}
+
+    def scene_hash(self) -> str:
+        """A stable hash of the resolved scene (sorted canonical JSON), 16 hex digits."""
+        text = json.dumps(self.as_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def to_toml(self) -> str:
+        return dump_toml(self.as_dict())
+
+
+def _nearest(name: str, options, prefix: str = "") -> str:
+    match = difflib.get_close_matches(name, list(options), n=1, cutoff=0.0)
+    return f" (did you mean {prefix}{match[0]}?)" if match else ""
+
+
+def scene_from_mapping(data: dict) -> Scene:
+    """Validate a parsed TOML mapping into a :class:`Scene`; raise ``InputError`` on the first fault."""
+    if not isinstance(data, dict):
+        raise InputError("scene: expected a TOML table")
+    for key in data:
+        if key != "name" and key not in SCHEMA:
+            raise InputError(f"unknown section or key {key!r}{_nearest(key, ['name', *SCHEMA])}")
+    name = data.get("name", "scene")
+    if not isinstance(name, str) or not NAME_PATTERN.match(name):
+        raise InputError(f"name={name!r}: expected 1-64 letters, digits, '-' or '_', starting with a letter or digit")
+    values = {}
+    for section, fields in SCHEMA.items():
+        given = data.get(section, {})
+        if not isinstance(given, dict):
+            raise InputError(f"{section}={given!r}: expected a table [{section}]")
+        for key in given:
+            if key not in fields:
+                raise InputError(f"unknown key {section}.{key}{_nearest(key, fields, f'{section}.')}")
+        resolved = {}
+        for key, spec in fields.items():
+            where = f"{section}.{key}"
+            if key in given:
+                resolved[key] = spec.check(where, given[key])
+            elif spec.default is REQUIRED:
+                raise InputError(f"{where} is required: {spec.allowed()}")
+            else:
+                resolved[key] = spec.default
+        values[section] = resolved
+    _check_consistency(values)
+    return Scene(name=name, values=values)
+
+
+def _check_consistency(v: dict) -> None:
+    incl = v["inclination"]
+    if (incl["tan_theta"] is None) == (incl["degrees"] is None):
+        raise InputError("inclination: give exactly one of inclination.tan_theta (0, 1.5] or inclination.degrees")
+    walls = v["sidewalls"]
+    if walls["kind"] == "frictional" and walls["friction"] is None:
+        raise InputError('sidewalls.friction is required for sidewalls.kind="frictional": a number in (0, 10]')
+    if walls["kind"] != "frictional" and walls["friction"] is not None:
+        raise InputError(f'sidewalls.friction is not allowed for sidewalls.kind="{walls["kind"]}" '
+                         '(use kind="frictional")')
+    if walls["kind"] == "none" and walls["restitution"] is not None:
+        raise InputError('sidewalls.restitution is not allowed for sidewalls.kind="none" (no walls)')
+    geo = v["geometry"]
+    if geo["depth"] is not None and geo["particles"] is not None:
+        raise InputError("geometry: give at most one of geometry.depth and geometry.particles")
+    if geo["depth"] is not None and geo["depth"] <= geo["base_thickness"] + 1.0:
+        raise InputError(f"geometry.depth={geo['depth']!r} is out of range: allowed "
+                         f"> geometry.base_thickness + 1 = {geo['base_thickness'] + 1.0:g} d")
+    if walls["kind"] != "frictional" and geo["depth"] is None and geo["particles"] is None:
+        raise InputError(f'geometry.depth or geometry.particles is required for sidewalls.kind="{walls["kind"]}": '
+                         "without wall friction the theory's flowing depth is unbounded")
+    out, num = v["outputs"], v["numerics"]
+    if out["snapshot_start"] >= num["flow_time"] and out["snapshots"]:
+        raise InputError(f"outputs.snapshot_start={out['snapshot_start']!r} is out of range: allowed "
+                         f"[0, numerics.flow_time={num['flow_time']:g})")
+    if out["contacts"] and not out["snapshots"]:
+        raise InputError("outputs.contacts=true needs outputs.snapshots=true (contacts are written with the snapshots)")
+    if out["wall_forces"] and walls["kind"] == "none":
+        raise InputError('outputs.wall_forces=true needs sidewalls: not allowed with sidewalls.kind="none"')
+
+
+def load_scene(path) -> Scene:
+    """Read and validate a scene TOML file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"scene file {str(path)!r}: cannot read ({exc.__class__.__name__})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"scene file {str(path)!r}: malformed TOML: {exc}") from None
+    return scene_from_mapping(data)
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    return repr(value)
+
+
+def dump_toml(data: dict) -> str:
+    """Write a scene mapping (top-level scalars, then one level of tables of scalars) as TOML."""
+    lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
+    for section, table in data.items():
+        if isinstance(table, dict):
+            lines += ["", f"[{section}]"] + [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,205 @@
+"""Run a rendered scene in LIGGGHTS for real and record what happened in ``run.json``.
+
+Layout of a run directory: ``scene.toml`` (the resolved scene), ``prepare.in`` and ``flow.in``,
+``log.prepare``/``log.flow`` and ``screen.prepare``/``screen.flow`` (LIGGGHTS' own output),
+``pile.restart``, the outputs the scene asked for (``particles.dump`` or ``.bin``, ``contacts.dump``,
+``wall_forces.txt``) and ``run.json``.
+
+``run.json`` says ``running`` while LIGGGHTS runs and ``completed`` or ``failed`` (with ``reason``)
+at the end; it is written atomically, so nothing downstream ever sees a half file or takes an
+unfinished run for a finished one. The preparation always runs on one rank, so that the pile (whose
+insertion depends on the rank count) is the same whatever ``--np`` the flow stage uses.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from dem_cases.scene import Scene
+from surfaceflow.atomic import write_text_atomic
+from surfaceflow.parameters import InputError
+
+from .render import RenderedRun, render
+from .steady import CONSECUTIVE, TOLERANCE, WINDOW, steady_time
+from .thermo import failure_reason, liggghts_version, thermo_table
+
+INSTALL_HINT = "install it with: apt-get update && apt-get install -y liggghts"
+RUN_FILE = "run.json"
+
+
+def liggghts_command(np_ranks: int, input_file: str, log_file: str) -> list[str]:
+    """The command line of one LIGGGHTS stage: serial, or ``mpirun`` for more than one rank."""
+    if shutil.which("liggghts") is None:
+        raise InputError(f"LIGGGHTS is not installed (no 'liggghts' on PATH): {INSTALL_HINT}")
+    command = ["liggghts", "-in", input_file, "-log", log_file]
+    if np_ranks == 1:
+        return command
+    if shutil.which("mpirun") is None:
+        raise InputError(f"--np {np_ranks} needs mpirun, which is not installed: {INSTALL_HINT}")
+    root = ["--allow-run-as-root"] if os.geteuid() == 0 else []
+    return ["mpirun", *root, "-np", str(np_ranks), *command]
+
+
+def write_inputs(rendered: RenderedRun, scene: Scene, out_dir: Path) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out_dir / "scene.toml", scene.to_toml())
+    write_text_atomic(out_dir / rendered.plan.files["prepare_input"], rendered.prepare)
+    write_text_atomic(out_dir / rendered.plan.files["flow_input"], rendered.flow)
+
+
+class _Progress:
+    """A progress line on stderr: simulated time of a stage and the ETA from the thermo output."""
+
+    def __init__(self, stage: str, total_steps: int, steps_per_unit: float, enabled: bool):
+        self.stage, self.total, self.per_unit, self.enabled = stage, total_steps, steps_per_unit, enabled
+        self.start = time.monotonic()
+        self.tty = sys.stderr.isatty()
+        self.last_print = -1.0
+
+    def update(self, step: int | None, final: bool = False) -> None:
+        if not self.enabled or step is None:
+            return
+        done = min(1.0, max(step, 0) / max(self.total, 1))
+        elapsed = time.monotonic() - self.start
+        if final and self.last_print >= 1.0:
+            return  # already shown complete
+        if not (final or self.tty or done - self.last_print >= 0.1):
+            return  # without a terminal, one line per tenth of the stage
+        self.last_print = done
+        eta = elapsed * (1 - done) / done if done > 0 else float("nan")
+        bar = "#" * int(24 * done) + "." * (24 - int(24 * done))
+        text = (f"{self.stage:>8} [{bar}] {100 * done:5.1f}%  t = {step / self.per_unit:8.1f} / "
+                f"{self.total / self.per_unit:.1f} (d/g)^1/2  elapsed {elapsed:6.1f} s  ETA {eta:6.1f} s")
+        sys.stderr.write(("\r" + text + ("\n" if final else "")) if self.tty else text + "\n")
+        sys.stderr.flush()
+
+
+def _run_stage(command: list[str], cwd: Path, log_name: str, screen_name: str, progress: _Progress) -> dict:
+    """Run one LIGGGHTS stage to its end, watching the log for progress."""
+    log_path = cwd / log_name
+    log_path.unlink(missing_ok=True)
+    started = time.monotonic()
+    with open(cwd / screen_name, "w") as screen:
+        proc = subprocess.Popen(command, cwd=cwd, stdout=screen, stderr=subprocess.STDOUT)
+        try:
+            while proc.poll() is None:
+                time.sleep(0.25)
+                if log_path.exists():
+                    progress.update(_last_thermo_step(log_path))
+        except BaseException:
+            proc.terminate()
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+            raise
+    log = log_path.read_text(errors="replace") if log_path.exists() else ""
+    screen_text = (cwd / screen_name).read_text(errors="replace")
+    table = thermo_table(log)
+    progress.update(int(table["Step"][-1]) if table else None, final=True)
+    reason = failure_reason(log) or failure_reason(screen_text)
+    if proc.returncode < 0:
+        reason = f"killed by signal {-proc.returncode}" + (f" ({reason})" if reason else "")
+    elif proc.returncode != 0 and reason is None:
+        reason = f"LIGGGHTS exited with status {proc.returncode}"
+    return {"command": command, "returncode": proc.returncode, "wall_time_s": time.monotonic() - started,
+            "reason": reason, "thermo": table, "version": liggghts_version(log) or liggghts_version(screen_text)}
+
+
+def _last_thermo_step(log_path: Path) -> int | None:
+    # Read only the tail: the log of a long run is large.
+    with open(log_path, "rb") as fh:
+        fh.seek(0, os.SEEK_END)
+        fh.seek(max(0, fh.tell() - 4096))
+        lines = fh.read().decode(errors="replace").splitlines()
+    for line in reversed(lines):
+        words = line.split()
+        if words and words[0].isdigit():
+            return int(words[0])
+    return None
+
+
+def _write_run_json(out_dir: Path, record: dict) -> None:
+    write_text_atomic(out_dir / RUN_FILE, json.dumps(record, indent=2, allow_nan=False) + "\n")
+
+
+def run_scene(scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -> dict:
+    """Render ``scene`` into ``out_dir``, run both stages in LIGGGHTS, write and return ``run.json``."""
+    if not isinstance(np_ranks, int) or np_ranks < 1:
+        raise InputError(f"--np={np_ranks!r} is out of range: allowed an integer >= 1")
+    out_dir = Path(out_dir)
+    rendered = render(scene)
+    plan = rendered.plan
+    commands = {"prepare": liggghts_command(1, plan.files["prepare_input"], plan.files["prepare_log"]),
+                "flow": liggghts_command(np_ranks, plan.files["flow_input"], plan.files["flow_log"])}
+    write_inputs(rendered, scene, out_dir)
+    record = {"status": "running", "reason": None, "scene_name": scene.name, "scene_hash": plan.scene_hash,
+              "scene": scene.as_dict(), "plan": plan.as_dict(), "np": np_ranks, "liggghts_version": None,
+              "stages": {}, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    _write_run_json(out_dir, record)
+    per_unit = plan.time_unit_steps
+    try:
+        for stage, total, log_name in (("prepare", plan.settle_steps + 1, plan.files["prepare_log"]),
+                                       ("flow", plan.flow_steps, plan.files["flow_log"])):
+            result = _run_stage(commands[stage], out_dir, log_name, f"screen.{stage}",
+                                _Progress(stage, total, per_unit, progress))
+            record["liggghts_version"] = record["liggghts_version"] or result["version"]
+            record["stages"][stage] = _stage_summary(result, plan, stage)
+            reason = result["reason"] or _check_stage(result, plan, stage)
+            if reason:
+                record.update(status="failed", reason=f"{stage} stage: {reason}")
+                break
+        else:
+            record["status"] = "completed"
+            record["steady"] = _steady_summary(record["stages"]["flow"]["_thermo"], per_unit)
+    except BaseException as exc:  # interrupted (Ctrl-C, SIGTERM): never leave "running" behind
+        record.update(status="failed", reason=f"interrupted ({exc.__class__.__name__})")
+        raise
+    finally:
+        for stage in record["stages"].values():
+            stage.pop("_thermo", None)
+        flow = record["stages"].get("flow", {})
+        record["wall_time_s"] = sum(s.get("wall_time_s", 0.0) for s in record["stages"].values())
+        record["atom_steps_per_s"] = flow.get("atom_steps_per_s")
+        _write_run_json(out_dir, record)
+    return record
+
+
+def _stage_summary(result: dict, plan, stage: str) -> dict:
+    table = result["thermo"]
+    atoms = int(table["Atoms"][-1]) if table else None
+    steps = int(table["Step"][-1] - table["Step"][0]) if table else 0
+    wall = result["wall_time_s"]
+    return {"command": " ".join(result["command"]), "returncode": result["returncode"], "wall_time_s": wall,
+            "atoms": atoms, "steps": steps,
+            "atom_steps_per_s": (atoms or 0) * steps / wall if wall > 0 else None, "_thermo": table}
+
+
+def _check_stage(result: dict, plan, stage: str) -> str | None:
+    """Failures LIGGGHTS does not report itself: missing particles, an unfinished stage."""
+    table = result["thermo"]
+    if not table:
+        return "no thermo output in the log"
+    atoms = int(table["Atoms"][-1])
+    if atoms != plan.pile.particles:
+        return f"{atoms} particles in the box, {plan.pile.particles} expected"
+    expected = plan.settle_steps + 1 if stage == "prepare" else plan.flow_steps
+    if int(table["Step"][-1]) != expected:
+        return f"stopped at step {int(table['Step'][-1])} of {expected}"
+    return None
+
+
+def _steady_summary(table: dict, steps_per_unit: float) -> dict:
+    t = table["Step"] / steps_per_unit
+    start = steady_time(t, table["KinEng"], table["vx"])  # LIGGGHTS heads v_vx as "vx"
+    return {"steady": start is not None, "since": start,
+            "criterion": {"window": WINDOW, "tolerance": TOLERANCE, "consecutive": CONSECUTIVE,
+                          "series": ["kinetic energy", "mean downslope velocity of the flowing particles"],
+                          "unit": "(d/g)^1/2"},
+            "message": (f"steady from t = {start:g} (d/g)^1/2" if start is not None else
+                        "never became steady: the kinetic energy or the mean velocity kept changing")}
