@@ -132,7 +132,9 @@ def plan_run(scene: Scene) -> RunPlan:
 def _header(scene: Scene, plan: RunPlan, stage: str) -> list[str]:
     walls = scene["sidewalls.kind"]
     return [
-        f"# surfaceflow: {stage} stage of scene {scene.name} (hash {plan.scene_hash})",
+        # no scene hash here: the preparation input must stay the same when only flow fields change,
+        # so that a finished pile is reused (run.py)
+        f"# surfaceflow: {stage} stage of scene {scene.name}",
         "# frame: x downslope (periodic), y normal to the bed, z across the channel; SI units",
         "atom_style granular",
         "atom_modify map array",

@@ -12,6 +12,7 @@ insertion depends on the rank count) is the same whatever ``--np`` the flow stag
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -124,19 +125,42 @@ def _last_thermo_step(log_path: Path) -> int | None:
     return None
 
 
+def _sha256(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _reusable_preparation(out_dir: Path, rendered: RenderedRun) -> dict | None:
+    """The prepare-stage record of an earlier run in ``out_dir`` if its pile can be reused: it
+    completed, from an identical ``prepare.in``, and ``pile.restart`` is still there."""
+    try:
+        earlier = json.loads((out_dir / RUN_FILE).read_text())
+        stage = earlier["stages"]["prepare"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if (stage.get("status") == "completed" and stage.get("input_sha256") == _sha256(rendered.prepare)
+            and (out_dir / rendered.plan.files["restart"]).is_file()):
+        return {**stage, "reused": True}
+    return None
+
+
 def _write_run_json(out_dir: Path, record: dict) -> None:
     write_text_atomic(out_dir / RUN_FILE, json.dumps(record, indent=2, allow_nan=False) + "\n")
 
 
 def run_scene(scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -> dict:
     """Render ``scene`` into ``out_dir``, run both stages in LIGGGHTS, write and return ``run.json``."""
+    return run_rendered(render(scene), scene, out_dir, np_ranks, progress)
+
+
+def run_rendered(rendered: RenderedRun, scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -> dict:
+    """Run already rendered inputs of ``scene`` (see :func:`run_scene`)."""
     if not isinstance(np_ranks, int) or np_ranks < 1:
         raise InputError(f"--np={np_ranks!r} is out of range: allowed an integer >= 1")
     out_dir = Path(out_dir)
-    rendered = render(scene)
     plan = rendered.plan
     commands = {"prepare": liggghts_command(1, plan.files["prepare_input"], plan.files["prepare_log"]),
                 "flow": liggghts_command(np_ranks, plan.files["flow_input"], plan.files["flow_log"])}
+    previous = _reusable_preparation(out_dir, rendered)  # before run.json is rewritten below
     write_inputs(rendered, scene, out_dir)
     record = {"status": "running", "reason": None, "scene_name": scene.name, "scene_hash": plan.scene_hash,
               "scene": scene.as_dict(), "plan": plan.as_dict(), "np": np_ranks, "liggghts_version": None,
@@ -146,11 +170,17 @@ def run_scene(scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -
     try:
         for stage, total, log_name in (("prepare", plan.settle_steps + 1, plan.files["prepare_log"]),
                                        ("flow", plan.flow_steps, plan.files["flow_log"])):
+            if stage == "prepare" and previous is not None:
+                record["stages"]["prepare"] = previous
+                continue
             result = _run_stage(commands[stage], out_dir, log_name, f"screen.{stage}",
                                 _Progress(stage, total, per_unit, progress))
             record["liggghts_version"] = record["liggghts_version"] or result["version"]
             record["stages"][stage] = _stage_summary(result, plan, stage)
             reason = result["reason"] or _check_stage(result, plan, stage)
+            record["stages"][stage]["status"] = "failed" if reason else "completed"
+            if stage == "prepare":
+                record["stages"][stage]["input_sha256"] = _sha256(rendered.prepare)
             if reason:
                 record.update(status="failed", reason=f"{stage} stage: {reason}")
                 break
