@@ -121,7 +121,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
     "numerics": {
         "timestep_fraction": _f(0.15, 0.0, 0.25, lo_open=True,
                                 doc="timestep as a fraction of the collision time min(Rayleigh, Hertz)"),
-        "skin": _f(0.5, 0.05, 2.0, unit="d", doc="neighbour-list skin"),
+        "skin": _f(0.25, 0.05, 2.0, unit="d", doc="neighbour-list skin (0.25 d: fastest in bench/liggghts.py)"),
         "seed": _i(1, 1, 1_000_000, doc="random seed (mapped to LIGGGHTS' prime seeds)"),
         "settle_time": _f(40.0, 1.0, 1e5, unit="(d/g)^1/2", doc="settling under normal gravity"),
         "flow_time": _f(300.0, 1.0, 1e6, unit="(d/g)^1/2", doc="duration of the inclined flow stage"),

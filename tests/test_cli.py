@@ -75,3 +75,41 @@ def test_failed_figure_does_not_damage_an_existing_file(tmp_path):
     bad_suffix = run("figure", "fig4", "-o", str(tmp_path / "fig.gif"))
     assert bad_suffix.returncode == 2 and "-o=" in bad_suffix.stderr
     assert not (tmp_path / "fig.gif").exists()
+
+
+def test_scene_list_and_show():
+    out = run("scene", "list")
+    assert out.returncode == 0 and "smoke" in out.stdout and "default" in out.stdout
+    shown = run("scene", "show", "default")
+    import tomllib
+    assert tomllib.loads(shown.stdout)["name"] == "default"
+
+
+def test_render_writes_the_inputs(tmp_path):
+    out = run("render", "smoke", "-o", str(tmp_path / "r"))
+    assert out.returncode == 0, out.stderr
+    assert {p.name for p in (tmp_path / "r").iterdir()} == {"scene.toml", "prepare.in", "flow.in"}
+
+
+@pytest.mark.parametrize("text, message", [
+    ("name = 'x'\n[material\n", "malformed TOML"),
+    ("name = 'x'\n[material]\ndiamter = 1\n", "unknown key material.diamter (did you mean material.diameter?)"),
+    ("name = 'x'\n[sidewalls]\ngap = 1.0\n", "sidewalls.gap=1.0 is out of range"),
+])
+def test_bad_scene_files_are_one_line_exit_2(tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    target = tmp_path / "r"
+    target.mkdir()
+    (target / "flow.in").write_text("previous")
+    for args in (["scene", "show", str(path)], ["render", str(path), "-o", str(target)]):
+        out = run(*args)
+        assert out.returncode == 2
+        lines = out.stderr.strip().splitlines()
+        assert len(lines) == 1 and message in lines[0] and "Traceback" not in out.stderr
+    assert (target / "flow.in").read_text() == "previous"  # nothing already written is damaged
+
+
+def test_unknown_builtin_scene():
+    out = run("scene", "show", "nosuch")
+    assert out.returncode == 2 and "not a built-in scene" in out.stderr
