@@ -13,7 +13,9 @@ kept. Memory holds one snapshot (plus a read buffer), however long the file.
 from __future__ import annotations
 
 import io
+import queue
 import struct
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -202,6 +204,47 @@ class BinaryDumpReader:
                     return  # a binary stream cannot be resynchronised
                 yield Snapshot(step, box, self.columns,
                                {c: np.ascontiguousarray(table[:, i]) for i, c in enumerate(self.columns)})
+
+
+def prefetch(iterable, depth: int = 2):
+    """Iterate ``iterable`` in a background thread, ``depth`` items ahead.
+
+    Parsing (pyarrow releases the GIL) then overlaps with what the consumer does with the previous
+    snapshot (HDF5 compression and writes); memory holds at most ``depth`` + 1 snapshots. An exception
+    of the producer is raised in the consumer.
+    """
+    items: queue.Queue = queue.Queue(maxsize=depth)
+    done = object()
+    stop = threading.Event()
+
+    def produce():
+        try:
+            for item in iterable:
+                while not stop.is_set():
+                    try:
+                        items.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            items.put(done)
+        except BaseException as exc:  # handed to the consumer
+            items.put(exc)
+
+    thread = threading.Thread(target=produce, daemon=True)
+    thread.start()
+    try:
+        while True:
+            item = items.get()
+            if item is done:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        thread.join()
 
 
 def read_wall_forces(path) -> dict[str, np.ndarray]:

@@ -32,6 +32,9 @@ RESTART_FILE = "pile.restart"
 PARTICLE_DUMP = {"text": "particles.dump", "binary": "particles.bin"}
 CONTACT_DUMP = "contacts.dump"
 WALL_FORCE_FILE = "wall_forces.txt"
+PARTICLE_COLUMNS = ("id", "type", "x", "y", "z", "vx", "vy", "vz", "omegax", "omegay", "omegaz", "radius",
+                    "fx", "fy", "fz")
+WALL_FORCE_COLUMNS = tuple(f"f_force_{w}[{i}]" for w in ("wall_lo", "wall_hi") for i in (1, 2, 3))
 CONTACT_COLUMNS = ("x1", "y1", "z1", "x2", "y2", "z2", "id1", "id2", "periodic", "fx", "fy", "fz", "cx", "cy", "cz")
 
 
@@ -67,6 +70,7 @@ class RunPlan:
     thermo_every: int
     snapshot_every: int | None
     snapshot_first_step: int | None
+    particle_columns: tuple = ()
     files: dict = field(default_factory=dict)
 
     @property
@@ -82,7 +86,7 @@ class RunPlan:
                 "box_m": list(self.box), "timestep": self.timestep, "settle_steps": self.settle_steps,
                 "flow_steps": self.flow_steps, "thermo_every": self.thermo_every,
                 "snapshot_every": self.snapshot_every, "snapshot_first_step": self.snapshot_first_step,
-                "files": self.files}
+                "particle_columns": list(self.particle_columns), "files": self.files}
 
 
 @dataclass(frozen=True)
@@ -116,7 +120,9 @@ def plan_run(scene: Scene) -> RunPlan:
     files = {"prepare_input": "prepare.in", "flow_input": "flow.in", "restart": RESTART_FILE,
              "prepare_log": "log.prepare", "flow_log": "log.flow"}
     snapshot_every = snapshot_first = None
+    columns = ()
     if out["snapshots"]:
+        columns = PARTICLE_COLUMNS + (WALL_FORCE_COLUMNS if out["wall_forces"] else ())
         snapshot_every = steps(out["snapshot_interval"])
         snapshot_first = round(out["snapshot_start"] * steps_per_unit)
         files["particles"] = PARTICLE_DUMP[out["snapshot_format"]]
@@ -126,7 +132,7 @@ def plan_run(scene: Scene) -> RunPlan:
         files["wall_forces"] = WALL_FORCE_FILE
     return RunPlan(scene.name, scene.scene_hash(), units, pile, (L, box_height, W), dt,
                    steps(num["settle_time"]), steps(num["flow_time"]), thermo_every,
-                   snapshot_every, snapshot_first, files)
+                   snapshot_every, snapshot_first, columns, files)
 
 
 def _header(scene: Scene, plan: RunPlan, stage: str) -> list[str]:
@@ -305,11 +311,10 @@ def render_flow(scene: Scene, plan: RunPlan) -> str:
         first = plan.snapshot_first_step
         if first:
             lines += ["# outputs.snapshot_start: flow before the first snapshot", f"run {first}"]
-        columns = "id type x y z vx vy vz omegax omegay omegaz radius fx fy fz"
-        if out["wall_forces"]:
-            columns += " " + " ".join(f"f_force_{w}[{i}]" for w in ("wall_lo", "wall_hi") for i in (1, 2, 3))
-        lines += [f"# outputs.snapshots ({out['snapshot_format']}), outputs.snapshot_interval",
-                  f"dump particles all custom {plan.snapshot_every} {plan.files['particles']} {columns}",
+        lines += [f"# outputs.snapshots ({out['snapshot_format']}), outputs.snapshot_interval"
+                  + (" (outputs.wall_forces: with the wall force on each particle)" if out["wall_forces"] else ""),
+                  f"dump particles all custom {plan.snapshot_every} {plan.files['particles']} "
+                  + " ".join(plan.particle_columns),
                   "dump_modify particles sort id"]
         if out["contacts"]:
             entries = " ".join(f"c_contacts[{i}]" for i in range(1, len(CONTACT_COLUMNS) + 1))
