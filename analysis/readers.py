@@ -57,7 +57,7 @@ def _parse_table(block: bytes, n_rows: int, n_columns: int) -> list[np.ndarray]:
             io.BytesIO(block),
             read_options=pacsv.ReadOptions(column_names=names, block_size=max(1 << 20, len(block) + 1)),
             parse_options=pacsv.ParseOptions(delimiter=" "),
-            convert_options=pacsv.ConvertOptions(include_columns=names[:n_columns],
+            convert_options=pacsv.ConvertOptions(include_columns=names[:n_columns], null_values=[],
                                                  column_types={n: pa.float64() for n in names[:n_columns]}))
     except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
         raise DumpProblem(f"unreadable numbers ({' '.join(str(exc).split())[:120]})") from None

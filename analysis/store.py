@@ -118,7 +118,7 @@ class _ContactWriter:
             shape = (len(cols),) if len(cols) > 1 else ()
             dtype = np.int64 if name.startswith("id") else (np.int8 if name == "periodic" else np.float64)
             ds = g.create_dataset(name, (0, *shape), maxshape=(None, *shape), dtype=dtype,
-                                  chunks=(65536, *shape), **COMPRESSION)
+                                  chunks=(8192, *shape), **COMPRESSION)
             if unit:
                 ds.attrs["unit"] = unit
             self.data[name] = (ds, cols)

@@ -14,6 +14,7 @@ _DIMENSIONS = {  # quantity -> (powers of d, ρ_p, g) of its scale
     "length": (1, 0, 0), "time": (0.5, 0, -0.5), "velocity": (0.5, 0, 0.5), "mass": (3, 1, 0),
     "force": (3, 1, 1), "stress": (1, 1, 1), "energy": (4, 1, 1), "angular_velocity": (-0.5, 0, 0.5),
     "flow_rate": (1.5, 0, 0.5),  # volume flow rate per unit width, d^{3/2} g^{1/2}
+    "temperature": (1, 0, 1),  # granular temperature, g d
 }
 
 

@@ -77,6 +77,22 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--np", type=int, default=1, help="MPI ranks of the flow stage (default 1)")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
     run.set_defaults(func=_cmd_run)
+
+    ingest = sub.add_parser("ingest", help="DEM output of a run directory -> HDF5 particle store (H5MD)")
+    ingest.add_argument("run_dir")
+    ingest.add_argument("-o", "--output", required=True, help="particle store, e.g. particles.h5")
+    ingest.set_defaults(func=_cmd_ingest)
+
+    cg = sub.add_parser("coarse-grain", help="particle store -> profiles against y with standard errors")
+    cg.add_argument("store", help="particle store written by 'surfaceflow ingest'")
+    cg.add_argument("-o", "--output", required=True, help="profile file, e.g. profiles.h5")
+    cg.add_argument("--kernel", default="heaviside", help="heaviside (bins) | gauss | lucy")
+    cg.add_argument("--width", type=float, default=None,
+                    help="heaviside: half the bin width; gauss: standard deviation; lucy: half-support; in d "
+                         "(defaults 0.5, 0.5, 1.0)")
+    cg.add_argument("--t-start", type=float, default=None,
+                    help="first time averaged, (d/g)^1/2 of the flow stage (default: when the run became steady)")
+    cg.set_defaults(func=_cmd_coarse_grain)
     return parser
 
 
@@ -179,6 +195,31 @@ def _cmd_run(args) -> int:
         return 1
     print(f"run completed in {record['wall_time_s']:.1f} s ({record['atom_steps_per_s']:.3g} atom-steps/s); "
           f"{record['steady']['message']}; wrote {args.output}/run.json")
+    return 0
+
+
+def _cmd_ingest(args) -> int:
+    from analysis.store import ingest_run
+
+    report = ingest_run(args.run_dir, args.output)
+    for problem in report.problems:
+        print(f"surfaceflow: warning: {problem}", file=sys.stderr)
+    print(f"wrote {args.output}: {report.frames} snapshots of {report.particles} particles, "
+          f"{report.contacts} contacts")
+    return 0
+
+
+def _cmd_coarse_grain(args) -> int:
+    from analysis.coarse_grain import CoarseGrainer, write_profiles
+    from analysis.store import ParticleStore
+
+    with ParticleStore(args.store) as store:
+        results = CoarseGrainer(store, args.kernel, args.width, args.t_start).run().results
+        write_profiles(results, store, args.output)
+    a = results.attrs
+    print(f"wrote {args.output}: {results.y.size} points ({a['kernel']}, width {a['width']:g} d), "
+          f"{a['snapshots']} snapshots from t = {a['t_start']:.4g}, {a['blocks']} blocks of {a['block_snapshots']} "
+          f"(correlation time {a['correlation_time']:.3g} (d/g)^1/2)")
     return 0
 
 

@@ -1,0 +1,73 @@
+"""Synthetic run directories in LIGGGHTS' own formats, whose exact fields are known.
+
+Positions and velocities are given in the theory's units (d, (g d)^½, ρ_p g d³ for forces) and
+written in SI, as LIGGGHTS would, through :class:`dem_cases.units.DemUnits`."""
+import json
+import tomllib
+
+import numpy as np
+
+from dem_cases import builtin_scene_text, scene_from_mapping
+from dem_cases.units import DemUnits
+from liggghts_inputs.render import CONTACT_COLUMNS, PARTICLE_COLUMNS, WALL_FORCE_COLUMNS
+
+UNITS = DemUnits(1e-3, 2500.0, 9.81)
+DT = 1e-5  # s
+
+
+def _fmt(a):
+    return "\n".join(" ".join(f"{v:.10g}" for v in row) + " " for row in a) + "\n"
+
+
+def write_run(path, frames, box, walls="frictional", contacts=None, steady_since=None, every=1000):
+    """frames: list of dicts with 'position' (N, 3), 'velocity' (N, 3) and optionally 'radius' (N,),
+    'wall_lo'/'wall_hi' (N, 3) forces; box: (L, H, W) in d; contacts: list (one per frame) of dicts
+    with 'i', 'j' (indices into the frame), 'force' (M, 3) on i from j, and 'periodic' (M,)."""
+    path.mkdir(parents=True, exist_ok=True)
+    data = tomllib.loads(builtin_scene_text("smoke"))
+    data["sidewalls"]["kind"] = walls
+    if walls != "frictional":
+        data["sidewalls"].pop("friction")
+        data["outputs"]["wall_forces"] = False
+    scene = scene_from_mapping(data)
+    has_walls = "wall_lo" in frames[0]
+    columns = PARTICLE_COLUMNS + (WALL_FORCE_COLUMNS if has_walls else ())
+    L, H, W = (UNITS.to_si("length", v) for v in box)
+    dump, local = [], []
+    for k, fr in enumerate(frames):
+        n = len(fr["position"])
+        pos = UNITS.to_si("length", np.asarray(fr["position"], float))
+        vel = UNITS.to_si("velocity", np.asarray(fr["velocity"], float))
+        radius = UNITS.to_si("length", np.asarray(fr.get("radius", np.full(n, 0.5)), float))
+        table = np.column_stack([np.arange(1, n + 1), np.ones(n), pos, vel, np.zeros((n, 3)), radius,
+                                 np.zeros((n, 3))]
+                                + ([UNITS.to_si("force", fr["wall_lo"]), UNITS.to_si("force", fr["wall_hi"])]
+                                   if has_walls else []))
+        head = (f"ITEM: TIMESTEP\n{k * every}\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS pp fm ff\n"
+                f"0 {L!r}\n0 {H!r}\n0 {W!r}\nITEM: ATOMS {' '.join(columns)} \n")
+        dump.append(head + _fmt(table))
+        if contacts is not None:
+            c = contacts[k]
+            i, j = np.asarray(c["i"]), np.asarray(c["j"])
+            rows = np.column_stack([pos[i], pos[j], i + 1, j + 1, c["periodic"], UNITS.to_si("force", c["force"]),
+                                    0.5 * (pos[i] + pos[j])]) if len(i) else np.empty((0, 15))
+            entries = " ".join(f"c_contacts[{q + 1}]" for q in range(len(CONTACT_COLUMNS)))
+            local.append(f"ITEM: TIMESTEP\n{k * every}\nITEM: NUMBER OF ENTRIES\n{len(i)}\nITEM: BOX BOUNDS pp fm ff\n"
+                         f"0 {L!r}\n0 {H!r}\n0 {W!r}\nITEM: ENTRIES {entries} \n" + (_fmt(rows) if len(i) else ""))
+    (path / "particles.dump").write_text("".join(dump))
+    files = {"particles": "particles.dump"}
+    if contacts is not None:
+        (path / "contacts.dump").write_text("".join(local))
+        files["contacts"] = "contacts.dump"
+    (path / "scene.toml").write_text(scene.to_toml())
+    record = {"status": "completed", "reason": None, "scene_name": scene.name, "scene_hash": scene.scene_hash(),
+              "scene": scene.as_dict(), "liggghts_version": "synthetic",
+              "plan": {"diameter": UNITS.diameter, "density": UNITS.density, "gravity": UNITS.gravity,
+                       "timestep": {"timestep": DT}, "files": files, "particle_columns": list(columns)},
+              "steady": {"steady": steady_since is not None, "since": steady_since}}
+    (path / "run.json").write_text(json.dumps(record))
+    return path
+
+
+def time_unit_steps():
+    return UNITS.scale("time") / DT

@@ -1,0 +1,151 @@
+"""Coarse-graining on synthetic particle data with exactly known fields (issue 4, item 4)."""
+import math
+
+import numpy as np
+import pytest
+
+from analysis.coarse_grain import CoarseGrainer, integrated_autocorrelation_time
+from analysis.kernels import Kernel
+from analysis.store import ParticleStore, ingest_run
+from synthetic import write_run
+
+RNG = np.random.default_rng(7)
+
+
+def profiles(tmp_path, frames, box, kernel="heaviside", width=None, **kw):
+    run = write_run(tmp_path / "run", frames, box, **kw)
+    ingest_run(run, tmp_path / "p.h5")
+    store = ParticleStore(tmp_path / "p.h5")
+    results = CoarseGrainer(store, kernel, width).run().results
+    store.close()
+    return results
+
+
+def lattice(L=4, W=4, layers=10, spacing=1.0):
+    g = np.arange(0, L, spacing) + 0.5 * spacing
+    h = np.arange(0, W, spacing) + 0.5 * spacing
+    y = np.arange(layers) * spacing + 0.5
+    X, Y, Z = np.meshgrid(g, y, h, indexing="ij")
+    return np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
+
+
+@pytest.mark.parametrize("width", [0.5, 0.25])
+def test_simple_cubic_lattice_has_exactly_pi_over_6_in_every_bin(tmp_path, width):
+    pos = lattice()
+    frames = [{"position": pos, "velocity": np.zeros_like(pos)} for _ in range(4)]
+    res = profiles(tmp_path, frames, (4, 12, 4), width=width)
+    inside = (res.y > 0) & (res.y < 10)
+    np.testing.assert_allclose(res.fields["volume_fraction"][inside], np.pi / 6, rtol=1e-9)
+    np.testing.assert_allclose(res.fields["volume_fraction"][res.y > 10], 0.0, atol=1e-12)
+
+
+def random_frames(n_frames=40, n=2000, L=8.0, W=8.0, y_low=1.0, y_high=19.0, shear=0.5, T=0.04, seed=3):
+    rng = np.random.default_rng(seed)
+    frames = []
+    for _ in range(n_frames):
+        pos = np.column_stack([rng.uniform(0, L, n), rng.uniform(y_low, y_high, n), rng.uniform(0, W, n)])
+        vel = rng.normal(0.0, math.sqrt(T), (n, 3))
+        vel[:, 0] += shear * pos[:, 1]
+        frames.append({"position": pos, "velocity": vel})
+    return frames
+
+
+@pytest.fixture(scope="module")
+def shear_frames():
+    return random_frames()
+
+
+@pytest.mark.parametrize("kernel, width", [("heaviside", 0.5), ("gauss", 0.5), ("lucy", 1.0)])
+def test_uniform_shear_with_maxwellian_fluctuations(tmp_path, shear_frames, kernel, width):
+    res = profiles(tmp_path, shear_frames, (8, 24, 8), kernel=kernel, width=width)
+    f, e = res.fields, res.stderr
+    inside = (res.y > 3.0) & (res.y < 17.0)  # away from the edges of the particle layer
+    y = res.y[inside]
+    ux, ux_err = f["velocity_x"][inside], e["velocity_x"][inside]
+    assert np.all(np.abs(ux - 0.5 * y) < 5 * ux_err + 1e-3)
+    z = (ux - 0.5 * y) / ux_err
+    assert abs(np.mean(z)) < 1.0 and 0.3 < np.std(z) < 2.0  # the error bars are honest
+    T, T_err = f["granular_temperature"][inside], e["granular_temperature"][inside]
+    assert np.all(np.abs(T - 0.04) < 5 * T_err + 1e-3)
+    assert np.mean(T) == pytest.approx(0.04, rel=0.02)  # no shear leaks into T
+    nu = f["volume_fraction"][inside]
+    nu_exact = 2000 * (np.pi / 6) / (8 * 8 * 18)
+    assert np.mean(nu) == pytest.approx(nu_exact, rel=0.01)
+    np.testing.assert_allclose(f["kinetic_stress_xx"][inside], nu * T, rtol=0.1)
+    assert np.all(np.abs(f["kinetic_stress_xy"][inside]) < 5 * e["kinetic_stress_xy"][inside] + 1e-4)
+    assert res.attrs["blocks"] >= 2 and res.attrs["correlation_time"] > 0
+
+
+@pytest.mark.parametrize("kernel, width", [("heaviside", 0.5), ("heaviside", 0.3), ("gauss", 0.4), ("lucy", 1.2)])
+def test_mass_conservation(tmp_path, kernel, width):
+    frames = random_frames(n_frames=4, n=500, L=5, W=5, y_low=0.6, y_high=12)
+    res = profiles(tmp_path, frames, (5, 14, 5), kernel=kernel, width=width)
+    nu = res.fields["volume_fraction"]
+    integral = nu.sum() * (res.y[1] - res.y[0]) if kernel == "heaviside" else np.trapezoid(nu, res.y)
+    assert integral == pytest.approx(500 * (np.pi / 6) / 25, rel=1e-4)
+
+
+def test_kernels_agree_on_smooth_fields(tmp_path, shear_frames):
+    results = {k: profiles(tmp_path / k, shear_frames, (8, 24, 8), kernel=k, width=w)
+               for k, w in (("heaviside", 0.5), ("gauss", 0.5), ("lucy", 1.0))}
+    y = np.arange(4.0, 16.0, 1.0) + 0.5
+    ref = results["heaviside"]
+    for name in ("gauss", "lucy"):
+        res = results[name]
+        for field in ("velocity_x", "volume_fraction", "granular_temperature"):
+            a = np.interp(y, ref.y, ref.fields[field])
+            b = np.interp(y, res.y, res.fields[field])
+            err = np.interp(y, ref.y, ref.stderr[field]) + np.interp(y, res.y, res.stderr[field])
+            assert np.all(np.abs(a - b) < 5 * err + 1e-3), (name, field)
+
+
+def two_particles(x_i, x_j, y_i, y_j, force, periodic, duplicate=False):
+    pos = np.array([[x_i, y_i, 2.0], [x_j, y_j, 2.0]])
+    frames = [{"position": pos, "velocity": np.zeros_like(pos)} for _ in range(4)]
+    rows = {"i": [0, 0] if duplicate else [0], "j": [1, 1] if duplicate else [1],
+            "force": np.array([force, force] if duplicate else [force]), "periodic": [periodic] * (2 if duplicate else 1)}
+    return frames, [rows] * 4
+
+
+def test_contact_across_the_periodic_boundary_counted_once_with_the_minimum_image(tmp_path):
+    L, W = 6.0, 4.0
+    # i at x = 0.3, j at x = L - 0.6: they touch across x = 0 with branch r = x_i - x_j = +0.9
+    frames, contacts = two_particles(0.3, L - 0.6, 5.0, 5.0, [2.0, 0.0, 0.0], 1, duplicate=True)
+    res = profiles(tmp_path, frames, (L, 10, W), contacts=contacts)
+    pxx = res.fields["contact_stress_xx"]
+    assert pxx.sum() * 1.0 == pytest.approx(2.0 * 0.9 / (L * W), rel=1e-9)  # bins of 1 d
+    assert np.all(pxx >= 0)
+
+
+def test_contact_stress_line_integral_splits_a_vertical_branch(tmp_path):
+    frames, contacts = two_particles(3.0, 3.0, 5.5, 4.5, [0.0, 3.0, 0.0], 0)
+    res = profiles(tmp_path, frames, (6, 10, 4), contacts=contacts)
+    pyy = res.fields["contact_stress_yy"]
+    k4, k5 = np.searchsorted(res.y, [4.5, 5.5])  # the bins [4, 5] and [5, 6]
+    assert pyy[k4] == pytest.approx(3.0 * 1.0 * 0.5 / 24, rel=1e-9)
+    assert pyy[k5] == pytest.approx(3.0 * 1.0 * 0.5 / 24, rel=1e-9)
+    assert np.count_nonzero(pyy) == 2
+    for kernel, width in (("gauss", 0.4), ("lucy", 0.8)):
+        res = profiles(tmp_path / kernel, frames, (6, 10, 4), kernel=kernel, width=width, contacts=contacts)
+        assert np.trapezoid(res.fields["contact_stress_yy"], res.y) == pytest.approx(3.0 / 24, rel=1e-4)
+
+
+def test_kernel_cumulative_is_the_integral_of_the_point_value():
+    for name, width in (("gauss", 0.7), ("lucy", 1.3)):
+        k = Kernel(name, width, 0.0, 5.0)
+        r = np.linspace(-4, 4, 20001)
+        phi = k.point_value(r)
+        cum = np.concatenate([[0.0], np.cumsum(0.5 * (phi[1:] + phi[:-1]) * np.diff(r))])
+        np.testing.assert_allclose(k.cumulative(r), cum + k.cumulative(r[:1]), atol=1e-6)
+
+
+def test_autocorrelation_time_of_an_ar1_series():
+    rng = np.random.default_rng(0)
+    a, n = 0.8, 200_000
+    x = np.empty(n)
+    x[0] = 0
+    noise = rng.standard_normal(n)
+    for i in range(1, n):  # a test-only series generator
+        x[i] = a * x[i - 1] + noise[i]
+    expected = 0.5 * (1 + a) / (1 - a)  # τ_int = 1/2 + Σ a^k = (1 + a) / (2 (1 − a))
+    assert integrated_autocorrelation_time(x) == pytest.approx(expected, rel=0.1)
