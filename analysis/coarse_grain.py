@@ -37,7 +37,7 @@ import numpy as np
 from dem_cases.units import DemUnits
 from surfaceflow.parameters import InputError, check_real
 
-from .kernels import DEFAULT_WIDTH, Kernel, accumulate
+from .kernels import DEFAULT_WIDTH, Kernel, accumulate, interpolate
 from .store import ParticleStore
 
 #: Per-frame sums accumulated on the grid (the primitives every field is derived from).
@@ -45,6 +45,9 @@ PASS1 = ("mass", "momentum_x", "momentum_y", "momentum_z")
 PASS2 = ("kinetic_xx", "kinetic_yy", "kinetic_zz", "kinetic_xy",
          "contact_xx", "contact_yy", "contact_zz", "contact_xy")
 WALL = ("wall_normal", "wall_shear", "slip_mass", "slip_momentum")
+#: Frames coarse-grained together: the per-call overhead of numpy is shared by a batch, whose
+#: arrays (BATCH × N particles) stay small.
+BATCH = 4
 
 FIELD_UNITS = {  # field → quantity of its SI scale (DemUnits)
     "volume_fraction": None, "velocity_x": "velocity", "velocity_y": "velocity", "velocity_z": "velocity",
@@ -128,83 +131,90 @@ class CoarseGrainer:
         self.t_start = check_real("--t-start", t_start, 0.0, None, low_open=False)
         self.results: CoarseGrainResults | None = None
 
-    # -- per-frame work -------------------------------------------------------------------------
-    def _frame(self, k: int, elements):
+    # -- the work on a batch of frames ----------------------------------------------------------
+    def _frames(self, start: int, stop: int, elements):
         d = self.units
-        raw = self.store.frame(k, elements)
-        frame = {"edges": d.from_si("length", raw["edges"])}
-        if "position" in raw:
-            frame["position"] = d.from_si("length", raw["position"])
-            frame["radius"] = d.from_si("length", raw["radius"])
-        if "velocity" in raw:
-            frame["velocity"] = d.from_si("velocity", raw["velocity"])
-        for wall in ("wall_force_lo", "wall_force_hi"):
-            if wall in raw:
-                frame[wall] = d.from_si("force", raw[wall])
-        return frame
+        raw = self.store.frames(start, stop, elements)
+        frames = {"edges": d.from_si("length", raw["edges"])}
+        for name, quantity in (("position", "length"), ("radius", "length"), ("velocity", "velocity"),
+                               ("wall_force_lo", "force"), ("wall_force_hi", "force")):
+            if name in raw:
+                frames[name] = d.from_si(quantity, raw[name])
+        return frames
 
-    def accumulate_first_pass(self, kernel: Kernel, position, radius, velocity) -> dict:
-        """Mass and momentum sums on the grid for one frame (arrays (N, 3), (N,), (N, 3))."""
+    @staticmethod
+    def accumulate_first_pass(kernel: Kernel, position, radius, velocity) -> dict:
+        """Mass and momentum sums on the grid, (F, n_points) each, for F frames of N particles:
+        position and velocity (F, N, 3), radius (F, N)."""
         n = kernel.y.size
-        index, weight = kernel.volume_weights(position[:, 1], radius)
-        out = {"mass": np.bincount(index.ravel(), weights=weight.ravel(), minlength=n)}
-        for i, c in enumerate("xyz"):
-            out[f"momentum_{c}"] = accumulate(index, weight, velocity[:, i], n)
-        return out
+        index, weight = kernel.volume_weights(position[..., 1], radius)
+        values = np.concatenate([np.ones((1,) + radius.shape), np.moveaxis(velocity, -1, 0)])
+        sums = accumulate(index, weight, values, n)
+        return dict(zip(PASS1, sums))
 
-    def accumulate_second_pass(self, kernel: Kernel, position, radius, velocity, mean_velocity,
+    @staticmethod
+    def accumulate_second_pass(kernel: Kernel, position, radius, velocity, mean_velocity,
                                contacts=None, walls=None) -> dict:
-        """Kinetic and contact stress sums (and wall sums) for one frame.
+        """Kinetic, contact (and wall) sums, (F, n_points) each, for F frames.
 
-        mean_velocity (n_points, 3): the time-averaged u on the grid; contacts: dict with
-        'branch' (M, 3) and 'force' (M, 3) and 'y_i', 'y_j' (M,); walls: (F_lo, F_hi) (N, 3) each."""
-        n = kernel.y.size
-        y = position[:, 1]
+        mean_velocity (n_points, 3): the time-averaged u on the grid; contacts: dict of rows of all
+        F frames, 'frame' (M,), 'y_i', 'y_j' (M,), 'branch' and 'force' (M, 3); walls: the forces
+        (F, N, 3) of the z = 0 and z = W walls on the particles."""
+        n, F = kernel.y.size, radius.shape[0]
+        y = position[..., 1]
         index, weight = kernel.volume_weights(y, radius)
-        grid = kernel.y
-        fluct = velocity - np.stack([np.interp(y, grid, mean_velocity[:, i]) for i in range(3)], axis=1)
-        out = {}
-        for name, (a, b) in (("kinetic_xx", (0, 0)), ("kinetic_yy", (1, 1)), ("kinetic_zz", (2, 2)),
-                             ("kinetic_xy", (0, 1))):
-            out[name] = accumulate(index, weight, fluct[:, a] * fluct[:, b], n)
-        if contacts is not None and len(contacts["force"]):
-            cindex, cweight = kernel.line_weights(contacts["y_i"], contacts["y_j"])
-            f, r = contacts["force"], contacts["branch"]
-            for name, (a, b) in (("contact_xx", (0, 0)), ("contact_yy", (1, 1)), ("contact_zz", (2, 2)),
-                                 ("contact_xy", (0, 1))):
-                out[name] = accumulate(cindex, cweight, f[:, a] * r[:, b], n)
-        else:
-            for name in PASS2[4:]:
-                out[name] = np.zeros(n)
+        v = velocity - interpolate(kernel, mean_velocity, y)
+        volume_weighted = [v[..., 0] * v[..., 0], v[..., 1] * v[..., 1], v[..., 2] * v[..., 2], v[..., 0] * v[..., 1]]
+        names = list(PASS2[:4])
         if walls is not None:
             lo, hi = walls
+            touching = ((np.abs(lo).sum(axis=-1) + np.abs(hi).sum(axis=-1)) > 0).astype(float)
+            volume_weighted += [touching, touching * velocity[..., 0]]
+            names += list(WALL[2:])
+        out = dict(zip(names, accumulate(index, weight, np.stack(volume_weighted), n)))
+        if contacts is not None and len(contacts["frame"]):
+            cindex, cweight = kernel.line_weights(contacts["y_i"], contacts["y_j"])
+            f, r = contacts["force"], contacts["branch"]
+            values = np.stack([f[:, 0] * r[:, 0], f[:, 1] * r[:, 1], f[:, 2] * r[:, 2], f[:, 0] * r[:, 1]])
+            out.update(zip(PASS2[4:], accumulate(cindex, cweight, values, n, contacts["frame"], F)))
+        else:
+            out.update((name, np.zeros((F, n))) for name in PASS2[4:])
+        if walls is not None:
             pindex, pweight = kernel.point_weights(y)
-            out["wall_normal"] = accumulate(pindex, pweight, np.abs(lo[:, 2]) + np.abs(hi[:, 2]), n)
-            out["wall_shear"] = accumulate(pindex, pweight, -(lo[:, 0] + hi[:, 0]), n)
-            touching = ((np.abs(lo).sum(axis=1) + np.abs(hi).sum(axis=1)) > 0).astype(float)
-            out["slip_mass"] = accumulate(index, weight, touching, n)
-            out["slip_momentum"] = accumulate(index, weight, touching * velocity[:, 0], n)
+            out.update(zip(WALL[:2], accumulate(pindex, pweight, np.stack(
+                [np.abs(lo[..., 2]) + np.abs(hi[..., 2]), -(lo[..., 0] + hi[..., 0])]), n)))
         return out
 
-    def _contacts(self, k: int, length: float, width: float, z_periodic: bool):
-        raw = self.store.contacts(k)
-        if raw is None:
+    def _contacts(self, start: int, stop: int, length: float, width: float, z_periodic: bool):
+        """The contacts of frames start..stop−1 as rows with their frame (0-based in the batch)."""
+        if self.store.contacts(start) is None:
             return None
-        d = self.units
-        # each pair once, even if a dump lists a pair from both of its processors
-        key = np.minimum(raw["id_i"], raw["id_j"]) * (1 << 32) + np.maximum(raw["id_i"], raw["id_j"])
+        rows = [self.store.contacts(k) for k in range(start, stop)]
+        raw = {name: np.concatenate([r[name] for r in rows]) for name in rows[0]}
+        frame = np.repeat(np.arange(stop - start), [len(r["id_i"]) for r in rows])
+        # each pair once per frame, even if a dump lists a pair from both of its processors
+        key = (frame * (1 << 40) + np.minimum(raw["id_i"], raw["id_j"]) * (1 << 20)
+               + np.maximum(raw["id_i"], raw["id_j"]))
         _, once = np.unique(key, return_index=True)
         if once.size != key.size:
-            raw = {name: v[np.sort(once)] for name, v in raw.items()}
+            keep = np.sort(once)
+            raw, frame = {name: v[keep] for name, v in raw.items()}, frame[keep]
+        d = self.units
         pi, pj = d.from_si("length", raw["position_i"]), d.from_si("length", raw["position_j"])
         branch = pi - pj
         # minimum image along the periodic directions (x always, z without walls)
         branch[:, 0] -= length * np.round(branch[:, 0] / length)
         if z_periodic:
             branch[:, 2] -= width * np.round(branch[:, 2] / width)
-        return {"branch": branch, "force": d.from_si("force", raw["force"]), "y_i": pi[:, 1], "y_j": pj[:, 1]}
+        return {"frame": frame, "branch": branch, "force": d.from_si("force", raw["force"]),
+                "y_i": pi[:, 1], "y_j": pj[:, 1]}
 
     # -- the run ----------------------------------------------------------------------------------
+    def _batches(self, frames: np.ndarray):
+        """Consecutive runs of at most BATCH frames (the selected frames are consecutive)."""
+        for start in range(int(frames[0]), int(frames[-1]) + 1, BATCH):
+            yield start, min(start + BATCH, int(frames[-1]) + 1)
+
     def run(self) -> "CoarseGrainer":
         store = self.store
         time = self.units.from_si("time", store.time)
@@ -221,11 +231,11 @@ class CoarseGrainer:
         base = ["position", "radius", "velocity"]
 
         first = {name: [] for name in PASS1}
-        for k in frames:
-            fr = self._frame(k, base)
+        for start, stop in self._batches(frames):
+            fr = self._frames(start, stop, base)
             for name, v in self.accumulate_first_pass(kernel, fr["position"], fr["radius"], fr["velocity"]).items():
                 first[name].append(v)
-        first = {name: np.array(v) for name, v in first.items()}
+        first = {name: np.concatenate(v) for name, v in first.items()}
         # the box is at least as tall as the insertion region: cut the grid above the highest particle
         occupied = np.flatnonzero(first["mass"].max(axis=0) > 0)
         trimmed = Kernel(self.kernel_name, self.width, 0.0, float(kernel.y[occupied[-1]]) + kernel.support + 0.5)
@@ -239,15 +249,15 @@ class CoarseGrainer:
 
         names2 = PASS2 + (WALL if has_walls else ())
         second = {name: [] for name in names2}
-        for k in frames:
-            fr = self._frame(k, base + (["wall_force_lo", "wall_force_hi"] if has_walls else []))
+        for start, stop in self._batches(frames):
+            fr = self._frames(start, stop, base + (["wall_force_lo", "wall_force_hi"] if has_walls else []))
             sums = self.accumulate_second_pass(
                 kernel, fr["position"], fr["radius"], fr["velocity"], mean_velocity,
-                contacts=self._contacts(k, length, width, z_periodic),
+                contacts=self._contacts(start, stop, length, width, z_periodic),
                 walls=(fr["wall_force_lo"], fr["wall_force_hi"]) if has_walls else None)
             for name in names2:
                 second[name].append(sums[name])
-        series = {**first, **{name: np.array(v) for name, v in second.items()}}
+        series = {**first, **{name: np.concatenate(v) for name, v in second.items()}}
 
         dt = float(np.median(np.diff(time[frames])))
         tau_frames = max(integrated_autocorrelation_time(series["momentum_x"].sum(axis=1)),

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.special import ndtr
@@ -31,9 +32,11 @@ _GAUSS_CUTOFF = 5.0
 
 
 def _sphere_cumulative_volume(t, R):
-    """Volume of a sphere of radius R (centre at 0) below height t: π(R² t − t³/3 + 2R³/3), clipped."""
+    """Volume of a sphere of radius R (centre at 0) below height t: π(R² t − t³/3 + 2R³/3), clipped.
+    (Products, not powers: ``**`` with a float exponent is several times slower.)"""
     t = np.clip(t, -R, R)
-    return np.pi * (R * R * t - t ** 3 / 3.0 + 2.0 * R ** 3 / 3.0)
+    R2 = R * R
+    return np.pi * (t * (R2 - t * t * (1.0 / 3.0)) + (2.0 / 3.0) * R2 * R)
 
 
 @dataclass(frozen=True)
@@ -59,7 +62,7 @@ class Kernel:
         """Half-extent of a particle's influence beyond its centre (the radius added for bins)."""
         return {"heaviside": self.width, "gauss": _GAUSS_CUTOFF * self.width, "lucy": self.width}[self.name]
 
-    @property
+    @cached_property
     def y(self) -> np.ndarray:
         """Grid points (bin centres for heaviside)."""
         if self.name == "heaviside":
@@ -75,12 +78,13 @@ class Kernel:
         h = self.spacing
         offset = 0.5 * h if self.name == "heaviside" else 0.0
         first = np.floor((y - reach - grid0 + offset) / h).astype(np.int64)
-        m = int(math.ceil(2.0 * float(np.max(reach, initial=0.0)) / h)) + 2
+        # an interval of length ℓ meets at most ⌈ℓ/h⌉ + 1 bins (or grid points)
+        m = int(math.ceil(2.0 * float(np.max(reach, initial=0.0)) / h)) + 1
         return first, m
 
     def volume_weights(self, y, radius):
-        """(index, weight) of shape (N, m): particle i adds weight[i, j] to point index[i, j], with
-        Σ_points weight × (bin width or spacing-free point value) such that ν(y_k) = Σ_i w_ik / A.
+        """(index, weight) of shape (..., N, m) for y and radius of shape (..., N): particle i adds
+        weight[i, j] to point index[i, j], so that ν(y_k) = Σ_i w_ik / A.
 
         heaviside: w_ik = V(sphere i ∩ bin k) / (2w); smooth: w_ik = V_i φ(y_k − y_i).
         Indices outside the grid get weight 0 (and index 0)."""
@@ -88,16 +92,17 @@ class Kernel:
         radius = np.asarray(radius, dtype=float)
         if self.name == "heaviside":
             first, m = self._neighbours(y, radius)
-            k = first[:, None] + np.arange(m)[None, :]
-            lo = self.y[0] - 0.5 * self.spacing + k * self.spacing
-            R = radius[:, None]
-            w = (_sphere_cumulative_volume(lo + self.spacing - y[:, None], R)
-                 - _sphere_cumulative_volume(lo - y[:, None], R)) / self.spacing
+            # the m + 1 bin edges around each particle, relative to its centre
+            edges = (self.y[0] - 0.5 * self.spacing + first * self.spacing - y)[..., None] \
+                + self.spacing * np.arange(m + 1)
+            below = _sphere_cumulative_volume(edges, radius[..., None])
+            w = np.diff(below, axis=-1) * (1.0 / self.spacing)
+            k = first[..., None] + np.arange(m)
         else:
             first, m = self._neighbours(y, np.full_like(y, self.support))
-            k = first[:, None] + np.arange(m)[None, :]
-            volume = (np.pi / 6.0) * (2.0 * radius[:, None]) ** 3
-            w = volume * self.point_value(self.y[0] + k * self.spacing - y[:, None])
+            k = first[..., None] + np.arange(m)
+            volume = (np.pi / 6.0) * (2.0 * radius[..., None]) ** 3
+            w = volume * self.point_value(self.y[0] + k * self.spacing - y[..., None])
         return self._clip(k, w)
 
     def point_weights(self, y):
@@ -105,11 +110,11 @@ class Kernel:
         For heaviside, φ is 1/(2w) inside the bin of the centre."""
         y = np.asarray(y, dtype=float)
         if self.name == "heaviside":
-            k = np.floor((y - (self.y[0] - 0.5 * self.spacing)) / self.spacing).astype(np.int64)[:, None]
+            k = np.floor((y - (self.y[0] - 0.5 * self.spacing)) / self.spacing).astype(np.int64)[..., None]
             return self._clip(k, np.full(k.shape, 1.0 / self.spacing))
         first, m = self._neighbours(y, np.full_like(y, self.support))
-        k = first[:, None] + np.arange(m)[None, :]
-        return self._clip(k, self.point_value(self.y[0] + k * self.spacing - y[:, None]))
+        k = first[..., None] + np.arange(m)
+        return self._clip(k, self.point_value(self.y[0] + k * self.spacing - y[..., None]))
 
     def line_weights(self, ya, yb):
         """(index, weight): weight = ∫₀¹ φ(y_k − (ya + s(yb − ya))) ds, the share of a branch from
@@ -118,19 +123,19 @@ class Kernel:
         lo_y, hi_y = np.minimum(ya, yb), np.maximum(ya, yb)
         mid, half = 0.5 * (lo_y + hi_y), 0.5 * (hi_y - lo_y)
         first, m = self._neighbours(mid, half + (0.0 if self.name == "heaviside" else self.support))
-        k = first[:, None] + np.arange(m)[None, :]
-        dy = (hi_y - lo_y)[:, None]
+        k = first[..., None] + np.arange(m)
+        dy = (hi_y - lo_y)[..., None]
         short = dy < 1e-9
         safe = np.where(short, 1.0, dy)
         if self.name == "heaviside":
             edge = self.y[0] - 0.5 * self.spacing + k * self.spacing
-            overlap = np.clip(np.minimum(hi_y[:, None], edge + self.spacing) - np.maximum(lo_y[:, None], edge), 0.0, None)
-            inside = (mid[:, None] >= edge) & (mid[:, None] < edge + self.spacing)
+            overlap = np.clip(np.minimum(hi_y[..., None], edge + self.spacing) - np.maximum(lo_y[..., None], edge), 0.0, None)
+            inside = (mid[..., None] >= edge) & (mid[..., None] < edge + self.spacing)
             w = np.where(short, inside, overlap / safe) / self.spacing
         else:
             yk = self.y[0] + k * self.spacing
-            cdf = self.cumulative(yk - lo_y[:, None]) - self.cumulative(yk - hi_y[:, None])
-            w = np.where(short, self.point_value(yk - mid[:, None]), cdf / safe)
+            cdf = self.cumulative(yk - lo_y[..., None]) - self.cumulative(yk - hi_y[..., None])
+            w = np.where(short, self.point_value(yk - mid[..., None]), cdf / safe)
         return self._clip(k, w)
 
     def point_value(self, r):
@@ -162,6 +167,31 @@ class Kernel:
         return k, w
 
 
-def accumulate(index, weight, values, n_points: int) -> np.ndarray:
-    """Σ_i Σ_j weight[i, j] · values[i] into point index[i, j]; values (N,) → (n_points,)."""
-    return np.bincount(index.ravel(), weights=(weight * values[:, None]).ravel(), minlength=n_points)
+def accumulate(index, weight, values, n_points: int, frame=None, n_frames: int | None = None) -> np.ndarray:
+    """Sums on the grid, frame by frame, of K fields, sharing one flattened index.
+
+    Either index, weight (F, N, m) with values (K, F, N) (particles of F frames), or index, weight
+    (M, m) with ``frame`` (M,) and values (K, M) (rows such as contacts, each of one frame, F =
+    ``n_frames``). Returns (K, F, n_points): Σ weight · value into the point of each index.
+    """
+    if frame is None:
+        n_frames = index.shape[0]
+        point = index + (np.arange(n_frames, dtype=np.int64) * n_points)[:, None, None]
+    else:
+        point = index + (np.asarray(frame, dtype=np.int64) * n_points)[:, None]
+    flat = point.ravel()
+    size = n_frames * n_points
+    out = np.empty((values.shape[0], size))
+    for q, value in enumerate(values):
+        out[q] = np.bincount(flat, weights=(weight * value[..., None]).ravel(), minlength=size)
+    return out.reshape(values.shape[0], n_frames, n_points)
+
+
+def interpolate(kernel: Kernel, profile: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """profile (n_points, C) linearly interpolated to y (...), constant beyond the ends → (..., C)."""
+    grid = kernel.y
+    s = np.clip((y - grid[0]) / kernel.spacing, 0.0, grid.size - 1.0)
+    k = np.minimum(s.astype(np.int64), grid.size - 2) if grid.size > 1 else np.zeros(s.shape, np.int64)
+    frac = (s - k)[..., None]
+    upper = profile[np.minimum(k + 1, grid.size - 1)]
+    return profile[k] * (1.0 - frac) + upper * frac

@@ -21,7 +21,7 @@ Layout (SI units, ``unit`` attributes on every value and time dataset)::
         liggghts_version, diameter, density, gravity (SI), timestep.
 
 All time-dependent groups of /particles/all share one step and one time dataset (hard links).
-Datasets are chunked one frame at a time and compressed with shuffle + LZF (fast; gzip cost more
+Datasets are chunked one frame at a time and LZF-compressed (fast; gzip cost more
 time than parsing the text). The file is written
 under a temporary name beside the target and renamed when complete.
 """
@@ -42,7 +42,7 @@ from surfaceflow.parameters import InputError
 from .readers import BinaryDumpReader, Snapshot, TextDumpReader, prefetch, read_wall_forces
 
 LAYOUT_VERSION = 1
-COMPRESSION = dict(compression="lzf", shuffle=True)
+COMPRESSION = dict(compression="lzf")  # shuffle cost 20 % of the ingest time and saved nothing
 #: dump column(s) → H5MD element, unit
 ELEMENTS = {
     "position": (("x", "y", "z"), "m"),
@@ -281,10 +281,11 @@ class ParticleStore:
     def elements(self) -> list[str]:
         return [k for k in self.particles if k not in ("step", "time", "box")]
 
-    def frame(self, k: int, elements) -> dict[str, np.ndarray]:
-        """The arrays of frame k for the named elements (SI), plus 'edges' (3,)."""
-        out = {name: self.particles[name]["value"][k] for name in elements}
-        out["edges"] = self.particles["box/edges/value"][k]
+    def frames(self, start: int, stop: int, elements) -> dict[str, np.ndarray]:
+        """The arrays of frames start..stop−1 for the named elements (SI), shape (F, N[, 3]),
+        plus 'edges' (F, 3)."""
+        out = {name: self.particles[name]["value"][start:stop] for name in elements}
+        out["edges"] = self.particles["box/edges/value"][start:stop]
         return out
 
     def contacts(self, k: int) -> dict[str, np.ndarray] | None:

@@ -60,7 +60,8 @@ def test_binary_and_text_dumps_give_the_same_store(pile, tmp_path):
     ingest_run(tmp_path / "run", tmp_path / "b.h5")
     with ParticleStore(pile / "p.h5") as text, ParticleStore(tmp_path / "b.h5") as binary:
         assert text.time.size == binary.time.size
-        a = text.frame(text.time.size - 1, ["position", "velocity"])
-        b = binary.frame(binary.time.size - 1, ["position", "velocity"])
+        last = text.time.size - 1
+        a = text.frames(last, last + 1, ["position", "velocity"])
+        b = binary.frames(last, last + 1, ["position", "velocity"])
         np.testing.assert_allclose(a["position"], b["position"], rtol=1e-5, atol=1e-9)  # text keeps 6 digits
         np.testing.assert_allclose(a["velocity"], b["velocity"], rtol=1e-4, atol=1e-7)
