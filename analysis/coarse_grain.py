@@ -37,6 +37,7 @@ import numpy as np
 from dem_cases.units import DemUnits
 from surfaceflow.parameters import InputError, check_real
 
+from . import binning
 from .kernels import DEFAULT_WIDTH, Kernel, accumulate, interpolate
 from .store import ParticleStore
 
@@ -147,6 +148,11 @@ class CoarseGrainer:
         """Mass and momentum sums on the grid, (F, n_points) each, for F frames of N particles:
         position and velocity (F, N, 3), radius (F, N)."""
         n = kernel.y.size
+        if kernel.name == "heaviside":
+            sums = np.zeros((4, radius.shape[0], n))
+            binning.first_pass(position, radius, velocity, kernel.y[0] - 0.5 * kernel.spacing,
+                               kernel.spacing, sums)
+            return dict(zip(PASS1, sums))
         index, weight = kernel.volume_weights(position[..., 1], radius)
         values = np.concatenate([np.ones((1,) + radius.shape), np.moveaxis(velocity, -1, 0)])
         sums = accumulate(index, weight, values, n)
@@ -162,6 +168,16 @@ class CoarseGrainer:
         (F, N, 3) of the z = 0 and z = W walls on the particles."""
         n, F = kernel.y.size, radius.shape[0]
         y = position[..., 1]
+        out = CoarseGrainer._contact_sums(kernel, contacts, F)
+        if kernel.name == "heaviside":
+            sums = np.zeros((8, F, n))
+            lo, hi = walls if walls is not None else (binning.empty_walls(position.shape),) * 2
+            binning.second_pass(position, radius, velocity, mean_velocity, kernel.y[0] - 0.5 * kernel.spacing,
+                                kernel.spacing, lo, hi, walls is not None, sums)
+            out.update(zip(PASS2[:4], sums[:4]))
+            if walls is not None:
+                out.update(zip(WALL, sums[[6, 7, 4, 5]]))
+            return out
         index, weight = kernel.volume_weights(y, radius)
         v = velocity - interpolate(kernel, mean_velocity, y)
         volume_weighted = [v[..., 0] * v[..., 0], v[..., 1] * v[..., 1], v[..., 2] * v[..., 2], v[..., 0] * v[..., 1]]
@@ -171,19 +187,23 @@ class CoarseGrainer:
             touching = ((np.abs(lo).sum(axis=-1) + np.abs(hi).sum(axis=-1)) > 0).astype(float)
             volume_weighted += [touching, touching * velocity[..., 0]]
             names += list(WALL[2:])
-        out = dict(zip(names, accumulate(index, weight, np.stack(volume_weighted), n)))
-        if contacts is not None and len(contacts["frame"]):
-            cindex, cweight = kernel.line_weights(contacts["y_i"], contacts["y_j"])
-            f, r = contacts["force"], contacts["branch"]
-            values = np.stack([f[:, 0] * r[:, 0], f[:, 1] * r[:, 1], f[:, 2] * r[:, 2], f[:, 0] * r[:, 1]])
-            out.update(zip(PASS2[4:], accumulate(cindex, cweight, values, n, contacts["frame"], F)))
-        else:
-            out.update((name, np.zeros((F, n))) for name in PASS2[4:])
+        out.update(zip(names, accumulate(index, weight, np.stack(volume_weighted), n)))
         if walls is not None:
             pindex, pweight = kernel.point_weights(y)
             out.update(zip(WALL[:2], accumulate(pindex, pweight, np.stack(
                 [np.abs(lo[..., 2]) + np.abs(hi[..., 2]), -(lo[..., 0] + hi[..., 0])]), n)))
         return out
+
+    @staticmethod
+    def _contact_sums(kernel: Kernel, contacts, n_frames: int) -> dict:
+        """Σ_c f_a r_b ℓ_ck for ab = xx, yy, zz, xy, (F, n_points) each (zeros without contacts)."""
+        n = kernel.y.size
+        if contacts is None or not len(contacts["frame"]):
+            return {name: np.zeros((n_frames, n)) for name in PASS2[4:]}
+        cindex, cweight = kernel.line_weights(contacts["y_i"], contacts["y_j"])
+        f, r = contacts["force"], contacts["branch"]
+        values = np.stack([f[:, 0] * r[:, 0], f[:, 1] * r[:, 1], f[:, 2] * r[:, 2], f[:, 0] * r[:, 1]])
+        return dict(zip(PASS2[4:], accumulate(cindex, cweight, values, n, contacts["frame"], n_frames)))
 
     def _contacts(self, start: int, stop: int, length: float, width: float, z_periodic: bool):
         """The contacts of frames start..stop−1 as rows with their frame (0-based in the batch)."""

@@ -7,7 +7,8 @@ one ``np.bincount`` over the (N, m) index and weight arrays.
 ``width`` is one number per kernel:
 
 * ``heaviside`` — half the bin width: bins [y_k − w, y_k + w]; a particle counts with the exact
-  volume of the sphere inside the slab (sphere–slab intersection), divided by the bin width.
+  volume of the sphere inside the slab (sphere–slab intersection), divided by the bin width. These
+  volume sums are compiled (:mod:`analysis.binning`); here are the bins' line weights (contacts).
 * ``gauss`` — the standard deviation σ of a Gaussian, truncated at 5σ (a mass fraction of 6 × 10⁻⁷).
 * ``lucy`` — the half-support c of the Lucy kernel φ(r) = 5/(4c) (1 + 3|r|/c)(1 − |r|/c)³.
 
@@ -29,14 +30,6 @@ from surfaceflow.parameters import InputError, check_real
 KERNELS = ("heaviside", "gauss", "lucy")
 DEFAULT_WIDTH = {"heaviside": 0.5, "gauss": 0.5, "lucy": 1.0}
 _GAUSS_CUTOFF = 5.0
-
-
-def _sphere_cumulative_volume(t, R):
-    """Volume of a sphere of radius R (centre at 0) below height t: π(R² t − t³/3 + 2R³/3), clipped.
-    (Products, not powers: ``**`` with a float exponent is several times slower.)"""
-    t = np.clip(t, -R, R)
-    R2 = R * R
-    return np.pi * (t * (R2 - t * t * (1.0 / 3.0)) + (2.0 / 3.0) * R2 * R)
 
 
 @dataclass(frozen=True)
@@ -88,30 +81,22 @@ class Kernel:
 
         heaviside: w_ik = V(sphere i ∩ bin k) / (2w); smooth: w_ik = V_i φ(y_k − y_i).
         Indices outside the grid get weight 0 (and index 0)."""
+        if self.name == "heaviside":
+            raise ValueError("heaviside volume sums are compiled: analysis.binning")
         y = np.asarray(y, dtype=float)
         radius = np.asarray(radius, dtype=float)
-        if self.name == "heaviside":
-            first, m = self._neighbours(y, radius)
-            # the m + 1 bin edges around each particle, relative to its centre
-            edges = (self.y[0] - 0.5 * self.spacing + first * self.spacing - y)[..., None] \
-                + self.spacing * np.arange(m + 1)
-            below = _sphere_cumulative_volume(edges, radius[..., None])
-            w = np.diff(below, axis=-1) * (1.0 / self.spacing)
-            k = first[..., None] + np.arange(m)
-        else:
-            first, m = self._neighbours(y, np.full_like(y, self.support))
-            k = first[..., None] + np.arange(m)
-            volume = (np.pi / 6.0) * (2.0 * radius[..., None]) ** 3
-            w = volume * self.point_value(self.y[0] + k * self.spacing - y[..., None])
+        first, m = self._neighbours(y, np.full_like(y, self.support))
+        k = first[..., None] + np.arange(m)
+        volume = (np.pi / 6.0) * (2.0 * radius[..., None]) ** 3
+        w = volume * self.point_value(self.y[0] + k * self.spacing - y[..., None])
         return self._clip(k, w)
 
     def point_weights(self, y):
-        """(index, weight) with weight φ(y_k − y_i) for point quantities (forces on walls).
-        For heaviside, φ is 1/(2w) inside the bin of the centre."""
-        y = np.asarray(y, dtype=float)
+        """(index, weight) with weight φ(y_k − y_i) for point quantities (forces on walls); the
+        heaviside form (1/(2w) in the bin of the centre) is compiled in analysis.binning."""
         if self.name == "heaviside":
-            k = np.floor((y - (self.y[0] - 0.5 * self.spacing)) / self.spacing).astype(np.int64)[..., None]
-            return self._clip(k, np.full(k.shape, 1.0 / self.spacing))
+            raise ValueError("heaviside point sums are compiled: analysis.binning")
+        y = np.asarray(y, dtype=float)
         first, m = self._neighbours(y, np.full_like(y, self.support))
         k = first[..., None] + np.arange(m)
         return self._clip(k, self.point_value(self.y[0] + k * self.spacing - y[..., None]))

@@ -84,11 +84,16 @@ def cg_rates(kernel_name: str, width: float, batches) -> tuple[float, float]:
     kernel = Kernel(kernel_name, width, 0.0, top)
     mean_velocity = np.zeros((kernel.y.size, 3))
     n = sum(b["radius"].size for b in batches)
-    start = time.perf_counter()
-    for b in batches:
+
+    def both_passes(b):
         CoarseGrainer.accumulate_first_pass(kernel, b["position"], b["radius"], b["velocity"])
         CoarseGrainer.accumulate_second_pass(kernel, b["position"], b["radius"], b["velocity"], mean_velocity,
                                              walls=(b["wall_force_lo"], b["wall_force_hi"]))
+
+    both_passes(batches[0])  # compiles the numba kernels (cached on disk after the first run)
+    start = time.perf_counter()
+    for b in batches:
+        both_passes(b)
     ours = n / (time.perf_counter() - start)
     start = time.perf_counter()
     for b in batches:  # the floor: one reduction per snapshot over the same arrays
