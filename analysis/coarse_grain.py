@@ -104,9 +104,13 @@ def derive_fields(s: dict, area: float, length: float) -> dict:
 
 @dataclass
 class CoarseGrainResults:
+    """y (n,); fields and stderr: name → (n,); blocks: name → (n_blocks, n), the field of each
+    block (for the errors of anything derived from the profiles); attrs: the averaging metadata."""
+
     y: np.ndarray
     fields: dict
     stderr: dict
+    blocks: dict
     attrs: dict = field(default_factory=dict)
 
 
@@ -297,7 +301,8 @@ class CoarseGrainer:
         with np.errstate(invalid="ignore"):
             stderr = {name: np.std([b[name] for b in blocks], axis=0, ddof=1) / math.sqrt(n_blocks)
                       for name in fields}
-        self.results = CoarseGrainResults(kernel.y.copy(), fields, stderr, {
+        per_block = {name: np.array([b[name] for b in blocks]) for name in fields}
+        self.results = CoarseGrainResults(kernel.y.copy(), fields, stderr, per_block, {
             "kernel": self.kernel_name, "width": self.width, "grid_spacing": kernel.spacing,
             "t_start": float(time[frames[0]]), "t_end": float(time[frames[-1]]), "snapshots": int(frames.size),
             "snapshots_in_blocks": int(used), "block_snapshots": int(block), "blocks": int(n_blocks),
@@ -337,7 +342,28 @@ def write_profiles(results: CoarseGrainResults, store: ParticleStore, path) -> N
                 ds = g.create_dataset(name + suffix, data=data)
                 ds.attrs.update({"si_scale": scale, "si_unit": unit})
                 ds.dims[0].attach_scale(y)
+            g.create_dataset(f"blocks/{name}", data=results.blocks[name]).dims[1].attach_scale(y)
 
 
 PROFILE_LAYOUT_VERSION = 1
+
+
+def read_profiles(path) -> CoarseGrainResults:
+    """Read a profile file written by :func:`write_profiles` (refuses other files and newer layouts)."""
+    import h5py
+
+    try:
+        h5 = h5py.File(path, "r")
+    except OSError as exc:
+        raise InputError(f"{path}: not an HDF5 file ({' '.join(str(exc).split())[:80]})") from None
+    with h5:
+        if "profiles/y" not in h5:
+            raise InputError(f"{path}: not a surfaceflow profile file (no /profiles/y)")
+        g = h5["profiles"]
+        version = int(g.attrs.get("layout_version", -1))
+        if not 1 <= version <= PROFILE_LAYOUT_VERSION:
+            raise InputError(f"{path}: layout_version={version}: this surfaceflow reads 1..{PROFILE_LAYOUT_VERSION}")
+        names = [k for k in g if k in FIELD_UNITS]
+        return CoarseGrainResults(g["y"][()], {k: g[k][()] for k in names}, {k: g[k + "_stderr"][()] for k in names},
+                                  {k: g["blocks"][k][()] for k in names}, dict(g.attrs))
 SI_UNITS = {"velocity": "m s-1", "stress": "Pa", "temperature": "m2 s-2"}

@@ -23,7 +23,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
-READ_CHUNK = 1 << 24  # bytes read at a time
+READ_CHUNK = 1 << 22  # bytes read at a time (the read buffer is the reader's only memory besides one snapshot)
 _MARKER = b"ITEM: TIMESTEP"
 
 

@@ -10,7 +10,8 @@ once). Then:
   * coarse-graining particle-snapshots/s (both passes, in memory) for bins and for the Gaussian
     kernel against a numpy floor, one np.bincount over the same arrays per snapshot;
   * contacts/s for the contact stress (line weights and four sums);
-  * peak memory (max RSS of a fresh process) of ingest + coarse-grain for 10 and for 100 snapshots.
+  * peak memory (VmHWM of a fresh process) of ingest + coarse-grain for 10, 40, 100 and all snapshots
+    (it rises while the HDF5 chunk caches and the allocator's arenas fill, then stays flat).
 """
 from __future__ import annotations
 
@@ -118,7 +119,7 @@ def contact_rate(batches) -> float:
 
 
 MEMORY_CHILD = """
-import json, resource, sys
+import json, sys
 from analysis.store import ingest_run, ParticleStore
 from analysis.coarse_grain import CoarseGrainer
 from surfaceflow.parameters import InputError
@@ -129,7 +130,9 @@ with ParticleStore(out) as s:
         CoarseGrainer(s, "heaviside", 0.5, t_start=0.0).run()
     except InputError:
         pass  # too few blocks for an error bar: both passes have run, which is what is measured
-print(json.dumps(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss))
+# VmHWM belongs to this process image (ru_maxrss would include the forking parent's peak)
+hwm = [line for line in open("/proc/self/status") if line.startswith("VmHWM")][0]
+print(json.dumps(int(hwm.split()[1])))
 """
 
 
@@ -147,7 +150,7 @@ def cut_run(source: Path, target: Path, snapshots: int) -> Path:
 def peak_memory(run: Path, work: Path) -> float:
     out = subprocess.run([sys.executable, "-c", MEMORY_CHILD, str(run), str(work / f"{run.name}.h5")],
                          capture_output=True, text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1]) / 1024.0  # MiB (ru_maxrss is in KiB)
+    return json.loads(out.stdout.strip().splitlines()[-1]) / 1024.0  # MiB (VmHWM is in KiB)
 
 
 def main() -> None:
@@ -183,8 +186,7 @@ def main() -> None:
         binned, floor = cg_rates("heaviside", 0.5, batches)
         gauss, _ = cg_rates("gauss", 0.5, batches)
         contacts = contact_rate(batches)
-    mem10 = peak_memory(cut_run(text, work / "cut10", 10), work)
-    mem100 = peak_memory(cut_run(text, work / "cut100", 100), work)
+    memory = {n: peak_memory(cut_run(text, work / f"cut{n}", n), work) for n in (10, 40, 100, report.frames)}
 
     print(f"data: {report.frames} snapshots of {report.particles} particles, {report.contacts} contacts; {work}")
     print(f"text ingestion: {ours_text:.1f} MB/s; numpy.loadtxt on the same files: {base_text:.1f} MB/s; "
@@ -194,7 +196,8 @@ def main() -> None:
           f"gauss {gauss / 1e6:.2f} M/s; numpy floor (one bincount) {floor / 1e6:.1f} M/s; "
           f"floor/bins {floor / binned:.1f}x")
     print(f"contact stress: {contacts / 1e6:.2f} M contacts/s")
-    print(f"peak memory (ingest + coarse-grain): 10 snapshots {mem10:.0f} MiB, 100 snapshots {mem100:.0f} MiB")
+    print("peak memory (ingest + coarse-grain): "
+          + ", ".join(f"{n} snapshots {mib:.0f} MiB" for n, mib in memory.items()))
 
 
 if __name__ == "__main__":
