@@ -213,7 +213,7 @@ def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None) 
                 ("granular_temperature", "granular_temperature", prof.T[0]),
                 ("stress_ratio", "stress_ratio", prof.stress_ratio[0])):
             report["profiles"].append(_profile(name, y, f[field], results.stderr[field], y0, flowing,
-                                               np.interp(y - y0, ty, theory_profile, right=np.nan)))
+                                               np.interp(y - y0, ty, theory_profile, left=np.nan, right=np.nan)))
         cos = 1 / math.sqrt(1 + tan_theta ** 2)
         p, nu = f["stress_yy"], f["volume_fraction"]
         with np.errstate(divide="ignore", invalid="ignore"):

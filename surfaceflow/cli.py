@@ -93,7 +93,37 @@ def _build_parser() -> argparse.ArgumentParser:
     cg.add_argument("--t-start", type=float, default=None,
                     help="first time averaged, (d/g)^1/2 of the flow stage (default: when the run became steady)")
     cg.set_defaults(func=_cmd_coarse_grain)
+
+    compare = sub.add_parser("compare", help="coarse-grained DEM profiles against the theory; report + figures")
+    compare.add_argument("profiles", help="profile file written by 'surfaceflow coarse-grain'")
+    compare.add_argument("-o", "--output", required=True, help="report directory")
+    _add_given_theory(compare)
+    compare.add_argument("--json", action="store_true", help="print report.json to stdout")
+    compare.set_defaults(func=_cmd_compare)
+
+    verify = sub.add_parser("verify", help="run a scene in LIGGGHTS and verify it against the theory")
+    verify.add_argument("scene", nargs="?", default="default", help="built-in scene or TOML file (default: default)")
+    verify.add_argument("-o", "--output", required=True, help="output directory")
+    verify.add_argument("--np", type=int, default=1, help="MPI ranks of the flow stage (default 1)")
+    verify.add_argument("--quick", action="store_true", help="run the smoke scene for a fast look")
+    verify.add_argument("--kernel", default="heaviside", help="coarse-graining kernel (default heaviside)")
+    verify.add_argument("--width", type=float, default=None, help="kernel width in d")
+    verify.add_argument("--t-start", type=float, default=None, help="averaging start (default: steady time)")
+    _add_given_theory(verify)
+    verify.set_defaults(func=_cmd_verify)
     return parser
+
+
+def _add_given_theory(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--e", type=float, default=None, help="theory restitution (default: the scene's e_n)")
+    p.add_argument("--alpha", type=float, default=None, help="bed stress ratio (default: measured from the DEM)")
+    p.add_argument("--c", type=float, default=None, help="correlation-length coefficient (default 0.5)")
+    p.add_argument("--mu-w", type=float, default=None,
+                   help="sidewall friction (default: the scene's particle-wall friction)")
+
+
+def _given_theory(args) -> dict:
+    return {"e": args.e, "alpha": args.alpha, "c": args.c, "mu_w": args.mu_w}
 
 
 def _prediction(params: TheoryParameters, tan_theta) -> dict:
@@ -220,6 +250,35 @@ def _cmd_coarse_grain(args) -> int:
     print(f"wrote {args.output}: {results.y.size} points ({a['kernel']}, width {a['width']:g} d), "
           f"{a['snapshots']} snapshots from t = {a['t_start']:.4g}, {a['blocks']} blocks of {a['block_snapshots']} "
           f"(correlation time {a['correlation_time']:.3g} (d/g)^1/2)")
+    return 0
+
+
+def _cmd_compare(args) -> int:
+    from analysis.coarse_grain import read_profiles
+    from analysis.compare import check_inputs, compare
+    from analysis.report import write_report
+    from analysis.verify import summary_lines
+
+    check_inputs(**_given_theory(args))
+    report = compare(read_profiles(args.profiles), **_given_theory(args))
+    written = write_report(report, args.output)
+    if args.json:
+        print(json.dumps(report, allow_nan=False))
+    else:
+        print("\n".join(summary_lines(report)))
+        print(f"wrote {args.output}/{{{','.join(written)}}}")
+    return 0
+
+
+def _cmd_verify(args) -> int:
+    from dem_cases import get_scene
+    from analysis.verify import summary_lines, verify
+
+    scene = get_scene("smoke" if args.quick else args.scene)
+    report = verify(scene, args.output, np_ranks=args.np, kernel=args.kernel, width=args.width,
+                    t_start=args.t_start, theory=_given_theory(args))
+    print("\n".join(summary_lines(report)))
+    print(f"report: {args.output}/report.md")
     return 0
 
 

@@ -1,0 +1,133 @@
+"""`surfaceflow verify`: render → run → ingest → coarse-grain → compare, each stage reused when its
+inputs are unchanged.
+
+Layout of the output directory: ``run/`` (the LIGGGHTS run directory), ``particles.h5``,
+``profiles.h5``, ``report.json``, ``report.md``, the figures, and ``stages.json``, which records for each
+stage the fingerprint of its inputs; a stage whose fingerprint matches and whose output exists is not
+redone. Fingerprints: run — the scene hash (and run.json says completed); ingest — the content hash of
+run.json; coarse-grain — the store's size and modification time plus kernel, width and t_start.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+import surfaceflow
+from dem_cases.scene import Scene
+from liggghts_inputs.run import run_scene
+from surfaceflow.atomic import write_text_atomic
+from surfaceflow.parameters import InputError
+
+from .coarse_grain import CoarseGrainer, read_profiles, write_profiles
+from .compare import check_inputs, compare
+from .report import write_report
+from .store import ParticleStore, ingest_run
+
+STAGES = ("run", "ingest", "coarse-grain", "compare")
+
+
+def _sha(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _file_key(path: Path) -> str:
+    st = path.stat()
+    return f"{st.st_size}:{st.st_mtime_ns}"
+
+
+def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = "heaviside", width=None, t_start=None,
+           theory: dict | None = None, progress=None) -> dict:
+    """Run the whole pipeline into ``out_dir``; return the report (also written to files)."""
+    theory = theory or {}
+    progress = progress or _stderr_print
+    check_inputs(**theory)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        done = json.loads((out / "stages.json").read_text())
+    except (OSError, ValueError):
+        done = {}
+    stages = {}
+
+    def stage(name, key, output: Path, work):
+        number = STAGES.index(name) + 1
+        if done.get(name, {}).get("key") == key and output.exists():
+            progress(f"[{number}/{len(STAGES)}] {name}: reused ({output.name})")
+            stages[name] = {"status": "reused", "wall_time_s": 0.0, "key": key}
+            return
+        progress(f"[{number}/{len(STAGES)}] {name} ...")
+        start = time.monotonic()
+        message = work()
+        stages[name] = {"status": "done", "wall_time_s": time.monotonic() - start, "key": key}
+        done[name] = {"key": key}
+        write_text_atomic(out / "stages.json", json.dumps(done, indent=1) + "\n")
+        progress(f"[{number}/{len(STAGES)}] {name}: {message} ({stages[name]['wall_time_s']:.1f} s)")
+
+    run_dir = out / "run"
+
+    def do_run():
+        record = run_scene(scene, run_dir, np_ranks=np_ranks)
+        if record["status"] != "completed":
+            raise InputError(f"the LIGGGHTS run failed: {record['reason']} (see {run_dir}/run.json)")
+        return f"{record['stages']['flow']['atoms']} particles, {record['steady']['message']}"
+
+    run_json = run_dir / "run.json"
+    completed = run_json.exists() and json.loads(run_json.read_text()).get("status") == "completed"
+    stage("run", scene.scene_hash() if completed else "pending", run_json, do_run)
+    record = json.loads(run_json.read_text())
+
+    store_path = out / "particles.h5"
+
+    def do_ingest():
+        report = ingest_run(run_dir, store_path)
+        return f"{report.frames} snapshots" + (f", {len(report.problems)} problem(s)" if report.problems else "")
+
+    stage("ingest", _sha(run_json.read_text()), store_path, do_ingest)
+
+    profile_path = out / "profiles.h5"
+
+    def do_cg():
+        with ParticleStore(store_path) as store:
+            results = CoarseGrainer(store, kernel, width, t_start).run().results
+            write_profiles(results, store, profile_path)
+        return f"{results.y.size} points, {results.attrs['snapshots']} snapshots in {results.attrs['blocks']} blocks"
+
+    stage("coarse-grain", f"{_file_key(store_path)}:{kernel}:{width}:{t_start}", profile_path, do_cg)
+
+    start = time.monotonic()
+    progress(f"[4/{len(STAGES)}] compare ...")
+    report = compare(read_profiles(profile_path), **theory)
+    stages["compare"] = {"status": "done", "wall_time_s": time.monotonic() - start}
+    report["stages"] = {k: {"status": v["status"], "wall_time_s": v["wall_time_s"]} for k, v in stages.items()}
+    report["run"] = {"wall_time_s": record.get("wall_time_s"), "atom_steps_per_s": record.get("atom_steps_per_s"),
+                     "np": record.get("np"), "steady": record.get("steady"), "particles": record["plan"]["pile"]["particles"]}
+    report["versions"] = {"surfaceflow": surfaceflow.__version__, "liggghts": record.get("liggghts_version"),
+                          "python": platform.python_version(), "numpy": np.__version__, "h5py": h5py.__version__,
+                          "platform": platform.platform()}
+    written = write_report(report, out)
+    progress(f"[4/{len(STAGES)}] compare: wrote " + ", ".join(written))
+    return report
+
+
+def summary_lines(report: dict) -> list[str]:
+    """A few lines for the terminal: the verdicts."""
+    lines = [f"{c['name']:>18}: DEM {c['dem'] if c['dem'] is None else round(c['dem'], 4)} "
+             f"theory {c['theory'] if c['theory'] is None else round(c['theory'], 4)} -> {c['verdict']}"
+             for c in report["comparisons"]]
+    lines += [f"{q['name']:>18}: {q['verdict']}" for q in report["profiles"]]
+    if report["walls"]:
+        ef = report["walls"]["effective_friction"]
+        lines.append(f"{'wall friction':>18}: effective {ef['dem']:.3g} vs mu_w {ef['theory']:.3g} -> {ef['verdict']}")
+    lines.append(f"{'momentum balance':>18}: {report['momentum_balance']['verdict']}")
+    return lines
+
+
+def _stderr_print(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
