@@ -21,7 +21,7 @@ import numpy as np
 
 import surfaceflow
 from dem_cases.scene import Scene
-from liggghts_inputs.run import run_scene
+from liggghts_inputs.run import check_ranks, run_scene
 from surfaceflow.atomic import write_text_atomic
 from surfaceflow.parameters import InputError
 
@@ -48,6 +48,7 @@ def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = "heaviside", 
     theory = theory or {}
     progress = progress or _stderr_print
     check_inputs(**theory)
+    check_ranks(np_ranks)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     try:
@@ -56,9 +57,9 @@ def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = "heaviside", 
         done = {}
     stages = {}
 
-    def stage(name, key, output: Path, work):
+    def stage(name, key, output: Path, work, valid=None):
         number = STAGES.index(name) + 1
-        if done.get(name, {}).get("key") == key and output.exists():
+        if done.get(name, {}).get("key") == key and output.exists() and (valid is None or valid()):
             progress(f"[{number}/{len(STAGES)}] {name}: reused ({output.name})")
             stages[name] = {"status": "reused", "wall_time_s": 0.0, "key": key}
             return
@@ -79,8 +80,15 @@ def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = "heaviside", 
         return f"{record['stages']['flow']['atoms']} particles, {record['steady']['message']}"
 
     run_json = run_dir / "run.json"
-    completed = run_json.exists() and json.loads(run_json.read_text()).get("status") == "completed"
-    stage("run", scene.scene_hash() if completed else "pending", run_json, do_run)
+
+    def run_completed():
+        try:
+            earlier = json.loads(run_json.read_text())
+        except (OSError, ValueError):
+            return False
+        return earlier.get("status") == "completed" and earlier.get("scene_hash") == scene.scene_hash()
+
+    stage("run", scene.scene_hash(), run_json, do_run, valid=run_completed)
     record = json.loads(run_json.read_text())
 
     store_path = out / "particles.h5"

@@ -152,10 +152,15 @@ def run_scene(scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -
     return run_rendered(render(scene), scene, out_dir, np_ranks, progress)
 
 
+def check_ranks(np_ranks) -> int:
+    if isinstance(np_ranks, bool) or not isinstance(np_ranks, int) or np_ranks < 1:
+        raise InputError(f"--np={np_ranks!r} is out of range: allowed an integer >= 1")
+    return np_ranks
+
+
 def run_rendered(rendered: RenderedRun, scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -> dict:
     """Run already rendered inputs of ``scene`` (see :func:`run_scene`)."""
-    if not isinstance(np_ranks, int) or np_ranks < 1:
-        raise InputError(f"--np={np_ranks!r} is out of range: allowed an integer >= 1")
+    check_ranks(np_ranks)
     out_dir = Path(out_dir)
     plan = rendered.plan
     commands = {"prepare": liggghts_command(1, plan.files["prepare_input"], plan.files["prepare_log"]),

@@ -1,0 +1,53 @@
+"""`surfaceflow verify --quick` end to end with the real LIGGGHTS; stage reuse; bad options."""
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = pytest.mark.skipif(shutil.which("liggghts") is None, reason="LIGGGHTS is not installed")
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "surfaceflow", *args], capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("verify")
+    result = run("verify", "--quick", "-o", str(out))
+    return out, result
+
+
+def test_verify_quick_writes_a_report_that_parses(quick):
+    out, result = quick
+    assert result.returncode == 0, result.stderr[-2000:]
+    report = json.loads((out / "report.json").read_text())
+    assert report["scene"] == "smoke"
+    assert set(report["stages"]) == {"run", "ingest", "coarse-grain", "compare"}
+    assert report["versions"]["liggghts"].startswith("LIGGGHTS-PUBLIC 3.8")
+    assert {c["name"] for c in report["comparisons"]} >= {"holdup", "flow_rate", "depth_paper"}
+    assert all(c["verdict"] in ("agree", "disagree", "not comparable") for c in report["comparisons"])
+    assert (out / "report.md").read_text().startswith("# surfaceflow verification: scene `smoke`")
+    for stage in ("[1/4] run", "[2/4] ingest", "[3/4] coarse-grain", "[4/4] compare"):
+        assert stage in result.stderr
+    assert (out / "particles.h5").exists() and (out / "profiles.h5").exists()
+
+
+def test_stages_done_with_the_same_inputs_are_reused(quick):
+    out, _ = quick
+    again = run("verify", "--quick", "-o", str(out))
+    assert again.returncode == 0, again.stderr[-2000:]
+    for stage in ("run", "ingest", "coarse-grain"):
+        assert f"{stage}: reused" in again.stderr
+    report = json.loads((out / "report.json").read_text())
+    assert report["stages"]["run"]["status"] == "reused"
+
+
+@pytest.mark.parametrize("args, field", [(["--mu-w", "-1"], "--mu-w"), (["--e", "2"], "--e"), (["--np", "0"], "--np")])
+def test_bad_options_are_one_line_exit_2(tmp_path, args, field):
+    result = run("verify", "--quick", "-o", str(tmp_path / "v"), *args)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and field in lines[0] and "Traceback" not in result.stderr
