@@ -26,20 +26,37 @@ def _cumulative_volume(t, R):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
-def first_pass(position, radius, velocity, y0, h, out):
+def _slab_weights(yc, R, y0, h, inv_h, weights):
+    """V(sphere ∩ bin)/h for the bins the sphere meets, into ``weights``; returns the first bin and
+    their count (at most weights.size: the caller sizes it as ⌈2R/h⌉ + 1)."""
+    first = int(math.floor((yc - R - y0) * inv_h))
+    count = int(math.floor((yc + R - y0) * inv_h)) - first + 1
+    prev = 0.0
+    for j in range(count):
+        cum = _cumulative_volume(y0 + (first + j + 1) * h - yc, R)
+        weights[j] = (cum - prev) * inv_h
+        prev = cum
+    return first, count
+
+
+def weight_buffer(radius, h) -> np.ndarray:
+    """Room for the slab weights of the largest particle."""
+    return np.empty(int(np.ceil(2.0 * float(np.max(radius, initial=0.0)) / h)) + 2)
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
+def first_pass(position, radius, velocity, y0, h, weights, out):
     """out (4, F, n) += Σ_i V_ik/h · (1, v_x, v_y, v_z); position, velocity (F, N, 3); radius (F, N)."""
     F, N = radius.shape
     n = out.shape[2]
     inv_h = 1.0 / h
     for f in range(F):
         for i in range(N):
-            yc, R = position[f, i, 1], radius[f, i]
-            prev = 0.0
-            for k in range(int(math.floor((yc - R - y0) * inv_h)), int(math.floor((yc + R - y0) * inv_h)) + 1):
-                cum = _cumulative_volume(y0 + (k + 1) * h - yc, R)
-                w = (cum - prev) * inv_h
-                prev = cum
+            first, count = _slab_weights(position[f, i, 1], radius[f, i], y0, h, inv_h, weights)
+            for j in range(count):
+                k = first + j
                 if 0 <= k < n:
+                    w = weights[j]
                     out[0, f, k] += w
                     out[1, f, k] += w * velocity[f, i, 0]
                     out[2, f, k] += w * velocity[f, i, 1]
@@ -47,8 +64,8 @@ def first_pass(position, radius, velocity, y0, h, out):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
-def second_pass(position, radius, velocity, mean_velocity, y0, h, wall_lo, wall_hi, has_walls, out):
-    """out (10, F, n) += the kinetic sums Σ V_ik/h · (v'_x², v'_y², v'_z², v'_x v'_y), with v' the
+def second_pass(position, radius, velocity, mean_velocity, y0, h, wall_lo, wall_hi, has_walls, weights, out):
+    """out (8, F, n) += the kinetic sums Σ V_ik/h · (v'_x², v'_y², v'_z², v'_x v'_y), with v' the
     velocity less mean_velocity (n, 3, at the bin centres) interpolated linearly to the particle,
     and when has_walls the slip sums Σ V_ik/h · (touching, touching · v_x) (rows 4, 5) and the wall
     sums Σ_{bin of the centre} (|F_lo,z| + |F_hi,z|, −(F_lo,x + F_hi,x)) / h (rows 6, 7)."""
@@ -57,7 +74,7 @@ def second_pass(position, radius, velocity, mean_velocity, y0, h, wall_lo, wall_
     inv_h = 1.0 / h
     for f in range(F):
         for i in range(N):
-            yc, R = position[f, i, 1], radius[f, i]
+            yc = position[f, i, 1]
             s = (yc - y0) * inv_h - 0.5  # position in units of bins from the first centre
             if s <= 0.0 or n == 1:
                 k0, frac = 0, 0.0
@@ -79,12 +96,11 @@ def second_pass(position, radius, velocity, mean_velocity, y0, h, wall_lo, wall_
                 if 0 <= kc < n:
                     out[6, f, kc] += (abs(wall_lo[f, i, 2]) + abs(wall_hi[f, i, 2])) * inv_h
                     out[7, f, kc] += -(wall_lo[f, i, 0] + wall_hi[f, i, 0]) * inv_h
-            prev = 0.0
-            for k in range(int(math.floor((yc - R - y0) * inv_h)), int(math.floor((yc + R - y0) * inv_h)) + 1):
-                cum = _cumulative_volume(y0 + (k + 1) * h - yc, R)
-                w = (cum - prev) * inv_h
-                prev = cum
+            first, count = _slab_weights(yc, radius[f, i], y0, h, inv_h, weights)
+            for j in range(count):
+                k = first + j
                 if 0 <= k < n:
+                    w = weights[j]
                     out[0, f, k] += w * vx * vx
                     out[1, f, k] += w * vy * vy
                     out[2, f, k] += w * vz * vz

@@ -155,7 +155,7 @@ class CoarseGrainer:
         if kernel.name == "heaviside":
             sums = np.zeros((4, radius.shape[0], n))
             binning.first_pass(position, radius, velocity, kernel.y[0] - 0.5 * kernel.spacing,
-                               kernel.spacing, sums)
+                               kernel.spacing, binning.weight_buffer(radius, kernel.spacing), sums)
             return dict(zip(PASS1, sums))
         index, weight = kernel.volume_weights(position[..., 1], radius)
         values = np.concatenate([np.ones((1,) + radius.shape), np.moveaxis(velocity, -1, 0)])
@@ -177,7 +177,8 @@ class CoarseGrainer:
             sums = np.zeros((8, F, n))
             lo, hi = walls if walls is not None else (binning.empty_walls(position.shape),) * 2
             binning.second_pass(position, radius, velocity, mean_velocity, kernel.y[0] - 0.5 * kernel.spacing,
-                                kernel.spacing, lo, hi, walls is not None, sums)
+                                kernel.spacing, lo, hi, walls is not None,
+                                binning.weight_buffer(radius, kernel.spacing), sums)
             out.update(zip(PASS2[:4], sums[:4]))
             if walls is not None:
                 out.update(zip(WALL, sums[[6, 7, 4, 5]]))
