@@ -92,6 +92,8 @@ def _parse_text_snapshot(chunk: bytes) -> Snapshot:
     if len(kind) < 3 or kind[0] != "ITEM:" or kind[1] not in ("ATOMS", "ENTRIES"):
         raise DumpProblem(f"unexpected header line {header_lines[8][:60]!r}")
     columns = tuple(kind[2:])
+    if len(set(columns)) != len(columns):
+        raise DumpProblem("repeated column names in the header")
     body = chunk[pos:]
     lines = body.count(b"\n")
     if lines < count:

@@ -22,7 +22,7 @@ import numpy as np
 import surfaceflow
 from dem_cases.scene import Scene
 from liggghts_inputs.run import check_ranks, run_scene
-from surfaceflow.atomic import write_text_atomic
+from surfaceflow.atomic import directory_lock, refuse_links, write_text_atomic
 from surfaceflow.parameters import InputError
 
 from .coarse_grain import CoarseGrainer, read_profiles, write_profiles
@@ -50,7 +50,13 @@ def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = "heaviside", 
     check_inputs(**theory)
     check_ranks(np_ranks)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    with directory_lock(out):
+        refuse_links(out, ["particles.h5", "profiles.h5", "report.json", "report.md", "stages.json",
+                           "profiles.png", "stress_ratio.png", "wall_friction.png"])
+        return _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progress)
+
+
+def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progress) -> dict:
     try:
         done = json.loads((out / "stages.json").read_text())
     except (OSError, ValueError):

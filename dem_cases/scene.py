@@ -86,13 +86,16 @@ def _i(default=REQUIRED, low=None, high=None, *, unit="", doc=""):
 
 
 SIDEWALL_KINDS = ("frictional", "frictionless", "none")
+#: The shortest flow stage in which the steady-state detector (windows of 10 (d/g)^½, 3 steady pairs)
+#: can ever report a steady state: four whole windows.
+MIN_STEADY_FLOW_TIME = 40.0
 SNAPSHOT_FORMATS = ("text", "binary")
 
 #: Every section and key of a scene. Lengths in d and times in (d/g)^½ unless the unit says SI.
 SCHEMA: dict[str, dict[str, Field]] = {
     "material": {
-        "diameter": _f(1e-3, 0.0, 1.0, lo_open=True, unit="m", doc="particle diameter d"),
-        "density": _f(2500.0, 0.0, 1e5, lo_open=True, unit="kg/m^3", doc="particle density rho_p"),
+        "diameter": _f(1e-3, 1e-6, 1.0, unit="m", doc="particle diameter d (1 micrometre to 1 m)"),
+        "density": _f(2500.0, 1.0, 1e5, unit="kg/m^3", doc="particle density rho_p"),
         "youngs_modulus": _f(5e6, 1e4, 1e12, unit="Pa", doc="Young's modulus of the Hertz contact"),
         "poisson_ratio": _f(0.45, 0.0, 0.5, lo_open=True, hi_open=True, doc="Poisson ratio"),
         "restitution": _f(0.6, 0.0, 1.0, lo_open=True, doc="normal coefficient of restitution e_n"),
@@ -125,6 +128,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "seed": _i(1, 1, 1_000_000, doc="random seed (mapped to LIGGGHTS' prime seeds)"),
         "settle_time": _f(40.0, 1.0, 1e5, unit="(d/g)^1/2", doc="settling under normal gravity"),
         "flow_time": _f(300.0, 1.0, 1e6, unit="(d/g)^1/2", doc="duration of the inclined flow stage"),
+        "steady_state": Field("bool", True, doc="the flow stage must be long enough for a steady state to be "
+                                                "detected (false for smoke tests and benchmarks)"),
         "thermo_interval": _f(0.5, 0.001, 100.0, unit="(d/g)^1/2", doc="interval of thermo output"),
     },
     "outputs": {
@@ -245,6 +250,9 @@ def _check_consistency(v: dict) -> None:
         raise InputError(f'geometry.depth or geometry.particles is required for sidewalls.kind="{walls["kind"]}": '
                          "without wall friction the theory's flowing depth is unbounded")
     out, num = v["outputs"], v["numerics"]
+    if num["steady_state"] and num["flow_time"] < MIN_STEADY_FLOW_TIME:
+        raise InputError(f"numerics.flow_time={num['flow_time']!r} is too short to reach and detect a steady state: "
+                         f"allowed >= {MIN_STEADY_FLOW_TIME:g} (d/g)^1/2 (or numerics.steady_state = false)")
     if out["snapshot_start"] >= num["flow_time"] and out["snapshots"]:
         raise InputError(f"outputs.snapshot_start={out['snapshot_start']!r} is out of range: allowed "
                          f"[0, numerics.flow_time={num['flow_time']:g})")

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 from dem_cases.scene import Scene
-from surfaceflow.atomic import write_text_atomic
+from surfaceflow.atomic import directory_lock, refuse_links, write_text_atomic
 from surfaceflow.parameters import InputError
 
 from .render import RenderedRun, render
@@ -159,12 +159,24 @@ def check_ranks(np_ranks) -> int:
 
 
 def run_rendered(rendered: RenderedRun, scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -> dict:
-    """Run already rendered inputs of ``scene`` (see :func:`run_scene`)."""
+    """Run already rendered inputs of ``scene`` (see :func:`run_scene`); one runner per directory."""
     check_ranks(np_ranks)
-    out_dir = Path(out_dir)
     plan = rendered.plan
+    # before anything is created: a missing LIGGGHTS or mpirun is a one-line error
     commands = {"prepare": liggghts_command(1, plan.files["prepare_input"], plan.files["prepare_log"]),
                 "flow": liggghts_command(np_ranks, plan.files["flow_input"], plan.files["flow_log"])}
+    with directory_lock(out_dir):
+        return _run_locked(rendered, scene, Path(out_dir), np_ranks, commands, progress)
+
+
+#: Every file a run writes besides those the plan names.
+RUN_FILES = ("scene.toml", RUN_FILE, "screen.prepare", "screen.flow")
+
+
+def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: int, commands: dict,
+                progress: bool) -> dict:
+    refuse_links(out_dir, [*RUN_FILES, *rendered.plan.files.values()])
+    plan = rendered.plan
     previous = _reusable_preparation(out_dir, rendered)  # before run.json is rewritten below
     write_inputs(rendered, scene, out_dir)
     record = {"status": "running", "reason": None, "scene_name": scene.name, "scene_hash": plan.scene_hash,

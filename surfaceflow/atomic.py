@@ -1,9 +1,33 @@
-"""Atomic writes: a result appears whole under its final name or not at all."""
+"""Safe writes: a result appears whole under its final name or not at all, and a directory is
+worked on by one surfaceflow process at a time."""
 from __future__ import annotations
 
+import fcntl
 import os
 from contextlib import contextmanager
 from pathlib import Path
+
+from .parameters import InputError
+
+LOCK_NAME = ".surfaceflow.lock"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _remove_stale_temporaries(final: Path) -> None:
+    """Temporaries left by a killed writer (their process is gone) are removed before a new write."""
+    for stale in final.parent.glob(f".{final.name}.tmp-*"):
+        pid = stale.name.rsplit("-", 1)[-1]
+        if pid.isdigit() and not _alive(int(pid)):
+            stale.unlink(missing_ok=True)
 
 
 @contextmanager
@@ -16,6 +40,7 @@ def atomic_path(path):
     """
     final = Path(path)
     final.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_temporaries(final)
     tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
     try:
         yield tmp
@@ -32,3 +57,35 @@ def write_text_atomic(path, text: str) -> None:
             fh.write(text)
             fh.flush()
             os.fsync(fh.fileno())
+
+
+@contextmanager
+def directory_lock(directory):
+    """Hold an exclusive lock on ``directory`` (a lock file inside it) for the block.
+
+    A second process asking for the same directory is refused at once with a one-line error; the
+    lock goes with the process that held it, however it ends (flock)."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    fd = os.open(directory / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "another process"
+            raise InputError(f"{directory}: in use by another surfaceflow process (pid {holder}); "
+                             "wait for it or choose another directory") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        yield
+    finally:
+        os.close(fd)
+
+
+def refuse_links(directory, names) -> None:
+    """Refuse to write through a symbolic link planted under one of ``names`` in ``directory``."""
+    for name in names:
+        path = Path(directory) / name
+        if path.is_symlink():
+            raise InputError(f"{path}: is a symbolic link (to {os.readlink(path)}); surfaceflow writes only regular "
+                             "files inside the run directory")

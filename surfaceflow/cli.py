@@ -6,6 +6,7 @@ Bad input (a parameter out of range, a malformed option) prints one line on stde
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import math
 import sys
@@ -16,6 +17,7 @@ from .analytical import REGIMES, solve_analytical, stopping_angle, stopping_heig
 from .parameters import InputError, TheoryParameters
 
 EXIT_BAD_INPUT = 2
+EXIT_NO_SPACE = 1
 
 
 class UsageError(Exception):
@@ -289,6 +291,13 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, InputError) as exc:
         print(f"surfaceflow: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as exc:
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        # the atomic writers have removed their temporaries: nothing half-written is left
+        print(f"surfaceflow: error: no space left on the device writing {exc.filename or 'a result'}; "
+              "nothing was left half-written", file=sys.stderr)
+        return EXIT_NO_SPACE
 
 
 if __name__ == "__main__":

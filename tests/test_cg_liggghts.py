@@ -21,7 +21,7 @@ def pile_scene(fmt="text"):
     data["sidewalls"] = {"kind": "none", "gap": 5.0}  # z periodic: no wall carries any weight
     data["geometry"].update(length=5.0, particles=400)
     data["inclination"]["tan_theta"] = TAN_THETA  # far below the angle of repose: the pile stays put
-    data["numerics"].update(settle_time=12.0, flow_time=6.0)
+    data["numerics"].update(settle_time=12.0, flow_time=6.0)  # smoke: steady_state = false
     data["outputs"].update(wall_forces=False, snapshot_format=fmt)
     return scene_from_mapping(data)
 

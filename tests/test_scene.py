@@ -56,8 +56,9 @@ def test_hash_changes_with_any_field():
 @pytest.mark.parametrize("changes, message", [
     ({"material__diamter": 0.001}, "unknown key material.diamter (did you mean material.diameter?)"),
     ({"materials__x": 1}, "unknown section or key 'materials' (did you mean material?)"),
-    ({"material__diameter": -1.0}, "material.diameter=-1.0 is out of range: allowed a number in (0, 1] m"),
-    ({"material__diameter": "1mm"}, "material.diameter='1mm': expected a number in (0, 1] m"),
+    ({"material__diameter": -1.0}, "material.diameter=-1.0 is out of range: allowed a number in [1e-06, 1] m"),
+    ({"material__diameter": 0.0}, "material.diameter=0.0 is out of range"),
+    ({"material__diameter": "1mm"}, "material.diameter='1mm': expected a number in [1e-06, 1] m"),
     ({"material__restitution": 1.5}, "material.restitution=1.5 is out of range: allowed a number in (0, 1]"),
     ({"material__friction": -0.1}, "material.friction=-0.1 is out of range"),
     ({"sidewalls__gap": 1.5}, "sidewalls.gap=1.5 is out of range: allowed a number in [2, 1000] d"),
@@ -112,3 +113,12 @@ def test_units_convert_in_one_place():
     assert u.to_si("stress", 1.0) == pytest.approx(2500 * 9.81 * 0.002)
     assert u.from_si("velocity", u.to_si("velocity", 3.0)) == pytest.approx(3.0)
     assert u.to_si("flow_rate", 1.0) == pytest.approx(0.002 ** 1.5 * 9.81 ** 0.5)
+
+
+def test_a_flow_stage_too_short_for_a_steady_state_is_refused():
+    data = base()
+    data["numerics"].update(flow_time=30.0, steady_state=True)
+    with pytest.raises(InputError, match=r"numerics.flow_time=30.0 is too short .* allowed >= 40"):
+        scene_from_mapping(data)
+    data["numerics"]["steady_state"] = False
+    assert scene_from_mapping(data)["numerics.flow_time"] == 30.0

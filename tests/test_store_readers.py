@@ -110,3 +110,14 @@ def test_stores_that_are_not_ours_or_from_the_future_are_refused(tmp_path):
         h5["parameters/surfaceflow"].attrs["layout_version"] = LAYOUT_VERSION + 1
     with pytest.raises(InputError, match="newer than this surfaceflow reads"):
         ParticleStore(tmp_path / "p.h5")
+
+
+def test_profile_files_that_are_not_ours_are_refused(tmp_path):
+    from analysis.coarse_grain import read_profiles
+    (tmp_path / "x.h5").write_text("text")
+    with pytest.raises(InputError, match="not an HDF5 file"):
+        read_profiles(tmp_path / "x.h5")
+    with h5py.File(tmp_path / "y.h5", "w") as h5:
+        h5["data"] = [1, 2]
+    with pytest.raises(InputError, match="not a surfaceflow profile file"):
+        read_profiles(tmp_path / "y.h5")
