@@ -215,3 +215,28 @@ def test_mutated_binary_dumps_never_crash(tmp_path_factory, where, junk):
     path = tmp_path_factory.mktemp("fuzz") / "particles.bin"
     path.write_bytes(blob[:where] + junk + blob[where + len(junk):])
     _valid(list(BinaryDumpReader(path, columns)))
+
+
+@pytest.mark.parametrize("stage", ["coarse-grain", "compare"])
+def test_a_kill_during_coarse_graining_or_report_writing_keeps_the_previous_results(tmp_path, stage):
+    run = big_run(tmp_path, frames=40)
+    store = tmp_path / "particles.h5"
+    assert cli("ingest", str(run), "-o", str(store)).returncode == 0
+    target = tmp_path / ("profiles.h5" if stage == "coarse-grain" else "report")
+    args = ([str(store), "-o", str(target)] if stage == "coarse-grain"
+            else [str(DATA / "default_profiles.h5"), "-o", str(target)])
+    assert cli(stage, *args).returncode == 0
+    before = {p.name: p.read_bytes() for p in ([target] if target.is_file() else sorted(target.iterdir()))}
+    for delay in (0.2, 0.6, 1.0):  # kill at several moments: whatever was being written, nothing old is damaged
+        proc = subprocess.Popen([sys.executable, "-m", "surfaceflow", stage, *args],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        now = [target] if target.is_file() else sorted(p for p in target.iterdir() if ".tmp-" not in p.name)
+        for p in now:
+            assert p.read_bytes() == before[p.name] or proc.returncode == 0
+    again = cli(stage, *args)
+    assert again.returncode == 0
+    leftovers = tmp_path.glob(".*.tmp-*") if target.is_file() else target.glob(".*.tmp-*")
+    assert not list(leftovers)
