@@ -9,7 +9,6 @@ run.json; coarse-grain — the store's size and modification time plus kernel, w
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import platform
 import sys
@@ -21,7 +20,7 @@ import numpy as np
 
 import surfaceflow
 from dem_cases.scene import Scene
-from liggghts_inputs.run import check_ranks, run_scene
+from liggghts_inputs.run import check_ranks, run_scene, sha256_text
 from surfaceflow.atomic import directory_lock, refuse_links, write_text_atomic
 from surfaceflow.parameters import InputError
 
@@ -31,10 +30,6 @@ from .report import write_report
 from .store import ParticleStore, ingest_run
 
 STAGES = ("run", "ingest", "coarse-grain", "compare")
-
-
-def _sha(text: str) -> str:
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def _file_key(path: Path) -> str:
@@ -103,7 +98,7 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
         report = ingest_run(run_dir, store_path)
         return f"{report.frames} snapshots" + (f", {len(report.problems)} problem(s)" if report.problems else "")
 
-    stage("ingest", _sha(run_json.read_text()), store_path, do_ingest)
+    stage("ingest", sha256_text(run_json.read_text())[:16], store_path, do_ingest)
 
     profile_path = out / "profiles.h5"
 

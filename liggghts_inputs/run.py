@@ -125,7 +125,8 @@ def _last_thermo_step(log_path: Path) -> int | None:
     return None
 
 
-def _sha256(text: str) -> str:
+def sha256_text(text: str) -> str:
+    """The SHA-256 of a text, hex: the fingerprint of an input file."""
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -137,7 +138,7 @@ def _reusable_preparation(out_dir: Path, rendered: RenderedRun) -> dict | None:
         stage = earlier["stages"]["prepare"]
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    if (stage.get("status") == "completed" and stage.get("input_sha256") == _sha256(rendered.prepare)
+    if (stage.get("status") == "completed" and stage.get("input_sha256") == sha256_text(rendered.prepare)
             and (out_dir / rendered.plan.files["restart"]).is_file()):
         return {**stage, "reused": True}
     return None
@@ -197,7 +198,7 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
             reason = result["reason"] or _check_stage(result, plan, stage)
             record["stages"][stage]["status"] = "failed" if reason else "completed"
             if stage == "prepare":
-                record["stages"][stage]["input_sha256"] = _sha256(rendered.prepare)
+                record["stages"][stage]["input_sha256"] = sha256_text(rendered.prepare)
             if reason:
                 record.update(status="failed", reason=f"{stage} stage: {reason}")
                 break

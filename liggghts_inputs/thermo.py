@@ -62,7 +62,3 @@ def thermo_table(text: str) -> dict[str, np.ndarray]:
     data = np.array(rows, dtype=float).reshape(-1, len(columns))
     return {name: data[:, i] for i, name in enumerate(columns)}
 
-
-def last_step(text: str) -> int | None:
-    table = thermo_table(text)
-    return int(table["Step"][-1]) if table and table["Step"].size else None

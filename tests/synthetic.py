@@ -68,6 +68,3 @@ def write_run(path, frames, box, walls="frictional", contacts=None, steady_since
     (path / "run.json").write_text(json.dumps(record))
     return path
 
-
-def time_unit_steps():
-    return UNITS.scale("time") / DT
