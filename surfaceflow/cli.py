@@ -113,6 +113,21 @@ def _build_parser() -> argparse.ArgumentParser:
     verify.add_argument("--t-start", type=float, default=None, help="averaging start (default: steady time)")
     _add_given_theory(verify)
     verify.set_defaults(func=_cmd_verify)
+
+    campaign = sub.add_parser("campaign", help="sweeps of scenes: plan, run, status")
+    csub = campaign.add_subparsers(dest="campaign_command", required=True, parser_class=_Parser)
+    cplan = csub.add_parser("plan", help="list the cases of a campaign with their cost before anything runs")
+    cplan.add_argument("file")
+    cplan.set_defaults(func=_cmd_campaign_plan)
+    crun = csub.add_parser("run", help="run the cases not done yet (verify per case)")
+    crun.add_argument("file")
+    crun.add_argument("-o", "--output", required=True, help="campaign directory")
+    crun.add_argument("--jobs", type=int, default=1, help="cases at a time (default 1)")
+    crun.add_argument("--np", type=int, default=1, help="MPI ranks per case (default 1)")
+    crun.set_defaults(func=_cmd_campaign_run)
+    cstatus = csub.add_parser("status", help="done / running / failed / pending cases of a campaign directory")
+    cstatus.add_argument("directory")
+    cstatus.set_defaults(func=_cmd_campaign_status)
     return parser
 
 
@@ -281,6 +296,50 @@ def _cmd_verify(args) -> int:
                     t_start=args.t_start, theory=_given_theory(args))
     print("\n".join(summary_lines(report)))
     print(f"report: {args.output}/report.md")
+    return 0
+
+
+def _cmd_campaign_plan(args) -> int:
+    from analysis.campaign import plan_rows
+    from dem_cases.campaign import load_campaign
+
+    campaign = load_campaign(args.file)
+    rows = plan_rows(campaign)
+    print(f"campaign {campaign.name}: {len(rows)} cases, {sum(r['atom_steps'] for r in rows):.3e} atom-steps in all")
+    print(f"{'case directory':48s} {'particles':>9} {'steps':>10} {'atom-steps':>12}")
+    for r in rows:
+        print(f"{r['directory']:48s} {r['particles']:9d} {r['steps']:10d} {r['atom_steps']:12.3e}")
+    return 0
+
+
+def _print_status(result: dict) -> None:
+    for directory, state in result["cases"].items():
+        print(f"{directory:48s} {state['state']:8s} {state['reason'] or ''}")
+    print(", ".join(f"{n} {k}" for k, n in sorted(result["counts"].items())))
+
+
+def _cmd_campaign_run(args) -> int:
+    from pathlib import Path
+
+    from analysis.campaign import run_campaign
+    from dem_cases.campaign import load_campaign
+
+    campaign = load_campaign(args.file)
+    result = run_campaign(campaign, Path(args.file).read_text(), args.output, jobs=args.jobs, np_ranks=args.np)
+    _print_status(result)
+    return 0 if set(result["counts"]) <= {"done"} else 1
+
+
+def _cmd_campaign_status(args) -> int:
+    from pathlib import Path
+
+    from analysis.campaign import status
+    from dem_cases.campaign import load_campaign
+
+    path = Path(args.directory) / "campaign.toml"
+    if not path.is_file():
+        raise InputError(f"{args.directory}: not a campaign directory (no campaign.toml)")
+    _print_status(status(load_campaign(path), Path(args.directory)))
     return 0
 
 

@@ -1,0 +1,134 @@
+"""Running a campaign: the verify pipeline per case, J cases at a time, resumable.
+
+Layout: ``DIR/campaign.toml`` (a copy of the campaign file), ``DIR/<case directory>/scene.toml`` and the
+verify output of the case (``report.json`` when done). A case is done when its ``report.json`` exists
+and names the case's scene hash; anything else (failed, interrupted, never started) is run again.
+A case whose directory lock is held belongs to a process still running and is left alone. The
+campaign directory itself is locked for the runner, so two runners never share one.
+"""
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from dem_cases.campaign import Campaign
+from liggghts_inputs.render import render
+from liggghts_inputs.run import check_ranks
+from surfaceflow.atomic import LOCK_NAME, directory_lock, write_text_atomic
+from surfaceflow.parameters import InputError
+
+
+def plan_rows(campaign: Campaign) -> list[dict]:
+    """One row per case: label, directory, particles and the cost estimate in atom-steps."""
+    rows = []
+    for case in campaign.cases:
+        plan = render(case.scene).plan
+        rows.append({"label": case.label, "directory": case.directory, "particles": plan.pile.particles,
+                     "steps": plan.settle_steps + plan.flow_steps,
+                     "atom_steps": plan.pile.particles * (plan.settle_steps + plan.flow_steps)})
+    return rows
+
+
+def _locked_by_other(directory: Path) -> bool:
+    lock = directory / LOCK_NAME
+    if not lock.exists():
+        return False
+    fd = os.open(lock, os.O_RDWR)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
+
+
+def case_state(case, root: Path) -> dict:
+    """{'state': done | running | failed | pending, 'reason': ...} of one case directory."""
+    directory = root / case.directory
+    try:
+        report = json.loads((directory / "report.json").read_text())
+        if report.get("scene_hash") == case.scene.scene_hash():
+            return {"state": "done", "reason": None}
+    except (OSError, ValueError):
+        pass
+    if _locked_by_other(directory):
+        return {"state": "running", "reason": None}
+    try:
+        run = json.loads((directory / "run" / "run.json").read_text())
+    except (OSError, ValueError):
+        return {"state": "pending", "reason": None}
+    if run.get("status") == "failed":
+        return {"state": "failed", "reason": run.get("reason")}
+    try:
+        failure = (directory / "verify.log").read_text().strip().splitlines()[-1]
+    except (OSError, IndexError):
+        failure = None
+    if failure and failure.startswith("surfaceflow: error"):
+        return {"state": "failed", "reason": failure}
+    return {"state": "pending", "reason": "interrupted" if run.get("status") == "running" else None}
+
+
+def status(campaign: Campaign, root: Path) -> dict:
+    states = {case.directory: case_state(case, root) for case in campaign.cases}
+    counts = {}
+    for s in states.values():
+        counts[s["state"]] = counts.get(s["state"], 0) + 1
+    return {"cases": states, "counts": counts}
+
+
+def _stage_of(directory: Path) -> str:
+    try:
+        stages = json.loads((directory / "stages.json").read_text())
+    except (OSError, ValueError):
+        return "run"
+    for name in ("coarse-grain", "ingest", "run"):
+        if name in stages:
+            return {"run": "ingest", "ingest": "coarse-grain", "coarse-grain": "compare"}[name]
+    return "run"
+
+
+def run_campaign(campaign: Campaign, campaign_text: str, root, jobs: int = 1, np_ranks: int = 1,
+                 progress=None) -> dict:
+    """Run every case not done yet, ``jobs`` at a time; return the final status."""
+    check_ranks(np_ranks)
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise InputError(f"--jobs={jobs!r} is out of range: allowed an integer >= 1")
+    progress = progress or (lambda text: print(text, file=sys.stderr, flush=True))
+    root = Path(root)
+    with directory_lock(root):
+        write_text_atomic(root / "campaign.toml", campaign_text)
+        todo = [c for c in campaign.cases if case_state(c, root)["state"] in ("pending", "failed")]
+        total, done = len(campaign.cases), len(campaign.cases) - len(todo)
+        running: dict = {}
+        last = 0.0
+        while todo or running:
+            while todo and len(running) < jobs:
+                case = todo.pop(0)
+                directory = root / case.directory
+                directory.mkdir(parents=True, exist_ok=True)
+                write_text_atomic(directory / "scene.toml", case.scene.to_toml())
+                log = open(directory / "verify.log", "w")
+                running[case.directory] = (case, log, subprocess.Popen(
+                    [sys.executable, "-m", "surfaceflow", "verify", str(directory / "scene.toml"), "-o",
+                     str(directory), "--np", str(np_ranks)], stdout=log, stderr=subprocess.STDOUT))
+            for key, (case, log, proc) in list(running.items()):
+                if proc.poll() is not None:
+                    log.close()
+                    del running[key]
+                    done += 1
+                    state = case_state(case, root)
+                    progress(f"[{done}/{total}] {case.label}: {state['state']}"
+                             + (f" ({state['reason']})" if state["reason"] else ""))
+            if running and time.monotonic() - last > 10:
+                last = time.monotonic()
+                bar = "#" * int(20 * done / total) + "." * (20 - int(20 * done / total))
+                stages = ", ".join(f"{c.label}: {_stage_of(root / k)}" for k, (c, _, _) in running.items())
+                progress(f"campaign [{bar}] {done}/{total} finished; running {stages}")
+            time.sleep(0.5)
+        return status(campaign, root)

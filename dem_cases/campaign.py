@@ -1,0 +1,127 @@
+"""Campaigns: a base scene swept along axes of scene fields, as a grid or zipped.
+
+A campaign TOML::
+
+    name = "scaling"
+    base = "default"                  # a built-in scene (names only: no paths)
+    combine = "grid"                  # or "zip" (axes of equal length, taken together)
+    [overrides.numerics]              # optional: fields changed for every case
+    flow_time = 200.0
+    [[axes]]
+    field = "sidewalls.gap"
+    values = [6.0, 10.0, 14.0]
+    [[axes]]
+    field = "inclination.tan_theta"
+    values = [0.6, 0.65, 0.7]
+
+Each case is the base scene with the overrides and one value per axis, validated like any scene; it
+is named ``<campaign>-<label>`` and lives in the directory ``<label>-<hash>``, with the label made
+of the axis keys and values (``gap-10_tan_theta-0p65``) and the hash the first 8 hex digits of the
+resolved scene's hash — stable, so that a rerun finds its cases again.
+"""
+from __future__ import annotations
+
+import copy
+import itertools
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from surfaceflow.parameters import InputError
+
+from . import builtin_scene_names, builtin_scene_text
+from .scene import SCHEMA, Scene, _nearest, scene_from_mapping
+
+COMBINATIONS = ("grid", "zip")
+MAX_CASES = 10_000
+
+
+@dataclass(frozen=True)
+class Case:
+    label: str
+    scene: Scene
+
+    @property
+    def directory(self) -> str:
+        return f"{self.label}-{self.scene.scene_hash()[:8]}"
+
+
+@dataclass(frozen=True)
+class Campaign:
+    name: str
+    cases: tuple
+
+
+def _label_value(value) -> str:
+    text = f"{value:g}" if isinstance(value, float) else str(value)
+    return text.replace(".", "p").replace("-", "m").replace("+", "")
+
+
+def campaign_from_mapping(data: dict) -> Campaign:
+    """Validate a parsed campaign TOML; every fault is one ``InputError`` line naming the key."""
+    allowed = {"name", "base", "combine", "overrides", "axes"}
+    for key in data:
+        if key not in allowed:
+            raise InputError(f"unknown campaign key {key!r}{_nearest(key, allowed)}")
+    name = data.get("name", "campaign")
+    base = data.get("base")
+    if not isinstance(base, str) or base not in builtin_scene_names():
+        raise InputError(f"base={base!r}: expected a built-in scene name ({', '.join(builtin_scene_names())})")
+    combine = data.get("combine", "grid")
+    if combine not in COMBINATIONS:
+        raise InputError(f"combine={combine!r}: expected one of {', '.join(COMBINATIONS)}")
+    scene_data = tomllib.loads(builtin_scene_text(base))
+    overrides = data.get("overrides", {})
+    if not isinstance(overrides, dict):
+        raise InputError("overrides: expected tables [overrides.<section>]")
+    for section, table in overrides.items():
+        if section not in SCHEMA or not isinstance(table, dict):
+            raise InputError(f"overrides.{section}: expected a scene section{_nearest(section, SCHEMA)}")
+        scene_data.setdefault(section, {}).update(table)
+    axes = data.get("axes", [])
+    if not isinstance(axes, list) or not axes:
+        raise InputError("axes: expected at least one [[axes]] table with field and values")
+    fields, values = [], []
+    for i, axis in enumerate(axes):
+        if not isinstance(axis, dict) or set(axis) != {"field", "values"}:
+            raise InputError(f"axes[{i}]: expected exactly the keys field and values")
+        field, vals = axis["field"], axis["values"]
+        section, _, key = str(field).partition(".")
+        if section not in SCHEMA or key not in SCHEMA[section]:
+            options = [f"{s}.{k}" for s in SCHEMA for k in SCHEMA[s]]
+            raise InputError(f"axes[{i}].field={field!r}: not a scene field{_nearest(str(field), options)}")
+        if not isinstance(vals, list) or not vals:
+            raise InputError(f"axes[{i}].values: expected a non-empty list")
+        fields.append((section, key))
+        values.append(vals)
+    if combine == "zip" and len({len(v) for v in values}) != 1:
+        raise InputError(f"combine=\"zip\" needs axes of equal length; got {[len(v) for v in values]}")
+    combos = list(zip(*values)) if combine == "zip" else list(itertools.product(*values))
+    if len(combos) > MAX_CASES:
+        raise InputError(f"{len(combos)} cases: allowed at most {MAX_CASES}")
+    cases = []
+    for combo in combos:
+        case_data = copy.deepcopy(scene_data)
+        label = "_".join(f"{key}-{_label_value(v)}" for (_, key), v in zip(fields, combo))
+        for (section, key), v in zip(fields, combo):
+            case_data.setdefault(section, {})[key] = v
+        case_data["name"] = f"{name}-{label}"[:64]
+        try:
+            scene = scene_from_mapping(case_data)
+        except InputError as exc:
+            raise InputError(f"case {label}: {exc}") from None
+        cases.append(Case(label, scene))
+    if len({c.directory for c in cases}) != len(cases):
+        raise InputError("two cases resolve to the same scene: check the axes for repeated values")
+    return Campaign(str(name), tuple(cases))
+
+
+def load_campaign(path) -> Campaign:
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise InputError(f"campaign file {str(path)!r}: cannot read ({exc.__class__.__name__})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"campaign file {str(path)!r}: malformed TOML: {exc}") from None
+    return campaign_from_mapping(data)

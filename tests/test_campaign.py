@@ -1,0 +1,86 @@
+"""Campaigns: stable planning and hashing, resume after a kill mid-case (real LIGGGHTS)."""
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+
+import pytest
+
+from analysis.campaign import plan_rows
+from dem_cases.campaign import campaign_from_mapping
+from surfaceflow.parameters import InputError
+
+TINY = """
+name = "tiny"
+base = "smoke"
+combine = "grid"
+[overrides.numerics]
+flow_time = 6.0
+[[axes]]
+field = "inclination.tan_theta"
+values = [0.6, 0.7]
+[[axes]]
+field = "sidewalls.gap"
+values = [4.0, 5.0]
+"""
+
+
+def test_grid_and_zip_and_stable_directories():
+    grid = campaign_from_mapping(tomllib.loads(TINY))
+    assert [c.label for c in grid.cases] == ["tan_theta-0p6_gap-4", "tan_theta-0p6_gap-5", "tan_theta-0p7_gap-4",
+                                              "tan_theta-0p7_gap-5"]
+    again = campaign_from_mapping(tomllib.loads(TINY))
+    assert [c.directory for c in grid.cases] == [c.directory for c in again.cases]
+    assert grid.cases[0].scene.tan_theta == 0.6 and grid.cases[1].scene["sidewalls.gap"] == 5.0
+    assert all(c.scene["numerics.flow_time"] == 6.0 for c in grid.cases)
+    zipped = campaign_from_mapping(tomllib.loads(TINY.replace('combine = "grid"', 'combine = "zip"')))
+    assert [c.label for c in zipped.cases] == ["tan_theta-0p6_gap-4", "tan_theta-0p7_gap-5"]
+    assert zipped.cases[0].directory == grid.cases[0].directory  # the directory is the scene's, not the campaign's
+    rows = plan_rows(grid)
+    assert all(r["atom_steps"] == r["particles"] * r["steps"] > 0 for r in rows)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d.update(base="../etc/passwd"), "base='../etc/passwd': expected a built-in scene name"),
+    (lambda d: d["axes"][0].update(field="inclination.tan_thta"), "did you mean inclination.tan_theta"),
+    (lambda d: d["axes"][0].update(values=[0.6, 2.0]), "case tan_theta-2_gap-4: inclination.tan_theta=2.0 is out of range"),
+    (lambda d: d.update(combine="zip", axes=[d["axes"][0], {"field": "sidewalls.gap", "values": [4.0]}]), "equal length"),
+    (lambda d: d.update(sweep=1), "unknown campaign key 'sweep'"),
+])
+def test_bad_campaigns_are_one_line_errors(edit, message):
+    data = tomllib.loads(TINY)
+    edit(data)
+    with pytest.raises(InputError, match=None) as info:
+        campaign_from_mapping(data)
+    assert message in str(info.value) and "\n" not in str(info.value)
+
+
+@pytest.mark.skipif(shutil.which("liggghts") is None, reason="LIGGGHTS is not installed")
+def test_a_campaign_killed_mid_case_resumes_and_finishes_every_case(tmp_path):
+    campaign_file = tmp_path / "tiny.toml"
+    campaign_file.write_text(TINY)
+    out = tmp_path / "campaign"
+    cmd = [sys.executable, "-m", "surfaceflow", "campaign", "run", str(campaign_file), "-o", str(out), "--jobs", "1"]
+    runner = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 60
+    first = out / campaign_from_mapping(tomllib.loads(TINY)).cases[0].directory
+    while not (first / "run" / "log.flow").exists() and time.time() < deadline:
+        time.sleep(0.1)
+    os.killpg(runner.pid, signal.SIGKILL)  # the runner and its verify and LIGGGHTS, mid-case
+    runner.wait()
+    status = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "status", str(out)],
+                            capture_output=True, text=True)
+    assert status.returncode == 0 and "done" not in status.stdout.splitlines()[0]
+    resumed = subprocess.run(cmd, capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    campaign = campaign_from_mapping(tomllib.loads(TINY))
+    for case in campaign.cases:
+        report = json.loads((out / case.directory / "report.json").read_text())
+        assert report["scene_hash"] == case.scene.scene_hash() and report["tan_theta"] == case.scene.tan_theta
+    final = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "status", str(out)],
+                           capture_output=True, text=True)
+    assert final.stdout.strip().splitlines()[-1] == "4 done"
