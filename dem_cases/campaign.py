@@ -25,6 +25,7 @@ import copy
 import itertools
 import tomllib
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 from surfaceflow.parameters import InputError
@@ -116,12 +117,29 @@ def campaign_from_mapping(data: dict) -> Campaign:
     return Campaign(str(name), tuple(cases))
 
 
-def load_campaign(path) -> Campaign:
-    path = Path(path)
+def builtin_campaign_names() -> list[str]:
+    folder = resources.files(__package__) / "builtin" / "campaigns"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def campaign_text(name_or_path: str) -> str:
+    """The TOML text of a built-in campaign (by name) or of a campaign file (a path)."""
+    if not name_or_path.endswith(".toml") and "/" not in name_or_path:
+        if name_or_path not in builtin_campaign_names():
+            raise InputError(f"campaign {name_or_path!r}: not a built-in campaign "
+                             f"(built-in: {', '.join(builtin_campaign_names())})")
+        return (resources.files(__package__) / "builtin" / "campaigns" / f"{name_or_path}.toml").read_text()
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(f"campaign file {str(path)!r}: cannot read ({exc.__class__.__name__})") from None
+        return Path(name_or_path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"campaign file {name_or_path!r}: cannot read ({exc.__class__.__name__})") from None
+
+
+def load_campaign(name_or_path) -> Campaign:
+    """A built-in campaign by name, or a campaign TOML file by path."""
+    text = campaign_text(str(name_or_path))
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"campaign file {str(path)!r}: malformed TOML: {exc}") from None
+        raise InputError(f"campaign {str(name_or_path)!r}: malformed TOML: {exc}") from None
     return campaign_from_mapping(data)

@@ -117,10 +117,10 @@ def _build_parser() -> argparse.ArgumentParser:
     campaign = sub.add_parser("campaign", help="sweeps of scenes: plan, run, status")
     csub = campaign.add_subparsers(dest="campaign_command", required=True, parser_class=_Parser)
     cplan = csub.add_parser("plan", help="list the cases of a campaign with their cost before anything runs")
-    cplan.add_argument("file")
+    cplan.add_argument("file", help="a built-in campaign name (scaling) or a campaign TOML file")
     cplan.set_defaults(func=_cmd_campaign_plan)
     crun = csub.add_parser("run", help="run the cases not done yet (verify per case)")
-    crun.add_argument("file")
+    crun.add_argument("file", help="a built-in campaign name (scaling) or a campaign TOML file")
     crun.add_argument("-o", "--output", required=True, help="campaign directory")
     crun.add_argument("--jobs", type=int, default=1, help="cases at a time (default 1)")
     crun.add_argument("--np", type=int, default=1, help="MPI ranks per case (default 1)")
@@ -322,10 +322,10 @@ def _cmd_campaign_run(args) -> int:
     from pathlib import Path
 
     from analysis.campaign import run_campaign
-    from dem_cases.campaign import load_campaign
+    from dem_cases.campaign import campaign_text, load_campaign
 
     campaign = load_campaign(args.file)
-    result = run_campaign(campaign, Path(args.file).read_text(), args.output, jobs=args.jobs, np_ranks=args.np)
+    result = run_campaign(campaign, campaign_text(args.file), args.output, jobs=args.jobs, np_ranks=args.np)
     _print_status(result)
     return 0 if set(result["counts"]) <= {"done"} else 1
 
