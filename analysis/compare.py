@@ -132,7 +132,7 @@ def _theory_depths(sol, i=0):
 def _theory_numbers(params: TheoryParameters, tan_theta: float):
     sol = solve_analytical(params, [tan_theta])
     prof = sol.profiles(n_dense=400, n_diffuse=100)
-    y, u, nu = prof.y[0], prof.u[0], prof.nu[0]
+    y, u = prof.y[0], prof.u[0]
     depths = _theory_depths(sol)
     y_s = depths["depth_nu=0.1"]
     numbers = {"regime": REGIMES[sol.regime[0]], "holdup": float(sol.holdup[0]), "flow_rate": float(sol.q[0]),

@@ -319,8 +319,6 @@ def _print_status(result: dict) -> None:
 
 
 def _cmd_campaign_run(args) -> int:
-    from pathlib import Path
-
     from analysis.campaign import run_campaign
     from dem_cases.campaign import campaign_text, load_campaign
 
