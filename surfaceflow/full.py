@@ -1,0 +1,195 @@
+"""The full boundary-value problem of the kinetic theory (THEORY.md §4), without the trapezoidal rule.
+
+Unknowns s, u, T, Q; ν from inverting p/T = ν[1 + 2(1+e)G(ν)], L explicit. The dilute free surface is
+singular in y (ν ≈ p/T, so y grows like −T ln p: an exponential, hot atmosphere), so the independent
+variable is the pressure, ξ = p/p₀ ∈ [ε, 1], which maps the atmosphere to a finite interval:
+
+    dy/dp = −1/(ν cos θ)
+    ds/dp = tan θ − 2 μ_w p / (W ν cos θ)               (Eq. 1)
+    du/dp = −s / (η ν cos θ)                           (s = η du/dy)
+    dT/dp =  Q / (κ ν cos θ)                           (Q = −κ dT/dy)
+    dQ/dp = −(s²/η − Γ) / (ν cos θ)                    (Eq. 3)
+
+with p₀ an unknown parameter. Conditions: at the top ξ = ε, s = Q = 0 (the cutoff ε stands for the
+free surface; results do not depend on it, see the tests); at the bed ξ = 1, u = 0, s = α p₀ and the
+energy flux of Eq. (21), Q₀ = −2 p₀ (T₀^½/L₀) [3(1−e)M₀/π]^½. y is reconstructed afterwards by
+quadrature from the bed. The holdup p₀/cos θ and q = (1/cos θ) ∫ u dp need no depth convention.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import cumulative_trapezoid, solve_bvp
+
+from .analytical import solve_analytical
+from .constitutive import (G_DENSE_COEFFICIENT, NU_SINGULAR, SQRT_PI, conductivity_function,
+                           conductivity_function_dense, radial_distribution, viscosity_function)
+from .parameters import TheoryParameters
+
+DEPTH_LEVELS = (0.5, 0.1, 0.01)
+#: The coefficient of the dense branch of G that makes G continuous at ν = 0.49 (THEORY.md §1). The full
+#: solver uses it by default: with the paper's 0.63 the right-hand side jumps where ν crosses 0.49 and
+#: the collocation cannot meet tolerances below 1e-3 (measured: holdup and q change by < 1e-4 between
+#: the two at tan θ = 0.5, reference set).
+CONTINUOUS_G_COEFFICIENT = 0.6261
+
+
+def volume_fraction(ratio, e, dense_coefficient=G_DENSE_COEFFICIENT):
+    """ν with ν[1 + 2(1+e)G(ν)] = ratio (= p/T), by bisection on whole arrays; monotone in ν. Where
+    the jump of G at ν = 0.49 leaves a gap in ratio, ν = 0.49."""
+    ratio = np.asarray(ratio, dtype=float)
+    lo = np.zeros_like(ratio)
+    hi = np.full_like(ratio, NU_SINGULAR * (1 - 1e-12))
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        f = mid * (1.0 + 2.0 * (1.0 + e) * radial_distribution(mid, dense_coefficient))
+        below = f < ratio
+        lo = np.where(below, mid, lo)
+        hi = np.where(below, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+@dataclass
+class FullSolution:
+    """Result of :func:`solve_full`, in the style of scipy's solve_bvp: success, status, message;
+    the profiles against the independent variable xi = p/p₀ and against y; holdup, q, depths."""
+
+    success: bool
+    status: int
+    message: str
+    p_0: float = float("nan")
+    holdup: float = float("nan")
+    q: float = float("nan")
+    depths: dict = field(default_factory=dict)
+    profiles: dict = field(default_factory=dict)
+    residual: float = float("nan")
+
+
+class _System:
+    def __init__(self, params: TheoryParameters, tan_theta: float, dense_coefficient: float,
+                 wall_friction: bool, correlation_length: bool):
+        self.e, self.alpha, self.c = params.e, params.alpha, params.c
+        self.mu_w, self.W = (params.mu_w, params.W) if wall_friction else (0.0, math.inf)
+        self.correlation = correlation_length
+        self.tan, self.cos = tan_theta, 1.0 / math.sqrt(1.0 + tan_theta ** 2)
+        self.a = dense_coefficient
+        self.m0 = float(conductivity_function_dense(self.e))
+
+    def closures(self, p, T, s):
+        T = np.maximum(T, 1e-300)
+        nu = np.maximum(volume_fraction(p / T, self.e, self.a), 1e-300)
+        G = radial_distribution(nu, self.a)
+        sqT = np.sqrt(T)
+        eta = 8.0 * viscosity_function(self.e, G) / (5.0 * SQRT_PI) * nu * G * sqT
+        kappa = 4.0 / SQRT_PI * nu * G * conductivity_function(self.e, G) * sqT
+        L = np.maximum(1.0, 0.5 * self.c * np.cbrt(G) * np.abs(s / eta) / sqT) if self.correlation else np.ones_like(G)
+        gamma = 12.0 / SQRT_PI * nu * G / L * (1.0 - self.e ** 2) * T * sqT
+        return nu, eta, kappa, L, gamma
+
+    def rhs(self, xi, y, params):
+        p0 = params[0]
+        p = xi * p0
+        s, u, T, Q = y
+        nu, eta, kappa, L, gamma = self.closures(p, T, s)
+        dydp = -1.0 / (nu * self.cos)
+        return p0 * np.vstack([self.tan - 2.0 * self.mu_w * p / (self.W * nu * self.cos),
+                               (s / eta) * dydp, -(Q / kappa) * dydp, (s * s / eta - gamma) * dydp])
+
+    def bc(self, top, bed, params):
+        p0 = params[0]
+        _, _, L0, _ = self.closures(np.array([p0]), np.array([bed[2]]), np.array([bed[0]]))[1:]
+        q0 = -2.0 * p0 * math.sqrt(max(bed[2], 0.0)) / float(L0[0]) * math.sqrt(3.0 * (1.0 - self.e) * self.m0 / math.pi)
+        return np.array([top[0], top[3], bed[1], bed[0] - self.alpha * p0, bed[3] - q0])
+
+
+def _initial_guess(params: TheoryParameters, tan_theta: float, xi):
+    sol = solve_analytical(params, [tan_theta])
+    prof = sol.profiles(n_dense=200, n_diffuse=50)
+    p0 = max(float(sol.p_0[0]), 1e-3)
+    p = prof.p[0][::-1]  # increasing from the top
+    order = np.argsort(p, kind="stable")
+    p, ratio, u, T = p[order], prof.stress_ratio[0][::-1][order], prof.u[0][::-1][order], prof.T[0][::-1][order]
+    pp = xi * p0
+    T_guess = np.maximum(np.interp(pp, p, T), 1e-3)
+    s_guess = np.interp(pp, p, ratio) * pp
+    u_guess = np.interp(pp, p, u)
+    Q_guess = np.zeros_like(xi)
+    return np.vstack([s_guess, u_guess, T_guess, Q_guess]), p0
+
+
+def solve_full(params: TheoryParameters, tan_theta: float, cutoff: float = 1e-6, tol: float = 1e-4,
+               max_nodes: int = 20000, dense_coefficient: float = CONTINUOUS_G_COEFFICIENT, guess=None,
+               wall_friction: bool = True, correlation_length: bool = True) -> FullSolution:
+    """The full solution at one inclination (module docstring). ``guess`` is an earlier
+    FullSolution (continuation); otherwise the analytical solution is the first guess.
+
+    Effects, each explicit: ``wall_friction`` (off: W → ∞), ``correlation_length`` (off: L = 1),
+    ``dense_coefficient`` of G (the paper's 0.63 or the continuous default). The Garzó–Dufty dν/dy
+    term of the energy flux is not included (THEORY.md gives no coefficient for it)."""
+    system = _System(params, tan_theta, dense_coefficient, wall_friction, correlation_length)
+    xi = np.concatenate([np.geomspace(cutoff, 0.05, 40), np.linspace(0.05, 1.0, 60)[1:]])
+    if guess is not None and guess.success:
+        g = guess.profiles
+        y0 = np.vstack([np.interp(xi, g["xi"], g[k]) for k in ("s", "u", "T", "Q")])
+        p0 = guess.p_0
+    else:
+        y0, p0 = _initial_guess(params, tan_theta, xi)
+    try:
+        with np.errstate(all="ignore"):
+            res = solve_bvp(system.rhs, system.bc, xi, y0, p=[p0], tol=tol, max_nodes=max_nodes)
+    except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+        return FullSolution(False, 3, f"solver error: {exc}")
+    if not res.success:
+        return FullSolution(False, res.status, res.message)
+    s, u, T, Q = res.y
+    p0 = float(res.p[0])
+    if not (np.all(np.isfinite(res.y)) and p0 > 0 and np.all(T > 0)):
+        return FullSolution(False, 4, "converged to a non-physical solution (non-positive p_0 or T)")
+    p = res.x * p0
+    nu, eta, kappa, L, gamma = system.closures(p, T, s)
+    # y from the bed upwards: y(p) = ∫_p^{p0} dp / (ν cos θ)
+    inv = 1.0 / (nu * system.cos)
+    y = -cumulative_trapezoid(inv[::-1], p[::-1], initial=0.0)[::-1]
+    y = y - y[-1]
+    q = float(np.trapezoid(u, p)) / system.cos
+    depths = {f"nu={lvl:g}": float(np.interp(lvl, nu, y)) if nu.max() > lvl else 0.0 for lvl in DEPTH_LEVELS}
+    # the paper's h applied to the full profiles: the top H of the dense algebraic layer (the highest
+    # point with L > 1) plus the diffuse layer its pressure holds at ν = 0.6 → 0 (Eq. 9)
+    dense = np.flatnonzero(L > 1.0 + 1e-9)
+    k = int(dense[0]) if dense.size else p.size - 1  # xi ascending: the first index is the highest point
+    depths["paper"] = float(y[k] + p[k] / (0.3 * system.cos))
+    depths["dense_layer"] = float(y[k])
+    profiles = {"xi": res.x, "p": p, "y": y, "s": s, "u": u, "T": T, "Q": Q, "nu": nu, "L": L,
+                "stress_ratio": s / p}
+    return FullSolution(True, 0, res.message, p0, p0 / system.cos, q, depths, profiles,
+                        float(np.max(res.rms_residuals)))
+
+
+def sweep_full(params: TheoryParameters, tan_thetas, max_halvings: int = 4, **options) -> list[FullSolution]:
+    """Full solutions along increasing inclinations by continuation: each solves from the previous
+    one; a failed step is retried from intermediate inclinations (halving the step up to
+    ``max_halvings`` times), and a case that still fails is returned with its status and message."""
+    order = np.argsort(tan_thetas)
+    results: list = [None] * len(tan_thetas)
+    previous, t_prev = None, None
+    for i in order:
+        t = float(tan_thetas[i])
+        sol = solve_full(params, t, guess=previous, **options)
+        if not sol.success and previous is not None:
+            for halvings in range(1, max_halvings + 1):
+                guess, ok = previous, True
+                for j in range(1, 2 ** halvings + 1):
+                    step = solve_full(params, t_prev + (t - t_prev) * j / 2 ** halvings, guess=guess, **options)
+                    if not step.success:
+                        ok = False
+                        break
+                    guess = step
+                if ok:
+                    sol = guess
+                    break
+        results[i] = sol
+        if sol.success:
+            previous, t_prev = sol, t
+    return results

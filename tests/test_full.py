@@ -1,0 +1,111 @@
+"""The full boundary-value solution (THEORY.md §4): cutoff independence, convergence under refinement,
+the global energy balance, the scaling with W, the limits it uses, and the hard cases."""
+import math
+
+import numpy as np
+import pytest
+
+from surfaceflow import constitutive as ct
+from surfaceflow.full import CONTINUOUS_G_COEFFICIENT, _System, solve_full, sweep_full, volume_fraction
+from surfaceflow.parameters import TheoryParameters
+
+REF = TheoryParameters()
+
+
+@pytest.fixture(scope="module")
+def at_half():
+    return solve_full(REF, 0.5)
+
+
+def test_converges_and_reports_success(at_half):
+    assert at_half.success and at_half.status == 0 and "converged" in at_half.message
+    assert at_half.holdup == pytest.approx(at_half.p_0 * math.sqrt(1.25))
+    assert 0 < at_half.q and all(v > 0 for v in at_half.depths.values())
+
+
+def test_results_do_not_depend_on_the_surface_cutoff():
+    a, b = solve_full(REF, 0.5, cutoff=1e-6), solve_full(REF, 0.5, cutoff=1e-9)
+    assert a.holdup == pytest.approx(b.holdup, rel=1e-5)
+    assert a.q == pytest.approx(b.q, rel=1e-4)
+    assert a.depths["nu=0.1"] == pytest.approx(b.depths["nu=0.1"], rel=1e-4)
+
+
+def test_tolerance_refinement_converges():
+    coarse, fine = solve_full(REF, 0.5, tol=1e-3), solve_full(REF, 0.5, tol=1e-5)
+    assert coarse.success and fine.success
+    assert coarse.holdup == pytest.approx(fine.holdup, rel=1e-5)
+    assert coarse.q == pytest.approx(fine.q, rel=1e-3)
+
+
+def test_global_energy_balance_closes(at_half):
+    """∫ (s du/dy − Γ) dy over the layer equals the net flux through its boundaries, Q_top − Q_bed = −Q_0."""
+    pr = at_half.profiles
+    system = _System(REF, 0.5, CONTINUOUS_G_COEFFICIENT, True, True)
+    nu, eta, kappa, L, gamma = system.closures(pr["p"], pr["T"], pr["s"])
+    source = (pr["s"] ** 2 / eta - gamma) / (nu * system.cos)  # per unit p (dy = dp / (ν cos θ))
+    produced = np.trapezoid(source, pr["p"])
+    assert produced == pytest.approx(-(pr["Q"][-1] - pr["Q"][0]), rel=2e-3)
+    assert pr["Q"][-1] < 0  # energy flows into the bed
+
+
+def test_the_profiles_meet_the_boundary_conditions(at_half):
+    pr = at_half.profiles
+    assert abs(pr["s"][0]) < 1e-12 and abs(pr["Q"][0]) < 1e-12 and abs(pr["u"][-1]) < 1e-12
+    assert pr["stress_ratio"][-1] == pytest.approx(REF.alpha, rel=1e-6)
+    assert pr["y"][-1] == 0 and np.all(np.diff(pr["y"]) < 0)  # y falls from the top to the bed
+    assert 0.55 < pr["nu"][-1] < 0.6 and pr["nu"][0] < 1e-3
+
+
+def test_scaling_with_W_at_fixed_inclination():
+    small, large = solve_full(TheoryParameters(W=57), 0.5), solve_full(TheoryParameters(W=570), 0.5)
+    assert small.depths["nu=0.5"] / 57 == pytest.approx(large.depths["nu=0.5"] / 570, rel=0.05)
+    assert small.q / 57 ** 2.5 == pytest.approx(large.q / 570 ** 2.5, rel=0.1)
+
+
+def test_the_solver_uses_the_constitutive_limits():
+    system = _System(REF, 0.5, CONTINUOUS_G_COEFFICIENT, True, True)
+    p, T = np.array([1e-7]), np.array([2.0])
+    nu, eta, kappa, L, gamma = system.closures(p, T, np.array([0.0]))
+    assert nu[0] == pytest.approx(p[0] / T[0], rel=1e-5)  # dilute: ν → p/T
+    e = REF.e
+    assert eta[0] == pytest.approx(5 * math.sqrt(math.pi * 2.0) / (4 * (13 + 12 * e - e * e)), rel=1e-4)
+    assert kappa[0] == pytest.approx(25 * math.sqrt(math.pi * 2.0) / (4 * (1 + e) * (9 + 7 * e)), rel=1e-4)
+    assert L[0] == 1.0
+    r = np.array([0.3, 3.0, 30.0])
+    nu = volume_fraction(r, e, CONTINUOUS_G_COEFFICIENT)
+    np.testing.assert_allclose(nu * (1 + 2 * (1 + e) * ct.radial_distribution(nu, CONTINUOUS_G_COEFFICIENT)), r, rtol=1e-9)
+
+
+def test_continuation_crosses_k_and_q_increases():
+    t = np.arange(0.54, 0.66, 0.02)
+    sols = sweep_full(REF, t)
+    assert all(s.success for s in sols)
+    q = [s.q for s in sols]
+    assert all(b > a for a, b in zip(q, q[1:]))
+    assert all(np.isfinite(s.holdup) for s in sols)
+
+
+def test_effects_switch_explicitly():
+    # without wall friction (W → ∞) a steady flow of finite depth does not exist, and without the
+    # correlation length the stress ratio cannot fall from k to α: both are reported, not returned as numbers
+    base = solve_full(REF, 0.5)
+    for effect in ({"wall_friction": False}, {"correlation_length": False}):
+        sol = solve_full(REF, 0.5, guess=base, **effect)
+        assert not sol.success and sol.status != 0 and sol.message and math.isnan(sol.q)
+    # the paper's discontinuous G (0.63) against the continuous one: converged at tol 1e-3, a measured
+    # difference far below the model error
+    paper = solve_full(REF, 0.5, tol=1e-3, dense_coefficient=0.63)
+    assert paper.success
+    assert paper.holdup == pytest.approx(base.holdup, rel=1e-3) and paper.q == pytest.approx(base.q, rel=1e-3)
+    assert paper.holdup != base.holdup
+
+
+@pytest.mark.parametrize("params, t", [(TheoryParameters(e=0.3), 0.8), (TheoryParameters(W=5), 0.62),
+                                        (TheoryParameters(W=1000), 0.5), (TheoryParameters(mu_w=0.05), 0.45),
+                                        (TheoryParameters(mu_w=1.0), 0.6)])
+def test_hard_cases_converge_or_say_why(params, t):
+    sol = solve_full(params, t)
+    if sol.success:
+        assert np.isfinite(sol.holdup) and sol.holdup > 0 and sol.q > 0
+    else:
+        assert sol.status != 0 and sol.message and math.isnan(sol.holdup)
