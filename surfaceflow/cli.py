@@ -52,6 +52,8 @@ def _build_parser() -> argparse.ArgumentParser:
     predict.add_argument("--tan-theta", type=float, nargs="+", required=True, metavar="T",
                          help="inclinations tan(theta) >= 0")
     _add_theory_parameters(predict)
+    predict.add_argument("--method", choices=("analytical", "full"), default="analytical",
+                         help="the paper's approximate analytical solution, or the full boundary-value solution")
     predict.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     predict.set_defaults(func=_cmd_predict)
 
@@ -158,7 +160,8 @@ def _prediction(params: TheoryParameters, tan_theta) -> dict:
 def _format_table(result: dict) -> str:
     par = result["parameters"]
     lines = [
-        "Berzi & Jenkins (2011) analytical solution (units: d, rho_p, g)",
+        f"Berzi & Jenkins (2011) {'full boundary-value' if result.get('method') == 'full' else 'analytical'} "
+        "solution (units: d, rho_p, g)",
         "parameters: " + ", ".join(f"{k}={v:g}" for k, v in par.items()),
         f"k = {result['k']:.4f}   h_stop = {result['h_stop']:.4f}   tan(theta_stop) = {result['tan_theta_stop']:.4f}"
         f"   (theta_stop = {math.degrees(math.atan(result['tan_theta_stop'])):.2f} deg)",
@@ -168,12 +171,41 @@ def _format_table(result: dict) -> str:
     lines.append(f"{'tan_theta':>9} {'deg':>6} {'regime':>13} " + " ".join(f"{c:>11}" for c in cols[1:]))
     for row in result["solutions"]:
         lines.append(f"{row['tan_theta']:9.4f} {math.degrees(math.atan(row['tan_theta'])):6.2f} {row['regime']:>13} "
-                     + " ".join(f"{row[c]:11.5g}" for c in cols[1:]))
+                     + " ".join(f"{row[c]:11.5g}" if row[c] is not None else f"{'failed':>11}" for c in cols[1:]))
     return "\n".join(lines)
 
 
+def _full_prediction(params: TheoryParameters, tan_theta) -> dict:
+    """The JSON of ``predict --method full``: the analytical keys from the full solution (H: top of the
+    dense algebraic layer, where L reaches 1; h: the paper's depth applied to it), with status and
+    message per angle and the profiles; no_flow below the analytical stopping angle (Eq. 24)."""
+    from .full import sweep_full
+
+    result = _prediction(params, tan_theta)
+    flowing = [i for i, row in enumerate(result["solutions"]) if row["regime"] != "no_flow"]
+    sols = sweep_full(params, [result["solutions"][i]["tan_theta"] for i in flowing])
+    for row in result["solutions"]:
+        row.update({k: 0.0 for k in ("H", "h", "p_0", "p_H", "u_H", "q_H", "q")}, G_bar=None, status=0,
+                   message="below the stopping angle", profiles=None)
+    for i, sol in zip(flowing, sols):
+        row = result["solutions"][i]
+        if not sol.success:
+            row.update({k: None for k in ("H", "h", "p_0", "p_H", "u_H", "q_H", "q")}, status=sol.status,
+                       message=sol.message)
+            continue
+        pr = sol.profiles
+        row.update(H=sol.depths["dense_layer"], h=sol.depths["paper"], p_0=sol.p_0, p_H=sol.p_H, u_H=sol.u_H,
+                   q_H=sol.q_H, q=sol.q, status=0, message=sol.message,
+                   depths={k: v for k, v in sol.depths.items()}, holdup=sol.holdup,
+                   profiles={k: pr[k].tolist() for k in ("y", "p", "u", "nu", "T", "stress_ratio", "L")})
+    result["method"] = "full"
+    return result
+
+
 def _cmd_predict(args) -> int:
-    result = _prediction(_theory_parameters(args), np.asarray(args.tan_theta))
+    params = _theory_parameters(args)
+    tan_theta = np.asarray(args.tan_theta)
+    result = _full_prediction(params, tan_theta) if args.method == "full" else _prediction(params, tan_theta)
     if args.json:
         print(json.dumps(result, allow_nan=False))
     else:

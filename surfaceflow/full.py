@@ -60,6 +60,9 @@ class FullSolution:
     status: int
     message: str
     p_0: float = float("nan")
+    p_H: float = float("nan")
+    u_H: float = float("nan")
+    q_H: float = float("nan")
     holdup: float = float("nan")
     q: float = float("nan")
     depths: dict = field(default_factory=dict)
@@ -161,10 +164,11 @@ def solve_full(params: TheoryParameters, tan_theta: float, cutoff: float = 1e-6,
     k = int(dense[0]) if dense.size else p.size - 1  # xi ascending: the first index is the highest point
     depths["paper"] = float(y[k] + p[k] / (0.3 * system.cos))
     depths["dense_layer"] = float(y[k])
+    q_dense = float(np.trapezoid(u[k:], p[k:])) / system.cos
     profiles = {"xi": res.x, "p": p, "y": y, "s": s, "u": u, "T": T, "Q": Q, "nu": nu, "L": L,
                 "stress_ratio": s / p}
-    return FullSolution(True, 0, res.message, p0, p0 / system.cos, q, depths, profiles,
-                        float(np.max(res.rms_residuals)))
+    return FullSolution(True, 0, res.message, p0, float(p[k]), float(u[k]), q_dense, p0 / system.cos, q, depths,
+                        profiles, float(np.max(res.rms_residuals)))
 
 
 def sweep_full(params: TheoryParameters, tan_thetas, max_halvings: int = 4, **options) -> list[FullSolution]:

@@ -113,3 +113,14 @@ def test_bad_scene_files_are_one_line_exit_2(tmp_path, text, message):
 def test_unknown_builtin_scene():
     out = run("scene", "show", "nosuch")
     assert out.returncode == 2 and "not a built-in scene" in out.stderr
+
+
+def test_predict_full_gives_the_same_keys_plus_profiles():
+    out = run("predict", "--tan-theta", "0.3", "0.55", "0.65", "--method", "full", "--json")
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    assert result["method"] == "full" and [s["regime"] for s in result["solutions"]] == ["no_flow", "dense", "dense+diffuse"]
+    for s in result["solutions"][1:]:
+        assert s["status"] == 0 and {"H", "h", "p_0", "p_H", "u_H", "q_H", "q"} <= set(s)
+        assert len(s["profiles"]["y"]) == len(s["profiles"]["u"]) > 10
+    assert result["solutions"][2]["q"] > result["solutions"][1]["q"] > 0
