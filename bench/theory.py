@@ -1,7 +1,8 @@
 """Angles per second of the vectorised analytical solution against the same formulas angle by angle.
 
 Run: .venv/bin/python bench/theory.py [--n 1000000] [--n-scalar 20000]
-Prints both rates and their ratio, measured in this one run. Both compute the same ten outputs per
+Prints both rates and their ratio, measured in this one run, and the full solution's time for one
+case and for a sweep of angles by continuation. Both compute the same ten outputs per
 angle (regime, H, h, p_H, p_0, Ḡ, A, u_H, q_H, q), and the run checks that they agree.
 """
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 
 from surfaceflow.analytical import critical_stress_ratio, solve_analytical, stopping_angle
 from surfaceflow.constitutive import viscosity_function_dense
+from surfaceflow.full import solve_full, sweep_full
 from surfaceflow.parameters import TheoryParameters
 
 
@@ -68,9 +70,20 @@ def main() -> None:
         np.testing.assert_allclose(column, getattr(sol, name)[: args.n_scalar], rtol=1e-10, atol=1e-12,
                                    err_msg=name)
 
+    start = time.perf_counter()
+    one = solve_full(p, 0.5)
+    single = time.perf_counter() - start
+    sweep_angles = np.arange(0.44, 0.80, 0.02)
+    start = time.perf_counter()
+    sweep = sweep_full(p, sweep_angles)
+    swept = time.perf_counter() - start
+    assert one.success and all(s.success for s in sweep)
+
     print(f"vectorised: {vector_rate:.3e} angles/s over {args.n} angles (best of {args.repeat})")
     print(f"scalar loop: {scalar_rate:.3e} angles/s over {len(ts)} angles")
     print(f"ratio vectorised/scalar: {vector_rate / scalar_rate:.1f}x")
+    print(f"full solution (tol 1e-4): one case {single:.2f} s ({1 / single:.2f} cases/s); a sweep of "
+          f"{sweep_angles.size} angles by continuation {swept:.1f} s")
 
 
 if __name__ == "__main__":

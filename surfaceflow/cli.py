@@ -10,6 +10,7 @@ import errno
 import json
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -62,6 +63,10 @@ def _build_parser() -> argparse.ArgumentParser:
     figure.add_argument("-o", "--output", required=True, help="output file (.png, .pdf or .svg)")
     _add_theory_parameters(figure)
     figure.set_defaults(func=_cmd_figure)
+
+    accuracy = sub.add_parser("accuracy", help="the analytical solution against the full solution")
+    accuracy.add_argument("-o", "--output", required=True, help="directory for accuracy.{json,md,png}")
+    accuracy.set_defaults(func=_cmd_accuracy)
 
     scene = sub.add_parser("scene", help="the built-in scenes")
     scene_sub = scene.add_subparsers(dest="scene_command", required=True, parser_class=_Parser)
@@ -229,6 +234,15 @@ def _cmd_figure(args) -> int:
     return 0
 
 
+def _cmd_accuracy(args) -> int:
+    from .accuracy import accuracy_table, write_accuracy
+
+    written = write_accuracy(args.output, accuracy_table())
+    print((Path(args.output) / "accuracy.md").read_text(), end="")
+    print(f"wrote {args.output}/{{{','.join(written)}}}")
+    return 0
+
+
 def _cmd_scene_list(args) -> int:
     from dem_cases import builtin_scene_names, builtin_scene_text
 
@@ -249,8 +263,6 @@ def _cmd_scene_show(args) -> int:
 
 
 def _cmd_render(args) -> int:
-    from pathlib import Path
-
     from dem_cases import get_scene
     from liggghts_inputs.render import render
     from liggghts_inputs.run import write_inputs
@@ -361,8 +373,6 @@ def _cmd_campaign_run(args) -> int:
 
 
 def _cmd_campaign_status(args) -> int:
-    from pathlib import Path
-
     from analysis.campaign import status
     from dem_cases.campaign import load_campaign
 

@@ -109,3 +109,17 @@ def test_hard_cases_converge_or_say_why(params, t):
         assert np.isfinite(sol.holdup) and sol.holdup > 0 and sol.q > 0
     else:
         assert sol.status != 0 and sol.message and math.isnan(sol.holdup)
+
+
+def test_accuracy_table_and_files(tmp_path):
+    import json
+
+    from surfaceflow.accuracy import accuracy_table, write_accuracy
+    table = accuracy_table(angles=(0.5, 0.65), tolerances=(1e-3, 1e-4))
+    assert [r["converged"] for r in table["rows"]] == [True, True]
+    err = table["rows"][0]["analytical_error"]
+    assert set(err) == {"holdup", "q", "depth_nu=0.5", "depth_nu=0.1", "depth_nu=0.01", "depth_paper"}
+    assert abs(err["holdup"]) < 0.05  # the analytical holdup is close; q is not (the model error, measured)
+    written = write_accuracy(tmp_path, table)
+    assert json.loads((tmp_path / "accuracy.json").read_text())["rows"][1]["tan_theta"] == 0.65
+    assert (tmp_path / "accuracy.png").read_bytes()[:4] == b"\x89PNG" and "accuracy.md" in written
