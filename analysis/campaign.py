@@ -11,6 +11,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -102,8 +103,7 @@ def run_campaign(campaign: Campaign, campaign_text: str, root, jobs: int = 1, np
     progress = progress or (lambda text: print(text, file=sys.stderr, flush=True))
     root = Path(root)
     with directory_lock(root):
-        write_text_atomic(root / "campaign.toml", campaign_text)
-        todo = [c for c in campaign.cases if case_state(c, root)["state"] in ("pending", "failed")]
+        todo = prepare_cases(campaign, campaign_text, root)
         total, done = len(campaign.cases), len(campaign.cases) - len(todo)
         running: dict = {}
         last = 0.0
@@ -111,8 +111,6 @@ def run_campaign(campaign: Campaign, campaign_text: str, root, jobs: int = 1, np
             while todo and len(running) < jobs:
                 case = todo.pop(0)
                 directory = root / case.directory
-                directory.mkdir(parents=True, exist_ok=True)
-                write_text_atomic(directory / "scene.toml", case.scene.to_toml())
                 log = open(directory / "verify.log", "w")
                 running[case.directory] = (case, log, subprocess.Popen(
                     [sys.executable, "-m", "surfaceflow", "verify", str(directory / "scene.toml"), "-o",
@@ -132,3 +130,61 @@ def run_campaign(campaign: Campaign, campaign_text: str, root, jobs: int = 1, np
                 progress(f"campaign [{bar}] {done}/{total} finished; running {stages}")
             time.sleep(0.5)
         return status(campaign, root)
+
+
+def prepare_cases(campaign: Campaign, campaign_text: str, root: Path) -> list:
+    """Write campaign.toml and each pending or failed case's scene.toml; return those cases."""
+    root.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(root / "campaign.toml", campaign_text)
+    todo = [c for c in campaign.cases if case_state(c, root)["state"] in ("pending", "failed")]
+    for case in todo:
+        (root / case.directory).mkdir(parents=True, exist_ok=True)
+        write_text_atomic(root / case.directory / "scene.toml", case.scene.to_toml())
+    return todo
+
+
+def write_slurm(campaign: Campaign, campaign_text: str, root, np_ranks: int = 1, partition: str | None = None,
+                time_limit: str | None = None) -> Path | None:
+    """A SLURM job-array script: one array task per case not done yet, each running the verify pipeline
+    on ``np_ranks`` ranks (``mpirun`` inside an allocation of that many tasks). Results land in the
+    campaign layout, so ``campaign status`` works unchanged. Returns the script, or None if every case
+    is done."""
+    check_ranks(np_ranks)
+    for name, value, pattern in (("--partition", partition, r"[A-Za-z0-9_.-]{1,64}"),
+                                 ("--time", time_limit, r"[0-9:-]{1,16}")):
+        if value is not None and not re.fullmatch(pattern, value):
+            raise InputError(f"{name}={value!r}: expected {pattern}")
+    root = Path(root).resolve()
+    with directory_lock(root):
+        todo = prepare_cases(campaign, campaign_text, root)
+        if not todo:
+            return None
+        slurm = root / "slurm"
+        slurm.mkdir(exist_ok=True)
+        write_text_atomic(slurm / "cases.txt", "".join(f"{c.directory}\n" for c in todo))
+        lines = ["#!/bin/bash", f"#SBATCH --job-name=surfaceflow-{campaign.name}"[:80],
+                 f"#SBATCH --array=0-{len(todo) - 1}", f"#SBATCH --ntasks={np_ranks}", "#SBATCH --cpus-per-task=1",
+                 f"#SBATCH --output={slurm}/task-%a.out"]
+        if partition:
+            lines.append(f"#SBATCH --partition={partition}")
+        if time_limit:
+            lines.append(f"#SBATCH --time={time_limit}")
+        lines += ["set -euo pipefail",
+                  f'case=$(sed -n "$((SLURM_ARRAY_TASK_ID + 1))p" {slurm}/cases.txt)',
+                  f'exec {sys.executable} -m surfaceflow verify "{root}/$case/scene.toml" -o "{root}/$case" '
+                  f"--np {np_ranks}"]
+        write_text_atomic(slurm / "job.sh", "\n".join(lines) + "\n")
+        (slurm / "job.sh").chmod(0o755)
+    return slurm / "job.sh"
+
+
+def submit(script: Path) -> str:
+    """sbatch the script; return the job id."""
+    import shutil
+    if shutil.which("sbatch") is None:
+        raise InputError("sbatch is not installed (no SLURM here): run the script on the cluster, or "
+                         "apt-get install -y slurm-wlm for a local one")
+    out = subprocess.run(["sbatch", "--parsable", str(script)], capture_output=True, text=True)
+    if out.returncode != 0:
+        raise InputError(f"sbatch refused the job: {' '.join(out.stderr.split())[:200]}")
+    return out.stdout.strip().split(";")[0]

@@ -31,7 +31,7 @@ from pathlib import Path
 from surfaceflow.parameters import InputError
 
 from . import builtin_scene_names, builtin_scene_text
-from .scene import SCHEMA, Scene, _nearest, scene_from_mapping
+from .scene import NAME_PATTERN, SCHEMA, Scene, _nearest, scene_from_mapping
 
 COMBINATIONS = ("grid", "zip")
 MAX_CASES = 10_000
@@ -65,6 +65,8 @@ def campaign_from_mapping(data: dict) -> Campaign:
         if key not in allowed:
             raise InputError(f"unknown campaign key {key!r}{_nearest(key, allowed)}")
     name = data.get("name", "campaign")
+    if not isinstance(name, str) or not NAME_PATTERN.match(name):
+        raise InputError(f"name={name!r}: expected 1-64 letters, digits, '-' or '_', starting with a letter or digit")
     base = data.get("base")
     if not isinstance(base, str) or base not in builtin_scene_names():
         raise InputError(f"base={base!r}: expected a built-in scene name ({', '.join(builtin_scene_names())})")

@@ -132,6 +132,14 @@ def _build_parser() -> argparse.ArgumentParser:
     crun.add_argument("--jobs", type=int, default=1, help="cases at a time (default 1)")
     crun.add_argument("--np", type=int, default=1, help="MPI ranks per case (default 1)")
     crun.set_defaults(func=_cmd_campaign_run)
+    cslurm = csub.add_parser("slurm", help="write (and with --submit, sbatch) a SLURM job array of the cases")
+    cslurm.add_argument("file", help="a built-in campaign name or a campaign TOML file")
+    cslurm.add_argument("-o", "--output", required=True, help="campaign directory")
+    cslurm.add_argument("--np", type=int, default=1, help="MPI ranks (SLURM tasks) per case")
+    cslurm.add_argument("--partition", default=None)
+    cslurm.add_argument("--time", default=None, help="time limit per case, e.g. 02:00:00")
+    cslurm.add_argument("--submit", action="store_true", help="submit with sbatch")
+    cslurm.set_defaults(func=_cmd_campaign_slurm)
     cstatus = csub.add_parser("status", help="done / running / failed / pending cases of a campaign directory")
     cstatus.add_argument("directory")
     cstatus.set_defaults(func=_cmd_campaign_status)
@@ -370,6 +378,21 @@ def _cmd_campaign_run(args) -> int:
     result = run_campaign(campaign, campaign_text(args.file), args.output, jobs=args.jobs, np_ranks=args.np)
     _print_status(result)
     return 0 if set(result["counts"]) <= {"done"} else 1
+
+
+def _cmd_campaign_slurm(args) -> int:
+    from analysis.campaign import submit, write_slurm
+    from dem_cases.campaign import campaign_text, load_campaign
+
+    script = write_slurm(load_campaign(args.file), campaign_text(args.file), args.output, args.np,
+                         args.partition, args.time)
+    if script is None:
+        print("every case is done: nothing to submit")
+        return 0
+    print(f"wrote {script}")
+    if args.submit:
+        print(f"submitted job {submit(script)}")
+    return 0
 
 
 def _cmd_campaign_status(args) -> int:
