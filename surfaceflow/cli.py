@@ -140,6 +140,9 @@ def _build_parser() -> argparse.ArgumentParser:
     cslurm.add_argument("--time", default=None, help="time limit per case, e.g. 02:00:00")
     cslurm.add_argument("--submit", action="store_true", help="submit with sbatch")
     cslurm.set_defaults(func=_cmd_campaign_slurm)
+    csummary = csub.add_parser("summary", help="summary.h5 and the scaling figures of the done cases")
+    csummary.add_argument("directory")
+    csummary.set_defaults(func=_cmd_campaign_summary)
     cstatus = csub.add_parser("status", help="done / running / failed / pending cases of a campaign directory")
     cstatus.add_argument("directory")
     cstatus.set_defaults(func=_cmd_campaign_status)
@@ -395,14 +398,34 @@ def _cmd_campaign_slurm(args) -> int:
     return 0
 
 
-def _cmd_campaign_status(args) -> int:
-    from analysis.campaign import status
+def _campaign_of(directory: str):
     from dem_cases.campaign import load_campaign
 
-    path = Path(args.directory) / "campaign.toml"
+    path = Path(directory) / "campaign.toml"
     if not path.is_file():
-        raise InputError(f"{args.directory}: not a campaign directory (no campaign.toml)")
-    _print_status(status(load_campaign(path), Path(args.directory)))
+        raise InputError(f"{directory}: not a campaign directory (no campaign.toml)")
+    return load_campaign(path)
+
+
+def _cmd_campaign_summary(args) -> int:
+    from analysis.summary import summary_rows, write_summary
+
+    campaign = _campaign_of(args.directory)
+    written = write_summary(campaign, Path(args.directory))
+    rows = summary_rows(campaign, Path(args.directory))
+    print(f"{'case':36s} {'holdup':>8} {'theory':>8} {'full':>8} {'q':>9} {'theory':>9} {'full':>9} {'mu_w eff':>8}")
+    for r in rows:
+        print(f"{r['label']:36s} {r['holdup'] or float('nan'):8.3f} {r.get('analytical_holdup', float('nan')):8.3f} "
+              f"{r.get('full_holdup', float('nan')):8.3f} {r['flow_rate']:9.3f} {r.get('analytical_q', float('nan')):9.3f} "
+              f"{r.get('full_q', float('nan')):9.3f} {r['effective_wall_friction'] or float('nan'):8.3f}")
+    print(f"wrote {args.directory}/{{{','.join(written)}}}")
+    return 0
+
+
+def _cmd_campaign_status(args) -> int:
+    from analysis.campaign import status
+
+    _print_status(status(_campaign_of(args.directory), Path(args.directory)))
     return 0
 
 

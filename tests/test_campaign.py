@@ -84,3 +84,13 @@ def test_a_campaign_killed_mid_case_resumes_and_finishes_every_case(tmp_path):
     final = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "status", str(out)],
                            capture_output=True, text=True)
     assert final.stdout.strip().splitlines()[-1] == "4 done"
+    summary = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "summary", str(out)],
+                             capture_output=True, text=True)
+    assert summary.returncode == 0, summary.stderr
+    import h5py
+    with h5py.File(out / "summary.h5") as h5:
+        cases = h5["cases"]
+        assert cases["tan_theta"].shape == (4,) and {"holdup", "holdup_stderr", "flow_rate", "analytical_q",
+                                                      "effective_wall_friction", "W"} <= set(cases)
+        assert sorted(cases["W"][()]) == [4.0, 4.0, 5.0, 5.0]
+    assert (out / "flow_rate.png").exists() and (out / "scaling.png").exists()

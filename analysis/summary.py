@@ -1,0 +1,145 @@
+"""`surfaceflow campaign summary DIR`: one row per finished case, and the paper's figures with DEM points.
+
+``summary.h5``: the group ``/cases`` holds one dataset per column, one row per done case (label,
+directory, tan_theta, W, mu_w (the particle–wall friction), e_n, friction; the DEM's holdup, depths,
+flow rate, surface velocity, effective wall friction and measured alpha, each with ``<name>_stderr``;
+the analytical and the full theory's holdup, depth (ν = 0.1 convention) and q, with the comparison's
+parameters: e = e_n, α measured, c = 0.5, μ_w the particle–wall friction). Figures: q against tan θ per
+W (Fig. 2 style), h/W against q/W^{5/2} (Fig. 3 style) and, where some case does not flow, tan θ_stop
+against W (Fig. 4 style); written atomically.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from dem_cases.campaign import Campaign
+from surfaceflow.analytical import NO_FLOW, solve_analytical, stopping_angle
+from surfaceflow.atomic import atomic_path
+from surfaceflow.full import solve_full
+from surfaceflow.parameters import InvalidParameter, TheoryParameters
+
+from .campaign import case_state
+
+MEASURED = ("holdup", "flow_rate", "surface_velocity", "depth_nu=0.5", "depth_nu=0.1", "depth_paper",
+            "effective_wall_friction", "alpha")
+
+
+def _theory(p: dict, W: float, tan_theta: float) -> dict:
+    """Analytical and full predictions with the comparison's parameters; {} where the theory does not
+    apply (e.g. a measured α out of range, k ≤ α)."""
+    out = {}
+    try:
+        params = TheoryParameters(e=p["e"], alpha=p["alpha"], c=p["c"], mu_w=p["mu_w"], W=W)
+        sol = solve_analytical(params, [tan_theta])
+        out.update(analytical_holdup=float(sol.holdup[0]), analytical_q=float(sol.q[0]),
+                   analytical_depth=float(sol.H[0] + (sol.h[0] - sol.H[0]) * (1 - 0.1 / 0.6)))
+        if sol.regime[0] == NO_FLOW:  # the full problem has no stopping criterion: Eq. (24) decides
+            out.update(full_holdup=0.0, full_q=0.0, full_depth=0.0)
+            return out
+        full = solve_full(params, tan_theta)
+        if full.success:
+            out.update(full_holdup=full.holdup, full_q=full.q, full_depth=full.depths["nu=0.1"])
+    except InvalidParameter:
+        pass
+    return out
+
+
+def summary_rows(campaign: Campaign, root: Path) -> list[dict]:
+    rows = []
+    for case in campaign.cases:
+        if case_state(case, root)["state"] != "done":
+            continue
+        report = json.loads((root / case.directory / "report.json").read_text())
+        scene = case.scene
+        row = {"label": case.label, "directory": case.directory, "tan_theta": scene.tan_theta,
+               "W": scene["sidewalls.gap"], "mu_w": scene.wall_friction, "e_n": scene["material.restitution"],
+               "friction": scene["material.friction"]}
+        for name in MEASURED:
+            m = report["measured"].get(name, {})
+            row[name], row[f"{name}_stderr"] = m.get("value"), m.get("stderr")
+        row.update(_theory({k: v["value"] for k, v in report["parameters"].items()}, row["W"], row["tan_theta"]))
+        rows.append(row)
+    return rows
+
+
+def write_summary(campaign: Campaign, root) -> list[str]:
+    root = Path(root)
+    rows = summary_rows(campaign, root)
+    columns = sorted({k for r in rows for k in r})
+    with atomic_path(root / "summary.h5") as tmp, h5py.File(tmp, "w") as h5:
+        g = h5.create_group("cases")
+        g.attrs["campaign"] = campaign.name
+        g.attrs["units"] = "dimensionless: d, rho_p, g"
+        for col in columns:
+            values = [r.get(col) for r in rows]
+            if all(isinstance(v, str) for v in values):
+                g.create_dataset(col, data=np.array(values, dtype=h5py.string_dtype()))
+            else:
+                g.create_dataset(col, data=np.array([np.nan if v is None else v for v in values], dtype=float))
+    return ["summary.h5", *_figures(rows, root)]
+
+
+def _figures(rows: list[dict], root: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    if not rows:
+        return written
+    Ws = sorted({r["W"] for r in rows})
+    alpha = float(np.nanmean([r["alpha"] for r in rows if r["alpha"] is not None]))
+    ref = rows[0]
+    fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
+    for i, W in enumerate(Ws):
+        color = f"C{i}"
+        sel = [r for r in rows if r["W"] == W]
+        ax.errorbar([r["flow_rate"] for r in sel], [r["tan_theta"] for r in sel],
+                    xerr=[2 * (r["flow_rate_stderr"] or 0) for r in sel], fmt="o", color=color, label=f"DEM, W = {W:g}")
+        try:
+            params = TheoryParameters(e=ref["e_n"], alpha=alpha, mu_w=ref["mu_w"], W=W)
+            t = np.linspace(float(stopping_angle(params)), max(r["tan_theta"] for r in rows) + 0.05, 200)
+            ax.plot(solve_analytical(params, t).q, t, "-", color=color, lw=1)
+        except InvalidParameter:
+            pass
+    ax.set_xscale("log")
+    ax.set_xlabel("q (d^{3/2} g^{1/2})")
+    ax.set_ylabel(r"$\tan\theta$")
+    ax.set_title(f"DEM against the analytical theory (α = {alpha:.3g} measured, μ_w = {ref['mu_w']:g})", fontsize=9)
+    ax.legend(fontsize=8)
+    written.append(_save(fig, root / "flow_rate.png"))
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
+    for i, W in enumerate(Ws):
+        sel = [r for r in rows if r["W"] == W]
+        ax.plot([r["flow_rate"] / W ** 2.5 for r in sel], [r["depth_nu=0.1"] / W for r in sel], "o", color=f"C{i}",
+                label=f"DEM, W = {W:g}")
+    ax.set_xscale("log")
+    ax.set_xlabel(r"$q / W^{5/2}$")
+    ax.set_ylabel(r"$h / W$ (depth to ν = 0.1)")
+    ax.set_title("does the DEM collapse with the sidewall scaling?", fontsize=9)
+    ax.legend(fontsize=8)
+    written.append(_save(fig, root / "scaling.png"))
+    stopped = [r for r in rows if (r["flow_rate"] or 0) <= 0]
+    if stopped:
+        fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
+        ax.plot([r["W"] for r in stopped], [r["tan_theta"] for r in stopped], "o", label="DEM: no flow")
+        ax.set_xlabel("W (d)")
+        ax.set_ylabel(r"$\tan\theta_{stop}$")
+        ax.legend(fontsize=8)
+        written.append(_save(fig, root / "stopping_angle.png"))
+    return written
+
+
+def _save(fig, path: Path) -> str:
+    import matplotlib.pyplot as plt
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=130)
+    plt.close(fig)
+    return path.name
