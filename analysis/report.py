@@ -10,7 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from surfaceflow.atomic import atomic_path, write_text_atomic  # noqa: E402
+from surfaceflow.atomic import write_text_atomic  # noqa: E402
+from surfaceflow.figures import save_figure  # noqa: E402
 
 
 
@@ -98,7 +99,7 @@ def figures(report: dict, directory: Path) -> list[str]:
         axes[0].set_ylabel("y − y₀ (d above the bed)")
         axes[0].legend(fontsize=8)
         fig.suptitle(f"scene {report['scene']}: DEM profiles against Berzi & Jenkins (2011)")
-        written.append(_save(fig, directory / "profiles.png"))
+        written.append(save_figure(fig, directory / "profiles.png"))
 
         fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
         q = profiles["stress_ratio"]
@@ -113,7 +114,7 @@ def figures(report: dict, directory: Path) -> list[str]:
         ax.set_xlabel("stress ratio s/p")
         ax.set_ylabel("y − y₀ (d)")
         ax.legend(fontsize=8)
-        written.append(_save(fig, directory / "stress_ratio.png"))
+        written.append(save_figure(fig, directory / "stress_ratio.png"))
     walls = report["walls"]
     if walls:
         fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
@@ -128,15 +129,8 @@ def figures(report: dict, directory: Path) -> list[str]:
         ax.set_xlabel("mobilised wall friction τ_w/σ_w")
         ax.set_ylabel("y − y₀ (d)")
         ax.legend(fontsize=8)
-        written.append(_save(fig, directory / "wall_friction.png"))
+        written.append(save_figure(fig, directory / "wall_friction.png"))
     return written
-
-
-def _save(fig, path: Path) -> str:
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=130)
-    plt.close(fig)
-    return path.name
 
 
 def write_report(report: dict, directory) -> list[str]:

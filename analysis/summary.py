@@ -19,6 +19,7 @@ import numpy as np
 from dem_cases.campaign import Campaign
 from surfaceflow.analytical import NO_FLOW, solve_analytical, stopping_angle
 from surfaceflow.atomic import atomic_path
+from surfaceflow.figures import save_figure
 from surfaceflow.full import solve_full
 from surfaceflow.parameters import InvalidParameter, TheoryParameters
 
@@ -84,10 +85,7 @@ def write_summary(campaign: Campaign, root) -> list[str]:
 
 
 def _figures(rows: list[dict], root: Path) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # the backend is set by surfaceflow.figures (Agg)
 
     written = []
     if not rows:
@@ -112,7 +110,7 @@ def _figures(rows: list[dict], root: Path) -> list[str]:
     ax.set_ylabel(r"$\tan\theta$")
     ax.set_title(f"DEM against the analytical theory (α = {alpha:.3g} measured, μ_w = {ref['mu_w']:g})", fontsize=9)
     ax.legend(fontsize=8)
-    written.append(_save(fig, root / "flow_rate.png"))
+    written.append(save_figure(fig, root / "flow_rate.png"))
 
     fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
     for i, W in enumerate(Ws):
@@ -124,7 +122,7 @@ def _figures(rows: list[dict], root: Path) -> list[str]:
     ax.set_ylabel(r"$h / W$ (depth to ν = 0.1)")
     ax.set_title("does the DEM collapse with the sidewall scaling?", fontsize=9)
     ax.legend(fontsize=8)
-    written.append(_save(fig, root / "scaling.png"))
+    written.append(save_figure(fig, root / "scaling.png"))
     stopped = [r for r in rows if (r["flow_rate"] or 0) <= 0]
     if stopped:
         fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
@@ -132,14 +130,5 @@ def _figures(rows: list[dict], root: Path) -> list[str]:
         ax.set_xlabel("W (d)")
         ax.set_ylabel(r"$\tan\theta_{stop}$")
         ax.legend(fontsize=8)
-        written.append(_save(fig, root / "stopping_angle.png"))
+        written.append(save_figure(fig, root / "stopping_angle.png"))
     return written
-
-
-def _save(fig, path: Path) -> str:
-    import matplotlib.pyplot as plt
-
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=130)
-    plt.close(fig)
-    return path.name

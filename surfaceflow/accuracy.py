@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from .analytical import NU_DENSE, solve_analytical
-from .atomic import atomic_path, write_text_atomic
+from .atomic import write_text_atomic
+from .figures import save_figure
 from .full import DEPTH_LEVELS, sweep_full
 from .parameters import TheoryParameters
 
@@ -86,10 +87,7 @@ def markdown(table: dict) -> str:
 
 
 def write_accuracy(directory, table: dict) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # the backend is set by surfaceflow.figures (Agg)
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
@@ -105,7 +103,4 @@ def write_accuracy(directory, table: dict) -> list[str]:
     ax.set_ylabel("analytical / full − 1 (%)")
     ax.set_title("what the trapezoidal rule costs (reference set, W = 57)", fontsize=9)
     ax.legend(fontsize=8)
-    with atomic_path(directory / "accuracy.png") as tmp:
-        fig.savefig(tmp, format="png", dpi=130)
-    plt.close(fig)
-    return ["accuracy.json", "accuracy.md", "accuracy.png"]
+    return ["accuracy.json", "accuracy.md", save_figure(fig, directory / "accuracy.png")]

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import matplotlib
 
@@ -81,11 +82,13 @@ def figure4(params: TheoryParameters):
     return fig
 
 
-def save_figure(fig, path) -> None:
-    """Save atomically in the format the suffix names (png, pdf or svg)."""
+def save_figure(fig, path) -> str:
+    """Save atomically in the format the suffix names (png, pdf or svg), close the figure, return the
+    file name. The one figure writer of the suite."""
     fmt = str(path).rsplit(".", 1)[-1].lower() if "." in str(path) else ""
     if fmt not in SUPPORTED_FORMATS:
         raise InvalidParameter("-o", str(path), "a file name ending in " + ", ".join(f".{f}" for f in SUPPORTED_FORMATS))
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format=fmt, dpi=150, bbox_inches="tight")
     plt.close(fig)
+    return Path(path).name
