@@ -85,6 +85,15 @@ def test_continuation_crosses_k_and_q_increases():
     assert all(np.isfinite(s.holdup) for s in sols)
 
 
+def test_converges_just_above_the_stopping_angle():
+    from surfaceflow.analytical import stopping_angle
+    t = float(stopping_angle(REF))
+    near = [solve_full(REF, t + dt) for dt in (1e-4, 1e-3, 1e-2)]
+    assert all(s.success for s in near)
+    holdups = [s.holdup for s in near]
+    assert holdups[0] < holdups[1] < holdups[2] and holdups[0] > 0
+
+
 def test_effects_switch_explicitly():
     # without wall friction (W → ∞) a steady flow of finite depth does not exist, and without the
     # correlation length the stress ratio cannot fall from k to α: both are reported, not returned as numbers
