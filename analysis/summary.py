@@ -117,6 +117,14 @@ def _figures(rows: list[dict], root: Path) -> list[str]:
         sel = [r for r in rows if r["W"] == W]
         ax.plot([r["flow_rate"] / W ** 2.5 for r in sel], [r["depth_nu=0.1"] / W for r in sel], "o", color=f"C{i}",
                 label=f"DEM, W = {W:g}")
+    try:  # the analytical solution collapses exactly; drawn at the largest W, with the mean measured α
+        params = TheoryParameters(e=ref["e_n"], alpha=alpha, mu_w=ref["mu_w"], W=Ws[-1])
+        t = np.linspace(float(stopping_angle(params)), max(r["tan_theta"] for r in rows) + 0.05, 200)
+        sol = solve_analytical(params, t)
+        depth = sol.H + (sol.h - sol.H) * (1 - 0.1 / 0.6)
+        ax.plot(sol.q / Ws[-1] ** 2.5, depth / Ws[-1], "k-", lw=1, label="theory (analytical)")
+    except InvalidParameter:
+        pass
     ax.set_xscale("log")
     ax.set_xlabel(r"$q / W^{5/2}$")
     ax.set_ylabel(r"$h / W$ (depth to ν = 0.1)")
