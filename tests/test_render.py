@@ -46,7 +46,8 @@ def test_only_allowed_commands_and_no_free_text(name):
             assert "$" not in line and "&" not in line and "#" not in line, line
         variables = [line for line in commands(text) if line.startswith("variable")]
         assert variables in ([], ["variable vx equal vcm(flow,x)"])
-        assert "lost ignore" not in text
+        # lost particles stop the run: the only thermo_modify policy rendered is "lost error"
+        assert re.findall(r"thermo_modify lost (\w+)", text) == ["error"]
 
 
 def scene(**changes):
