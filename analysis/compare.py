@@ -27,7 +27,7 @@ from dataclasses import replace
 import numpy as np
 
 from dem_cases import scene_from_mapping
-from surfaceflow.analytical import NU_DENSE, REGIMES, solve_analytical
+from surfaceflow.analytical import REGIMES, solve_analytical
 from surfaceflow.parameters import InvalidParameter, TheoryParameters, check_real
 
 from .coarse_grain import CoarseGrainResults
@@ -121,11 +121,8 @@ def _verdict(dem, err, theory):
 
 
 def _theory_depths(sol, i=0):
-    H, h = float(sol.H[i]), float(sol.h[i])
-    out = {}
-    for level in DEPTH_CONVENTIONS:
-        out[f"depth_nu={level:g}"] = H + (h - H) * (1 - level / NU_DENSE) if h > H else h
-    out["depth_paper"] = h
+    out = {f"depth_nu={level:g}": float(sol.depth_at_volume_fraction(level)[i]) for level in DEPTH_CONVENTIONS}
+    out["depth_paper"] = float(sol.h[i])
     return out
 
 

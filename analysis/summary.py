@@ -37,7 +37,7 @@ def _theory(p: dict, W: float, tan_theta: float) -> dict:
         params = TheoryParameters(e=p["e"], alpha=p["alpha"], c=p["c"], mu_w=p["mu_w"], W=W)
         sol = solve_analytical(params, [tan_theta])
         out.update(analytical_holdup=float(sol.holdup[0]), analytical_q=float(sol.q[0]),
-                   analytical_depth=float(sol.H[0] + (sol.h[0] - sol.H[0]) * (1 - 0.1 / 0.6)))
+                   analytical_depth=float(sol.depth_at_volume_fraction(0.1)[0]))
         if sol.regime[0] == NO_FLOW:  # the full problem has no stopping criterion: Eq. (24) decides
             out.update(full_holdup=0.0, full_q=0.0, full_depth=0.0)
             return out
@@ -121,8 +121,7 @@ def _figures(rows: list[dict], root: Path) -> list[str]:
         params = TheoryParameters(e=ref["e_n"], alpha=alpha, mu_w=ref["mu_w"], W=Ws[-1])
         t = np.linspace(float(stopping_angle(params)), max(r["tan_theta"] for r in rows) + 0.05, 200)
         sol = solve_analytical(params, t)
-        depth = sol.H + (sol.h - sol.H) * (1 - 0.1 / 0.6)
-        ax.plot(sol.q / Ws[-1] ** 2.5, depth / Ws[-1], "k-", lw=1, label="theory (analytical)")
+        ax.plot(sol.q / Ws[-1] ** 2.5, sol.depth_at_volume_fraction(0.1) / Ws[-1], "k-", lw=1, label="theory (analytical)")
     except InvalidParameter:
         pass
     ax.set_xscale("log")

@@ -194,7 +194,7 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
             result = _run_stage(commands[stage], out_dir, log_name, f"screen.{stage}",
                                 _Progress(stage, total, per_unit, progress))
             record["liggghts_version"] = record["liggghts_version"] or result["version"]
-            record["stages"][stage] = _stage_summary(result, plan, stage)
+            record["stages"][stage] = _stage_summary(result)
             reason = result["reason"] or _check_stage(result, plan, stage)
             record["stages"][stage]["status"] = "failed" if reason else "completed"
             if stage == "prepare":
@@ -218,7 +218,7 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
     return record
 
 
-def _stage_summary(result: dict, plan, stage: str) -> dict:
+def _stage_summary(result: dict) -> dict:
     table = result["thermo"]
     atoms = int(table["Atoms"][-1]) if table else None
     steps = int(table["Step"][-1] - table["Step"][0]) if table else 0

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .analytical import NU_DENSE, solve_analytical
+from .analytical import solve_analytical
 from .atomic import write_text_atomic
 from .figures import save_figure
 from .full import DEPTH_LEVELS, sweep_full
@@ -24,9 +24,8 @@ ANGLES = (0.45, 0.5, 0.55, 0.58, 0.6, 0.65, 0.7, 0.8)
 
 
 def _analytical_depths(sol, i):
-    H, h = float(sol.H[i]), float(sol.h[i])
-    out = {f"nu={lvl:g}": (H + (h - H) * (1 - lvl / NU_DENSE)) if h > H else h for lvl in DEPTH_LEVELS}
-    out["paper"] = h
+    out = {f"nu={lvl:g}": float(sol.depth_at_volume_fraction(lvl)[i]) for lvl in DEPTH_LEVELS}
+    out["paper"] = float(sol.h[i])
     return out
 
 

@@ -149,6 +149,11 @@ class AnalyticalSolution:
     def regime_names(self) -> list[str]:
         return [REGIMES[r] for r in self.regime]
 
+    def depth_at_volume_fraction(self, level: float) -> np.ndarray:
+        """Height where ν falls to ``level`` (0 < level < 0.6): in the linear diffuse layer of the
+        trapezoidal rule, H + (h − H)(1 − level/0.6); h itself when there is no diffuse layer."""
+        return self.H + (self.h - self.H) * (1.0 - level / NU_DENSE)
+
     @property
     def holdup(self) -> np.ndarray:
         """Particle volume per unit bed area above y = 0, p_0 / cos θ (from Eq. 2)."""

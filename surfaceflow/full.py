@@ -102,8 +102,8 @@ class _System:
 
     def bc(self, top, bed, params):
         p0 = params[0]
-        _, _, L0, _ = self.closures(np.array([p0]), np.array([bed[2]]), np.array([bed[0]]))[1:]
-        q0 = -2.0 * p0 * math.sqrt(max(bed[2], 0.0)) / float(L0[0]) * math.sqrt(3.0 * (1.0 - self.e) * self.m0 / math.pi)
+        L0 = float(self.closures(np.array([p0]), np.array([bed[2]]), np.array([bed[0]]))[3][0])
+        q0 = -2.0 * p0 * math.sqrt(max(bed[2], 0.0)) / L0 * math.sqrt(3.0 * (1.0 - self.e) * self.m0 / math.pi)
         return np.array([top[0], top[3], bed[1], bed[0] - self.alpha * p0, bed[3] - q0])
 
 
@@ -111,9 +111,8 @@ def _initial_guess(params: TheoryParameters, tan_theta: float, xi):
     sol = solve_analytical(params, [tan_theta])
     prof = sol.profiles(n_dense=200, n_diffuse=50)
     p0 = max(float(sol.p_0[0]), 1e-3)
-    p = prof.p[0][::-1]  # increasing from the top
-    order = np.argsort(p, kind="stable")
-    p, ratio, u, T = p[order], prof.stress_ratio[0][::-1][order], prof.u[0][::-1][order], prof.T[0][::-1][order]
+    # the profiles run from the bed up, p falling monotonically: reversed, p increases as np.interp needs
+    p, ratio, u, T = (a[0][::-1] for a in (prof.p, prof.stress_ratio, prof.u, prof.T))
     pp = xi * p0
     T_guess = np.maximum(np.interp(pp, p, T), 1e-3)
     s_guess = np.interp(pp, p, ratio) * pp

@@ -217,3 +217,10 @@ class TestProfiles:
         _, pr = sol_prof
         for name in ("y", "nu", "p", "stress_ratio", "u", "T", "L"):
             assert np.all(np.isfinite(getattr(pr, name))), name
+
+
+def test_depth_at_a_volume_fraction_level_follows_the_linear_diffuse_layer():
+    sol = solve_analytical(REF, [0.5, 0.7])
+    d = sol.depth_at_volume_fraction(0.3)  # half of 0.6: the middle of the diffuse layer
+    assert d[0] == pytest.approx(sol.h[0])  # no diffuse layer: the free surface
+    assert d[1] == pytest.approx(0.5 * (sol.H[1] + sol.h[1]))
