@@ -121,11 +121,13 @@ class CoarseGrainer:
     kernel : 'heaviside' | 'gauss' | 'lucy'; width : the kernel's width in d (see
     :mod:`analysis.kernels`), default 0.5 (heaviside: bins of 1 d; gauss: σ), 1.0 (lucy: half-support);
     t_start : first time averaged, in (d/g)^½ of the flow stage (default: when the run became steady,
-    or 0 if it never did).
+    or 0 if it never did); block_snapshots : frames per block (default ⌈2τ/Δt⌉; 1 gives each
+    snapshot's own fields in ``results.blocks``, the time series the averaging-time study needs —
+    their std/√blocks then underestimates the error of correlated frames).
     """
 
     def __init__(self, store: ParticleStore, kernel: str = "heaviside", width: float | None = None,
-                 t_start: float | None = None):
+                 t_start: float | None = None, block_snapshots: int | None = None):
         self.store = store
         self.units = DemUnits(store.diameter, store.density, store.gravity)
         self.kernel_name = kernel
@@ -134,6 +136,10 @@ class CoarseGrainer:
             steady = store.run.get("steady") or {}
             t_start = steady.get("since") or 0.0
         self.t_start = check_real("--t-start", t_start, 0.0, None, low_open=False)
+        if block_snapshots is not None and (isinstance(block_snapshots, bool) or not isinstance(block_snapshots, int)
+                                            or block_snapshots < 1):
+            raise InputError(f"block_snapshots={block_snapshots!r} is out of range: allowed an integer >= 1")
+        self.block_snapshots = block_snapshots
         self.results: CoarseGrainResults | None = None
 
     # -- the work on a batch of frames ----------------------------------------------------------
@@ -288,7 +294,7 @@ class CoarseGrainer:
         tau_frames = max(integrated_autocorrelation_time(series["momentum_x"].sum(axis=1)),
                          integrated_autocorrelation_time((series["kinetic_xx"] + series["kinetic_yy"]
                                                           + series["kinetic_zz"]).sum(axis=1)))
-        block = max(1, math.ceil(2.0 * tau_frames))
+        block = self.block_snapshots or max(1, math.ceil(2.0 * tau_frames))
         n_blocks = frames.size // block
         if n_blocks < 2:
             raise InputError(f"--t-start={self.t_start:g}: {frames.size} snapshots make {n_blocks} block(s) of "

@@ -73,7 +73,7 @@ def _integral_above(y, f, y0):
     return float(np.trapezoid(np.nan_to_num(np.interp(fine, y, f)), fine))
 
 
-def _measure(y, fields, tan_theta, W):
+def measure(y, fields, tan_theta, W):
     """Every DEM number of one profile set (the time average or one block)."""
     nu, u = fields["volume_fraction"], np.nan_to_num(fields["velocity_x"])
     y0, y_s, u_s = _bed(y, nu, u)
@@ -104,6 +104,19 @@ def _measure(y, fields, tan_theta, W):
     else:
         out["momentum_residual"] = (s0 - weight) / weight if weight > 0 else None
     return out
+
+
+def per_block_numbers(results: CoarseGrainResults, tan_theta: float, W: float) -> list[dict]:
+    """The DEM numbers of :func:`measure` for each block of ``results`` (one dict per block)."""
+    return [measure(results.y, {k: v[b] for k, v in results.blocks.items()}, tan_theta, W)
+            for b in range(next(iter(results.blocks.values())).shape[0])]
+
+
+def dem_numbers(results: CoarseGrainResults, tan_theta: float, W: float) -> tuple[dict, dict]:
+    """(values, standard errors) of every DEM number: the time average, and std/√blocks of the blocks'."""
+    dem = measure(results.y, results.fields, tan_theta, W)
+    blocks = per_block_numbers(results, tan_theta, W)
+    return dem, {k: _stderr([b.get(k) for b in blocks]) for k in dem}
 
 
 def _stderr(values):
@@ -147,10 +160,7 @@ def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None) 
     scene = scene_of(results)
     tan_theta, W = scene.tan_theta, scene["sidewalls.gap"]
     y, f = results.y, results.fields
-    dem = _measure(y, f, tan_theta, W)
-    blocks = [_measure(y, {k: v[b] for k, v in results.blocks.items()}, tan_theta, W)
-              for b in range(next(iter(results.blocks.values())).shape[0])]
-    err = {k: _stderr([b.get(k) for b in blocks]) for k in dem}
+    dem, err = dem_numbers(results, tan_theta, W)
 
     params, sources = {}, {}
     for name, given, scene_value, scene_source in (

@@ -135,6 +135,10 @@ def plan_run(scene: Scene) -> RunPlan:
                    snapshot_every, snapshot_first, columns, files)
 
 
+#: LIGGGHTS 3.8 stops on a Young's modulus below this (SI) unless ``soft_particles yes`` is given.
+SOFT_PARTICLES_BELOW = 5e6
+
+
 def _header(scene: Scene, plan: RunPlan, stage: str) -> list[str]:
     walls = scene["sidewalls.kind"]
     return [
@@ -148,6 +152,8 @@ def _header(scene: Scene, plan: RunPlan, stage: str) -> list[str]:
         + "; y: fixed floor, shrink-wrapped top so no particle leaves through it",
         "boundary p fm " + ("p" if walls == "none" else "f"),
         "newton off",
+        *(["# material.youngs_modulus < 5e6 Pa: LIGGGHTS refuses softer particles in SI units unless told",
+           "soft_particles yes"] if scene["material.youngs_modulus"] < SOFT_PARTICLES_BELOW else []),
         "communicate single vel yes",
         "units si",
         "# split the box along the periodic flow direction only (LIGGGHTS.md: the one split that scales)",

@@ -120,6 +120,14 @@ def _build_parser() -> argparse.ArgumentParser:
     verify.add_argument("--t-start", type=float, default=None, help="averaging start (default: steady time)")
     _add_given_theory(verify)
     verify.set_defaults(func=_cmd_verify)
+    cost = sub.add_parser("cost", help="what accuracy costs in time: DEM numerics, averaging, coarse-graining, theory")
+    cost.add_argument("scene", nargs="?", default="default", help="built-in scene or TOML file (default: default)")
+    cost.add_argument("-o", "--output", required=True, help="directory for cost.{json,md,png} and the runs (dem/)")
+    cost.add_argument("--np", type=int, default=1, help="MPI ranks of each flow stage (default 1)")
+    cost.add_argument("--quick", action="store_true", help="the study on the smoke scene (seconds per run)")
+    cost.add_argument("--tolerance", type=float, default=None,
+                      help="relative error a setting may make (default 0.03), in (0, 1)")
+    cost.set_defaults(func=_cmd_cost)
 
     campaign = sub.add_parser("campaign", help="sweeps of scenes: plan, run, status")
     csub = campaign.add_subparsers(dest="campaign_command", required=True, parser_class=_Parser)
@@ -351,6 +359,20 @@ def _cmd_verify(args) -> int:
                     t_start=args.t_start, theory=_given_theory(args))
     print("\n".join(summary_lines(report)))
     print(f"report: {args.output}/report.md")
+    return 0
+
+
+def _cmd_cost(args) -> int:
+    from analysis.cost import TOLERANCE, CostSettings, CostStudy
+    from dem_cases import get_scene
+    from liggghts_inputs.run import check_ranks
+
+    settings = CostSettings(tolerance=TOLERANCE if args.tolerance is None else args.tolerance)
+    check_ranks(args.np)
+    scene = get_scene("smoke" if args.quick else args.scene)
+    CostStudy(scene, args.output, np_ranks=args.np, settings=settings,
+              progress=lambda text: print(text, file=sys.stderr, flush=True)).run()
+    print((Path(args.output) / "cost.md").read_text(), end="")
     return 0
 
 
