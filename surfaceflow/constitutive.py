@@ -101,6 +101,49 @@ def conductivity_function_dilute(e, nu):
     return 25.0 * np.pi / (16.0 * (1.0 + e) * _m_denominator(e) * nu * nu)
 
 
+def contact_value_log_slope(nu):
+    """ν ∂ln χ/∂ν of the radial distribution at contact χ = G/ν (the same for either dense
+    coefficient): ν[3/(1 − ν) − 1/(2 − ν)] for ν ≤ 0.49, ν/(0.60 − ν) above."""
+    nu = np.asarray(nu, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(nu <= NU_SWITCH, nu * (3.0 / (1.0 - nu) - 1.0 / (2.0 - nu)), nu / (NU_SINGULAR - nu))
+
+
+def garzo_dufty_ratio(e, nu, G):
+    """μ*/κ* of Garzó & Dufty (1999) with c* = 0 (the approximation under M of THEORY.md §2), so that
+    the energy flux Q = −κ dT/dy − λ dν/dy has λ = κ (T/ν) μ*/κ* (:func:`density_gradient_conductivity`).
+
+    With χ = G/ν, ζ* = (5/12) χ (1 − e²), ν_κ* = (χ/3)(1 + e)[1 + 33(1 − e)/16]:
+    κ_k* = (2/3)[1 + (3/5) G (1+e)²(2e−1)] / (ν_κ* − 2ζ*),
+    κ* = κ_k* [1 + (6/5) G (1+e)] + (256/25π) ν G (1+e),
+    μ* = 2 [(1 + ν∂lnχ/∂ν) ζ* κ_k* − (4/5) G (1 + (ν/2)∂lnχ/∂ν)(1+e) e(1−e)] / (2ν_κ* − 3ζ*)
+         × [1 + (6/5) G (1+e)].
+    ν∂lnχ/∂ν enters because the term comes from ∂ζ/∂n ∝ ∂(nχ)/∂n (MFiX's ``gt_pde_gd_99`` writes
+    ν ∂χ/∂ν there; we keep the logarithmic derivative that this origin implies). Limits: 0 at e = 1
+    (elastic spheres have no such flux); 20(1 − e)/(19 − 3e) as ν → 0. κ* = (512/25π) ν G M exactly:
+    κ* and the paper's M come from one source (tests/test_constitutive.py).
+    """
+    nu = np.asarray(nu, dtype=float)
+    G = np.asarray(G, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        chi = np.where(nu > 0, G / nu, 1.0)
+    slope = contact_value_log_slope(nu)
+    zeta = (5.0 / 12.0) * chi * (1.0 - e * e)
+    nu_kappa = (chi / 3.0) * (1.0 + e) * (1.0 + 33.0 * (1.0 - e) / 16.0)
+    kappa_k = (2.0 / 3.0) * (1.0 + 0.6 * G * (1.0 + e) ** 2 * (2.0 * e - 1.0)) / (nu_kappa - 2.0 * zeta)
+    enhancement = 1.0 + 1.2 * G * (1.0 + e)
+    kappa = kappa_k * enhancement + 256.0 / (25.0 * np.pi) * nu * G * (1.0 + e)
+    mu_k = 2.0 * ((1.0 + slope) * zeta * kappa_k
+                  - 0.8 * G * (1.0 + 0.5 * slope) * (1.0 + e) * e * (1.0 - e)) / (2.0 * nu_kappa - 3.0 * zeta)
+    return mu_k * enhancement / kappa
+
+
+def density_gradient_conductivity(nu, G, e, T):
+    """λ = κ (T/ν) μ*/κ* (Garzó & Dufty 1999; off in the paper): Q = −κ dT/dy − λ dν/dy."""
+    nu = np.asarray(nu, dtype=float)
+    return conductivity(nu, G, e, T) * T * garzo_dufty_ratio(e, nu, G) / nu
+
+
 def pressure(nu, G, e, T):
     """Particle pressure p = 4 ν G F T (Table I)."""
     return 4.0 * nu * G * pressure_function(e, G) * T

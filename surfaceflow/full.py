@@ -25,7 +25,8 @@ from scipy.integrate import cumulative_trapezoid, solve_bvp
 
 from .analytical import solve_analytical
 from .constitutive import (G_DENSE_COEFFICIENT, NU_SINGULAR, SQRT_PI, conductivity_function,
-                           conductivity_function_dense, radial_distribution, viscosity_function)
+                           conductivity_function_dense, contact_value_log_slope, garzo_dufty_ratio,
+                           radial_distribution, viscosity_function)
 from .parameters import TheoryParameters
 
 DEPTH_LEVELS = (0.5, 0.1, 0.01)
@@ -72,10 +73,11 @@ class FullSolution:
 
 class _System:
     def __init__(self, params: TheoryParameters, tan_theta: float, dense_coefficient: float,
-                 wall_friction: bool, correlation_length: bool):
+                 wall_friction: bool, correlation_length: bool, density_gradient_flux: bool = False):
         self.e, self.alpha, self.c = params.e, params.alpha, params.c
         self.mu_w, self.W = (params.mu_w, params.W) if wall_friction else (0.0, math.inf)
         self.correlation = correlation_length
+        self.density_gradient = density_gradient_flux
         self.tan, self.cos = tan_theta, 1.0 / math.sqrt(1.0 + tan_theta ** 2)
         self.a = dense_coefficient
         self.m0 = float(conductivity_function_dense(self.e))
@@ -91,6 +93,18 @@ class _System:
         gamma = 12.0 / SQRT_PI * nu * G / L * (1.0 - self.e ** 2) * T * sqT
         return nu, eta, kappa, L, gamma
 
+    def temperature_slope(self, p, T, nu, kappa, Q):
+        """dT/dp from Q = −κ dT/dy − λ dν/dy with d/dy = −ν cos θ d/dp and ν = ν(r), r = p/T:
+        dν/dp = ν_r (1/T − p T_p/T²), so T_p = [Q/(ν cos θ) − λ ν_r/T] / (κ − λ ν_r p/T²);
+        without the Garzó–Dufty term (λ = 0) T_p = Q/(κ ν cos θ)."""
+        if not self.density_gradient:
+            return Q / (kappa * nu * self.cos)
+        G = radial_distribution(nu, self.a)
+        dG = G * (1.0 + contact_value_log_slope(nu)) / nu  # G = ν χ: ν G'/G = 1 + ν ∂ln χ/∂ν
+        nu_r = 1.0 / (1.0 + 2.0 * (1.0 + self.e) * (G + nu * dG))
+        lam_over_kappa = T * garzo_dufty_ratio(self.e, nu, G) / nu
+        return (Q / (kappa * nu * self.cos) - lam_over_kappa * nu_r / T) / (1.0 - lam_over_kappa * nu_r * p / (T * T))
+
     def rhs(self, xi, y, params):
         p0 = params[0]
         p = xi * p0
@@ -98,7 +112,8 @@ class _System:
         nu, eta, kappa, L, gamma = self.closures(p, T, s)
         dydp = -1.0 / (nu * self.cos)
         return p0 * np.vstack([self.tan - 2.0 * self.mu_w * p / (self.W * nu * self.cos),
-                               (s / eta) * dydp, -(Q / kappa) * dydp, (s * s / eta - gamma) * dydp])
+                               (s / eta) * dydp, self.temperature_slope(p, T, nu, kappa, Q),
+                               (s * s / eta - gamma) * dydp])
 
     def bc(self, top, bed, params):
         p0 = params[0]
@@ -123,14 +138,16 @@ def _initial_guess(params: TheoryParameters, tan_theta: float, xi):
 
 def solve_full(params: TheoryParameters, tan_theta: float, cutoff: float = 1e-6, tol: float = 1e-4,
                max_nodes: int = 20000, dense_coefficient: float = CONTINUOUS_G_COEFFICIENT, guess=None,
-               wall_friction: bool = True, correlation_length: bool = True) -> FullSolution:
+               wall_friction: bool = True, correlation_length: bool = True,
+               density_gradient_flux: bool = False) -> FullSolution:
     """The full solution at one inclination (module docstring). ``guess`` is an earlier
     FullSolution (continuation); otherwise the analytical solution is the first guess.
 
     Effects, each explicit: ``wall_friction`` (off: W → ∞), ``correlation_length`` (off: L = 1),
-    ``dense_coefficient`` of G (the paper's 0.63 or the continuous default). The Garzó–Dufty dν/dy
-    term of the energy flux is not included (THEORY.md gives no coefficient for it)."""
-    system = _System(params, tan_theta, dense_coefficient, wall_friction, correlation_length)
+    ``dense_coefficient`` of G (the paper's 0.63 or the continuous default), ``density_gradient_flux``
+    (off, as in the paper: the Garzó–Dufty −λ dν/dy in Q, λ of
+    :func:`surfaceflow.constitutive.density_gradient_conductivity`)."""
+    system = _System(params, tan_theta, dense_coefficient, wall_friction, correlation_length, density_gradient_flux)
     xi = np.concatenate([np.geomspace(cutoff, 0.05, 40), np.linspace(0.05, 1.0, 60)[1:]])
     if guess is not None and guess.success:
         g = guess.profiles

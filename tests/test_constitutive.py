@@ -100,3 +100,42 @@ def test_effective_restitution_rejects_impossible_combinations():
         ct.effective_restitution(1.2, 0.0)
     with pytest.raises(ValueError, match="beta_0"):
         ct.effective_restitution(0.9, 1.5)
+
+
+# -- the Garzó–Dufty density-gradient flux (off in the paper) -------------------------------------
+def test_garzo_dufty_conductivity_is_proportional_to_the_papers_M():
+    # κ* of Garzó & Dufty (c* = 0) against ν G M of THEORY.md §2: one constant for every e and ν
+    from surfaceflow.constitutive import conductivity_function, radial_distribution
+    ratios = []
+    for e in (0.3, 0.6, 0.95, 1.0):
+        nu = np.linspace(0.01, 0.59, 30)
+        G = radial_distribution(nu)
+        chi = G / nu
+        zeta = (5 / 12) * chi * (1 - e * e)
+        nu_kappa = (chi / 3) * (1 + e) * (1 + 33 * (1 - e) / 16)
+        kappa_k = (2 / 3) * (1 + 0.6 * G * (1 + e) ** 2 * (2 * e - 1)) / (nu_kappa - 2 * zeta)
+        kappa = kappa_k * (1 + 1.2 * G * (1 + e)) + 256 / (25 * np.pi) * nu * G * (1 + e)
+        ratios.append(kappa / (nu * G * conductivity_function(e, G)))
+    ratios = np.concatenate(ratios)
+    assert np.allclose(ratios, 512 / (25 * np.pi), rtol=1e-12)
+
+
+def test_garzo_dufty_ratio_limits():
+    from surfaceflow.constitutive import garzo_dufty_ratio, radial_distribution
+    nu = np.array([1e-9, 0.1, 0.3, 0.45, 0.5, 0.55, 0.59])
+    G = radial_distribution(nu)
+    # elastic spheres: no heat flux driven by a density gradient
+    assert np.all(garzo_dufty_ratio(1.0, nu, G) == 0.0)
+    # dilute: μ*/κ* = 2ζ*/(2ν_κ* − 3ζ*) = 20(1 − e)/(19 − 3e)
+    for e in (0.3, 0.6, 0.95):
+        assert garzo_dufty_ratio(e, nu[:1], G[:1])[0] == pytest.approx(20 * (1 - e) / (19 - 3 * e), rel=1e-6)
+        assert np.all(np.isfinite(garzo_dufty_ratio(e, nu, G)))
+
+
+def test_contact_value_log_slope_is_the_derivative_of_ln_chi():
+    from surfaceflow.constitutive import contact_value_log_slope, radial_distribution
+    nu = np.array([0.05, 0.2, 0.4, 0.48, 0.5, 0.55, 0.58])
+    h = 1e-6
+    chi = lambda v: radial_distribution(v) / v
+    numeric = nu * (np.log(chi(nu + h)) - np.log(chi(nu - h))) / (2 * h)
+    assert np.allclose(contact_value_log_slope(nu), numeric, rtol=1e-6)

@@ -132,3 +132,26 @@ def test_accuracy_table_and_files(tmp_path):
     written = write_accuracy(tmp_path, table)
     assert json.loads((tmp_path / "accuracy.json").read_text())["rows"][1]["tan_theta"] == 0.65
     assert (tmp_path / "accuracy.png").read_bytes()[:4] == b"\x89PNG" and "accuracy.md" in written
+
+
+def test_the_density_gradient_flux_enters_the_temperature_equation_exactly():
+    # a made-up T(p): Q = −κ dT/dy − λ dν/dy with d/dy = −ν cos θ d/dp, then dT/dp back from Q
+    from surfaceflow.constitutive import density_gradient_conductivity, radial_distribution
+    from surfaceflow.full import _System, volume_fraction
+
+    params = TheoryParameters()
+    system = _System(params, 0.55, CONTINUOUS_G_COEFFICIENT, True, True, density_gradient_flux=True)
+    p = np.linspace(0.05, 3.0, 400)
+    def temperature(pp):
+        return 0.3 + 0.2 * pp + 0.05 * pp ** 2
+
+    T, dT, h = temperature(p), 0.2 + 0.1 * p, 1e-6
+    nu = volume_fraction(p / T, params.e, CONTINUOUS_G_COEFFICIENT)
+    dnu = (volume_fraction((p + h) / temperature(p + h), params.e, CONTINUOUS_G_COEFFICIENT)
+           - volume_fraction((p - h) / temperature(p - h), params.e, CONTINUOUS_G_COEFFICIENT)) / (2 * h)
+    nu_, eta, kappa, L, gamma = system.closures(p, T, 0.3 * p)
+    lam = density_gradient_conductivity(nu, radial_distribution(nu, CONTINUOUS_G_COEFFICIENT), params.e, T)
+    Q = nu * system.cos * (kappa * dT + lam * dnu)
+    assert np.allclose(system.temperature_slope(p, T, nu, kappa, Q), dT, rtol=1e-5)
+    off = _System(params, 0.55, CONTINUOUS_G_COEFFICIENT, True, True)
+    assert np.allclose(off.temperature_slope(p, T, nu, kappa, nu * system.cos * kappa * dT), dT)
