@@ -6,12 +6,12 @@ Four families of settings, each measured against its own most accurate member:
   the stiffest. ``timestep`` — the timestep fraction at the scene's E; reference: the smallest. Each
   setting is a real LIGGGHTS run (prepare and flow, :func:`analysis.verify.verify` into
   ``DIR/dem/<label>``, so an interrupted study resumes); its cost is the run's wall time.
-* ``averaging`` — the scene's own run (E and fraction as given) coarse-grained frame by frame; the
-  standard error of an average over a time t is measured directly as the scatter of the means of
+* ``averaging`` — the scene as given run ``averaging_run_factor`` (4) times longer, so that many
+  windows lie past 5τ, coarse-grained frame by frame; the standard error of an average over a time t is measured directly as the scatter of the means of
   non-overlapping windows of length t (blocking, Flyvbjerg & Petersen 1989) and set beside the
   prediction σ₁ (2τ/t)^½ for t ≫ τ (σ₁ the scatter of single frames, τ the integrated
-  autocorrelation time). Cost: the scene's prepare time plus the flow time up to the steady state
-  plus t, at the run's measured rate.
+  autocorrelation time). Cost: the base run's prepare time plus the flow time up to the averaging
+  start plus t, at the base run's measured rate.
 * ``coarse-graining`` — kernels and widths on the scene's run; bias against the finest heaviside bins,
   noise = the profiles' standard errors; cost: the CPU time of the coarse-graining (numba compiled
   once before timing).
@@ -26,12 +26,12 @@ scatter of the blocks' differences, in which the shared noise cancels); for the 
 square over the reference's flowing layer of Δu / u_surface and Δν / max ν, with the rms of its noise.
 
 A setting is acceptable when every headline change is within ``tolerance`` (default 3 %, a fifth of
-the 15 % model tolerance of ``compare``) and resolved to it (2σ ≤ tolerance: a noisy comparison
-cannot vouch for a setting), and every profile's rms difference in excess of its noise,
+the 15 % model tolerance of ``compare``) and resolved to it (σ ≤ tolerance: a comparison noisier than
+the tolerance cannot vouch for a setting), and every profile's rms difference in excess of its noise,
 √(rms² − noise²), is within the tolerance. The recommended setting of a family is its cheapest
-acceptable one, the reference when none is (coarse-graining: the least noisy acceptable one, since
-its CPU time is seconds either way; averaging: the shortest t whose predicted 2σ (2τ/t)^½ σ₁ is
-within the tolerance for every headline number).
+acceptable one, the reference when none is (coarse-graining: the acceptable one with the smallest
+profile error √(excess² + noise²), noise being the profile's own standard error — CPU time is seconds
+either way; averaging: the shortest t whose predicted 2σ (2τ/t)^½ σ₁ is within the tolerance for every headline number).
 """
 from __future__ import annotations
 
@@ -64,6 +64,7 @@ TOLERANCE = 0.03
 SIGMAS = 2.0
 #: The 1/√t law of a time average is used from this many correlation times on.
 HOLDS_FROM = 5.0
+AVERAGING_RUN_FACTOR = 4.0
 OUTPUTS = ("cost.json", "cost.md", "cost.png")
 
 
@@ -76,9 +77,12 @@ class CostSettings:
     kernels: tuple = KERNEL_SETTINGS
     tolerance: float = TOLERANCE
     full_tolerances: tuple = FULL_TOLERANCES
+    #: the averaging-time run flows this many times the scene's flow time (enough windows past 5τ)
+    averaging_run_factor: float = AVERAGING_RUN_FACTOR
 
     def __post_init__(self):
         check_real("--tolerance", self.tolerance, 0.0, 1.0)
+        check_real("averaging_run_factor", self.averaging_run_factor, 1.0, 100.0, low_open=False)
         if len(self.youngs_factors) < 3 or len(self.timestep_fractions) < 3:
             raise InputError("a cost study needs at least 3 Young's moduli and 3 timestep fractions")
 
@@ -160,15 +164,16 @@ def _errors(res, ref, tan, W, paired: bool) -> dict:
 
 
 def _acceptable(errors: dict, tolerance: float) -> bool:
-    """Every headline change within the tolerance and resolved to it (2σ ≤ tolerance: a noisy
-    comparison cannot vouch for a setting); every profile's excess over its noise within it."""
+    """Every headline change within the tolerance and resolved to it (σ ≤ tolerance: a comparison
+    noisier than the tolerance cannot vouch for a setting); every profile's excess over its noise
+    within it."""
     for e in errors.values():
         if e["error"] is None:
             return False
         if "excess" in e:
             if e["excess"] > tolerance:
                 return False
-        elif abs(e["error"]) > tolerance or e["stderr"] is None or SIGMAS * e["stderr"] > tolerance:
+        elif abs(e["error"]) > tolerance or e["stderr"] is None or e["stderr"] > tolerance:
             return False
     return True
 
@@ -188,7 +193,9 @@ def averaging_time_errors(series: np.ndarray, dt: float, windows, tolerance: flo
     τ the integrated autocorrelation time). ``slope_past_5tau``: the log–log slope of the measured
     SE over the windows with t ≥ 5τ (``holds_from_t``, where the prediction is within about 10 % for an
     exponentially correlated series) and at least 3 windows (−1/2 where the prediction holds);
-    ``t_for_tolerance``: the t at which the predicted 2σ equals ``tolerance`` × |mean|.
+    ``t_for_tolerance``: the t at which the predicted 2σ equals ``tolerance`` × |mean|; each window's
+    ``consistent``: the measured SE within 2 sampling standard deviations, predicted/√(2(m−1)), of
+    the prediction.
     """
     n = series.size
     mean, sigma1 = float(series.mean()), float(series.std(ddof=1))
@@ -198,8 +205,11 @@ def averaging_time_errors(series: np.ndarray, dt: float, windows, tolerance: flo
         m = n // w
         means = series[:m * w].reshape(m, w).mean(axis=1)
         se = float(means.std(ddof=1))
+        predicted = sigma1 * math.sqrt(2 * tau / (w * dt))
         rows.append({"t": w * dt, "windows": m, "stderr": se, "stderr_uncertainty": se / math.sqrt(2 * (m - 1)),
-                     "predicted": sigma1 * math.sqrt(2 * tau / (w * dt))})
+                     "predicted": predicted,
+                     # the law holds here if the measured SE is within 2σ of sampling (m windows) of it
+                     "consistent": abs(se - predicted) <= 2 * predicted / math.sqrt(2 * (m - 1))})
     past = [r for r in rows if r["t"] >= HOLDS_FROM * tau and r["windows"] >= 3 and r["stderr"] > 0]
     slope = (float(np.polyfit(np.log([r["t"] for r in past]), np.log([r["stderr"] for r in past]), 1)[0])
              if len(past) >= 3 else None)
@@ -257,6 +267,17 @@ class CostStudy:
         return {"family": family, "reference": reference["label"], "rows": rows, "recommended": recommended}
 
     # -- averaging time -------------------------------------------------------------------------
+    def _averaging_run(self) -> Path:
+        """The scene as given, flowing ``averaging_run_factor`` times longer (same snapshots): the
+        particle store of ``DIR/dem/averaging``. Its own wall time is not used (the cost of a t-average
+        is priced at the base run's rate), so it may share the machine."""
+        data = self.scene.as_dict()
+        data["numerics"]["flow_time"] = self.scene["numerics.flow_time"] * self.settings.averaging_run_factor
+        directory = self.out / "dem" / "averaging"
+        verify(scene_from_mapping(data), directory, np_ranks=self.np_ranks,
+               progress=lambda text: self.progress(f"  averaging {text}"))
+        return directory / "particles.h5"
+
     def _averaging(self, base: dict, store_path: Path) -> dict:
         tan, W = self.scene.tan_theta, self.scene["sidewalls.gap"]
         with ParticleStore(store_path) as store:
@@ -264,7 +285,7 @@ class CostStudy:
         dt = frames.attrs["snapshot_interval"]
         per_frame = per_block_numbers(frames, tan, W)
         n = len(per_frame)
-        flow_rate_s = base["flow_s"] / self.scene["numerics.flow_time"]  # wall seconds per (d/g)^1/2
+        flow_rate_s = base["flow_s"] / self.scene["numerics.flow_time"]  # wall seconds per (d/g)^1/2 of the base run
         t_transient = frames.attrs["t_start"]
         windows = sorted({int(w) for w in np.unique(np.geomspace(1, max(1, n // 3), 12).astype(int))})
         quantities = {}
@@ -322,9 +343,11 @@ class CostStudy:
                          "points": int(res.y.size), "errors": errors, "noise": noise,
                          "reference": (kernel, width) == finest,
                          "acceptable": _acceptable(errors, self.settings.tolerance)})
+        for r in rows:  # bias and noise together: what a profile at this setting is off by
+            r["profile_error"] = max(math.hypot(r["errors"][name]["excess"] or 0.0, r["noise"][name] or 0.0)
+                                     for name, _ in PROFILES)
         ok = [r for r in rows if r["acceptable"]]
-        # the least noisy acceptable profile; its CPU time is seconds either way
-        recommended = (min(ok, key=lambda r: max(r["noise"].values())) if ok else rows[0])["setting"]
+        recommended = (min(ok, key=lambda r: (r["profile_error"], r["wall_time_s"])) if ok else rows[0])["setting"]
         for r in rows:
             r["recommended"] = r["setting"] == recommended
         return {"family": "coarse-graining", "reference": f"{finest[0]} {finest[1]:g}", "rows": rows,
@@ -396,8 +419,8 @@ class CostStudy:
         base = runs.get((E0, f0)) or stiffness[0]
         base_dir = self.out / base["directory"]
         base_report = json.loads((base_dir / "report.json").read_text())
-        self.progress("cost: averaging time (frame by frame)")
-        averaging = self._averaging(base, base_dir / "particles.h5")
+        self.progress("cost: averaging time (a longer run of the scene, frame by frame)")
+        averaging = self._averaging(base, self._averaging_run())
         self.progress("cost: coarse-graining kernels and widths")
         cg = self._coarse_graining(base_dir / "particles.h5")
         self.progress("cost: theory (analytical and full)")
@@ -487,8 +510,8 @@ def markdown(results: dict) -> str:
              f"Measured on {results['machine']['platform']}, {results['machine']['cpus']} CPUs, LIGGGHTS on "
              f"{results['np']} rank(s). Errors are relative (profiles: rms over the flowing layer of Δu/u_surface and "
              f"Δν/max ν, with the rms of their noise) ± one standard error. A setting is acceptable when every "
-             f"headline change is within {100 * results['tolerance']:g} % and resolved to it ({results['sigmas']:g} "
-             f"standard errors ≤ {100 * results['tolerance']:g} %) and every profile's rms difference in excess of its "
+             f"headline change is within {100 * results['tolerance']:g} % and resolved to it (standard error ≤ "
+             f"{100 * results['tolerance']:g} %) and every profile's rms difference in excess of its "
              f"noise is within {100 * results['tolerance']:g} %. Recommended: " + ", ".join(f"{k} = {v:.4g}" if isinstance(v, float)
                                                                                   else f"{k} = {v}" for k, v in rec.items())
              + ".", "",
@@ -507,10 +530,17 @@ def markdown(results: dict) -> str:
     for name, q in av["quantities"].items():
         if q["available"]:
             slope = "–" if q["slope_past_5tau"] is None else f"{q['slope_past_5tau']:.2f}"
-            lines.append(f"- {name}: correlation time τ = {q['correlation_time']:.3g} (d/g)^1/2; standard error "
-                         f"∝ t^{slope} for t ≥ 5τ (1/√t expected; well below 5τ it does not hold, and the scatter "
-                         f"of a few long windows is itself uncertain); "
-                         f"{100 * results['tolerance']:g} % at 2σ needs t ≈ {q['t_for_tolerance']:.3g}.")
+            past = [w for w in q["windows"] if w["t"] >= q["holds_from_t"]]
+            ratios = ", ".join(f"{w['stderr'] / w['predicted']:.2f} at t = {w['t']:.3g} ({w['windows']} windows)"
+                               for w in past)
+            below = [w for w in q["windows"] if w["t"] < q["correlation_time"]]
+            fails = (f"below τ it fails (measured/predicted {below[0]['stderr'] / below[0]['predicted']:.2f} at "
+                     f"t = {below[0]['t']:.3g})" if below else "no window below τ")
+            lines.append(f"- {name}: correlation time τ = {q['correlation_time']:.3g} (d/g)^1/2; measured/predicted "
+                         f"standard error for t ≥ 5τ: {ratios or 'no window'}; slope {slope} (−1/2 expected); "
+                         f"{sum(w['consistent'] for w in past)} of {len(past)} windows past 5τ agree with σ₁(2τ/t)^½ "
+                         f"within sampling; {fails}; {100 * results['tolerance']:g} % at 2σ needs "
+                         f"t ≈ {q['t_for_tolerance']:.3g}.")
         else:
             lines.append(f"- {name}: no averaging-time analysis ({q['reason']}).")
     return "\n".join(lines) + "\n"

@@ -132,7 +132,7 @@ def test_a_second_study_reuses_the_runs(quick):
     before = {p: p.stat().st_mtime_ns for p in (out / "dem").glob("*/run/run.json")}
     again = run("cost", "--quick", "-o", str(out))
     assert again.returncode == 0, again.stderr[-2000:]
-    assert again.stderr.count("run: reused") == 5
+    assert again.stderr.count("run: reused") == 6  # five variants and the averaging run
     assert {p: p.stat().st_mtime_ns for p in (out / "dem").glob("*/run/run.json")} == before
 
 
