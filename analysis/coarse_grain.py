@@ -38,7 +38,7 @@ from dem_cases.units import DemUnits
 from surfaceflow.parameters import InputError, check_real
 
 from . import binning
-from .kernels import DEFAULT_WIDTH, Kernel, accumulate, interpolate
+from .kernels import DEFAULT_KERNEL, DEFAULT_WIDTH, Kernel, accumulate, interpolate
 from .store import ParticleStore
 
 #: Per-frame sums accumulated on the grid (the primitives every field is derived from).
@@ -118,7 +118,7 @@ class CoarseGrainer:
     """Profiles against y from a :class:`ParticleStore` (MDAnalysis style: configure, ``run()``,
     then ``results``).
 
-    kernel : 'heaviside' | 'gauss' | 'lucy'; width : the kernel's width in d (see
+    kernel : 'heaviside' | 'gauss' | 'lucy' (default ``DEFAULT_KERNEL``, lucy); width : the kernel's width in d (see
     :mod:`analysis.kernels`), default 0.5 (heaviside: bins of 1 d; gauss: σ), 1.0 (lucy: half-support);
     t_start : first time averaged, in (d/g)^½ of the flow stage (default: when the run became steady,
     or 0 if it never did); block_snapshots : frames per block (default ⌈2τ/Δt⌉; 1 gives each
@@ -126,7 +126,7 @@ class CoarseGrainer:
     their std/√blocks then underestimates the error of correlated frames).
     """
 
-    def __init__(self, store: ParticleStore, kernel: str = "heaviside", width: float | None = None,
+    def __init__(self, store: ParticleStore, kernel: str = DEFAULT_KERNEL, width: float | None = None,
                  t_start: float | None = None, block_snapshots: int | None = None):
         self.store = store
         self.units = DemUnits(store.diameter, store.density, store.gravity)

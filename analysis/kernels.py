@@ -29,6 +29,9 @@ from surfaceflow.parameters import InputError, check_real
 
 KERNELS = ("heaviside", "gauss", "lucy")
 DEFAULT_WIDTH = {"heaviside": 0.5, "gauss": 0.5, "lucy": 1.0}
+#: The pipeline's kernel (verify, coarse-grain): Lucy with half-support 1 d had the smallest profile
+#: error (bias against 0.5 d bins and noise together) of `surfaceflow cost default` (docs/cost/default.md).
+DEFAULT_KERNEL = "lucy"
 _GAUSS_CUTOFF = 5.0
 
 

@@ -25,6 +25,7 @@ from surfaceflow.atomic import directory_lock, refuse_links, write_text_atomic
 from surfaceflow.parameters import InputError
 
 from .coarse_grain import CoarseGrainer, read_profiles, write_profiles
+from .kernels import DEFAULT_KERNEL
 from .compare import check_inputs, compare
 from .report import write_report
 from .store import ParticleStore, ingest_run
@@ -37,7 +38,7 @@ def _file_key(path: Path) -> str:
     return f"{st.st_size}:{st.st_mtime_ns}"
 
 
-def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = "heaviside", width=None, t_start=None,
+def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = DEFAULT_KERNEL, width=None, t_start=None,
            theory: dict | None = None, progress=None) -> dict:
     """Run the whole pipeline into ``out_dir``; return the report (also written to files)."""
     theory = theory or {}

@@ -96,7 +96,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
     "material": {
         "diameter": _f(1e-3, 1e-6, 1.0, unit="m", doc="particle diameter d (1 micrometre to 1 m)"),
         "density": _f(2500.0, 1.0, 1e5, unit="kg/m^3", doc="particle density rho_p"),
-        "youngs_modulus": _f(5e6, 1e4, 1e12, unit="Pa", doc="Young's modulus of the Hertz contact"),
+        # default: the stiffest setting of `surfaceflow cost default` (docs/cost/default.md): at 5e6 Pa the
+        # holdup is 5 % and q 7 % below it
+        "youngs_modulus": _f(5e7, 1e4, 1e12, unit="Pa", doc="Young's modulus of the Hertz contact"),
         "poisson_ratio": _f(0.45, 0.0, 0.5, lo_open=True, hi_open=True, doc="Poisson ratio"),
         "restitution": _f(0.6, 0.0, 1.0, lo_open=True, doc="normal coefficient of restitution e_n"),
         "friction": _f(0.5, 0.0, 10.0, doc="particle-particle Coulomb friction coefficient"),

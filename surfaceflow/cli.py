@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from analysis.kernels import DEFAULT_KERNEL
+
 from .analytical import REGIMES, solve_analytical, stopping_angle, stopping_height
 from .parameters import InputError, TheoryParameters
 
@@ -95,7 +97,7 @@ def _build_parser() -> argparse.ArgumentParser:
     cg = sub.add_parser("coarse-grain", help="particle store -> profiles against y with standard errors")
     cg.add_argument("store", help="particle store written by 'surfaceflow ingest'")
     cg.add_argument("-o", "--output", required=True, help="profile file, e.g. profiles.h5")
-    cg.add_argument("--kernel", default="heaviside", help="heaviside (bins) | gauss | lucy")
+    cg.add_argument("--kernel", default=DEFAULT_KERNEL, help=f"heaviside (bins) | gauss | lucy (default {DEFAULT_KERNEL})")
     cg.add_argument("--width", type=float, default=None,
                     help="heaviside: half the bin width; gauss: standard deviation; lucy: half-support; in d "
                          "(defaults 0.5, 0.5, 1.0)")
@@ -115,7 +117,8 @@ def _build_parser() -> argparse.ArgumentParser:
     verify.add_argument("-o", "--output", required=True, help="output directory")
     verify.add_argument("--np", type=int, default=1, help="MPI ranks of the flow stage (default 1)")
     verify.add_argument("--quick", action="store_true", help="run the smoke scene for a fast look")
-    verify.add_argument("--kernel", default="heaviside", help="coarse-graining kernel (default heaviside)")
+    verify.add_argument("--kernel", default=DEFAULT_KERNEL,
+                        help=f"coarse-graining kernel: heaviside | gauss | lucy (default {DEFAULT_KERNEL})")
     verify.add_argument("--width", type=float, default=None, help="kernel width in d")
     verify.add_argument("--t-start", type=float, default=None, help="averaging start (default: steady time)")
     _add_given_theory(verify)

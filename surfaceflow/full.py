@@ -18,7 +18,7 @@ quadrature from the bed. The holdup p₀/cos θ and q = (1/cos θ) ∫ u dp need
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.integrate import cumulative_trapezoid, solve_bvp
@@ -187,10 +187,44 @@ def solve_full(params: TheoryParameters, tan_theta: float, cutoff: float = 1e-6,
                         profiles, float(np.max(res.rms_residuals)))
 
 
-def sweep_full(params: TheoryParameters, tan_thetas, max_halvings: int = 4, **options) -> list[FullSolution]:
-    """Full solutions along increasing inclinations by continuation: each solves from the previous
-    one; a failed step is retried from intermediate inclinations (halving the step up to
-    ``max_halvings`` times), and a case that still fails is returned with its status and message."""
+#: The depth scale W/μ_w of the reference set (57/0.3), from which every angle converges by
+#: continuation in tan θ; deeper cases are reached from it by continuation in W (:func:`continue_in_width`).
+REFERENCE_DEPTH_SCALE = 190.0
+
+
+def _scaled_guess(sol: FullSolution, factor: float) -> FullSolution:
+    """A guess for the gap ``factor`` × W from a solution at W, by the sidewall scaling at fixed
+    inclination (depth ∝ W): p₀, s and T ∝ W, u ∝ W^{3/2}, Q ∝ W^{1/2}, profiles against ξ = p/p₀ kept."""
+    g = sol.profiles
+    profiles = {**g, "s": g["s"] * factor, "T": g["T"] * factor, "u": g["u"] * factor ** 1.5,
+                "Q": g["Q"] * factor ** 0.5}
+    return replace(sol, profiles=profiles, p_0=sol.p_0 * factor)
+
+
+def continue_in_width(params: TheoryParameters, tan_theta: float, start: FullSolution, start_width: float,
+                      max_solves: int = 24, **options) -> FullSolution:
+    """From a converged solution at gap ``start_width`` to ``params.W`` (all else equal) in geometric
+    steps of W, each from the scaled previous solution; a failed step is halved, a good one grows by
+    half. Fails (status 5) when ``max_solves`` are spent before reaching W."""
+    now, target = math.log(start_width), math.log(params.W)
+    step, guess = (target - now) / 4.0, start
+    for _ in range(max_solves):
+        if now >= target - 1e-12:
+            return guess
+        nxt = min(now + step, target)
+        sol = solve_full(replace(params, W=math.exp(nxt)), tan_theta,
+                         guess=_scaled_guess(guess, math.exp(nxt - now)), **options)
+        if sol.success:
+            guess, now, step = sol, nxt, step * 1.5
+        else:
+            step *= 0.5
+    if now >= target - 1e-12:
+        return guess
+    return FullSolution(False, 5, f"continuation in W from {start_width:g} stalled at W = {math.exp(now):.4g} "
+                                  f"of {params.W:g} after {max_solves} solves")
+
+
+def _sweep_in_angle(params: TheoryParameters, tan_thetas, max_halvings: int, **options) -> list[FullSolution]:
     order = np.argsort(tan_thetas)
     results: list = [None] * len(tan_thetas)
     previous, t_prev = None, None
@@ -212,4 +246,32 @@ def sweep_full(params: TheoryParameters, tan_thetas, max_halvings: int = 4, **op
         results[i] = sol
         if sol.success:
             previous, t_prev = sol, t
+    return results
+
+
+def sweep_full(params: TheoryParameters, tan_thetas, max_halvings: int = 4, **options) -> list[FullSolution]:
+    """Full solutions along increasing inclinations by continuation: each solves from the previous
+    one; a failed step is retried from intermediate inclinations (halving the step up to
+    ``max_halvings`` times). Where that fails and the layer is deeper than the reference set's
+    (W/μ_w > ``REFERENCE_DEPTH_SCALE``, walls on), the same angles are swept at the reference depth
+    scale and each failed case is continued from there in W (:func:`continue_in_width`). A case that
+    still fails is returned with its status and message."""
+    results = _sweep_in_angle(params, tan_thetas, max_halvings, **options)
+    failed = [i for i, sol in enumerate(results) if not sol.success]
+    shallow_width = REFERENCE_DEPTH_SCALE * params.mu_w
+    if failed and options.get("wall_friction", True) and params.W > shallow_width * 1.01:
+        # every angle up to the last failed one, so that the shallow sweep continues in tan θ too
+        last = max(float(tan_thetas[i]) for i in failed)
+        upto = [i for i in range(len(tan_thetas)) if float(tan_thetas[i]) <= last]
+        shallow = dict(zip(upto, _sweep_in_angle(replace(params, W=shallow_width), [tan_thetas[i] for i in upto],
+                                                  max_halvings, **options)))
+        for i in failed:
+            start = shallow[i]
+            if not start.success:
+                results[i] = replace(results[i], message=f"{results[i].message}; at W = {shallow_width:g} too: "
+                                                         f"{start.message}")
+                continue
+            deep = continue_in_width(params, float(tan_thetas[i]), start, shallow_width, **options)
+            results[i] = deep if deep.success else replace(
+                results[i], message=f"{results[i].message}; {deep.message}")
     return results
