@@ -278,25 +278,53 @@ class CostStudy:
                progress=lambda text: self.progress(f"  averaging {text}"))
         return directory / "particles.h5"
 
-    def _averaging(self, base: dict, store_path: Path) -> dict:
+    def _frame_series(self, store_path: Path, t_start: float | None) -> tuple[float, float, dict]:
+        """(snapshot interval, first time, {headline name: (n,) per-frame values, or why there are none})."""
         tan, W = self.scene.tan_theta, self.scene["sidewalls.gap"]
         with ParticleStore(store_path) as store:
-            frames = CoarseGrainer(store, block_snapshots=1).run().results
-        dt = frames.attrs["snapshot_interval"]
+            frames = CoarseGrainer(store, t_start=t_start, block_snapshots=1).run().results
         per_frame = per_block_numbers(frames, tan, W)
-        n = len(per_frame)
-        flow_rate_s = base["flow_s"] / self.scene["numerics.flow_time"]  # wall seconds per (d/g)^1/2 of the base run
-        t_transient = frames.attrs["t_start"]
-        windows = sorted({int(w) for w in np.unique(np.geomspace(1, max(1, n // 3), 12).astype(int))})
-        quantities = {}
+        series = {}
         for name in HEADLINE:
-            series = np.array([np.nan if f.get(name) is None else f[name] for f in per_frame], dtype=float)
-            if not np.all(np.isfinite(series)) or n < 6:
-                quantities[name] = {"available": False,
-                                    "reason": f"undefined in {int(np.sum(~np.isfinite(series)))} of {n} frames"
-                                    if n >= 6 else f"{n} frames (need >= 6)"}
-                continue
-            quantities[name] = {"available": True, **averaging_time_errors(series, dt, windows, self.settings.tolerance)}
+            x = np.array([np.nan if f.get(name) is None else f[name] for f in per_frame], dtype=float)
+            if x.size < 6:
+                series[name] = f"{x.size} frames (need >= 6)"
+            elif not np.all(np.isfinite(x)):
+                series[name] = f"undefined in {int(np.sum(~np.isfinite(x)))} of {x.size} frames"
+            else:
+                series[name] = x
+        return frames.attrs["snapshot_interval"], frames.attrs["t_start"], series
+
+    def _blocking(self, series: dict, dt: float) -> tuple[list, dict]:
+        """Window lengths (1 .. n/3 frames, geometric) and the blocking analysis of each series."""
+        n = max([x.size for x in series.values() if not isinstance(x, str)], default=6)
+        windows = sorted({int(w) for w in np.geomspace(1, max(1, n // 3), 12).astype(int)})
+        return windows, {name: ({"available": False, "reason": x} if isinstance(x, str) else
+                                {"available": True, **averaging_time_errors(x, dt, windows, self.settings.tolerance)})
+                         for name, x in series.items()}
+
+    def _averaging(self, base: dict, long_store: Path) -> dict:
+        """Blocking on the scene's own run (its averaging window: the table and the recommendation),
+        and on the same run continued ``averaging_run_factor`` times longer: whether the 1/√t law
+        goes on holding, and the drift between the first and the last fifth of the long run."""
+        base_dir = self.out / base["directory"]
+        base_run = json.loads((base_dir / "run" / "run.json").read_text())
+        since = (base_run.get("steady") or {}).get("since")
+        dt, t_transient, series = self._frame_series(base_dir / "particles.h5", since)
+        windows, quantities = self._blocking(series, dt)
+        # the long run is the base run continued (same pile, same inputs up to the base's flow time): it is
+        # averaged from the base's steady time, since the steady-state test of a long run alone moves later
+        # with every 5 % excursion of a window mean (liggghts_inputs.steady)
+        dt_long, _, long_series = self._frame_series(long_store, since)
+        _, long_quantities = self._blocking(long_series, dt_long)
+        for name, x in long_series.items():
+            if not isinstance(x, str):
+                fifth = max(1, x.size // 5)
+                first, last = float(x[:fifth].mean()), float(x[-fifth:].mean())
+                long_quantities[name]["drift"] = {"first_fifth": first, "last_fifth": last,
+                                                 "relative": last / first - 1.0 if first else None,
+                                                 "span": x.size * dt_long}
+        flow_rate_s = base["flow_s"] / self.scene["numerics.flow_time"]  # wall seconds per (d/g)^1/2 of the base run
         prepare_s = base["prepare_s"]
         available = [q for q in quantities.values() if q["available"]]
         rows = []
@@ -316,8 +344,10 @@ class CostStudy:
                                            else {"error": None, "stderr": None}) for name, q in quantities.items()},
                          "wall_time_s": prepare_s + flow_rate_s * (t_transient + needed), "recommended": True,
                          "predicted": True})
-        return {"family": "averaging", "source": base["label"], "snapshot_interval": dt, "frames": n,
-                "averaging_start": t_transient, "averaged_in_scene": n * dt, "quantities": quantities, "rows": rows,
+        return {"family": "averaging", "source": base["label"], "snapshot_interval": dt,
+                "averaging_start": t_transient, "quantities": quantities, "rows": rows,
+                "long_run": {"flow_time": self.scene["numerics.flow_time"] * self.settings.averaging_run_factor,
+                             "quantities": long_quantities},
                 "recommended": None if needed is None else {"averaging_time": needed,
                                                             "flow_time": t_transient + needed}}
 
@@ -543,6 +573,15 @@ def markdown(results: dict) -> str:
                          f"t ≈ {q['t_for_tolerance']:.3g}.")
         else:
             lines.append(f"- {name}: no averaging-time analysis ({q['reason']}).")
+    long = av["long_run"]
+    for name, q in long["quantities"].items():
+        if q["available"]:
+            d = q["drift"]
+            ratios = ", ".join(f"{w['stderr'] / w['predicted']:.2f} at t = {w['t']:.3g}" for w in q["windows"]
+                               if w["t"] >= q["holds_from_t"])
+            lines.append(f"- long run ({long['flow_time']:g} (d/g)^1/2), {name}: mean {d['first_fifth']:.4g} over the first "
+                         f"fifth, {d['last_fifth']:.4g} over the last ({100 * d['relative']:+.1f} %); τ = "
+                         f"{q['correlation_time']:.3g}; measured/predicted standard error past 5τ: {ratios or 'no window'}.")
     return "\n".join(lines) + "\n"
 
 
@@ -586,8 +625,13 @@ def write_cost(directory, results: dict) -> list[str]:
                     yerr=[w["stderr_uncertainty"] / scale for w in q["windows"]], fmt="o", color=color, ms=4, label=name)
         av.plot(t, [w["predicted"] / scale for w in q["windows"]], "-", color=color, lw=0.8)
         av.axvline(q["holds_from_t"], color=color, ls=":", lw=0.8)
+        lq = averaging["long_run"]["quantities"][name]
+        if lq["available"]:
+            av.plot([w["t"] for w in lq["windows"]], [w["stderr"] / abs(lq["mean"]) for w in lq["windows"]], "o",
+                    mfc="none", color=color, ms=4)
     av.plot([], [], "k-", lw=0.8, label=r"$\sigma_1\sqrt{2\tau/t}$")
     av.plot([], [], "k:", lw=0.8, label=r"$t = 5\tau$")
+    av.plot([], [], "ko", mfc="none", ms=4, label=f"run continued to {averaging['long_run']['flow_time']:g}")
     av.set_xscale("log")
     av.set_yscale("log")
     av.set_xlabel(r"averaging time t ($(d/g)^{1/2}$)")

@@ -118,7 +118,8 @@ def test_quick_study_measures_every_family_on_the_smoke_scene(quick):
         soft = "soft_particles yes" in (out / "dem" / label / "run" / "flow.in").read_text()
         assert soft == label.startswith("E5e+05")
     averaging = families["averaging"]
-    assert averaging["frames"] >= 6 and averaging["quantities"]["flow_rate"]["available"]
+    assert averaging["quantities"]["flow_rate"]["available"] and averaging["long_run"]["quantities"]["flow_rate"]["available"]
+    assert "drift" in averaging["long_run"]["quantities"]["flow_rate"]
     md = (out / "cost.md").read_text()
     assert md.startswith("# What accuracy costs: scene `smoke`")
     assert md.count("\n| stiffness |") == 3 and md.count("\n| coarse-graining |") == len(families["coarse-graining"]["rows"])
