@@ -155,3 +155,18 @@ def test_the_density_gradient_flux_enters_the_temperature_equation_exactly():
     assert np.allclose(system.temperature_slope(p, T, nu, kappa, Q), dT, rtol=1e-5)
     off = _System(params, 0.55, CONTINUOUS_G_COEFFICIENT, True, True)
     assert np.allclose(off.temperature_slope(p, T, nu, kappa, nu * system.cos * kappa * dT), dT)
+
+
+@pytest.mark.parametrize("params, angles", [(TheoryParameters(mu_w=0.05), [0.45, 0.55, 0.65]),
+                                            (TheoryParameters(W=1000.0), [0.45, 0.5, 0.6, 0.65])])
+def test_deep_layers_converge_by_continuation_in_W(params, angles):
+    # angle continuation alone fails above tan θ ≈ 0.55 for these depth scales W/μ_w (1140 and 4000);
+    # from the reference depth scale and continued in W, every angle converges
+    sols = sweep_full(params, angles)
+    assert all(s.success for s in sols), [s.message for s in sols]
+    holdup, q = [s.holdup for s in sols], [s.q for s in sols]
+    assert np.all(np.diff(holdup) > 0) and np.all(np.diff(q) > 0)
+    assert all(s.residual < 1e-3 for s in sols)
+    # deep layers scale with W/μ_w: far deeper than the reference set at the same angle
+    reference = sweep_full(REF, angles)
+    assert all(s.holdup > 3 * r.holdup for s, r in zip(sols, reference) if r.success)
