@@ -74,7 +74,8 @@ def test_acceptance_needs_a_small_and_resolved_change():
     small = {"holdup": {"error": 0.01, "stderr": 0.005}}
     assert _acceptable(small, 0.03)
     assert not _acceptable({"holdup": {"error": 0.04, "stderr": 0.005}}, 0.03)  # too large
-    assert not _acceptable({"holdup": {"error": 0.0, "stderr": 0.02}}, 0.03)  # cannot resolve 3 %
+    assert not _acceptable({"holdup": {"error": 0.0, "stderr": 0.04}}, 0.03)  # cannot resolve 3 %
+    assert _acceptable({"holdup": {"error": 0.0, "stderr": 0.02}}, 0.03)  # resolved at one sigma
     assert not _acceptable({"holdup": {"error": None, "stderr": None}}, 0.03)  # undefined
     assert _acceptable({"velocity": {"error": 0.05, "stderr": 0.049, "excess": 0.01}}, 0.03)  # noise, not bias
     assert not _acceptable({"velocity": {"error": 0.05, "stderr": 0.01, "excess": 0.049}}, 0.03)
