@@ -21,7 +21,7 @@ from dem_cases.campaign import Campaign
 from liggghts_inputs.render import render
 from liggghts_inputs.run import check_ranks
 from surfaceflow.atomic import LOCK_NAME, directory_lock, write_text_atomic
-from surfaceflow.parameters import InputError
+from surfaceflow.parameters import InputError, check_positive_int
 
 
 def plan_rows(campaign: Campaign) -> list[dict]:
@@ -98,8 +98,7 @@ def run_campaign(campaign: Campaign, campaign_text: str, root, jobs: int = 1, np
                  progress=None) -> dict:
     """Run every case not done yet, ``jobs`` at a time; return the final status."""
     check_ranks(np_ranks)
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise InputError(f"--jobs={jobs!r} is out of range: allowed an integer >= 1")
+    check_positive_int("--jobs", jobs)
     progress = progress or (lambda text: print(text, file=sys.stderr, flush=True))
     root = Path(root)
     with directory_lock(root):

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dem_cases.units import DemUnits
-from surfaceflow.parameters import InputError, check_real
+from surfaceflow.parameters import InputError, check_positive_int, check_real
 
 from . import binning
 from .kernels import DEFAULT_KERNEL, DEFAULT_WIDTH, Kernel, accumulate, interpolate
@@ -136,10 +136,7 @@ class CoarseGrainer:
             steady = store.run.get("steady") or {}
             t_start = steady.get("since") or 0.0
         self.t_start = check_real("--t-start", t_start, 0.0, None, low_open=False)
-        if block_snapshots is not None and (isinstance(block_snapshots, bool) or not isinstance(block_snapshots, int)
-                                            or block_snapshots < 1):
-            raise InputError(f"block_snapshots={block_snapshots!r} is out of range: allowed an integer >= 1")
-        self.block_snapshots = block_snapshots
+        self.block_snapshots = None if block_snapshots is None else check_positive_int("block_snapshots", block_snapshots)
         self.results: CoarseGrainResults | None = None
 
     # -- the work on a batch of frames ----------------------------------------------------------

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from dem_cases.scene import Scene
 from surfaceflow.atomic import directory_lock, refuse_links, write_text_atomic
-from surfaceflow.parameters import InputError
+from surfaceflow.parameters import InputError, check_positive_int
 
 from .render import RenderedRun, render
 from .steady import CONSECUTIVE, TOLERANCE, WINDOW, steady_time
@@ -154,9 +154,7 @@ def run_scene(scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -
 
 
 def check_ranks(np_ranks) -> int:
-    if isinstance(np_ranks, bool) or not isinstance(np_ranks, int) or np_ranks < 1:
-        raise InputError(f"--np={np_ranks!r} is out of range: allowed an integer >= 1")
-    return np_ranks
+    return check_positive_int("--np", np_ranks)
 
 
 def run_rendered(rendered: RenderedRun, scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -> dict:

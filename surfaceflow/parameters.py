@@ -47,6 +47,13 @@ def check_real(name: str, value, low: float | None = None, high: float | None = 
     return x
 
 
+def check_positive_int(name: str, value) -> int:
+    """Return ``value`` if it is an integer ≥ 1 (a bool is not), else raise."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise InvalidParameter(name, value, "an integer >= 1")
+    return value
+
+
 @dataclass(frozen=True)
 class TheoryParameters:
     """Parameters of the Berzi–Jenkins (2011) theory, all dimensionless.
