@@ -49,7 +49,7 @@ from surfaceflow.atomic import directory_lock, refuse_links, write_text_atomic
 from surfaceflow.parameters import InputError, TheoryParameters, check_real
 
 from .coarse_grain import CoarseGrainer, CoarseGrainResults, integrated_autocorrelation_time, read_profiles
-from .compare import _json_ready, dem_numbers, per_block_numbers, scene_of
+from .compare import _json_ready, dem_numbers, per_block_numbers
 from .store import ParticleStore
 from .verify import verify
 
@@ -99,38 +99,50 @@ def _block_count(res: CoarseGrainResults) -> int:
     return next(iter(res.blocks.values())).shape[0]
 
 
-def _headline_errors(res: CoarseGrainResults, ref: CoarseGrainResults, tan: float, W: float, paired: bool) -> dict:
-    """Relative change of each headline number from ``ref`` and its standard error: of two independent
-    runs, the errors combined; of one run coarse-grained twice (``paired``, same blocks), the scatter
-    of the blocks' differences (the shared noise cancels)."""
-    numbers, errs = dem_numbers(res, tan, W)
-    ref_numbers, ref_errs = dem_numbers(ref, tan, W)
-    paired = paired and _block_count(res) == _block_count(ref)
-    if paired:
-        blocks, ref_blocks = per_block_numbers(res, tan, W), per_block_numbers(ref, tan, W)
+def _number_errors(numbers: dict, errs: dict, ref_numbers: dict, ref_errs: dict) -> dict:
+    """Relative change of each headline number from the reference and its standard error, the errors
+    of the two combined (of two runs, of the theory, or of the theory against the DEM)."""
     out = {}
     for name in HEADLINE:
         change, sigma = _change(numbers.get(name), errs.get(name), ref_numbers.get(name), ref_errs.get(name))
-        if paired and change is not None:
+        out[name] = {"error": change, "stderr": sigma}
+    return out
+
+
+def _headline_errors(res: CoarseGrainResults, ref: CoarseGrainResults, ref_numbers: dict, ref_errs: dict,
+                     tan: float, W: float, paired: bool) -> dict:
+    """:func:`_number_errors` of two profile sets; of one run coarse-grained twice (``paired``, same
+    blocks) the standard error is the scatter of the blocks' differences (the shared noise cancels)."""
+    out = _number_errors(*dem_numbers(res, tan, W), ref_numbers, ref_errs)
+    if paired and _block_count(res) == _block_count(ref):
+        blocks, ref_blocks = per_block_numbers(res, tan, W), per_block_numbers(ref, tan, W)
+        for name, e in out.items():
+            if e["error"] is None:
+                continue
             diff = [None if a.get(name) is None or b.get(name) is None else a[name] - b[name]
                     for a, b in zip(blocks, ref_blocks)]
-            sigma = None if None in diff else float(np.std(diff, ddof=1) / math.sqrt(len(diff)) / abs(ref_numbers[name]))
-        out[name] = {"error": change, "stderr": sigma}
+            e["stderr"] = None if None in diff else float(np.std(diff, ddof=1) / math.sqrt(len(diff))
+                                                           / abs(ref_numbers[name]))
     return out
 
 
 def _profile_errors(res: CoarseGrainResults, ref: CoarseGrainResults, ref_numbers: dict, paired: bool) -> dict:
     """rms over the reference's flowing layer of the profile differences (Δu/u_surface, Δν/max ν) and
     of their noise floor (standard errors combined, or of the blocks' differences when ``paired``);
-    ``excess`` = √(rms² − floor²), the part of the difference that noise does not explain."""
+    ``excess`` = √(rms² − floor²), the part of the difference that noise does not explain; ``noise``
+    = the rms of ``res``'s own standard errors over that layer, on its own grid (same scale)."""
     y0, ys, us = ref_numbers.get("bed"), ref_numbers.get("surface"), ref_numbers.get("surface_velocity")
     if y0 is None or ys is None or not us:
-        return {name: {"error": None, "stderr": None, "excess": None} for name, _ in PROFILES}
+        return {name: {"error": None, "stderr": None, "excess": None, "noise": None} for name, _ in PROFILES}
     flowing = (ref.y > y0) & (ref.y < ys)
+    own_layer = (res.y > y0) & (res.y < ys)
     paired = paired and _block_count(res) == _block_count(ref)
     out = {}
     for name, field in PROFILES:
         scale = us if name == "velocity" else float(np.nanmax(ref.fields[field]))
+        own = res.stderr[field][own_layer]
+        own = own[np.isfinite(own)]
+        noise_own = float(np.sqrt(np.mean(own ** 2)) / scale) if own.size else None
         value = np.interp(ref.y, res.y, res.fields[field], left=np.nan, right=np.nan)
         diff = (value - ref.fields[field])[flowing] / scale
         if paired:  # a loop over blocks (tens), each interpolation over the whole grid
@@ -142,25 +154,18 @@ def _profile_errors(res: CoarseGrainResults, ref: CoarseGrainResults, ref_number
             noise = np.hypot(err, ref.stderr[field])[flowing] / scale
         ok = np.isfinite(diff) & np.isfinite(noise)
         if not ok.any():
-            out[name] = {"error": None, "stderr": None, "excess": None}
+            out[name] = {"error": None, "stderr": None, "excess": None, "noise": noise_own}
             continue
         rms, floor = float(np.sqrt(np.mean(diff[ok] ** 2))), float(np.sqrt(np.mean(noise[ok] ** 2)))
-        out[name] = {"error": rms, "stderr": floor, "excess": math.sqrt(max(rms * rms - floor * floor, 0.0))}
-    return out
-
-
-def _number_errors(numbers: dict, errs: dict, ref_numbers: dict, ref_errs: dict) -> dict:
-    """Relative changes of the headline numbers (of the theory, or the theory against the DEM)."""
-    out = {}
-    for name in HEADLINE:
-        change, sigma = _change(numbers.get(name), errs.get(name), ref_numbers.get(name), ref_errs.get(name))
-        out[name] = {"error": change, "stderr": sigma}
+        out[name] = {"error": rms, "stderr": floor, "excess": math.sqrt(max(rms * rms - floor * floor, 0.0)),
+                     "noise": noise_own}
     return out
 
 
 def _errors(res, ref, tan, W, paired: bool) -> dict:
-    ref_numbers, _ = dem_numbers(ref, tan, W)
-    return {**_headline_errors(res, ref, tan, W, paired), **_profile_errors(res, ref, ref_numbers, paired)}
+    ref_numbers, ref_errs = dem_numbers(ref, tan, W)
+    return {**_headline_errors(res, ref, ref_numbers, ref_errs, tan, W, paired),
+            **_profile_errors(res, ref, ref_numbers, paired)}
 
 
 def _acceptable(errors: dict, tolerance: float) -> bool:
@@ -246,9 +251,8 @@ class CostStudy:
         numbers, errs = dem_numbers(profiles, self.scene.tan_theta, self.scene["sidewalls.gap"])
         stages = run["stages"]
         return {"label": label, "youngs_modulus": youngs, "timestep_fraction": fraction,
-                "timestep_s": run["plan"]["timestep"]["timestep"], "directory": str(directory.relative_to(self.out)),
-                "wall_time_s": run["wall_time_s"], "prepare_s": stages["prepare"]["wall_time_s"],
-                "flow_s": stages["flow"]["wall_time_s"], "flow_steps": stages["flow"]["steps"],
+                "directory": str(directory.relative_to(self.out)), "wall_time_s": run["wall_time_s"],
+                "prepare_s": stages["prepare"]["wall_time_s"], "flow_s": stages["flow"]["wall_time_s"],
                 "numbers": numbers, "stderr": errs, "_profiles": profiles}
 
     def _dem_family(self, family: str, runs: list[dict], reference: dict) -> dict:
@@ -364,11 +368,10 @@ class CostStudy:
                 res = CoarseGrainer(store, kernel, width).run().results
                 results[(kernel, width)] = (res, time.process_time() - start)
         ref, _ = results[finest]
-        ref_numbers, _ = dem_numbers(ref, tan, W)
         rows = []
         for (kernel, width), (res, cpu) in results.items():
             errors = _errors(res, ref, tan, W, paired=True)
-            noise = {name: _profile_noise(res, field, ref_numbers, ref) for name, field in PROFILES}
+            noise = {name: errors[name]["noise"] for name, _ in PROFILES}
             rows.append({"setting": f"{kernel} {width:g}", "kernel": kernel, "width": width, "wall_time_s": cpu,
                          "points": int(res.y.size), "errors": errors, "noise": noise,
                          "reference": (kernel, width) == finest,
@@ -459,22 +462,11 @@ class CostStudy:
                     self._dem_family("timestep", timestep, timestep[0]), averaging, cg, theory]
         results = _json_ready({"scene": self.scene.name, "scene_hash": self.scene.scene_hash(), "np": self.np_ranks,
                                "tolerance": s.tolerance, "sigmas": SIGMAS, "base": base["label"],
-                               "families": families, "recommended": _recommended(families, base),
+                               "families": families, "recommended": _recommended(families),
                                "machine": _machine()})
         written = write_cost(self.out, results)
         self.progress("cost: wrote " + ", ".join(written))
         return results
-
-
-def _profile_noise(res: CoarseGrainResults, field: str, ref_numbers: dict, ref: CoarseGrainResults):
-    y0, ys, us = ref_numbers.get("bed"), ref_numbers.get("surface"), ref_numbers.get("surface_velocity")
-    if y0 is None or ys is None or not us:
-        return None
-    flowing = (res.y > y0) & (res.y < ys)
-    scale = us if field == "velocity_x" else float(np.nanmax(ref.fields[field]))
-    err = res.stderr[field][flowing]
-    err = err[np.isfinite(err)]
-    return float(np.sqrt(np.mean(err ** 2)) / scale) if err.size else None
 
 
 def _timed(work, repeat: int):
@@ -496,7 +488,7 @@ def _full_surface_velocity(sol) -> float:
     return float(np.interp(sol.depths["nu=0.1"], y, u))
 
 
-def _recommended(families: list[dict], base: dict) -> dict:
+def _recommended(families: list[dict]) -> dict:
     by = {f["family"]: f for f in families}
     pick = {}
     for fam, key in (("stiffness", "youngs_modulus"), ("timestep", "timestep_fraction")):
