@@ -210,7 +210,7 @@ def continue_in_width(params: TheoryParameters, tan_theta: float, start: FullSol
     step, guess = (target - now) / 4.0, start
     for _ in range(max_solves):
         if now >= target - 1e-12:
-            return guess
+            break
         nxt = min(now + step, target)
         sol = solve_full(replace(params, W=math.exp(nxt)), tan_theta,
                          guess=_scaled_guess(guess, math.exp(nxt - now)), **options)
