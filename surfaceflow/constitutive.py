@@ -101,15 +101,27 @@ def conductivity_function_dilute(e, nu):
     return 25.0 * np.pi / (16.0 * (1.0 + e) * _m_denominator(e) * nu * nu)
 
 
-def contact_value_log_slope(nu):
+def contact_value_log_slope(nu, blend: float = 0.0):
     """ν ∂ln χ/∂ν of the radial distribution at contact χ = G/ν (the same for either dense
-    coefficient): ν[3/(1 − ν) − 1/(2 − ν)] for ν ≤ 0.49, ν/(0.60 − ν) above."""
+    coefficient): ν[3/(1 − ν) − 1/(2 − ν)] for ν ≤ 0.49, ν/(0.60 − ν) above.
+
+    The two branches' slopes jump at ν = 0.49 (2.56 against 4.45) even where G itself is made
+    continuous. ``blend`` > 0 joins them smoothly over 0.49 ± blend (a cubic smoothstep between the
+    two branches), which a solver whose right-hand side contains this slope needs (the Garzó–Dufty
+    flux, :mod:`surfaceflow.full`); ``blend`` = 0 is Table I as printed.
+    """
     nu = np.asarray(nu, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(nu <= NU_SWITCH, nu * (3.0 / (1.0 - nu) - 1.0 / (2.0 - nu)), nu / (NU_SINGULAR - nu))
+        dilute = nu * (3.0 / (1.0 - nu) - 1.0 / (2.0 - nu))
+        dense = nu / (NU_SINGULAR - nu)
+    if blend <= 0.0:
+        return np.where(nu <= NU_SWITCH, dilute, dense)
+    w = np.clip((nu - (NU_SWITCH - blend)) / (2.0 * blend), 0.0, 1.0)
+    w = w * w * (3.0 - 2.0 * w)
+    return np.where(w <= 0.0, dilute, np.where(w >= 1.0, dense, (1.0 - w) * dilute + w * dense))
 
 
-def garzo_dufty_ratio(e, nu, G):
+def garzo_dufty_ratio(e, nu, G, blend: float = 0.0):
     """μ*/κ* of Garzó & Dufty (1999) with c* = 0 (the approximation under M of THEORY.md §2), so that
     the energy flux Q = −κ dT/dy − λ dν/dy has λ = κ (T/ν) μ*/κ* (:func:`density_gradient_conductivity`).
 
@@ -121,13 +133,14 @@ def garzo_dufty_ratio(e, nu, G):
     ν∂lnχ/∂ν enters because the term comes from ∂ζ/∂n ∝ ∂(nχ)/∂n (MFiX's ``gt_pde_gd_99`` writes
     ν ∂χ/∂ν there; we keep the logarithmic derivative that this origin implies). Limits: 0 at e = 1
     (elastic spheres have no such flux); 20(1 − e)/(19 − 3e) as ν → 0. κ* = (512/25π) ν G M exactly:
-    κ* and the paper's M come from one source (tests/test_constitutive.py).
+    κ* and the paper's M come from one source (tests/test_constitutive.py). ``blend`` is that of
+    :func:`contact_value_log_slope`.
     """
     nu = np.asarray(nu, dtype=float)
     G = np.asarray(G, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         chi = np.where(nu > 0, G / nu, 1.0)
-    slope = contact_value_log_slope(nu)
+    slope = contact_value_log_slope(nu, blend)
     zeta = (5.0 / 12.0) * chi * (1.0 - e * e)
     nu_kappa = (chi / 3.0) * (1.0 + e) * (1.0 + 33.0 * (1.0 - e) / 16.0)
     kappa_k = (2.0 / 3.0) * (1.0 + 0.6 * G * (1.0 + e) ** 2 * (2.0 * e - 1.0)) / (nu_kappa - 2.0 * zeta)

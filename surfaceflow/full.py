@@ -23,18 +23,29 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.integrate import cumulative_trapezoid, solve_bvp
 
-from .analytical import solve_analytical
-from .constitutive import (G_DENSE_COEFFICIENT, NU_SINGULAR, SQRT_PI, conductivity_function,
+from .analytical import solve_analytical, stopping_angle
+from .constitutive import (G_DENSE_COEFFICIENT, NU_SINGULAR, NU_SWITCH, SQRT_PI, conductivity_function,
                            conductivity_function_dense, contact_value_log_slope, garzo_dufty_ratio,
                            radial_distribution, viscosity_function)
 from .parameters import TheoryParameters
 
 DEPTH_LEVELS = (0.5, 0.1, 0.01)
-#: The coefficient of the dense branch of G that makes G continuous at ν = 0.49 (THEORY.md §1). The full
-#: solver uses it by default: with the paper's 0.63 the right-hand side jumps where ν crosses 0.49 and
-#: the collocation cannot meet tolerances below 1e-3 (measured: holdup and q change by < 1e-4 between
-#: the two at tan θ = 0.5, reference set).
-CONTINUOUS_G_COEFFICIENT = 0.6261
+#: Bed pressure below which a converged solution is the trivial one (no flowing layer: a thousandth of a
+#: particle's weight). Just above the stopping angle p₀ is ~1.8 (reference set), so the two never mix.
+NO_LAYER_PRESSURE = 1e-3
+#: The coefficient of the dense branch of G that makes G continuous at ν = 0.49 (THEORY.md §1):
+#: G_CS(0.49) (0.60 − 0.49)/0.49 = 0.626079…, computed, not rounded (THEORY.md's 0.6261 leaves a jump of
+#: 2e-5 in G that stalled the collocation at tan θ = 0.667, reference set, where a mesh interval
+#: straddled it). The full solver uses it by default: with the paper's 0.63 the right-hand side jumps
+#: where ν crosses 0.49 and the collocation cannot meet tolerances below 1e-3 (measured: holdup and q
+#: change by < 1e-4 between the two at tan θ = 0.5, reference set).
+CONTINUOUS_G_COEFFICIENT = float(radial_distribution(NU_SWITCH)) * (NU_SINGULAR - NU_SWITCH) / NU_SWITCH
+#: Half-width of the band around ν = 0.49 over which the Garzó–Dufty flux joins the two branches'
+#: slopes ν ∂ln χ/∂ν (:func:`surfaceflow.constitutive.contact_value_log_slope`). The flux contains
+#: G′, which jumps at 0.49 even with the continuous G; with the jump the collocation cannot meet its
+#: tolerance once the flux exceeds ~9 % of its strength (measured, e = 0.9). The band's effect on
+#: the results is measured in tests/test_full.py (test_the_slope_band_does_not_change_the_results).
+GD_SLOPE_BLEND = 0.02
 
 
 def volume_fraction(ratio, e, dense_coefficient=G_DENSE_COEFFICIENT):
@@ -55,7 +66,11 @@ def volume_fraction(ratio, e, dense_coefficient=G_DENSE_COEFFICIENT):
 @dataclass
 class FullSolution:
     """Result of :func:`solve_full`, in the style of scipy's solve_bvp: success, status, message;
-    the profiles against the independent variable xi = p/p₀ and against y; holdup, q, depths."""
+    the profiles against the independent variable xi = p/p₀ and against y; holdup, q, depths.
+
+    status: 0 converged; 1 (mesh nodes exceeded) and 2 (singular Jacobian) are solve_bvp's; 3 the
+    solver raised; 4 a non-physical or trivial solution; 5 continuation in W stalled. Below the
+    stopping angle the converged solution is the trivial one, p₀ < ``NO_LAYER_PRESSURE`` (no layer)."""
 
     success: bool
     status: int
@@ -73,11 +88,13 @@ class FullSolution:
 
 class _System:
     def __init__(self, params: TheoryParameters, tan_theta: float, dense_coefficient: float,
-                 wall_friction: bool, correlation_length: bool, density_gradient_flux: bool = False):
+                 wall_friction: bool, correlation_length: bool, density_gradient_flux: bool = False,
+                 slope_blend: float = GD_SLOPE_BLEND):
         self.e, self.alpha, self.c = params.e, params.alpha, params.c
         self.mu_w, self.W = (params.mu_w, params.W) if wall_friction else (0.0, math.inf)
         self.correlation = correlation_length
         self.density_gradient = density_gradient_flux
+        self.blend = slope_blend
         self.tan, self.cos = tan_theta, 1.0 / math.sqrt(1.0 + tan_theta ** 2)
         self.a = dense_coefficient
         self.m0 = float(conductivity_function_dense(self.e))
@@ -100,25 +117,27 @@ class _System:
         if not self.density_gradient:
             return Q / (kappa * nu * self.cos)
         G = radial_distribution(nu, self.a)
-        dG = G * (1.0 + contact_value_log_slope(nu)) / nu  # G = ν χ: ν G'/G = 1 + ν ∂ln χ/∂ν
+        dG = G * (1.0 + contact_value_log_slope(nu, self.blend)) / nu  # G = ν χ: ν G'/G = 1 + ν ∂ln χ/∂ν
         nu_r = 1.0 / (1.0 + 2.0 * (1.0 + self.e) * (G + nu * dG))
-        lam_over_kappa = T * garzo_dufty_ratio(self.e, nu, G) / nu
+        lam_over_kappa = T * garzo_dufty_ratio(self.e, nu, G, self.blend) / nu
         return (Q / (kappa * nu * self.cos) - lam_over_kappa * nu_r / T) / (1.0 - lam_over_kappa * nu_r * p / (T * T))
 
     def rhs(self, xi, y, params):
         p0 = params[0]
         p = xi * p0
-        s, u, T, Q = y
+        s, u, log_T, Q = y
+        T = np.exp(log_T)
         nu, eta, kappa, L, gamma = self.closures(p, T, s)
         dydp = -1.0 / (nu * self.cos)
         return p0 * np.vstack([self.tan - 2.0 * self.mu_w * p / (self.W * nu * self.cos),
-                               (s / eta) * dydp, self.temperature_slope(p, T, nu, kappa, Q),
+                               (s / eta) * dydp, self.temperature_slope(p, T, nu, kappa, Q) / T,
                                (s * s / eta - gamma) * dydp])
 
     def bc(self, top, bed, params):
         p0 = params[0]
-        L0 = float(self.closures(np.array([p0]), np.array([bed[2]]), np.array([bed[0]]))[3][0])
-        q0 = -2.0 * p0 * math.sqrt(max(bed[2], 0.0)) / L0 * math.sqrt(3.0 * (1.0 - self.e) * self.m0 / math.pi)
+        T0 = math.exp(bed[2])
+        L0 = float(self.closures(np.array([p0]), np.array([T0]), np.array([bed[0]]))[3][0])
+        q0 = -2.0 * p0 * math.sqrt(T0) / L0 * math.sqrt(3.0 * (1.0 - self.e) * self.m0 / math.pi)
         return np.array([top[0], top[3], bed[1], bed[0] - self.alpha * p0, bed[3] - q0])
 
 
@@ -133,39 +152,48 @@ def _initial_guess(params: TheoryParameters, tan_theta: float, xi):
     s_guess = np.interp(pp, p, ratio) * pp
     u_guess = np.interp(pp, p, u)
     Q_guess = np.zeros_like(xi)
-    return np.vstack([s_guess, u_guess, T_guess, Q_guess]), p0
+    return np.vstack([s_guess, u_guess, np.log(T_guess), Q_guess]), p0
 
 
 def solve_full(params: TheoryParameters, tan_theta: float, cutoff: float = 1e-6, tol: float = 1e-4,
                max_nodes: int = 20000, dense_coefficient: float = CONTINUOUS_G_COEFFICIENT, guess=None,
                wall_friction: bool = True, correlation_length: bool = True,
-               density_gradient_flux: bool = False) -> FullSolution:
+               density_gradient_flux: bool = False, slope_blend: float = GD_SLOPE_BLEND) -> FullSolution:
     """The full solution at one inclination (module docstring). ``guess`` is an earlier
     FullSolution (continuation); otherwise the analytical solution is the first guess.
 
     Effects, each explicit: ``wall_friction`` (off: W → ∞), ``correlation_length`` (off: L = 1),
     ``dense_coefficient`` of G (the paper's 0.63 or the continuous default), ``density_gradient_flux``
     (off, as in the paper: the Garzó–Dufty −λ dν/dy in Q, λ of
-    :func:`surfaceflow.constitutive.density_gradient_conductivity`)."""
-    system = _System(params, tan_theta, dense_coefficient, wall_friction, correlation_length, density_gradient_flux)
+    :func:`surfaceflow.constitutive.density_gradient_conductivity`, its slope of ln χ joined over
+    0.49 ± ``slope_blend``)."""
+    system = _System(params, tan_theta, dense_coefficient, wall_friction, correlation_length, density_gradient_flux,
+                     slope_blend)
     xi = np.concatenate([np.geomspace(cutoff, 0.05, 40), np.linspace(0.05, 1.0, 60)[1:]])
     if guess is not None and guess.success:
         g = guess.profiles
-        y0 = np.vstack([np.interp(xi, g["xi"], g[k]) for k in ("s", "u", "T", "Q")])
+        y0 = np.vstack([np.interp(xi, g["xi"], v) for v in (g["s"], g["u"], np.log(g["T"]), g["Q"])])
         p0 = guess.p_0
     else:
         y0, p0 = _initial_guess(params, tan_theta, xi)
     try:
         with np.errstate(all="ignore"):
             res = solve_bvp(system.rhs, system.bc, xi, y0, p=[p0], tol=tol, max_nodes=max_nodes)
-    except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+    except (ValueError, FloatingPointError, OverflowError, np.linalg.LinAlgError) as exc:
         return FullSolution(False, 3, f"solver error: {exc}")
     if not res.success:
         return FullSolution(False, res.status, res.message)
-    s, u, T, Q = res.y
+    s, u, log_T, Q = res.y
+    T = np.exp(log_T)
     p0 = float(res.p[0])
-    if not (np.all(np.isfinite(res.y)) and p0 > 0 and np.all(T > 0)):
-        return FullSolution(False, 4, "converged to a non-physical solution (non-positive p_0 or T)")
+    if not (np.all(np.isfinite(res.y)) and np.all(np.isfinite(T)) and p0 > 0):
+        return FullSolution(False, 4, "converged to a non-physical solution (non-positive p_0)")
+    t_stop = float(stopping_angle(params)) if wall_friction else params.alpha  # Eq. (24); α as W → ∞
+    if p0 < NO_LAYER_PRESSURE and tan_theta > t_stop:
+        # p₀ → 0 satisfies the equations at every angle (every term scales with p₀); above the
+        # stopping angle the flowing layer is the answer, so the trivial one is a failure
+        return FullSolution(False, 4, f"converged to the trivial solution (p_0 = {p0:.3g}, no layer) above the "
+                                      f"stopping angle tan θ = {t_stop:.4g}")
     p = res.x * p0
     nu, eta, kappa, L, gamma = system.closures(p, T, s)
     # y from the bed upwards: y(p) = ∫_p^{p0} dp / (ν cos θ)
@@ -201,62 +229,69 @@ def _scaled_guess(sol: FullSolution, factor: float) -> FullSolution:
     return replace(sol, profiles=profiles, p_0=sol.p_0 * factor)
 
 
+def _march(solve_at, start: float, end: float, solution: FullSolution, first_step: float, max_solves: int,
+           guess_for=lambda sol, now, nxt: sol):
+    """Natural continuation in one parameter from a converged ``solution`` at ``start`` to ``end``:
+    each step solves from ``guess_for(previous solution, its value, the next value)``; a failed step
+    is halved, a good one grows by half. Returns (the solution at ``end`` or None, the value reached,
+    the solves spent)."""
+    now, step, direction = start, abs(first_step), math.copysign(1.0, end - start)
+    for spent in range(1, max_solves + 1):
+        nxt = end if abs(end - now) <= step else now + direction * step
+        trial = solve_at(nxt, guess_for(solution, now, nxt))
+        if trial.success:
+            solution, now, step = trial, nxt, step * 1.5
+            if now == end:
+                return solution, now, spent
+        else:
+            step *= 0.5
+    return None, now, max_solves
+
+
 def continue_in_width(params: TheoryParameters, tan_theta: float, start: FullSolution, start_width: float,
                       max_solves: int = 24, **options) -> FullSolution:
     """From a converged solution at gap ``start_width`` to ``params.W`` (all else equal) in geometric
-    steps of W, each from the scaled previous solution; a failed step is halved, a good one grows by
-    half. Fails (status 5) when ``max_solves`` are spent before reaching W."""
+    steps of W (:func:`_march` in ln W), each from the previous solution scaled by :func:`_scaled_guess`.
+    Fails (status 5) when ``max_solves`` are spent before reaching W."""
     now, target = math.log(start_width), math.log(params.W)
-    step, guess = (target - now) / 4.0, start
-    for _ in range(max_solves):
-        if now >= target - 1e-12:
-            break
-        nxt = min(now + step, target)
-        sol = solve_full(replace(params, W=math.exp(nxt)), tan_theta,
-                         guess=_scaled_guess(guess, math.exp(nxt - now)), **options)
-        if sol.success:
-            guess, now, step = sol, nxt, step * 1.5
-        else:
-            step *= 0.5
-    if now >= target - 1e-12:
-        return guess
-    return FullSolution(False, 5, f"continuation in W from {start_width:g} stalled at W = {math.exp(now):.4g} "
+    sol, reached, _ = _march(lambda x, guess: solve_full(replace(params, W=math.exp(x)), tan_theta, guess=guess,
+                                                         **options),
+                             now, target, start, (target - now) / 4.0, max_solves,
+                             lambda sol, x0, x1: _scaled_guess(sol, math.exp(x1 - x0)))
+    if sol is not None:
+        return sol
+    return FullSolution(False, 5, f"continuation in W from {start_width:g} stalled at W = {math.exp(reached):.4g} "
                                   f"of {params.W:g} after {max_solves} solves")
 
 
-def _sweep_in_angle(params: TheoryParameters, tan_thetas, max_halvings: int, **options) -> list[FullSolution]:
-    order = np.argsort(tan_thetas)
+def _sweep_in_angle(params: TheoryParameters, tan_thetas, max_solves: int, **options) -> list[FullSolution]:
+    """Each angle in increasing order by :func:`_march` in tan θ from the last converged one (the first
+    from the analytical guess); a failed angle keeps the message of its direct solve."""
     results: list = [None] * len(tan_thetas)
     previous, t_prev = None, None
-    for i in order:
+    for i in np.argsort(tan_thetas):
         t = float(tan_thetas[i])
         sol = solve_full(params, t, guess=previous, **options)
         if not sol.success and previous is not None:
-            for halvings in range(1, max_halvings + 1):
-                guess, ok = previous, True
-                for j in range(1, 2 ** halvings + 1):
-                    step = solve_full(params, t_prev + (t - t_prev) * j / 2 ** halvings, guess=guess, **options)
-                    if not step.success:
-                        ok = False
-                        break
-                    guess = step
-                if ok:
-                    sol = guess
-                    break
+            marched, reached, spent = _march(lambda x, guess: solve_full(params, x, guess=guess, **options),
+                                             t_prev, t, previous, 0.5 * (t - t_prev), max_solves)
+            sol = marched if marched is not None else replace(
+                sol, message=f"{sol.message}; continuation in tan θ from {t_prev:.4g} stalled at {reached:.4g} "
+                             f"after {spent} solves")
         results[i] = sol
-        if sol.success:
+        if sol.success and sol.p_0 >= NO_LAYER_PRESSURE:  # never continue from the trivial solution
             previous, t_prev = sol, t
     return results
 
 
-def sweep_full(params: TheoryParameters, tan_thetas, max_halvings: int = 4, **options) -> list[FullSolution]:
+def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **options) -> list[FullSolution]:
     """Full solutions along increasing inclinations by continuation: each solves from the previous
-    one; a failed step is retried from intermediate inclinations (halving the step up to
-    ``max_halvings`` times). Where that fails and the layer is deeper than the reference set's
+    one; a failed step is retried by adaptive continuation in tan θ (:func:`_march`, at most
+    ``max_solves`` solves per angle). Where that fails and the layer is deeper than the reference set's
     (W/μ_w > ``REFERENCE_DEPTH_SCALE``, walls on), the same angles are swept at the reference depth
     scale and each failed case is continued from there in W (:func:`continue_in_width`). A case that
     still fails is returned with its status and message."""
-    results = _sweep_in_angle(params, tan_thetas, max_halvings, **options)
+    results = _sweep_in_angle(params, tan_thetas, max_solves, **options)
     failed = [i for i, sol in enumerate(results) if not sol.success]
     shallow_width = REFERENCE_DEPTH_SCALE * params.mu_w
     if failed and options.get("wall_friction", True) and params.W > shallow_width * 1.01:
@@ -264,7 +299,7 @@ def sweep_full(params: TheoryParameters, tan_thetas, max_halvings: int = 4, **op
         last = max(float(tan_thetas[i]) for i in failed)
         upto = [i for i in range(len(tan_thetas)) if float(tan_thetas[i]) <= last]
         shallow = dict(zip(upto, _sweep_in_angle(replace(params, W=shallow_width), [tan_thetas[i] for i in upto],
-                                                  max_halvings, **options)))
+                                                  max_solves, **options)))
         for i in failed:
             start = shallow[i]
             if not start.success:
