@@ -33,6 +33,9 @@ DEPTH_LEVELS = (0.5, 0.1, 0.01)
 #: Bed pressure below which a converged solution is the trivial one (no flowing layer: a thousandth of a
 #: particle's weight). Just above the stopping angle p₀ is ~1.8 (reference set), so the two never mix.
 NO_LAYER_PRESSURE = 1e-3
+#: Largest relative change of holdup or q between the cutoffs ε and 1e-3 ε accepted with the
+#: Garzó–Dufty flux (:func:`solve_full`).
+CUTOFF_CHECK_TOLERANCE = 1e-3
 #: The coefficient of the dense branch of G that makes G continuous at ν = 0.49 (THEORY.md §1):
 #: G_CS(0.49) (0.60 − 0.49)/0.49 = 0.626079…, computed, not rounded (THEORY.md's 0.6261 leaves a jump of
 #: 2e-5 in G that stalled the collocation at tan θ = 0.667, reference set, where a mesh interval
@@ -63,13 +66,22 @@ def volume_fraction(ratio, e, dense_coefficient=G_DENSE_COEFFICIENT):
     return 0.5 * (lo + hi)
 
 
+def atmosphere_exponent(e):
+    """b of T ∝ p^(−b) in the dilute top with the Garzó–Dufty flux: there Q → 0, ν ≈ p/T and
+    λ/κ = (T/ν) a with a = μ*/κ* → 20(1 − e)/(19 − 3e) (:func:`garzo_dufty_ratio` as ν → 0), so
+    d ln T = −a d ln ν and b = a/(1 − a) (0.87 at e = 0.6, 0.14 at e = 0.9)."""
+    a = 20.0 * (1.0 - e) / (19.0 - 3.0 * e)
+    return a / (1.0 - a)
+
+
 @dataclass
 class FullSolution:
     """Result of :func:`solve_full`, in the style of scipy's solve_bvp: success, status, message;
     the profiles against the independent variable xi = p/p₀ and against y; holdup, q, depths.
 
     status: 0 converged; 1 (mesh nodes exceeded) and 2 (singular Jacobian) are solve_bvp's; 3 the
-    solver raised; 4 a non-physical or trivial solution; 5 continuation in W stalled. Below the
+    solver raised; 4 a non-physical or trivial solution; 5 continuation in W stalled; 6 the
+    Garzó–Dufty case fails its cutoff check (:func:`solve_full`). Below the
     stopping angle the converged solution is the trivial one, p₀ < ``NO_LAYER_PRESSURE`` (no layer)."""
 
     success: bool
@@ -91,6 +103,7 @@ class _System:
                  wall_friction: bool, correlation_length: bool, density_gradient_flux: bool = False,
                  slope_blend: float = GD_SLOPE_BLEND):
         self.e, self.alpha, self.c = params.e, params.alpha, params.c
+        self.wall_friction = wall_friction
         self.mu_w, self.W = (params.mu_w, params.W) if wall_friction else (0.0, math.inf)
         self.correlation = correlation_length
         self.density_gradient = density_gradient_flux
@@ -166,9 +179,36 @@ def solve_full(params: TheoryParameters, tan_theta: float, cutoff: float = 1e-6,
     ``dense_coefficient`` of G (the paper's 0.63 or the continuous default), ``density_gradient_flux``
     (off, as in the paper: the Garzó–Dufty −λ dν/dy in Q, λ of
     :func:`surfaceflow.constitutive.density_gradient_conductivity`, its slope of ln χ joined over
-    0.49 ± ``slope_blend``)."""
+    0.49 ± ``slope_blend``).
+
+    With the Garzó–Dufty flux the zero-flux surface is hot without bound, T ∝ p^(−b) as p → 0 with
+    b = a/(1 − a), a = μ*/κ* of the dilute limit (:func:`atmosphere_exponent`), so cutoff
+    independence is not a property of the formulation but checked on every case: the case is solved
+    again at ``cutoff`` × 1e-3 and fails (status 6) unless holdup and q agree within
+    ``CUTOFF_CHECK_TOLERANCE`` (at least 10 ``tol``)."""
     system = _System(params, tan_theta, dense_coefficient, wall_friction, correlation_length, density_gradient_flux,
                      slope_blend)
+    sol = _solve_once(system, params, cutoff, tol, max_nodes, guess)
+    if not (density_gradient_flux and sol.success):
+        return sol
+    finer = _solve_once(system, params, cutoff * 1e-3, tol, max_nodes, sol)
+    limit = max(CUTOFF_CHECK_TOLERANCE, 10.0 * tol)
+    if not finer.success:
+        return FullSolution(False, 6, f"with the Garzó–Dufty flux the case does not converge again at cutoff "
+                                      f"{cutoff * 1e-3:g} ({finer.message}), so its independence of the cutoff is "
+                                      f"not shown (the top is hot: T ∝ p^(−b), b = {atmosphere_exponent(params.e):.3g})")
+    change = max(abs(finer.holdup / sol.holdup - 1.0), abs(finer.q / sol.q - 1.0))
+    if change > limit:
+        return FullSolution(False, 6, f"with the Garzó–Dufty flux holdup or q change by {change:.2g} (> {limit:g}) "
+                                      f"between cutoffs {cutoff:g} and {cutoff * 1e-3:g}: the hot atmosphere, "
+                                      f"T ∝ p^(−b) with b = {atmosphere_exponent(params.e):.3g}, makes the result "
+                                      f"depend on the cutoff")
+    return replace(sol, message=f"{sol.message} Cutoff check: holdup and q within {change:.1g} at {cutoff * 1e-3:g}.")
+
+
+def _solve_once(system: _System, params: TheoryParameters, cutoff: float, tol: float, max_nodes: int,
+                guess) -> FullSolution:
+    tan_theta, wall_friction = system.tan, system.wall_friction
     xi = np.concatenate([np.geomspace(cutoff, 0.05, 40), np.linspace(0.05, 1.0, 60)[1:]])
     if guess is not None and guess.success:
         g = guess.profiles

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from surfaceflow import constitutive as ct
-from surfaceflow.full import CONTINUOUS_G_COEFFICIENT, _System, solve_full, sweep_full, volume_fraction
+from surfaceflow.full import (CONTINUOUS_G_COEFFICIENT, _System, atmosphere_exponent, solve_full, sweep_full,
+                             volume_fraction)
 from surfaceflow.parameters import TheoryParameters
 
 REF = TheoryParameters()
@@ -109,15 +110,36 @@ def test_effects_switch_explicitly():
     assert paper.holdup != base.holdup
 
 
-@pytest.mark.parametrize("params, t", [(TheoryParameters(e=0.3), 0.8), (TheoryParameters(W=5), 0.62),
-                                        (TheoryParameters(W=1000), 0.5), (TheoryParameters(mu_w=0.05), 0.45),
-                                        (TheoryParameters(mu_w=1.0), 0.6)])
-def test_hard_cases_converge_or_say_why(params, t):
-    sol = solve_full(params, t)
-    if sol.success:
-        assert np.isfinite(sol.holdup) and sol.holdup > 0 and sol.q > 0
-    else:
-        assert sol.status != 0 and sol.message and math.isnan(sol.holdup)
+@pytest.mark.parametrize("params", [TheoryParameters(e=0.3), TheoryParameters(e=0.8), TheoryParameters(W=5),
+                                    TheoryParameters(mu_w=1.0), TheoryParameters(e=0.95, alpha=0.2)],
+                         ids=["e=0.3", "e=0.8", "W=5", "mu_w=1", "e=0.95"])
+def test_hard_cases_converge_at_every_angle_across_k(params):
+    # nine angles from 0.45 to 1 (from α + 0.01 for e = 0.95, whose k is 0.22): every one converges, the
+    # layer flows above the stopping angle and not below it, and holdup and q grow with the angle
+    from surfaceflow.analytical import critical_stress_ratio, stopping_angle
+    from surfaceflow.full import NO_LAYER_PRESSURE
+    angles = np.linspace(max(0.45, params.alpha + 0.01), 1.0, 9)
+    assert angles[0] < critical_stress_ratio(params.e) < angles[-1] or critical_stress_ratio(params.e) < angles[0]
+    sols = sweep_full(params, angles)
+    assert all(s.success for s in sols), [s.message for s in sols]
+    t_stop = float(stopping_angle(params))
+    flowing = [s for t, s in zip(angles, sols) if t > t_stop]
+    assert all(s.p_0 < NO_LAYER_PRESSURE for t, s in zip(angles, sols) if t < t_stop)
+    assert flowing and all(s.p_0 > 1.0 for s in flowing)
+    assert np.all(np.diff([s.holdup for s in flowing]) > 0) and np.all(np.diff([s.q for s in flowing]) > 0)
+    assert all(np.isfinite(s.q) and s.residual < 1e-3 for s in sols)
+
+
+def test_the_trivial_solution_is_a_failure_above_the_stopping_angle():
+    # p₀ → 0 solves the equations at every angle; from it, a case above the stopping angle (0.562 at
+    # W = 5) must not come back as a converged "no flow"
+    narrow = TheoryParameters(W=5)
+    resting = solve_full(narrow, 0.45)
+    assert resting.success and resting.holdup < 1e-3
+    sol = solve_full(narrow, 0.7, guess=resting)
+    assert (not sol.success and sol.status == 4 and "trivial" in sol.message) or sol.p_0 > 1.0
+    flowing = sweep_full(narrow, [0.45, 0.7])[1]
+    assert flowing.success and flowing.holdup > 1.0
 
 
 def test_accuracy_table_and_files(tmp_path):
@@ -161,7 +183,7 @@ def test_the_density_gradient_flux_enters_the_temperature_equation_exactly():
                                             (TheoryParameters(W=1000.0), [0.45, 0.5, 0.6, 0.65])])
 def test_deep_layers_converge_by_continuation_in_W(params, angles):
     # angle continuation alone fails above tan θ ≈ 0.55 for these depth scales W/μ_w (1140 and 4000);
-    # from the reference depth scale and continued in W, every angle converges
+    # from the reference depth scale and continued in W, these angles converge
     sols = sweep_full(params, angles)
     assert all(s.success for s in sols), [s.message for s in sols]
     holdup, q = [s.holdup for s in sols], [s.q for s in sols]
@@ -170,3 +192,49 @@ def test_deep_layers_converge_by_continuation_in_W(params, angles):
     # deep layers scale with W/μ_w: far deeper than the reference set at the same angle
     reference = sweep_full(REF, angles)
     assert all(s.holdup > 3 * r.holdup for s, r in zip(sols, reference) if r.success)
+
+
+GD_SET = TheoryParameters(e=0.9, alpha=0.2)  # k = 0.305, atmosphere exponent b = 0.14
+
+
+@pytest.fixture(scope="module")
+def gd_sweep():
+    angles = [0.25, 0.294, 0.337, 0.381]  # k = 0.305: two below, two above
+    return angles, sweep_full(GD_SET, angles), sweep_full(GD_SET, angles, density_gradient_flux=True)
+
+
+def test_the_garzo_dufty_flux_converges_across_k_and_does_not_depend_on_the_cutoff(gd_sweep):
+    angles, without, with_flux = gd_sweep
+    assert all(s.success and "Cutoff check" in s.message for s in with_flux), [s.message for s in with_flux]
+    for t, a, b in zip(angles, without, with_flux):
+        coarser = solve_full(GD_SET, t, cutoff=3e-6, guess=b, density_gradient_flux=True)  # checked at 3e-9
+        assert coarser.holdup == pytest.approx(b.holdup, rel=1e-4) and coarser.q == pytest.approx(b.q, rel=1e-3)
+        # the flux changes the answer (a small, measured effect) and it is not the run without it
+        assert b.q != a.q and b.holdup == pytest.approx(a.holdup, rel=0.01) and b.q == pytest.approx(a.q, rel=0.03)
+    # above k the zero-flux surface is hot without bound: T ∝ p^(−b) towards the top
+    top = with_flux[-1].profiles
+    b_exp = atmosphere_exponent(GD_SET.e)
+    slope = np.log(top["T"][5] / top["T"][0]) / np.log(top["p"][5] / top["p"][0])
+    assert slope == pytest.approx(-b_exp, rel=0.05)
+
+
+def test_the_garzo_dufty_flux_fails_its_cutoff_check_where_the_atmosphere_is_singular():
+    # e = 0.6 (b = 0.87): the hot atmosphere's wall drag makes its viscous heating non-integrable
+    # (s ∝ p^(1−b), heating ∝ p^(1−2.5b)); above k the case must fail, not return a cutoff's answer
+    assert atmosphere_exponent(0.6) == pytest.approx(0.4651 / 0.5349, rel=1e-3)
+    base = solve_full(REF, 0.6, guess=sweep_full(REF, [0.5, 0.6])[1])
+    sol = solve_full(REF, 0.6, guess=base, density_gradient_flux=True)
+    assert not sol.success and sol.status in (1, 2, 6) and math.isnan(sol.holdup)
+    below = solve_full(REF, 0.5, density_gradient_flux=True)
+    assert below.success and "Cutoff check" in below.message
+
+
+def test_the_slope_band_does_not_change_the_results(gd_sweep):
+    # the Garzó–Dufty flux needs a continuous slope of ln χ at ν = 0.49 (GD_SLOPE_BLEND): halving or
+    # doubling the band changes holdup and q by less than 1e-3
+    angles, _, with_flux = gd_sweep
+    for width in (0.01, 0.04):
+        other = solve_full(GD_SET, angles[-1], guess=with_flux[-1], density_gradient_flux=True, slope_blend=width)
+        assert other.success
+        assert other.holdup == pytest.approx(with_flux[-1].holdup, rel=1e-3)
+        assert other.q == pytest.approx(with_flux[-1].q, rel=1e-3)
