@@ -57,6 +57,9 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_theory_parameters(predict)
     predict.add_argument("--method", choices=("analytical", "full"), default="analytical",
                          help="the paper's approximate analytical solution, or the full boundary-value solution")
+    predict.add_argument("--density-gradient-flux", action="store_true",
+                         help="with --method full: add the Garzó–Dufty -lambda dnu/dy to the energy flux "
+                              "(off, as in the paper)")
     predict.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     predict.set_defaults(func=_cmd_predict)
 
@@ -202,15 +205,17 @@ def _format_table(result: dict) -> str:
     return "\n".join(lines)
 
 
-def _full_prediction(params: TheoryParameters, tan_theta) -> dict:
+def _full_prediction(params: TheoryParameters, tan_theta, density_gradient_flux: bool = False) -> dict:
     """The JSON of ``predict --method full``: the analytical keys from the full solution (H: top of the
     dense algebraic layer, where L reaches 1; h: the paper's depth applied to it), with status and
-    message per angle and the profiles; no_flow below the analytical stopping angle (Eq. 24)."""
+    message per angle and the profiles; no_flow below the analytical stopping angle (Eq. 24);
+    ``"effects"`` records the optional Garzó–Dufty flux."""
     from .full import sweep_full
 
     result = _prediction(params, tan_theta)
     flowing = [i for i, row in enumerate(result["solutions"]) if row["regime"] != "no_flow"]
-    sols = sweep_full(params, [result["solutions"][i]["tan_theta"] for i in flowing])
+    sols = sweep_full(params, [result["solutions"][i]["tan_theta"] for i in flowing],
+                      density_gradient_flux=density_gradient_flux)
     for row in result["solutions"]:
         row.update({k: 0.0 for k in ("H", "h", "p_0", "p_H", "u_H", "q_H", "q")}, G_bar=None, status=0,
                    message="below the stopping angle", profiles=None)
@@ -226,13 +231,17 @@ def _full_prediction(params: TheoryParameters, tan_theta) -> dict:
                    depths={k: v for k, v in sol.depths.items()}, holdup=sol.holdup,
                    profiles={k: pr[k].tolist() for k in ("y", "p", "u", "nu", "T", "stress_ratio", "L")})
     result["method"] = "full"
+    result["effects"] = {"density_gradient_flux": density_gradient_flux}
     return result
 
 
 def _cmd_predict(args) -> int:
     params = _theory_parameters(args)
     tan_theta = np.asarray(args.tan_theta)
-    result = _full_prediction(params, tan_theta) if args.method == "full" else _prediction(params, tan_theta)
+    if args.density_gradient_flux and args.method != "full":
+        raise InputError("--density-gradient-flux is out of range: allowed only with --method full")
+    result = (_full_prediction(params, tan_theta, args.density_gradient_flux) if args.method == "full"
+              else _prediction(params, tan_theta))
     if args.json:
         print(json.dumps(result, allow_nan=False))
     else:

@@ -255,7 +255,7 @@ def _solve_once(system: _System, params: TheoryParameters, cutoff: float, tol: f
                         profiles, float(np.max(res.rms_residuals)))
 
 
-#: The depth scale W/μ_w of the reference set (57/0.3), from which every angle converges by
+#: A depth scale W/μ_w (W = 57 at μ_w = 0.3) from which every angle converges by
 #: continuation in tan θ; deeper cases are reached from it by continuation in W (:func:`continue_in_width`).
 REFERENCE_DEPTH_SCALE = 190.0
 

@@ -110,6 +110,16 @@ def test_bad_scene_files_are_one_line_exit_2(tmp_path, text, message):
     assert (target / "flow.in").read_text() == "previous"  # nothing already written is damaged
 
 
+def test_predict_full_switches_the_garzo_dufty_flux_explicitly():
+    args = ("predict", "--tan-theta", "0.25", "0.38", "--e", "0.9", "--alpha", "0.2", "--method", "full", "--json")
+    plain, flux = (json.loads(run(*args, *extra).stdout) for extra in ((), ("--density-gradient-flux",)))
+    assert plain["effects"] == {"density_gradient_flux": False} and flux["effects"] == {"density_gradient_flux": True}
+    for a, b in zip(plain["solutions"], flux["solutions"]):
+        assert b["status"] == 0 and "Cutoff check" in b["message"] and b["q"] != a["q"]
+    out = run("predict", "--tan-theta", "0.5", "--density-gradient-flux")
+    assert out.returncode == 2 and out.stderr.count("\n") == 1 and "--method full" in out.stderr
+
+
 def test_unknown_builtin_scene():
     out = run("scene", "show", "nosuch")
     assert out.returncode == 2 and "not a built-in scene" in out.stderr
