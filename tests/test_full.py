@@ -86,10 +86,14 @@ def test_continuation_crosses_k_and_q_increases():
     assert all(np.isfinite(s.holdup) for s in sols)
 
 
-def test_converges_just_above_the_stopping_angle():
+@pytest.mark.parametrize("params", [REF, TheoryParameters(e=0.3), TheoryParameters(e=0.95, alpha=0.2),
+                                    TheoryParameters(W=5), TheoryParameters(W=1000.0), TheoryParameters(mu_w=0.05),
+                                    TheoryParameters(mu_w=1)],
+                         ids=["reference", "e=0.3", "e=0.95", "W=5", "W=1000", "mu_w=0.05", "mu_w=1"])
+def test_converges_just_above_the_stopping_angle(params):
     from surfaceflow.analytical import stopping_angle
-    t = float(stopping_angle(REF))
-    near = [solve_full(REF, t + dt) for dt in (1e-4, 1e-3, 1e-2)]
+    t = float(stopping_angle(params))
+    near = [solve_full(params, t + dt) for dt in (1e-4, 1e-3, 1e-2)]
     assert all(s.success for s in near)
     holdups = [s.holdup for s in near]
     assert holdups[0] < holdups[1] < holdups[2] and holdups[0] > 0
