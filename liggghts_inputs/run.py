@@ -72,10 +72,11 @@ class _Progress:
         if not (final or self.tty or done - self.last_print >= 0.1):
             return  # without a terminal, one line per tenth of the stage
         self.last_print = done
-        eta = elapsed * (1 - done) / done if done > 0 else float("nan")
+        # no ETA before the first step is done (shown as "-", not nan)
+        eta = f"{elapsed * (1 - done) / done:6.1f} s" if done > 0 else "     - s"
         bar = "#" * int(24 * done) + "." * (24 - int(24 * done))
         text = (f"{self.stage:>8} [{bar}] {100 * done:5.1f}%  t = {step / self.per_unit:8.1f} / "
-                f"{self.total / self.per_unit:.1f} (d/g)^1/2  elapsed {elapsed:6.1f} s  ETA {eta:6.1f} s")
+                f"{self.total / self.per_unit:.1f} (d/g)^1/2  elapsed {elapsed:6.1f} s  ETA {eta}")
         sys.stderr.write(("\r" + text + ("\n" if final else "")) if self.tty else text + "\n")
         sys.stderr.flush()
 

@@ -1,4 +1,6 @@
-"""Steady-state detection and log parsing, on synthetic series and log text with known answers."""
+"""Steady-state detection, log parsing and the progress line, on synthetic series and log text with known answers."""
+import re
+
 import numpy as np
 import pytest
 
@@ -58,3 +60,13 @@ def test_thermo_table_joins_runs_and_keeps_a_repeated_step_once():
 def test_failure_reasons(line, reason):
     assert failure_reason(LOG + line + "\n").startswith(reason)
     assert failure_reason(LOG) is None
+
+
+def test_the_progress_line_has_no_eta_before_the_first_step(capsys):
+    from liggghts_inputs.run import _Progress
+    progress = _Progress("flow", 1000, 10.0, enabled=True)
+    progress.update(0)
+    first = capsys.readouterr().err
+    assert "ETA      - s" in first and "nan" not in first
+    progress.update(500)
+    assert re.search(r"50\.0%.*ETA +\d+\.\d s", capsys.readouterr().err)
