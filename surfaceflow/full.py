@@ -68,9 +68,9 @@ def volume_fraction(ratio, e, dense_coefficient=G_DENSE_COEFFICIENT):
 
 def atmosphere_exponent(e):
     """b of T ∝ p^(−b) in the dilute top with the Garzó–Dufty flux: there Q → 0, ν ≈ p/T and
-    λ/κ = (T/ν) a with a = μ*/κ* → 20(1 − e)/(19 − 3e) (:func:`garzo_dufty_ratio` as ν → 0), so
+    λ/κ = (T/ν) a with a = μ*/κ* → 20(1 − e)/(19 − 3e) (:func:`garzo_dufty_ratio` at ν = G = 0), so
     d ln T = −a d ln ν and b = a/(1 − a) (0.87 at e = 0.6, 0.14 at e = 0.9)."""
-    a = 20.0 * (1.0 - e) / (19.0 - 3.0 * e)
+    a = float(garzo_dufty_ratio(e, 0.0, 0.0))
     return a / (1.0 - a)
 
 
@@ -193,16 +193,16 @@ def solve_full(params: TheoryParameters, tan_theta: float, cutoff: float = 1e-6,
         return sol
     finer = _solve_once(system, params, cutoff * 1e-3, tol, max_nodes, sol)
     limit = max(CUTOFF_CHECK_TOLERANCE, 10.0 * tol)
+    b = atmosphere_exponent(params.e)
     if not finer.success:
         return FullSolution(False, 6, f"with the Garzó–Dufty flux the case does not converge again at cutoff "
                                       f"{cutoff * 1e-3:g} ({finer.message}), so its independence of the cutoff is "
-                                      f"not shown (the top is hot: T ∝ p^(−b), b = {atmosphere_exponent(params.e):.3g})")
+                                      f"not shown (the top is hot: T ∝ p^(−b), b = {b:.3g})")
     change = max(abs(finer.holdup / sol.holdup - 1.0), abs(finer.q / sol.q - 1.0))
     if change > limit:
         return FullSolution(False, 6, f"with the Garzó–Dufty flux holdup or q change by {change:.2g} (> {limit:g}) "
                                       f"between cutoffs {cutoff:g} and {cutoff * 1e-3:g}: the hot atmosphere, "
-                                      f"T ∝ p^(−b) with b = {atmosphere_exponent(params.e):.3g}, makes the result "
-                                      f"depend on the cutoff")
+                                      f"T ∝ p^(−b) with b = {b:.3g}, makes the result depend on the cutoff")
     return replace(sol, message=f"{sol.message} Cutoff check: holdup and q within {change:.1g} at {cutoff * 1e-3:g}.")
 
 
