@@ -8,9 +8,7 @@ campaign directory itself is locked for the runner, so two runners never share o
 """
 from __future__ import annotations
 
-import fcntl
 import json
-import os
 import re
 import subprocess
 import sys
@@ -18,10 +16,11 @@ import time
 from pathlib import Path
 
 from dem_cases.campaign import Campaign
+from infra.errors import InputError, check_positive_int
+from infra.files import directory_lock, lock_held, write_text_atomic
+from liggghts_inputs.records import RunRecord
 from liggghts_inputs.render import render
-from liggghts_inputs.run import check_ranks
-from surfaceflow.atomic import LOCK_NAME, directory_lock, write_text_atomic
-from surfaceflow.parameters import InputError, check_positive_int
+from liggghts_inputs.run import RUN_FILE, check_ranks
 
 
 def plan_rows(campaign: Campaign) -> list[dict]:
@@ -35,20 +34,6 @@ def plan_rows(campaign: Campaign) -> list[dict]:
     return rows
 
 
-def _locked_by_other(directory: Path) -> bool:
-    lock = directory / LOCK_NAME
-    if not lock.exists():
-        return False
-    fd = os.open(lock, os.O_RDWR)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return True
-    finally:
-        os.close(fd)
-    return False
-
-
 def case_state(case, root: Path) -> dict:
     """{'state': done | running | failed | pending, 'reason': ...} of one case directory."""
     directory = root / case.directory
@@ -58,21 +43,23 @@ def case_state(case, root: Path) -> dict:
             return {"state": "done", "reason": None}
     except (OSError, ValueError):
         pass
-    if _locked_by_other(directory):
+    if lock_held(directory):
         return {"state": "running", "reason": None}
-    try:
-        run = json.loads((directory / "run" / "run.json").read_text())
-    except (OSError, ValueError):
+    if not (directory / "run" / RUN_FILE).exists():
         return {"state": "pending", "reason": None}
-    if run.get("status") == "failed":
-        return {"state": "failed", "reason": run.get("reason")}
+    try:
+        run = RunRecord.read(directory / "run" / RUN_FILE)
+    except InputError as exc:
+        return {"state": "failed", "reason": str(exc)}
+    if run.status == "failed":
+        return {"state": "failed", "reason": run.reason}
     try:
         failure = (directory / "verify.log").read_text().strip().splitlines()[-1]
     except (OSError, IndexError):
         failure = None
     if failure and failure.startswith("surfaceflow: error"):
         return {"state": "failed", "reason": failure}
-    return {"state": "pending", "reason": "interrupted" if run.get("status") == "running" else None}
+    return {"state": "pending", "reason": "interrupted" if run.status == "running" else None}
 
 
 def status(campaign: Campaign, root: Path) -> dict:
@@ -98,7 +85,7 @@ def run_campaign(campaign: Campaign, campaign_text: str, root, jobs: int = 1, np
                  progress=None) -> dict:
     """Run every case not done yet, ``jobs`` at a time; return the final status."""
     check_ranks(np_ranks)
-    check_positive_int("--jobs", jobs)
+    check_positive_int("jobs", jobs)
     progress = progress or (lambda text: print(text, file=sys.stderr, flush=True))
     root = Path(root)
     with directory_lock(root):
@@ -112,7 +99,7 @@ def run_campaign(campaign: Campaign, campaign_text: str, root, jobs: int = 1, np
                 directory = root / case.directory
                 log = open(directory / "verify.log", "w")
                 running[case.directory] = (case, log, subprocess.Popen(
-                    [sys.executable, "-m", "surfaceflow", "verify", str(directory / "scene.toml"), "-o",
+                    [sys.executable, "-m", "app", "verify", str(directory / "scene.toml"), "-o",
                      str(directory), "--np", str(np_ranks)], stdout=log, stderr=subprocess.STDOUT))
             for key, (case, log, proc) in list(running.items()):
                 if proc.poll() is not None:
@@ -149,10 +136,10 @@ def write_slurm(campaign: Campaign, campaign_text: str, root, np_ranks: int = 1,
     campaign layout, so ``campaign status`` works unchanged. Returns the script, or None if every case
     is done."""
     check_ranks(np_ranks)
-    for name, value, pattern in (("--partition", partition, r"[A-Za-z0-9_.-]{1,64}"),
-                                 ("--time", time_limit, r"[0-9:-]{1,16}")):
+    for name, value, pattern in (("partition", partition, r"[A-Za-z0-9_.-]{1,64}"),
+                                 ("time_limit", time_limit, r"[0-9:-]{1,16}")):
         if value is not None and not re.fullmatch(pattern, value):
-            raise InputError(f"{name}={value!r}: expected {pattern}")
+            raise InputError(f"{name}={value!r}: expected {pattern}", field=name)
     root = Path(root).resolve()
     with directory_lock(root):
         todo = prepare_cases(campaign, campaign_text, root)
@@ -170,7 +157,7 @@ def write_slurm(campaign: Campaign, campaign_text: str, root, np_ranks: int = 1,
             lines.append(f"#SBATCH --time={time_limit}")
         lines += ["set -euo pipefail",
                   f'case=$(sed -n "$((SLURM_ARRAY_TASK_ID + 1))p" {slurm}/cases.txt)',
-                  f'exec {sys.executable} -m surfaceflow verify "{root}/$case/scene.toml" -o "{root}/$case" '
+                  f'exec {sys.executable} -m app verify "{root}/$case/scene.toml" -o "{root}/$case" '
                   f"--np {np_ranks}"]
         write_text_atomic(slurm / "job.sh", "\n".join(lines) + "\n")
         (slurm / "job.sh").chmod(0o755)

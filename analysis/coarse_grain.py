@@ -30,15 +30,19 @@ at a point) are NaN.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
+import h5py
 import numpy as np
 
 from dem_cases.units import DemUnits
-from surfaceflow.parameters import InputError, check_positive_int, check_real
+from infra.errors import InputError, check_positive_int, check_real
+from infra.files import atomic_path
+from infra.timeseries import integrated_autocorrelation_time
 
 from . import binning
 from .kernels import DEFAULT_KERNEL, DEFAULT_WIDTH, Kernel, accumulate, interpolate
+from .records import ProfilesMeta
 from .store import ParticleStore
 
 #: Per-frame sums accumulated on the grid (the primitives every field is derived from).
@@ -49,6 +53,8 @@ WALL = ("wall_normal", "wall_shear", "slip_mass", "slip_momentum")
 #: Frames coarse-grained together: the per-call overhead of numpy is shared by a batch, whose
 #: arrays (BATCH × N particles) stay small.
 BATCH = 4
+#: Particle elements every pass reads.
+BASE_ELEMENTS = ["position", "radius", "velocity"]
 
 FIELD_UNITS = {  # field → quantity of its SI scale (DemUnits)
     "volume_fraction": None, "velocity_x": "velocity", "velocity_y": "velocity", "velocity_z": "velocity",
@@ -60,23 +66,6 @@ FIELD_UNITS = {  # field → quantity of its SI scale (DemUnits)
     "wall_normal_stress": "stress", "wall_shear_stress": "stress", "wall_friction": None,
     "wall_slip_velocity": "velocity",
 }
-
-
-def integrated_autocorrelation_time(series: np.ndarray) -> float:
-    """τ_int/Δt = 1/2 + Σ_{k≥1} ρ(k), summed up to the smallest window M ≥ 5 τ(M) (Sokal)."""
-    x = np.asarray(series, dtype=float)
-    x = x - x.mean()
-    n = x.size
-    var = float(np.dot(x, x)) / n
-    if n < 4 or var == 0.0:
-        return 0.5
-    f = np.fft.rfft(x, 2 * n)
-    acf = np.fft.irfft(f * np.conj(f))[:n] / (var * n * np.ones(n))
-    tau = 0.5 + np.cumsum(acf[1:])
-    for M in range(1, n - 1):
-        if M >= 5.0 * tau[M - 1]:
-            return float(max(tau[M - 1], 0.5))
-    return float(max(tau[-1], 0.5))
 
 
 def derive_fields(s: dict, area: float, length: float) -> dict:
@@ -105,13 +94,24 @@ def derive_fields(s: dict, area: float, length: float) -> dict:
 @dataclass
 class CoarseGrainResults:
     """y (n,); fields and stderr: name → (n,); blocks: name → (n_blocks, n), the field of each
-    block (for the errors of anything derived from the profiles); attrs: the averaging metadata."""
+    block (for the errors of anything derived from the profiles); meta: how they were averaged and
+    from what (:class:`analysis.records.ProfilesMeta`)."""
 
     y: np.ndarray
     fields: dict
     stderr: dict
     blocks: dict
-    attrs: dict = field(default_factory=dict)
+    meta: ProfilesMeta
+
+
+def check_settings(kernel: str, width: float | None, t_start: float | None) -> float:
+    """Refuse a kernel, width or t_start that coarse-graining would refuse, before any work is done;
+    return the width (the kernel's default when None)."""
+    width = DEFAULT_WIDTH.get(kernel, 0.5) if width is None else width
+    Kernel(kernel, width, 0.0, 1.0)
+    if t_start is not None:
+        check_real("t_start", t_start, 0.0, None, low_open=False)
+    return width
 
 
 class CoarseGrainer:
@@ -131,11 +131,8 @@ class CoarseGrainer:
         self.store = store
         self.units = DemUnits(store.diameter, store.density, store.gravity)
         self.kernel_name = kernel
-        self.width = DEFAULT_WIDTH.get(kernel, 0.5) if width is None else width
-        if t_start is None:
-            steady = store.run.get("steady") or {}
-            t_start = steady.get("since") or 0.0
-        self.t_start = check_real("--t-start", t_start, 0.0, None, low_open=False)
+        self.width = check_settings(kernel, width, t_start)
+        self.t_start = float(store.run.steady_since or 0.0) if t_start is None else float(t_start)
         self.block_snapshots = None if block_snapshots is None else check_positive_int("block_snapshots", block_snapshots)
         self.results: CoarseGrainResults | None = None
 
@@ -237,56 +234,79 @@ class CoarseGrainer:
         return {"frame": frame, "branch": branch, "force": d.from_si("force", raw["force"]),
                 "y_i": pi[:, 1], "y_j": pj[:, 1]}
 
-    # -- the run ----------------------------------------------------------------------------------
+    # -- the run: prepare, one pass per batch (twice), conclude --------------------------------------
     def _batches(self, frames: np.ndarray):
         """Consecutive runs of at most BATCH frames (the selected frames are consecutive)."""
         for start in range(int(frames[0]), int(frames[-1]) + 1, BATCH):
             yield start, min(start + BATCH, int(frames[-1]) + 1)
 
     def run(self) -> "CoarseGrainer":
-        store = self.store
-        time = self.units.from_si("time", store.time)
-        frames = np.flatnonzero(time >= self.t_start - 1e-9)
-        if frames.size < 2:
-            raise InputError(f"--t-start={self.t_start:g}: {frames.size} snapshot(s) from there on; "
-                             f"need >= 2 (snapshots span t = {time[0]:g} .. {time[-1]:g} (d/g)^1/2)")
-        edges = self.units.from_si("length", store.particles["box/edges/value"][()])
-        length, width = float(edges[0, 0]), float(edges[0, 2])
-        area = length * width
-        kernel = Kernel(self.kernel_name, self.width, 0.0, float(edges[:, 1].max()) + 1.0)
-        has_walls = "wall_force_lo" in store.elements
-        z_periodic = store.run["scene"]["sidewalls"]["kind"] == "none"
-        base = ["position", "radius", "velocity"]
+        """Prepare (frames, box, kernel), the first pass over the batches (mass and momentum), the
+        second (fluctuations, contacts, walls, about the mean velocity of the first), conclude (block
+        length, fields, standard errors); ``self.results`` holds the outcome."""
+        self._prepare()
+        first = self._first_pass()
+        second = self._second_pass(self._mean_velocity(first))
+        self.results = self._conclude({**first, **second})
+        return self
 
+    def _prepare(self) -> None:
+        store = self.store
+        self._time = self.units.from_si("time", store.time)
+        self._selected = np.flatnonzero(self._time >= self.t_start - 1e-9)
+        if self._selected.size < 2:
+            raise InputError(f"t_start={self.t_start:g}: {self._selected.size} snapshot(s) from there on; need >= 2 "
+                             f"(snapshots span t = {self._time[0]:g} .. {self._time[-1]:g} (d/g)^1/2)", field="t_start")
+        edges = self.units.from_si("length", store.particles["box/edges/value"][()])
+        self._length, self._width_z = float(edges[0, 0]), float(edges[0, 2])
+        self._area = self._length * self._width_z
+        self._kernel = Kernel(self.kernel_name, self.width, 0.0, float(edges[:, 1].max()) + 1.0)
+        self._has_walls = "wall_force_lo" in store.elements
+        self._z_periodic = store.run.sidewalls == "none"
+
+    def _first_pass(self) -> dict:
+        """Mass and momentum sums per frame, (frames, n); the grid is then cut a support above the
+        highest particle (the box is at least as tall as the insertion region)."""
         first = {name: [] for name in PASS1}
-        for start, stop in self._batches(frames):
-            fr = self._frames(start, stop, base)
-            for name, v in self.accumulate_first_pass(kernel, fr["position"], fr["radius"], fr["velocity"]).items():
+        for start, stop in self._batches(self._selected):
+            fr = self._frames(start, stop, BASE_ELEMENTS)
+            for name, v in self.accumulate_first_pass(self._kernel, fr["position"], fr["radius"], fr["velocity"]).items():
                 first[name].append(v)
         first = {name: np.concatenate(v) for name, v in first.items()}
-        # the box is at least as tall as the insertion region: cut the grid above the highest particle
         occupied = np.flatnonzero(first["mass"].max(axis=0) > 0)
-        trimmed = Kernel(self.kernel_name, self.width, 0.0, float(kernel.y[occupied[-1]]) + kernel.support + 0.5)
-        if trimmed.y.size < kernel.y.size:  # the same points, fewer of them
-            kernel = trimmed
-            first = {name: v[:, :kernel.y.size] for name, v in first.items()}
+        top = float(self._kernel.y[occupied[-1]]) + self._kernel.support + 0.5
+        trimmed = Kernel(self.kernel_name, self.width, 0.0, top)
+        if trimmed.y.size < self._kernel.y.size:  # the same points, fewer of them
+            self._kernel = trimmed
+            first = {name: v[:, :trimmed.y.size] for name, v in first.items()}
+        return first
+
+    @staticmethod
+    def _mean_velocity(first: dict) -> np.ndarray:
+        """The time-averaged u on the grid, (n, 3); 0 where no particle ever was."""
         mean_mass = first["mass"].mean(axis=0)
         with np.errstate(divide="ignore", invalid="ignore"):
-            mean_velocity = np.stack([np.where(mean_mass > 0, first[f"momentum_{c}"].mean(axis=0) / mean_mass, 0.0)
-                                      for c in "xyz"], axis=1)
+            return np.stack([np.where(mean_mass > 0, first[f"momentum_{c}"].mean(axis=0) / mean_mass, 0.0)
+                             for c in "xyz"], axis=1)
 
-        names2 = PASS2 + (WALL if has_walls else ())
-        second = {name: [] for name in names2}
-        for start, stop in self._batches(frames):
-            fr = self._frames(start, stop, base + (["wall_force_lo", "wall_force_hi"] if has_walls else []))
+    def _second_pass(self, mean_velocity: np.ndarray) -> dict:
+        """Kinetic, contact and wall sums per frame, (frames, n), about ``mean_velocity``."""
+        names = PASS2 + (WALL if self._has_walls else ())
+        walls = ["wall_force_lo", "wall_force_hi"] if self._has_walls else []
+        second = {name: [] for name in names}
+        for start, stop in self._batches(self._selected):
+            fr = self._frames(start, stop, BASE_ELEMENTS + walls)
             sums = self.accumulate_second_pass(
-                kernel, fr["position"], fr["radius"], fr["velocity"], mean_velocity,
-                contacts=self._contacts(start, stop, length, width, z_periodic),
-                walls=(fr["wall_force_lo"], fr["wall_force_hi"]) if has_walls else None)
-            for name in names2:
+                self._kernel, fr["position"], fr["radius"], fr["velocity"], mean_velocity,
+                contacts=self._contacts(start, stop, self._length, self._width_z, self._z_periodic),
+                walls=(fr["wall_force_lo"], fr["wall_force_hi"]) if self._has_walls else None)
+            for name in names:
                 second[name].append(sums[name])
-        series = {**first, **{name: np.concatenate(v) for name, v in second.items()}}
+        return {name: np.concatenate(v) for name, v in second.items()}
 
+    def _conclude(self, series: dict) -> CoarseGrainResults:
+        """Block length from the correlation time, fields of the whole average and of each block."""
+        frames, time = self._selected, self._time
         dt = float(np.median(np.diff(time[frames])))
         tau_frames = max(integrated_autocorrelation_time(series["momentum_x"].sum(axis=1)),
                          integrated_autocorrelation_time((series["kinetic_xx"] + series["kinetic_yy"]
@@ -294,47 +314,39 @@ class CoarseGrainer:
         block = self.block_snapshots or max(1, math.ceil(2.0 * tau_frames))
         n_blocks = frames.size // block
         if n_blocks < 2:
-            raise InputError(f"--t-start={self.t_start:g}: {frames.size} snapshots make {n_blocks} block(s) of "
+            raise InputError(f"t_start={self.t_start:g}: {frames.size} snapshots make {n_blocks} block(s) of "
                              f"{block} (twice the correlation time {tau_frames * dt:.3g} (d/g)^1/2); need >= 2 "
-                             "blocks: start earlier or run longer")
-        mean = {name: v.mean(axis=0) for name, v in series.items()}
-        fields = derive_fields(mean, area, length)
-        used = n_blocks * block
+                             "blocks: start earlier or run longer", field="t_start")
+        area, length = self._area, self._length
+        fields = derive_fields({name: v.mean(axis=0) for name, v in series.items()}, area, length)
         blocks = [derive_fields({name: v[i * block:(i + 1) * block].mean(axis=0) for name, v in series.items()},
                                 area, length) for i in range(n_blocks)]
-        with np.errstate(invalid="ignore"):
-            stderr = {name: np.std([b[name] for b in blocks], axis=0, ddof=1) / math.sqrt(n_blocks)
-                      for name in fields}
         per_block = {name: np.array([b[name] for b in blocks]) for name in fields}
-        self.results = CoarseGrainResults(kernel.y.copy(), fields, stderr, per_block, {
-            "kernel": self.kernel_name, "width": self.width, "grid_spacing": kernel.spacing,
-            "t_start": float(time[frames[0]]), "t_end": float(time[frames[-1]]), "snapshots": int(frames.size),
-            "snapshots_in_blocks": int(used), "block_snapshots": int(block), "blocks": int(n_blocks),
-            "correlation_time": float(tau_frames * dt), "snapshot_interval": dt,
-            "area": area, "length": length, "width_z": width})
-        return self
+        with np.errstate(invalid="ignore"):
+            stderr = {name: np.std(v, axis=0, ddof=1) / math.sqrt(n_blocks) for name, v in per_block.items()}
+        provenance = self.store.file["parameters/surfaceflow"].attrs
+        meta = ProfilesMeta(
+            kernel=self.kernel_name, width=float(self.width), grid_spacing=float(self._kernel.spacing),
+            t_start=float(time[frames[0]]), t_end=float(time[frames[-1]]), snapshots=int(frames.size),
+            snapshots_in_blocks=int(n_blocks * block), block_snapshots=int(block), blocks=int(n_blocks),
+            correlation_time=float(tau_frames * dt), snapshot_interval=dt, area=area, length=length,
+            width_z=self._width_z, source=str(self.store.path), scene_hash=str(provenance["scene_hash"]),
+            scene_toml=str(provenance["scene_toml"]), run_json=self.store.run.to_json(indent=None))
+        return CoarseGrainResults(self._kernel.y.copy(), fields, stderr, per_block, meta)
 
 
 def write_profiles(results: CoarseGrainResults, store: ParticleStore, path) -> None:
     """Write ``results`` to an HDF5 profile file atomically.
 
-    Layout: ``/profiles`` (attributes: layout_version, kernel, width, grid_spacing, t_start, t_end,
-    snapshots, blocks, block_snapshots, correlation_time, snapshot_interval, area, source, scene_hash,
-    scene_toml, run_json), ``/profiles/y`` (n,) in d, an HDF5 dimension scale, and per field
+    Layout: ``/profiles`` (attributes: ``layout`` = "surfaceflow.profiles", ``layout_version`` and the
+    fields of :class:`ProfilesMeta`), ``/profiles/y`` (n,) in d, an HDF5 dimension scale, and per field
     ``/profiles/<field>`` and ``/profiles/<field>_stderr`` (n,), dimensionless, with attributes
-    ``si_scale`` (multiply to get SI) and ``si_unit``.
+    ``si_scale`` (multiply to get SI) and ``si_unit``; ``/profiles/blocks/<field>`` (blocks, n).
     """
-    import h5py
-    from surfaceflow.atomic import atomic_path
-
     units = DemUnits(store.diameter, store.density, store.gravity)
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
         g = h5.create_group("profiles")
-        g.attrs.update({"layout_version": PROFILE_LAYOUT_VERSION, **results.attrs, "source": str(store.path),
-                        "scene_hash": store.file["parameters/surfaceflow"].attrs["scene_hash"],
-                        "scene_toml": store.file["parameters/surfaceflow"].attrs["scene_toml"],
-                        "run_json": store.file["parameters/surfaceflow"].attrs["run_json"],
-                        "units": "dimensionless: lengths in d, stresses in rho_p g d, velocities in (g d)^1/2"})
+        g.attrs.update(results.meta.to_dict())
         y = g.create_dataset("y", data=results.y)
         y.attrs.update({"si_scale": units.scale("length"), "si_unit": "m"})
         y.make_scale("y")
@@ -349,13 +361,9 @@ def write_profiles(results: CoarseGrainResults, store: ParticleStore, path) -> N
             g.create_dataset(f"blocks/{name}", data=results.blocks[name]).dims[1].attach_scale(y)
 
 
-PROFILE_LAYOUT_VERSION = 1
-
-
 def read_profiles(path) -> CoarseGrainResults:
-    """Read a profile file written by :func:`write_profiles` (refuses other files and newer layouts)."""
-    import h5py
-
+    """Read a profile file written by :func:`write_profiles` (refuses other files, other layouts and
+    newer versions, with one line)."""
     try:
         h5 = h5py.File(path, "r")
     except OSError as exc:
@@ -364,10 +372,10 @@ def read_profiles(path) -> CoarseGrainResults:
         if "profiles/y" not in h5:
             raise InputError(f"{path}: not a surfaceflow profile file (no /profiles/y)")
         g = h5["profiles"]
-        version = int(g.attrs.get("layout_version", -1))
-        if not 1 <= version <= PROFILE_LAYOUT_VERSION:
-            raise InputError(f"{path}: layout_version={version}: this surfaceflow reads 1..{PROFILE_LAYOUT_VERSION}")
+        meta = ProfilesMeta.from_attributes(g.attrs, f"{path}: /profiles")
         names = [k for k in g if k in FIELD_UNITS]
         return CoarseGrainResults(g["y"][()], {k: g[k][()] for k in names}, {k: g[k + "_stderr"][()] for k in names},
-                                  {k: g["blocks"][k][()] for k in names}, dict(g.attrs))
+                                  {k: g["blocks"][k][()] for k in names}, meta)
+
+
 SI_UNITS = {"velocity": "m s-1", "stress": "Pa", "temperature": "m2 s-2"}

@@ -25,7 +25,7 @@ from functools import cached_property
 import numpy as np
 from scipy.special import ndtr
 
-from surfaceflow.parameters import InputError, check_real
+from infra.errors import InputError, check_real
 
 KERNELS = ("heaviside", "gauss", "lucy")
 DEFAULT_WIDTH = {"heaviside": 0.5, "gauss": 0.5, "lucy": 1.0}
@@ -46,8 +46,8 @@ class Kernel:
 
     def __post_init__(self):
         if self.name not in KERNELS:
-            raise InputError(f"--kernel={self.name!r}: expected one of {', '.join(KERNELS)}")
-        check_real("--width", self.width, 0.0, 50.0, high_open=False)
+            raise InputError(f"kernel={self.name!r}: expected one of {', '.join(KERNELS)}", field="kernel")
+        check_real("width", self.width, 0.0, 50.0, high_open=False)
 
     @property
     def spacing(self) -> float:

@@ -250,8 +250,8 @@ def prefetch(iterable, depth: int = 2):
 
 
 def read_wall_forces(path) -> dict[str, np.ndarray]:
-    """The sidewall force file: step, and the force (x, y, z) of the particles on the z = 0 wall
-    (``lo``) and on the z = W wall (``hi``), SI. Shape (n_rows,) each; a cut-short last row is dropped."""
+    """The sidewall force file: step, and the total force (x, y, z) of the z = 0 wall (``lo``) and of the
+    z = W wall (``hi``) on the particles, SI. Shape (n_rows,) each; a cut-short last row is dropped."""
     rows = []
     for line in Path(path).read_text(errors="replace").splitlines():
         words = line.split()

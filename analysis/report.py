@@ -1,18 +1,14 @@
 """The comparison report as files: report.json, report.md and the figures (PNG), written atomically."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from infra.files import write_text_atomic
+from infra.plotting import new_figure, save_figure
 
-from surfaceflow.atomic import write_text_atomic  # noqa: E402
-from surfaceflow.figures import save_figure  # noqa: E402
-
+from .records import ComparisonReport
 
 
 def _fmt(x, digits=4):
@@ -23,53 +19,53 @@ def _fmt(x, digits=4):
     return f"{x:.{digits}g}"
 
 
-def markdown(report: dict) -> str:
-    p = report["parameters"]
-    lines = [f"# surfaceflow verification: scene `{report['scene']}` (hash {report['scene_hash']})", "",
-             f"tan θ = {report['tan_theta']:.4g}, W = {report['W']:g} d. Units: d, ρ_p, g. Verdict: agree when "
-             f"|DEM − theory| ≤ {report['criteria']['sigmas']:g} σ_DEM + {report['criteria']['model_tolerance']:g} |theory|"
-             f"; a profile agrees when ≥ {report['criteria']['profile_fraction']:.0%} of its flowing-layer points do.", "",
+def markdown(report: ComparisonReport) -> str:
+    p = report.parameters
+    lines = [f"# surfaceflow verification: scene `{report.scene}` (hash {report.scene_hash})", "",
+             f"tan θ = {report.tan_theta:.4g}, W = {report.W:g} d. Units: d, ρ_p, g. Verdict: agree when "
+             f"|DEM − theory| ≤ {report.criteria['sigmas']:g} σ_DEM + {report.criteria['model_tolerance']:g} |theory|"
+             f"; a profile agrees when ≥ {report.criteria['profile_fraction']:.0%} of its flowing-layer points do.", "",
              "## Theory parameters", "", "| parameter | value | source |", "|---|---|---|"]
-    lines += [f"| {k} | {_fmt(v['value'])} | {v['source']} |" for k, v in p.items()]
-    th = report["theory"]
-    if th["error"]:
-        lines += ["", f"**The theory does not apply:** {th['error']}"]
+    lines += [f"| {k} | {_fmt(v.value)} | {v.source} |" for k, v in p.items()]
+    th = report.theory
+    if th.error:
+        lines += ["", f"**The theory does not apply:** {th.error}"]
     else:
-        n = th["numbers"]
+        n = th.numbers
         lines += ["", f"Theory regime: `{n['regime']}`; k = {_fmt(n['k'])}; dense layer H = {_fmt(n['dense_depth'])} d, "
                       f"diffuse layer h − H = {_fmt(n['diffuse_depth'])} d."]
-    eff = th.get("with_effective_wall_friction")
+    eff = th.with_effective_wall_friction
     lines += ["", "## Global quantities", "",
               "| quantity | DEM | ± | theory | verdict | theory with measured μ_w" + (f" = {eff['mu_w']:.3g}" if eff else "") + " |",
               "|---|---|---|---|---|---|"]
-    lines += [f"| {c['name']} | {_fmt(c['dem'])} | {_fmt(c['dem_stderr'], 2)} | {_fmt(c['theory'])} | {c['verdict']} | "
-              f"{_fmt(c.get('theory_with_effective_mu_w'))} |" for c in report["comparisons"]]
+    lines += [f"| {c.name} | {_fmt(c.dem)} | {_fmt(c.dem_stderr, 2)} | {_fmt(c.theory)} | {c.verdict} | "
+              f"{_fmt(c.theory_with_effective_mu_w)} |" for c in report.comparisons]
     lines += ["", "## Profiles (flowing layer, y above the bed y₀)", "", "| profile | points | within bounds | verdict |",
               "|---|---|---|---|"]
-    lines += [f"| {q['name']} | {q['points']} | {_fmt(q['fraction_within'], 2)} | {q['verdict']} |" for q in report["profiles"]]
-    walls = report["walls"]
+    lines += [f"| {q.name} | {q.points} | {_fmt(q.fraction_within, 2)} | {q.verdict} |" for q in report.profiles]
+    walls = report.walls
     if walls:
-        ef = walls["effective_friction"]
+        ef = walls.effective_friction
         lines += ["", "## Sidewalls: is the friction a single, fully mobilised Coulomb coefficient on p?", "",
-                  f"- effective wall friction ∫τ_w dy / ∫σ_w dy above the bed: {_fmt(ef['dem'])} ± {_fmt(ef['dem_stderr'], 2)} "
-                  f"against μ_w = {_fmt(ef['theory'])}: **{ef['verdict']}**",
-                  f"- τ_w/σ_w profile against μ_w: {walls['friction_profile']['verdict']} "
-                  f"({_fmt(walls['friction_profile']['fraction_within'], 2)} of points within bounds)",
-                  f"- wall normal stress against σ_yy (the theory's p): {walls['normal_stress_vs_pressure']['verdict']}",
-                  f"- σ_zz against σ_yy: {walls['stress_zz_vs_stress_yy']['verdict']}",
-                  f"- wall slip velocity / mean velocity in the flowing layer: {_fmt(walls['slip_ratio']['dem'])}"]
-    mb = report["momentum_balance"]
-    lines += ["", f"Depth-averaged x-momentum balance (Eq. 1 with the measured wall shear): residual {_fmt(mb['residual'])} "
-                  f"± {_fmt(mb['stderr'], 2)} of the weight: **{mb['verdict']}** (tolerance {mb['tolerance']:g}).", ""]
-    bed = report["measured"]["bed"]
-    lines += [f"Bed y₀ = {_fmt(bed['value'])} ± {_fmt(bed['stderr'], 2)} d (u = {report['criteria']['creep_fraction']:g} × the "
-              f"surface velocity); free surface where ν = {report['criteria']['surface_nu']:g}.", ""]
-    if "stages" in report:
+                  f"- effective wall friction ∫τ_w dy / ∫σ_w dy above the bed: {_fmt(ef.dem)} ± {_fmt(ef.dem_stderr, 2)} "
+                  f"against μ_w = {_fmt(ef.theory)}: **{ef.verdict}**",
+                  f"- τ_w/σ_w profile against μ_w: {walls.friction_profile.verdict} "
+                  f"({_fmt(walls.friction_profile.fraction_within, 2)} of points within bounds)",
+                  f"- wall normal stress against σ_yy (the theory's p): {walls.normal_stress_vs_pressure.verdict}",
+                  f"- σ_zz against σ_yy: {walls.stress_zz_vs_stress_yy.verdict}",
+                  f"- wall slip velocity / mean velocity in the flowing layer: {_fmt(walls.slip_ratio.dem)}"]
+    mb = report.momentum_balance
+    lines += ["", f"Depth-averaged x-momentum balance (Eq. 1 with the measured wall shear): residual {_fmt(mb.residual)} "
+                  f"± {_fmt(mb.stderr, 2)} of the weight: **{mb.verdict}** (tolerance {mb.tolerance:g}).", ""]
+    bed = report.measured["bed"]
+    lines += [f"Bed y₀ = {_fmt(bed.value)} ± {_fmt(bed.stderr, 2)} d (u = {report.criteria['creep_fraction']:g} × the "
+              f"surface velocity); free surface where ν = {report.criteria['surface_nu']:g}.", ""]
+    if report.stages:
         lines += ["## Stages", "", "| stage | status | wall time (s) |", "|---|---|---|"]
-        lines += [f"| {k} | {v['status']} | {v['wall_time_s']:.1f} |" for k, v in report["stages"].items()]
+        lines += [f"| {k} | {v['status']} | {v['wall_time_s']:.1f} |" for k, v in report.stages.items()]
         lines += [""]
-    if "versions" in report:
-        lines += ["Versions: " + ", ".join(f"{k} {v}" for k, v in report["versions"].items()), ""]
+    if report.versions:
+        lines += ["Versions: " + ", ".join(f"{k} {v}" for k, v in report.versions.items()), ""]
     return "\n".join(lines)
 
 
@@ -83,49 +79,49 @@ def _as_float(values):
     return np.array([np.nan if v is None else v for v in values], dtype=float)
 
 
-def figures(report: dict, directory: Path) -> list[str]:
-    profiles = {q["name"]: q for q in report["profiles"]}
+def figures(report: ComparisonReport, directory: Path) -> list[str]:
+    profiles = {q.name: q for q in report.profiles}
     written = []
     if profiles:
-        fig, axes = plt.subplots(1, 3, figsize=(11, 4.5), sharey=True, constrained_layout=True)
+        fig, axes = new_figure(1, 3, figsize=(11, 4.5), sharey=True)
         for ax, name, label in zip(axes, ("velocity", "volume_fraction", "granular_temperature"),
                                    ("u (downslope velocity)", "ν (volume fraction)", "T (granular temperature)")):
             q = profiles[name]
-            y = _as_float(q["y_above_bed"])
-            _band(ax, y, _as_float(q["dem"]), _as_float(q["dem_stderr"]), "DEM ± 2σ")
-            ax.plot(_as_float(q["theory"]), y, "k-", label="theory")
+            y = _as_float(q.y_above_bed)
+            _band(ax, y, _as_float(q.dem), _as_float(q.dem_stderr), "DEM ± 2σ")
+            ax.plot(_as_float(q.theory), y, "k-", label="theory")
             ax.set_xlabel(label)
-            ax.set_title(f"{name}: {q['verdict']}", fontsize=9)
+            ax.set_title(f"{name}: {q.verdict}", fontsize=9)
         axes[0].set_ylabel("y − y₀ (d above the bed)")
         axes[0].legend(fontsize=8)
-        fig.suptitle(f"scene {report['scene']}: DEM profiles against Berzi & Jenkins (2011)")
+        fig.suptitle(f"scene {report.scene}: DEM profiles against Berzi & Jenkins (2011)")
         written.append(save_figure(fig, directory / "profiles.png"))
 
-        fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
+        fig, ax = new_figure(figsize=(6, 4.5))
         q = profiles["stress_ratio"]
-        y = _as_float(q["y_above_bed"])
-        _band(ax, y, _as_float(q["dem"]), _as_float(q["dem_stderr"]), "DEM s/σ_yy ± 2σ")
-        ax.plot(_as_float(q["theory"]), y, "k-", label="theory (analytical)")
-        ax.plot(_as_float(profiles["stress_ratio_vs_eq4"]["theory"]), y, "--", color="C1", label="Eq. (4) with DEM p, ν")
-        ax.plot(_as_float(profiles["stress_ratio_vs_integral_form"]["theory"]), y, ":", color="C2",
+        y = _as_float(q.y_above_bed)
+        _band(ax, y, _as_float(q.dem), _as_float(q.dem_stderr), "DEM s/σ_yy ± 2σ")
+        ax.plot(_as_float(q.theory), y, "k-", label="theory (analytical)")
+        ax.plot(_as_float(profiles["stress_ratio_vs_eq4"].theory), y, "--", color="C1", label="Eq. (4) with DEM p, ν")
+        ax.plot(_as_float(profiles["stress_ratio_vs_integral_form"].theory), y, ":", color="C2",
                 label="integral form with DEM p")
         ax.axhline(0, color="0.6", lw=0.8)
-        ax.set_xlim(0, max(1.0, report["tan_theta"] * 1.3))
+        ax.set_xlim(0, max(1.0, report.tan_theta * 1.3))
         ax.set_xlabel("stress ratio s/p")
         ax.set_ylabel("y − y₀ (d)")
         ax.legend(fontsize=8)
         written.append(save_figure(fig, directory / "stress_ratio.png"))
-    walls = report["walls"]
+    walls = report.walls
     if walls:
-        fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
-        q = walls["friction_profile"]
-        y = _as_float(q["y_above_bed"])
-        _band(ax, y, _as_float(q["dem"]), _as_float(q["dem_stderr"]), "DEM τ_w/σ_w ± 2σ")
-        ax.axvline(walls["effective_friction"]["theory"], color="k", label="μ_w of the theory")
-        if walls["effective_friction"]["dem"] is not None:
-            ax.axvline(walls["effective_friction"]["dem"], color="C3", ls="--", label="effective μ_w (DEM)")
+        fig, ax = new_figure(figsize=(6, 4.5))
+        q = walls.friction_profile
+        y = _as_float(q.y_above_bed)
+        _band(ax, y, _as_float(q.dem), _as_float(q.dem_stderr), "DEM τ_w/σ_w ± 2σ")
+        ax.axvline(walls.effective_friction.theory, color="k", label="μ_w of the theory")
+        if walls.effective_friction.dem is not None:
+            ax.axvline(walls.effective_friction.dem, color="C3", ls="--", label="effective μ_w (DEM)")
         ax.axhline(0, color="0.6", lw=0.8)
-        ax.set_xlim(-0.05, 1.2 * walls["effective_friction"]["theory"] + 0.05)
+        ax.set_xlim(-0.05, 1.2 * walls.effective_friction.theory + 0.05)
         ax.set_xlabel("mobilised wall friction τ_w/σ_w")
         ax.set_ylabel("y − y₀ (d)")
         ax.legend(fontsize=8)
@@ -133,10 +129,10 @@ def figures(report: dict, directory: Path) -> list[str]:
     return written
 
 
-def write_report(report: dict, directory) -> list[str]:
+def write_report(report: ComparisonReport, directory) -> list[str]:
     """report.json, report.md and the figures in ``directory``; returns the names written."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(directory / "report.json", json.dumps(report, indent=1, allow_nan=False) + "\n")
+    report.write(directory / "report.json")
     write_text_atomic(directory / "report.md", markdown(report))
     return ["report.json", "report.md", *figures(report, directory)]

@@ -16,7 +16,7 @@ Layout (SI units, ``unit`` attributes on every value and time dataset)::
         (1 where the pair crosses a periodic boundary), force (M, 3) N (the force on i from j),
         contact_point (M, 3) m.
     /observables/wall_force/{step,time,value}   value (rows, 2, 3) N: the total force of the
-        particles on the z = 0 and z = W walls, one row per thermo interval.
+        z = 0 and z = W walls on the particles, one row per thermo interval.
     /parameters/surfaceflow   attributes: layout_version, scene_toml, scene_hash, run_json,
         liggghts_version, diameter, density, gravity (SI), timestep.
 
@@ -34,14 +34,16 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-import surfaceflow
-from liggghts_inputs.render import CONTACT_COLUMNS
-from surfaceflow.atomic import atomic_path
-from surfaceflow.parameters import InputError
+from infra import VERSION
+from infra.errors import InputError
+from infra.files import atomic_path
+from liggghts_inputs.records import RunRecord
+from liggghts_inputs.render import CONTACT_COLUMNS, WALL_FORCE_COLUMNS
+from liggghts_inputs.run import RUN_FILE
 
 from .readers import BinaryDumpReader, Snapshot, TextDumpReader, prefetch, read_wall_forces
 
-LAYOUT_VERSION = 1
+LAYOUT_VERSION = 2  # 2: run_json is a typed RunRecord (liggghts_inputs.records)
 COMPRESSION = dict(compression="lzf")  # shuffle cost 20 % of the ingest time and saved nothing
 #: dump column(s) → H5MD element, unit
 ELEMENTS = {
@@ -52,8 +54,8 @@ ELEMENTS = {
     "radius": (("radius",), "m"),
     "id": (("id",), ""),
     "species": (("type",), ""),
-    "wall_force_lo": (("f_force_wall_lo[1]", "f_force_wall_lo[2]", "f_force_wall_lo[3]"), "N"),
-    "wall_force_hi": (("f_force_wall_hi[1]", "f_force_wall_hi[2]", "f_force_wall_hi[3]"), "N"),
+    "wall_force_lo": (WALL_FORCE_COLUMNS[:3], "N"),
+    "wall_force_hi": (WALL_FORCE_COLUMNS[3:], "N"),
 }
 INTEGER_ELEMENTS = {"id": np.int64, "species": np.int32}
 
@@ -66,17 +68,14 @@ class IngestReport:
     problems: list = field(default_factory=list)
 
 
-def _completed_run(run_dir: Path) -> dict:
-    try:
-        record = json.loads((run_dir / "run.json").read_text())
-    except FileNotFoundError:
-        raise InputError(f"{run_dir}: no run.json (not a surfaceflow run directory)") from None
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{run_dir}/run.json: unreadable ({exc.__class__.__name__})") from None
-    if record.get("status") != "completed":
-        raise InputError(f"{run_dir}: the run is {record.get('status')!r}, not 'completed' "
-                         f"({record.get('reason') or 'no reason recorded'}); nothing to ingest")
-    if "particles" not in record.get("plan", {}).get("files", {}):
+def _completed_run(run_dir: Path) -> RunRecord:
+    if not (run_dir / RUN_FILE).exists():
+        raise InputError(f"{run_dir}: no {RUN_FILE} (not a surfaceflow run directory)")
+    record = RunRecord.read(run_dir / RUN_FILE)
+    if not record.completed:
+        raise InputError(f"{run_dir}: the run is {record.status!r}, not 'completed' "
+                         f"({record.reason or 'no reason recorded'}); nothing to ingest")
+    if "particles" not in record.plan.get("files", {}):
         raise InputError(f"{run_dir}: the scene wrote no particle snapshots (outputs.snapshots=false)")
     return record
 
@@ -141,7 +140,7 @@ def ingest_run(run_dir, output) -> IngestReport:
     """Read the dumps of a completed run directory into an H5MD file ``output`` (atomically)."""
     run_dir = Path(run_dir)
     record = _completed_run(run_dir)
-    plan = record["plan"]
+    plan = record.plan
     files = plan["files"]
     dt = plan["timestep"]["timestep"]
     columns = plan["particle_columns"]
@@ -158,7 +157,7 @@ def ingest_run(run_dir, output) -> IngestReport:
         box = particles.create_group("box")
         box.attrs["dimension"] = 3
         box.attrs["boundary"] = np.array(["periodic", "none",
-                                          "periodic" if record["scene"]["sidewalls"]["kind"] == "none" else "none"],
+                                          "periodic" if record.sidewalls == "none" else "none"],
                                          dtype=h5py.string_dtype())
         edges = _time_dependent(box, "edges", (3,), np.float64, "m", step, time)
         values = {}
@@ -210,19 +209,19 @@ def _matching_contacts(contact_iter, step: int, report: IngestReport):
     return None
 
 
-def _write_metadata(h5: h5py.File, record: dict, run_dir: Path) -> None:
+def _write_metadata(h5: h5py.File, record: RunRecord, run_dir: Path) -> None:
     meta = h5.create_group("h5md")
     meta.attrs["version"] = np.array([1, 1], dtype=np.int32)
     meta.create_group("author").attrs["name"] = "surfaceflow"
     creator = meta.create_group("creator")
     creator.attrs["name"] = "surfaceflow"
-    creator.attrs["version"] = surfaceflow.__version__
+    creator.attrs["version"] = VERSION
     params = h5.create_group("parameters/surfaceflow")
-    plan = record["plan"]
+    plan = record.plan
     params.attrs.update({
         "layout_version": LAYOUT_VERSION, "scene_toml": (run_dir / "scene.toml").read_text(),
-        "scene_hash": record["scene_hash"], "run_json": json.dumps(record),
-        "liggghts_version": record.get("liggghts_version") or "unknown",
+        "scene_hash": record.scene_hash, "run_json": record.to_json(indent=None),
+        "liggghts_version": record.liggghts_version or "unknown",
         "diameter": plan["diameter"], "density": plan["density"], "gravity": plan["gravity"],
         "timestep": plan["timestep"]["timestep"]})
 
@@ -234,7 +233,7 @@ def _write_wall_forces(h5: h5py.File, table: dict, dt: float) -> None:
     g["time"].attrs["unit"] = "s"
     value = np.stack([np.stack([table[f"{w}_{c}"] for c in "xyz"], axis=1) for w in ("lo", "hi")], axis=1)
     g.create_dataset("value", data=value, **COMPRESSION).attrs["unit"] = "N"
-    g.attrs["description"] = "total force of the particles on the z = 0 (index 0) and z = W (index 1) walls"
+    g.attrs["description"] = "total force of the z = 0 (index 0) and z = W (index 1) walls on the particles"
 
 
 class ParticleStore:
@@ -259,7 +258,7 @@ class ParticleStore:
         except BaseException:
             self.file.close()
             raise
-        self.run = json.loads(attrs["run_json"])
+        self.run = RunRecord.from_json(attrs["run_json"], f"{path}: /parameters/surfaceflow run_json")
         self.diameter, self.density, self.gravity = (float(attrs[k]) for k in ("diameter", "density", "gravity"))
         self.particles = self.file["particles/all"]
 

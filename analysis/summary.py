@@ -10,20 +10,21 @@ against W (Fig. 4 style); written atomically.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import h5py
 import numpy as np
 
 from dem_cases.campaign import Campaign
+from infra.errors import InvalidParameter
+from infra.files import atomic_path
+from infra.plotting import new_figure, save_figure
 from surfaceflow.analytical import NO_FLOW, solve_analytical, stopping_angle
-from surfaceflow.atomic import atomic_path
-from surfaceflow.figures import save_figure
 from surfaceflow.full import solve_full
-from surfaceflow.parameters import InvalidParameter, TheoryParameters
+from surfaceflow.parameters import TheoryParameters
 
 from .campaign import case_state
+from .records import ComparisonReport, Measurement
 
 MEASURED = ("holdup", "flow_rate", "surface_velocity", "depth_nu=0.5", "depth_nu=0.1", "depth_paper",
             "effective_wall_friction", "alpha")
@@ -54,15 +55,15 @@ def summary_rows(campaign: Campaign, root: Path) -> list[dict]:
     for case in campaign.cases:
         if case_state(case, root)["state"] != "done":
             continue
-        report = json.loads((root / case.directory / "report.json").read_text())
+        report = ComparisonReport.read(root / case.directory / "report.json")
         scene = case.scene
         row = {"label": case.label, "directory": case.directory, "tan_theta": scene.tan_theta,
                "W": scene["sidewalls.gap"], "mu_w": scene.wall_friction, "e_n": scene["material.restitution"],
                "friction": scene["material.friction"]}
         for name in MEASURED:
-            m = report["measured"].get(name, {})
-            row[name], row[f"{name}_stderr"] = m.get("value"), m.get("stderr")
-        row.update(_theory({k: v["value"] for k, v in report["parameters"].items()}, row["W"], row["tan_theta"]))
+            m = report.measured.get(name, Measurement(None, None))
+            row[name], row[f"{name}_stderr"] = m.value, m.stderr
+        row.update(_theory({k: v.value for k, v in report.parameters.items()}, row["W"], row["tan_theta"]))
         rows.append(row)
     return rows
 
@@ -85,7 +86,6 @@ def write_summary(campaign: Campaign, root) -> list[str]:
 
 
 def _figures(rows: list[dict], root: Path) -> list[str]:
-    import matplotlib.pyplot as plt  # the backend is set by surfaceflow.figures (Agg)
 
     written = []
     if not rows:
@@ -93,7 +93,7 @@ def _figures(rows: list[dict], root: Path) -> list[str]:
     Ws = sorted({r["W"] for r in rows})
     alpha = float(np.nanmean([r["alpha"] for r in rows if r["alpha"] is not None]))
     ref = rows[0]
-    fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
+    fig, ax = new_figure(figsize=(6.5, 4.5))
     for i, W in enumerate(Ws):
         color = f"C{i}"
         sel = [r for r in rows if r["W"] == W]
@@ -112,7 +112,7 @@ def _figures(rows: list[dict], root: Path) -> list[str]:
     ax.legend(fontsize=8)
     written.append(save_figure(fig, root / "flow_rate.png"))
 
-    fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
+    fig, ax = new_figure(figsize=(6.5, 4.5))
     for i, W in enumerate(Ws):
         sel = [r for r in rows if r["W"] == W]
         ax.plot([r["flow_rate"] / W ** 2.5 for r in sel], [r["depth_nu=0.1"] / W for r in sel], "o", color=f"C{i}",
@@ -132,7 +132,7 @@ def _figures(rows: list[dict], root: Path) -> list[str]:
     written.append(save_figure(fig, root / "scaling.png"))
     stopped = [r for r in rows if (r["flow_rate"] or 0) <= 0]
     if stopped:
-        fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
+        fig, ax = new_figure(figsize=(6.5, 4.5))
         ax.plot([r["W"] for r in stopped], [r["tan_theta"] for r in stopped], "o", label="DEM: no flow")
         ax.set_xlabel("W (d)")
         ax.set_ylabel(r"$\tan\theta_{stop}$")

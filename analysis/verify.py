@@ -18,15 +18,17 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-import surfaceflow
 from dem_cases.scene import Scene
-from liggghts_inputs.run import check_ranks, run_scene, sha256_text
-from surfaceflow.atomic import directory_lock, refuse_links, write_text_atomic
-from surfaceflow.parameters import InputError
+from infra import VERSION
+from infra.errors import InputError
+from infra.files import directory_lock, refuse_links, write_text_atomic
+from liggghts_inputs.records import RunRecord
+from liggghts_inputs.run import RUN_FILE, check_ranks, run_scene, sha256_text
 
-from .coarse_grain import CoarseGrainer, read_profiles, write_profiles
-from .kernels import DEFAULT_KERNEL
+from .coarse_grain import CoarseGrainer, check_settings, read_profiles, write_profiles
 from .compare import check_inputs, compare
+from .kernels import DEFAULT_KERNEL
+from .records import ComparisonReport
 from .report import write_report
 from .store import ParticleStore, ingest_run
 
@@ -39,12 +41,13 @@ def _file_key(path: Path) -> str:
 
 
 def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = DEFAULT_KERNEL, width=None, t_start=None,
-           theory: dict | None = None, progress=None) -> dict:
+           theory: dict | None = None, progress=None) -> ComparisonReport:
     """Run the whole pipeline into ``out_dir``; return the report (also written to files)."""
     theory = theory or {}
     progress = progress or _stderr_print
     check_inputs(**theory)
     check_ranks(np_ranks)
+    check_settings(kernel, width, t_start)
     out = Path(out_dir)
     with directory_lock(out):
         refuse_links(out, ["particles.h5", "profiles.h5", "report.json", "report.md", "stages.json",
@@ -52,7 +55,7 @@ def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = DEFAULT_KERNE
         return _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progress)
 
 
-def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progress) -> dict:
+def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progress) -> ComparisonReport:
     try:
         done = json.loads((out / "stages.json").read_text())
     except (OSError, ValueError):
@@ -77,21 +80,21 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
 
     def do_run():
         record = run_scene(scene, run_dir, np_ranks=np_ranks)
-        if record["status"] != "completed":
-            raise InputError(f"the LIGGGHTS run failed: {record['reason']} (see {run_dir}/run.json)")
-        return f"{record['stages']['flow']['atoms']} particles, {record['steady']['message']}"
+        if not record.completed:
+            raise InputError(f"the LIGGGHTS run failed: {record.reason} (see {run_dir}/{RUN_FILE})")
+        return f"{record.stages['flow'].atoms} particles, {record.steady.message}"
 
-    run_json = run_dir / "run.json"
+    run_json = run_dir / RUN_FILE
 
     def run_completed():
         try:
-            earlier = json.loads(run_json.read_text())
-        except (OSError, ValueError):
+            earlier = RunRecord.read(run_json)
+        except InputError:
             return False
-        return earlier.get("status") == "completed" and earlier.get("scene_hash") == scene.scene_hash()
+        return earlier.completed and earlier.scene_hash == scene.scene_hash()
 
     stage("run", scene.scene_hash(), run_json, do_run, valid=run_completed)
-    record = json.loads(run_json.read_text())
+    record = RunRecord.read(run_json)
 
     store_path = out / "particles.h5"
 
@@ -107,7 +110,7 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
         with ParticleStore(store_path) as store:
             results = CoarseGrainer(store, kernel, width, t_start).run().results
             write_profiles(results, store, profile_path)
-        return f"{results.y.size} points, {results.attrs['snapshots']} snapshots in {results.attrs['blocks']} blocks"
+        return f"{results.y.size} points, {results.meta.snapshots} snapshots in {results.meta.blocks} blocks"
 
     stage("coarse-grain", f"{_file_key(store_path)}:{kernel}:{width}:{t_start}", profile_path, do_cg)
 
@@ -115,27 +118,27 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
     progress(f"[4/{len(STAGES)}] compare ...")
     report = compare(read_profiles(profile_path), **theory)
     stages["compare"] = {"status": "done", "wall_time_s": time.monotonic() - start}
-    report["stages"] = {k: {"status": v["status"], "wall_time_s": v["wall_time_s"]} for k, v in stages.items()}
-    report["run"] = {"wall_time_s": record.get("wall_time_s"), "atom_steps_per_s": record.get("atom_steps_per_s"),
-                     "np": record.get("np"), "steady": record.get("steady"), "particles": record["plan"]["pile"]["particles"]}
-    report["versions"] = {"surfaceflow": surfaceflow.__version__, "liggghts": record.get("liggghts_version"),
-                          "python": platform.python_version(), "numpy": np.__version__, "h5py": h5py.__version__,
-                          "platform": platform.platform()}
+    report = report.replace(
+        stages={k: {"status": v["status"], "wall_time_s": v["wall_time_s"]} for k, v in stages.items()},
+        run={"wall_time_s": record.wall_time_s, "atom_steps_per_s": record.atom_steps_per_s, "np": record.np,
+             "steady": record.steady.to_dict() if record.steady else None, "particles": record.particles},
+        versions={"surfaceflow": VERSION, "liggghts": record.liggghts_version, "python": platform.python_version(),
+                  "numpy": np.__version__, "h5py": h5py.__version__, "platform": platform.platform()})
     written = write_report(report, out)
     progress(f"[4/{len(STAGES)}] compare: wrote " + ", ".join(written))
     return report
 
 
-def summary_lines(report: dict) -> list[str]:
+def summary_lines(report: ComparisonReport) -> list[str]:
     """A few lines for the terminal: the verdicts."""
-    lines = [f"{c['name']:>18}: DEM {c['dem'] if c['dem'] is None else round(c['dem'], 4)} "
-             f"theory {c['theory'] if c['theory'] is None else round(c['theory'], 4)} -> {c['verdict']}"
-             for c in report["comparisons"]]
-    lines += [f"{q['name']:>18}: {q['verdict']}" for q in report["profiles"]]
-    if report["walls"]:
-        ef = report["walls"]["effective_friction"]
-        lines.append(f"{'wall friction':>18}: effective {ef['dem']:.3g} vs mu_w {ef['theory']:.3g} -> {ef['verdict']}")
-    lines.append(f"{'momentum balance':>18}: {report['momentum_balance']['verdict']}")
+    lines = [f"{c.name:>18}: DEM {c.dem if c.dem is None else round(c.dem, 4)} "
+             f"theory {c.theory if c.theory is None else round(c.theory, 4)} -> {c.verdict}"
+             for c in report.comparisons]
+    lines += [f"{q.name:>18}: {q.verdict}" for q in report.profiles]
+    if report.walls:
+        ef = report.walls.effective_friction
+        lines.append(f"{'wall friction':>18}: effective {ef.dem:.3g} vs mu_w {ef.theory:.3g} -> {ef.verdict}")
+    lines.append(f"{'momentum balance':>18}: {report.momentum_balance.verdict}")
     return lines
 
 

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from surfaceflow.parameters import InputError
+from infra.errors import InputError
 
 from . import builtin_scene_names, builtin_scene_text
 from .scene import NAME_PATTERN, SCHEMA, Scene, _nearest, scene_from_mapping

@@ -21,7 +21,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from surfaceflow.parameters import InputError
+from infra.errors import InputError
 
 REQUIRED = object()
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
@@ -132,6 +132,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "flow_time": _f(300.0, 1.0, 1e6, unit="(d/g)^1/2", doc="duration of the inclined flow stage"),
         "steady_state": Field("bool", True, doc="the flow stage must be long enough for a steady state to be "
                                                 "detected (false for smoke tests and benchmarks)"),
+        "steady_tolerance": _f(0.02, 0.0, 0.5, lo_open=True,
+                               doc="largest relative drift of an observable across a steady window"),
         "thermo_interval": _f(0.5, 0.001, 100.0, unit="(d/g)^1/2", doc="interval of thermo output"),
     },
     "outputs": {

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 from dem_cases.scene import Scene
 from dem_cases.sizing import PileSize, size_pile
-from dem_cases.units import DemUnits, STANDARD_GRAVITY
+from dem_cases.units import STANDARD_GRAVITY, DemUnits
 
 from .timestep import stable_timestep
 
@@ -306,9 +306,9 @@ def render_flow(scene: Scene, plan: RunPlan) -> str:
                   "compute contacts all pair/gran/local pos id force contactPoint"]
     if out["wall_forces"]:
         lines += [
-            "# outputs.wall_forces: total force of the particles on each sidewall, every thermo interval",
-            "compute wall_lo_force all reduce sum f_force_wall_lo[1] f_force_wall_lo[2] f_force_wall_lo[3]",
-            "compute wall_hi_force all reduce sum f_force_wall_hi[1] f_force_wall_hi[2] f_force_wall_hi[3]",
+            "# outputs.wall_forces: total force of each sidewall on the particles, every thermo interval",
+            "compute wall_lo_force all reduce sum " + " ".join(WALL_FORCE_COLUMNS[:3]),
+            "compute wall_hi_force all reduce sum " + " ".join(WALL_FORCE_COLUMNS[3:]),
             f"fix wall_forces all ave/time {plan.thermo_every} 1 {plan.thermo_every} c_wall_lo_force[1] "
             "c_wall_lo_force[2] c_wall_lo_force[3] c_wall_hi_force[1] c_wall_hi_force[2] c_wall_hi_force[3] "
             f"file {WALL_FORCE_FILE}",

@@ -13,7 +13,6 @@ insertion depends on the rank count) is the same whatever ``--np`` the flow stag
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import shutil
 import subprocess
@@ -22,11 +21,12 @@ import time
 from pathlib import Path
 
 from dem_cases.scene import Scene
-from surfaceflow.atomic import directory_lock, refuse_links, write_text_atomic
-from surfaceflow.parameters import InputError, check_positive_int
+from infra.errors import InputError, check_positive_int
+from infra.files import directory_lock, refuse_links, write_text_atomic
 
+from .records import RunRecord, StageRecord, SteadyState
 from .render import RenderedRun, render
-from .steady import CONSECUTIVE, TOLERANCE, WINDOW, steady_time
+from .steady import steady_state
 from .thermo import failure_reason, liggghts_version, thermo_table
 
 INSTALL_HINT = "install it with: apt-get update && apt-get install -y liggghts"
@@ -41,7 +41,7 @@ def liggghts_command(np_ranks: int, input_file: str, log_file: str) -> list[str]
     if np_ranks == 1:
         return command
     if shutil.which("mpirun") is None:
-        raise InputError(f"--np {np_ranks} needs mpirun, which is not installed: {INSTALL_HINT}")
+        raise InputError(f"np_ranks={np_ranks} needs mpirun, which is not installed: {INSTALL_HINT}", field="np_ranks")
     root = ["--allow-run-as-root"] if os.geteuid() == 0 else []
     return ["mpirun", *root, "-np", str(np_ranks), *command]
 
@@ -131,34 +131,29 @@ def sha256_text(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _reusable_preparation(out_dir: Path, rendered: RenderedRun) -> dict | None:
+def _reusable_preparation(out_dir: Path, rendered: RenderedRun) -> StageRecord | None:
     """The prepare-stage record of an earlier run in ``out_dir`` if its pile can be reused: it
     completed, from an identical ``prepare.in``, and ``pile.restart`` is still there."""
     try:
-        earlier = json.loads((out_dir / RUN_FILE).read_text())
-        stage = earlier["stages"]["prepare"]
-    except (OSError, ValueError, KeyError, TypeError):
+        stage = RunRecord.read(out_dir / RUN_FILE).stages["prepare"]
+    except (InputError, KeyError):
         return None
-    if (stage.get("status") == "completed" and stage.get("input_sha256") == sha256_text(rendered.prepare)
+    if (stage.status == "completed" and stage.input_sha256 == sha256_text(rendered.prepare)
             and (out_dir / rendered.plan.files["restart"]).is_file()):
-        return {**stage, "reused": True}
+        return stage.replace(reused=True)
     return None
 
 
-def _write_run_json(out_dir: Path, record: dict) -> None:
-    write_text_atomic(out_dir / RUN_FILE, json.dumps(record, indent=2, allow_nan=False) + "\n")
-
-
-def run_scene(scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -> dict:
+def run_scene(scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -> RunRecord:
     """Render ``scene`` into ``out_dir``, run both stages in LIGGGHTS, write and return ``run.json``."""
     return run_rendered(render(scene), scene, out_dir, np_ranks, progress)
 
 
 def check_ranks(np_ranks) -> int:
-    return check_positive_int("--np", np_ranks)
+    return check_positive_int("np_ranks", np_ranks)
 
 
-def run_rendered(rendered: RenderedRun, scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -> dict:
+def run_rendered(rendered: RenderedRun, scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -> RunRecord:
     """Run already rendered inputs of ``scene`` (see :func:`run_scene`); one runner per directory."""
     check_ranks(np_ranks)
     plan = rendered.plan
@@ -174,57 +169,54 @@ RUN_FILES = ("scene.toml", RUN_FILE, "screen.prepare", "screen.flow")
 
 
 def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: int, commands: dict,
-                progress: bool) -> dict:
+                progress: bool) -> RunRecord:
     refuse_links(out_dir, [*RUN_FILES, *rendered.plan.files.values()])
     plan = rendered.plan
     previous = _reusable_preparation(out_dir, rendered)  # before run.json is rewritten below
     write_inputs(rendered, scene, out_dir)
-    record = {"status": "running", "reason": None, "scene_name": scene.name, "scene_hash": plan.scene_hash,
-              "scene": scene.as_dict(), "plan": plan.as_dict(), "np": np_ranks, "liggghts_version": None,
-              "stages": {}, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-    _write_run_json(out_dir, record)
+    record = RunRecord(status="running", reason=None, scene_name=scene.name, scene_hash=plan.scene_hash,
+                       scene=scene.as_dict(), plan=plan.as_dict(), np=np_ranks, liggghts_version=None,
+                       started=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+    record.write(out_dir / RUN_FILE)
     per_unit = plan.time_unit_steps
+    stages: dict[str, StageRecord] = {}
     try:
         for stage, total, log_name in (("prepare", plan.settle_steps + 1, plan.files["prepare_log"]),
                                        ("flow", plan.flow_steps, plan.files["flow_log"])):
             if stage == "prepare" and previous is not None:
-                record["stages"]["prepare"] = previous
+                stages["prepare"] = previous
                 continue
             result = _run_stage(commands[stage], out_dir, log_name, f"screen.{stage}",
                                 _Progress(stage, total, per_unit, progress))
-            record["liggghts_version"] = record["liggghts_version"] or result["version"]
-            record["stages"][stage] = _stage_summary(result)
+            record = record.replace(liggghts_version=record.liggghts_version or result["version"])
             reason = result["reason"] or _check_stage(result, plan, stage)
-            record["stages"][stage]["status"] = "failed" if reason else "completed"
-            if stage == "prepare":
-                record["stages"][stage]["input_sha256"] = sha256_text(rendered.prepare)
+            stages[stage] = _stage_record(result, "failed" if reason else "completed",
+                                          sha256_text(rendered.prepare) if stage == "prepare" else None)
             if reason:
-                record.update(status="failed", reason=f"{stage} stage: {reason}")
+                record = record.replace(status="failed", reason=f"{stage} stage: {reason}")
                 break
         else:
-            record["status"] = "completed"
-            record["steady"] = _steady_summary(record["stages"]["flow"]["_thermo"], per_unit)
+            record = record.replace(status="completed", steady=_steady_state(result["thermo"], per_unit,
+                                                                                  scene["numerics.steady_tolerance"]))
     except BaseException as exc:  # interrupted (Ctrl-C, SIGTERM): never leave "running" behind
-        record.update(status="failed", reason=f"interrupted ({exc.__class__.__name__})")
+        record = record.replace(status="failed", reason=f"interrupted ({exc.__class__.__name__})")
         raise
     finally:
-        for stage in record["stages"].values():
-            stage.pop("_thermo", None)
-        flow = record["stages"].get("flow", {})
-        record["wall_time_s"] = sum(s.get("wall_time_s", 0.0) for s in record["stages"].values())
-        record["atom_steps_per_s"] = flow.get("atom_steps_per_s")
-        _write_run_json(out_dir, record)
+        flow = stages.get("flow")
+        record = record.replace(stages=stages, wall_time_s=sum(s.wall_time_s for s in stages.values()),
+                                atom_steps_per_s=flow.atom_steps_per_s if flow else None)
+        record.write(out_dir / RUN_FILE)
     return record
 
 
-def _stage_summary(result: dict) -> dict:
+def _stage_record(result: dict, status: str, input_sha256: str | None) -> StageRecord:
     table = result["thermo"]
     atoms = int(table["Atoms"][-1]) if table else None
     steps = int(table["Step"][-1] - table["Step"][0]) if table else 0
     wall = result["wall_time_s"]
-    return {"command": " ".join(result["command"]), "returncode": result["returncode"], "wall_time_s": wall,
-            "atoms": atoms, "steps": steps,
-            "atom_steps_per_s": (atoms or 0) * steps / wall if wall > 0 else None, "_thermo": table}
+    return StageRecord(command=" ".join(result["command"]), returncode=result["returncode"], wall_time_s=wall,
+                       atoms=atoms, steps=steps, atom_steps_per_s=(atoms or 0) * steps / wall if wall > 0 else None,
+                       status=status, input_sha256=input_sha256)
 
 
 def _check_stage(result: dict, plan, stage: str) -> str | None:
@@ -241,12 +233,8 @@ def _check_stage(result: dict, plan, stage: str) -> str | None:
     return None
 
 
-def _steady_summary(table: dict, steps_per_unit: float) -> dict:
-    t = table["Step"] / steps_per_unit
-    start = steady_time(t, table["KinEng"], table["vx"])  # LIGGGHTS heads v_vx as "vx"
-    return {"steady": start is not None, "since": start,
-            "criterion": {"window": WINDOW, "tolerance": TOLERANCE, "consecutive": CONSECUTIVE,
-                          "series": ["kinetic energy", "mean downslope velocity of the flowing particles"],
-                          "unit": "(d/g)^1/2"},
-            "message": (f"steady from t = {start:g} (d/g)^1/2" if start is not None else
-                        "never became steady: the kinetic energy or the mean velocity kept changing")}
+def _steady_state(table: dict, steps_per_unit: float, tolerance: float) -> SteadyState:
+    """The trend test of the flow stage's thermo: total kinetic energy and the mean downslope velocity
+    of the flowing particles (LIGGGHTS heads v_vx as "vx")."""
+    return steady_state(table["Step"] / steps_per_unit, {"kinetic_energy": table["KinEng"], "mean_velocity": table["vx"]},
+                        tolerance=tolerance)

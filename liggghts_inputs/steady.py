@@ -1,41 +1,73 @@
-"""When did the flow become steady? From the thermo series of the flow stage."""
+"""Is the flow steady? Trend tests on the observables a verdict uses.
+
+A window is steady when, for every observable, the relative drift across it (least-squares slope ×
+window length / |mean|, :func:`infra.timeseries.relative_drift`) is within ``tolerance`` (the scene's
+``numerics.steady_tolerance``, 2 % by default) *and* not significant: |drift| ≤ t·σ at the family-wise
+``CONFIDENCE`` (95 %, Bonferroni over the observables, so that a steady flow tested on six observables is
+still called drifting only 5 % of the time). The run stage tests the thermo series (kinetic energy,
+mean downslope velocity of the flowing particles) on windows [t₀, end] with t₀ on a grid of ``WINDOW``
+and at least ``MIN_WINDOW`` long, and reports the earliest t₀ that passes; the analysis tests the
+averaging window itself on the observables of the verdict (:mod:`analysis.compare`).
+"""
 from __future__ import annotations
 
 import numpy as np
 
-#: Defaults: windows of 10 (d/g)^½, steady when the window means of the kinetic energy and of the
-#: mean velocity change by less than 5 % between each of 3 consecutive pairs of windows.
+from dem_cases.scene import MIN_STEADY_FLOW_TIME, SCHEMA
+from infra.timeseries import relative_drift
+
+from .records import DriftRecord, SteadyState
+
+STEADY_TOLERANCE = SCHEMA["numerics"]["steady_tolerance"].default
+CONFIDENCE = 0.95
+#: candidate starts of the steady window, every WINDOW (d/g)^½ of the flow stage
 WINDOW = 10.0
-TOLERANCE = 0.05
-CONSECUTIVE = 3
+#: the shortest window a steady state is judged on, (d/g)^½ (the scene's shortest steady flow stage)
+MIN_WINDOW = MIN_STEADY_FLOW_TIME
 
 
-def steady_time(time, kinetic_energy, mean_velocity, window: float = WINDOW, tolerance: float = TOLERANCE,
-                consecutive: int = CONSECUTIVE) -> float | None:
-    """The start time of the first window from which the flow stays steady to the end, or None.
-
-    ``time`` (n,), in any unit consistent with ``window``; the series are cut into windows of that
-    length; window means m_i are steady from window j on when |m_{i+1} − m_i| ≤ tolerance·|m_i| for
-    both series for every i ≥ j, and at least ``consecutive`` such pairs exist.
-    """
+def window_state(time, series: dict, tolerance: float = STEADY_TOLERANCE,
+                 confidence: float = CONFIDENCE) -> SteadyState:
+    """The trend test of the window time[0]..time[-1] on each series of ``series`` (name → (n,))."""
     time = np.asarray(time, dtype=float)
-    if time.size < 2:
-        return None
-    index = np.floor((time - time[0]) / window).astype(int)
-    n = index.max()  # the last window is partial: left out
-    if n < consecutive + 1:
-        return None
-    counts = np.bincount(index, minlength=n + 1)[:n]
-    means = [np.bincount(index, weights=np.asarray(s, float), minlength=n + 1)[:n] / counts
-             for s in (kinetic_energy, mean_velocity)]
-    ok = np.ones(n - 1, dtype=bool)
-    for m in means:
-        ok &= np.abs(np.diff(m)) <= tolerance * np.abs(m[:-1])
-    # the last run of True that reaches the end
-    if not ok[-1]:
-        return None
-    bad = np.flatnonzero(~ok)
-    first = bad[-1] + 1 if bad.size else 0
-    if n - 1 - first < consecutive:
-        return None
-    return float(time[0] + first * window)
+    drifts = {name: relative_drift(time, np.asarray(x, dtype=float)) for name, x in series.items()}
+    per_test = 1.0 - (1.0 - confidence) / max(len(drifts), 1)
+    failing = [name for name, d in drifts.items() if abs(d.relative) > tolerance or d.significant(per_test)]
+    criterion = {"tolerance": tolerance, "confidence": confidence, "per_observable_confidence": per_test,
+                 "window": [float(time[0]), float(time[-1])], "unit": "(d/g)^1/2"}
+    record = {name: DriftRecord(relative=d.relative, stderr=d.stderr, dof=d.dof) for name, d in drifts.items()}
+    if failing:
+        worst = max(failing, key=lambda n: abs(drifts[n].relative))
+        d = drifts[worst]
+        return SteadyState(steady=False, since=None, verdict="drifting", drift=record, criterion=criterion,
+                           message=f"drifting: {worst} changes by {100 * d.relative:+.1f} ± {100 * d.stderr:.1f} % "
+                                   f"across t = {time[0]:g}..{time[-1]:g} (d/g)^1/2 (allowed {100 * tolerance:g} %)")
+    return SteadyState(steady=True, since=float(time[0]), verdict="steady", drift=record, criterion=criterion,
+                       message=f"steady from t = {time[0]:g} (d/g)^1/2 (every drift within {100 * tolerance:g} % "
+                               "and within its noise)")
+
+
+def steady_state(time, series: dict, tolerance: float = STEADY_TOLERANCE, confidence: float = CONFIDENCE,
+                 window: float = WINDOW, min_window: float = MIN_WINDOW) -> SteadyState:
+    """The earliest t₀ (on a grid of ``window``) from which [t₀, end] passes :func:`window_state`;
+    if none does, the drifting state of the last window tried (or of the whole series when it is shorter
+    than ``min_window``)."""
+    time = np.asarray(time, dtype=float)
+    series = {name: np.asarray(x, dtype=float) for name, x in series.items()}
+    if time.size < 4 or time[-1] - time[0] < min_window:
+        state = window_state(time, series, tolerance, confidence) if time.size >= 4 else None
+        message = f"not steady: the flow stage ({time[-1] - time[0] if time.size else 0:g} (d/g)^1/2) is shorter than " \
+                  f"the {min_window:g} (d/g)^1/2 a steady state is judged on"
+        return SteadyState(steady=False, since=None, verdict="drifting", drift=state.drift if state else {},
+                           criterion={"tolerance": tolerance, "confidence": confidence, "min_window": min_window},
+                           message=message)
+    state = None
+    start = time[0]
+    while time[-1] - start >= min_window - 1e-9:
+        keep = time >= start - 1e-9
+        state = window_state(time[keep], {n: x[keep] for n, x in series.items()}, tolerance, confidence)
+        if state.steady:
+            break
+        start += window
+    criterion = {**state.criterion, "window_grid": window, "min_window": min_window}
+    return state.replace(criterion=criterion)

@@ -3,11 +3,19 @@
 The theory is dimensionless (particle diameter d, particle density ρ_p, gravity g). Frame: x down
 the slope, y normal to the free surface (upwards, y = 0 at the bed), z across the channel.
 """
-from .analytical import (AnalyticalSolution, critical_stress_ratio, solve_analytical, stopping_angle,
-                         stopping_height)
-from .mu_i import MuIRheology
-from .parameters import InvalidParameter, TheoryParameters
+from infra.errors import InvalidParameter
 
-__all__ = ["AnalyticalSolution", "InvalidParameter", "MuIRheology", "TheoryParameters",
-           "critical_stress_ratio", "solve_analytical", "stopping_angle", "stopping_height"]
-__version__ = "0.1.0"
+from .analytical import (
+    DEPTH_LEVELS,
+    AnalyticalSolution,
+    critical_stress_ratio,
+    depth_key,
+    solve_analytical,
+    stopping_angle,
+    stopping_height,
+)
+from .mu_i import MuIRheology
+from .parameters import TheoryParameters
+
+__all__ = ["DEPTH_LEVELS", "AnalyticalSolution", "InvalidParameter", "MuIRheology", "TheoryParameters",
+           "critical_stress_ratio", "depth_key", "solve_analytical", "stopping_angle", "stopping_height"]

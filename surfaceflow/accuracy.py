@@ -2,8 +2,8 @@
 
 For the reference set (W = 57) and angles on both sides of k, the full solution is computed by
 continuation at several solver tolerances; each case records its wall time and the relative
-difference of the analytical holdup, q and depths (same conventions: ν = 0.5, 0.1, 0.01, the paper's)
-from the full solution at the finest tolerance.
+difference of the analytical holdup, q and depths (the same conventions: ``DEPTH_LEVELS`` and the
+paper's h) from the full solution at the finest tolerance.
 """
 from __future__ import annotations
 
@@ -13,20 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .analytical import solve_analytical
-from .atomic import write_text_atomic
-from .figures import save_figure
-from .full import DEPTH_LEVELS, sweep_full
+from infra.files import write_text_atomic
+from infra.plotting import new_figure, save_figure
+
+from .analytical import DEPTH_LEVELS, depth_key, solve_analytical
+from .full import sweep_full
 from .parameters import TheoryParameters
 
 TOLERANCES = (1e-2, 1e-3, 1e-4)
 ANGLES = (0.45, 0.5, 0.55, 0.58, 0.6, 0.65, 0.7, 0.8)
-
-
-def _analytical_depths(sol, i):
-    out = {f"nu={lvl:g}": float(sol.depth_at_volume_fraction(lvl)[i]) for lvl in DEPTH_LEVELS}
-    out["paper"] = float(sol.h[i])
-    return out
 
 
 def accuracy_table(params: TheoryParameters = TheoryParameters(), angles=ANGLES, tolerances=TOLERANCES) -> dict:
@@ -42,7 +37,7 @@ def accuracy_table(params: TheoryParameters = TheoryParameters(), angles=ANGLES,
         ref = reference[i]
         row = {"tan_theta": t, "regime": analytical.regime_names[i], "converged": ref.success,
                "message": ref.message}
-        a_depths = _analytical_depths(analytical, i)
+        a_depths = analytical.depths(i)
         if ref.success:
             row["full"] = {"holdup": ref.holdup, "q": ref.q, **{f"depth_{k}": v for k, v in ref.depths.items()
                                                                    if k != "dense_layer"}}
@@ -72,21 +67,22 @@ def markdown(table: dict) -> str:
             f"analytical/full − 1; full at tolerance {table['reference_tolerance']:g}. Wall time per case: full "
             + ", ".join(f"{s * 1e3:.0f} ms at tol {tol}" for tol, s in table["seconds_per_case"].items())
             + f"; analytical {table['analytical_seconds_per_case'] * 1e9:.0f} ns.", "",
-            "| tan θ | regime | holdup | q | depth ν=0.5 | depth ν=0.1 | depth ν=0.01 | depth (paper) |",
-            "|---|---|---|---|---|---|---|---|"]
+            "| tan θ | regime | holdup | q | " + "".join(f"depth ν={lvl:g} | " for lvl in DEPTH_LEVELS)
+            + "depth (paper) |",
+            "|---" * (len(DEPTH_LEVELS) + 5) + "|"]
+    columns = ("holdup", "q", *(f"depth_{depth_key(lvl)}" for lvl in DEPTH_LEVELS), "depth_paper")
     for r in table["rows"]:
         if not r["converged"]:
-            head.append(f"| {r['tan_theta']:g} | {r['regime']} | not converged: {r['message']} | | | | | |")
+            head.append(f"| {r['tan_theta']:g} | {r['regime']} | not converged: {r['message']} |"
+                        + " |" * (len(columns) - 1))
             continue
         e = r["analytical_error"]
-        head.append(f"| {r['tan_theta']:g} | {r['regime']} | " + " | ".join(
-            f"{100 * e[k]:+.1f} %" for k in ("holdup", "q", "depth_nu=0.5", "depth_nu=0.1", "depth_nu=0.01",
-                                             "depth_paper")) + " |")
+        head.append(f"| {r['tan_theta']:g} | {r['regime']} | "
+                    + " | ".join(f"{100 * e[k]:+.1f} %" for k in columns) + " |")
     return "\n".join(head) + "\n"
 
 
 def write_accuracy(directory, table: dict) -> list[str]:
-    import matplotlib.pyplot as plt  # the backend is set by surfaceflow.figures (Agg)
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
@@ -94,8 +90,8 @@ def write_accuracy(directory, table: dict) -> list[str]:
     write_text_atomic(directory / "accuracy.md", markdown(table))
     rows = [r for r in table["rows"] if r["converged"]]
     t = [r["tan_theta"] for r in rows]
-    fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
-    for key, style in (("holdup", "o-"), ("q", "s-"), ("depth_nu=0.1", "^--"), ("depth_paper", "v:")):
+    fig, ax = new_figure(figsize=(6.5, 4.5))
+    for key, style in (("holdup", "o-"), ("q", "s-"), (f"depth_{depth_key(0.1)}", "^--"), ("depth_paper", "v:")):
         ax.plot(t, [100 * r["analytical_error"][key] for r in rows], style, label=key)
     ax.axhline(0, color="0.6", lw=0.8)
     ax.set_xlabel(r"$\tan\theta$")

@@ -32,11 +32,16 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from infra.errors import InvalidParameter
+
 from .constitutive import SQRT_PI, conductivity_function_dense, viscosity_function_dense
-from .parameters import InvalidParameter, TheoryParameters
+from .parameters import TheoryParameters
 
 #: The volume fraction of the dense layer assumed by Eqs. (9), (12) and (16).
 NU_DENSE = 0.6
+#: The volume fractions at which flowing depths are reported (:meth:`AnalyticalSolution.depths`,
+#: ``FullSolution.depths`` of :mod:`surfaceflow.full`), beside the paper's h.
+DEPTH_LEVELS = (0.5, 0.1, 0.01)
 
 REGIMES = ("no_flow", "dense", "dense+diffuse")
 NO_FLOW, DENSE, DENSE_DIFFUSE = 0, 1, 2
@@ -88,6 +93,11 @@ def stopping_height(e, alpha):
 def stopping_angle(params: TheoryParameters):
     """tan θ_stop = α + μ_w h_stop / W (Eq. 24): it falls towards α as the gap W grows."""
     return params.alpha + params.mu_w / params.W * stopping_height(params.e, params.alpha)
+
+
+def depth_key(level: float) -> str:
+    """The key of the depth at volume fraction ``level`` in the depths of either solution: "nu=0.1"."""
+    return f"nu={level:g}"
 
 
 def _largest_e_with_dense_layer(alpha: float) -> float:
@@ -153,6 +163,14 @@ class AnalyticalSolution:
         """Height where ν falls to ``level`` (0 < level < 0.6): in the linear diffuse layer of the
         trapezoidal rule, H + (h − H)(1 − level/0.6); h itself when there is no diffuse layer."""
         return self.H + (self.h - self.H) * (1.0 - level / NU_DENSE)
+
+    def depths(self, i: int = 0) -> dict[str, float]:
+        """The depths of angle ``i`` under the keys of ``FullSolution.depths``: ``depth_key(level)``
+        ("nu=0.5", "nu=0.1", "nu=0.01") for each of ``DEPTH_LEVELS`` (:meth:`depth_at_volume_fraction`)
+        and "paper", the paper's h."""
+        out = {depth_key(level): float(self.depth_at_volume_fraction(level)[i]) for level in DEPTH_LEVELS}
+        out["paper"] = float(self.h[i])
+        return out
 
     @property
     def holdup(self) -> np.ndarray:

@@ -39,11 +39,6 @@ def radial_distribution(nu, dense_coefficient: float = G_DENSE_COEFFICIENT):
     return np.where(nu <= NU_SWITCH, carnahan_starling, torquato)
 
 
-def pressure_function(e, G):
-    """F = (1 + e)/2 + 1/(4G) (Table I), so that p = 4 ν G F T."""
-    return 0.5 * (1.0 + e) + 0.25 / np.asarray(G, dtype=float)
-
-
 def _j_denominator(e):
     # 24 − 6(1−e)² − 5(1−e²) = 13 + 12e − e², written as in Table I.
     return 24.0 - 6.0 * (1.0 - e) ** 2 - 5.0 * (1.0 - e * e)
@@ -69,12 +64,6 @@ def viscosity_function_dense(e):
         24.0 - (1.0 - e) * (11.0 - e))
 
 
-def viscosity_function_dilute(e, nu):
-    """Dilute limit of J (ν → 0, G → ν): J → 25π / {32 [24 − 6(1−e)² − 5(1−e²)] ν²} (Sec. III D)."""
-    nu = np.asarray(nu, dtype=float)
-    return 25.0 * np.pi / (32.0 * _j_denominator(e) * nu * nu)
-
-
 def _m_denominator(e):
     return 16.0 - 7.0 * (1.0 - e)
 
@@ -93,12 +82,6 @@ def conductivity_function_dense(e):
     """M₀, the dense limit of M (Eq. 21): M₀ = (1+e)/2 + 9π(1+e)²(2e−1)/{8[16 − 7(1−e)]}."""
     e = np.asarray(e, dtype=float)
     return 0.5 * (1.0 + e) + 9.0 * np.pi * (1.0 + e) ** 2 * (2.0 * e - 1.0) / (8.0 * _m_denominator(e))
-
-
-def conductivity_function_dilute(e, nu):
-    """Dilute limit of M (ν → 0, G → ν): M → 25π / [16 (1+e)(9+7e) ν²] (THEORY.md §2)."""
-    nu = np.asarray(nu, dtype=float)
-    return 25.0 * np.pi / (16.0 * (1.0 + e) * _m_denominator(e) * nu * nu)
 
 
 def contact_value_log_slope(nu, blend: float = 0.0):
@@ -151,15 +134,25 @@ def garzo_dufty_ratio(e, nu, G, blend: float = 0.0):
     return mu_k * enhancement / kappa
 
 
-def density_gradient_conductivity(nu, G, e, T):
-    """λ = κ (T/ν) μ*/κ* (Garzó & Dufty 1999; off in the paper): Q = −κ dT/dy − λ dν/dy."""
+def density_gradient_conductivity(nu, G, e, T, blend: float = 0.0):
+    """λ = κ (T/ν) μ*/κ* (Garzó & Dufty 1999; off in the paper): Q = −κ dT/dy − λ dν/dy.
+    ``blend`` is that of :func:`contact_value_log_slope`."""
     nu = np.asarray(nu, dtype=float)
-    return conductivity(nu, G, e, T) * T * garzo_dufty_ratio(e, nu, G) / nu
+    return conductivity(nu, G, e, T) * T * garzo_dufty_ratio(e, nu, G, blend) / nu
 
 
 def pressure(nu, G, e, T):
-    """Particle pressure p = 4 ν G F T (Table I)."""
-    return 4.0 * nu * G * pressure_function(e, G) * T
+    """Particle pressure p = 4 ν G F T with F = (1 + e)/2 + 1/(4G) (Table I), that is
+    p = ν [1 + 2(1+e) G] T."""
+    return nu * (1.0 + 2.0 * (1.0 + e) * G) * T
+
+
+def pressure_derivative(nu, G, e, T, blend: float = 0.0):
+    """∂p/∂ν at fixed T of :func:`pressure`: [1 + 2(1+e)(G + ν G′)] T, where ν G′ = G (1 + ν ∂ln χ/∂ν)
+    because G = ν χ (the slope and ``blend`` of :func:`contact_value_log_slope`; the same for either
+    dense coefficient)."""
+    nu = np.asarray(nu, dtype=float)
+    return (1.0 + 2.0 * (1.0 + e) * G * (2.0 + contact_value_log_slope(nu, blend))) * T
 
 
 def shear_viscosity(nu, G, e, T):
@@ -174,7 +167,8 @@ def conductivity(nu, G, e, T):
 
 def dissipation_rate(nu, G, e, T, L):
     """Rate of collisional dissipation Γ = (12/π^½)(ν G / L)(1 − e²) T^{3/2} (Table I)."""
-    return 12.0 / SQRT_PI * nu * G / L * (1.0 - e * e) * np.asarray(T, dtype=float) ** 1.5
+    T = np.asarray(T, dtype=float)
+    return 12.0 / SQRT_PI * nu * G / L * (1.0 - e * e) * T * np.sqrt(T)
 
 
 def correlation_length(G, shear_rate, T, c):
@@ -184,27 +178,3 @@ def correlation_length(G, shear_rate, T, c):
     (6) and (8), and the tests check that consistency.
     """
     return np.maximum(1.0, 0.5 * c * np.cbrt(G) * np.abs(shear_rate) / np.sqrt(T))
-
-
-def effective_restitution(normal_restitution, tangential_restitution):
-    """Effective e of frictional spheres from e_n and β₀ (Table I; Herbst et al. 2000).
-
-    (1−e²)/4 = (1−e_n²)/4 + (1+β₀)/7 − ((1+β₀)/7)² [1 + 5(1+β₀)/(14 − 5(1+β₀))].
-
-    Valid for 0 < e_n ≤ 1 and −1 ≤ β₀ ≤ 1. Combinations that dissipate more than a perfectly
-    inelastic collision (1 − e² > 1) have no effective restitution and raise ``ValueError``.
-    """
-    en = np.asarray(normal_restitution, dtype=float)
-    beta = np.asarray(tangential_restitution, dtype=float)
-    if not np.all(np.isfinite(en)) or np.any(en <= 0.0) or np.any(en > 1.0):
-        raise ValueError(f"normal restitution e_n must lie in (0, 1]; got {en}")
-    if not np.all(np.isfinite(beta)) or np.any(beta < -1.0) or np.any(beta > 1.0):
-        raise ValueError(f"tangential restitution beta_0 must lie in [-1, 1]; got {beta}")
-    b = (1.0 + beta) / 7.0
-    quarter_loss = 0.25 * (1.0 - en * en) + b - b * b * (1.0 + 5.0 * (1.0 + beta) / (14.0 - 5.0 * (1.0 + beta)))
-    e_squared = 1.0 - 4.0 * quarter_loss
-    if np.any(e_squared < 0.0):
-        raise ValueError(
-            "e_n and beta_0 dissipate more than a perfectly inelastic collision: "
-            f"1 - e^2 = {1.0 - e_squared} > 1 (raise e_n or move beta_0 towards -1 or 1)")
-    return np.sqrt(e_squared)

@@ -1,25 +1,20 @@
-"""The theory side of the paper's Figs. 2, 3 and 4, drawn with matplotlib (Agg, no screen)."""
+"""The theory side of the paper's Figs. 2, 3 and 4, drawn with matplotlib (no screen needed)."""
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from infra.plotting import new_figure
 
-from .analytical import solve_analytical, stopping_angle, stopping_height  # noqa: E402
-from .atomic import atomic_path  # noqa: E402
-from .mu_i import MuIRheology  # noqa: E402
-from .parameters import InvalidParameter, TheoryParameters  # noqa: E402
+from .analytical import solve_analytical, stopping_angle
+from .mu_i import MuIRheology
+from .parameters import TheoryParameters
 
 #: The variations of Fig. 2's four panels: (field, label, dot-dashed value, dashed value).
 FIG2_PANELS = (("e", "e", 0.4, 0.8), ("c", "c", 0.75, 1.00),
                ("mu_w", r"\mu_w", 0.15, 0.35), ("alpha", r"\alpha", 0.35, 0.45))
 TAN_THETA_MAX = 1.0
-SUPPORTED_FORMATS = ("png", "pdf", "svg")
 
 
 def _flow_curve(params: TheoryParameters, n: int = 400):
@@ -30,7 +25,7 @@ def _flow_curve(params: TheoryParameters, n: int = 400):
 
 def figure2(params: TheoryParameters):
     """Fig. 2: sensitivity of q(tan θ) to e, c, μ_w and α at the gap of ``params`` (57 in the paper)."""
-    fig, axes = plt.subplots(2, 2, figsize=(9, 7.5), sharey=True, constrained_layout=True)
+    fig, axes = new_figure(2, 2, figsize=(9, 7.5), sharey=True)
     for ax, (field, label, low, high), tag in zip(axes.flat, FIG2_PANELS, "abcd"):
         for value, style in ((getattr(params, field), "-"), (low, "-."), (high, "--")):
             q, t = _flow_curve(replace(params, **{field: value}))
@@ -50,7 +45,7 @@ def figure3(params: TheoryParameters, rheology: MuIRheology):
     """Fig. 3: h/W against q/W^{5/2}, the kinetic theory beside the μ(I) solution of Jop et al."""
     q, t = _flow_curve(params)
     sol = solve_analytical(params, t)
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    fig, ax = new_figure(figsize=(6, 4.5))
     ax.plot(q / params.W ** 2.5, sol.h / params.W, "-", color="k", label="kinetic theory (Berzi & Jenkins)")
     t_mu = np.linspace(rheology.mu_s, rheology.mu_2, 400)[1:-1]
     ax.plot(rheology.flow_rate(t_mu) / rheology.W ** 2.5, rheology.flowing_depth(t_mu) / rheology.W,
@@ -70,8 +65,8 @@ def figure3(params: TheoryParameters, rheology: MuIRheology):
 def figure4(params: TheoryParameters):
     """Fig. 4: the stopping angle θ_stop (Eq. 24) against the gap W."""
     W = np.geomspace(2.0, 200.0, 300)
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    tan_stop = params.alpha + params.mu_w / W * stopping_height(params.e, params.alpha)  # Eq. (24)
+    fig, ax = new_figure(figsize=(6, 4.5))
+    tan_stop = np.array([float(stopping_angle(replace(params, W=w))) for w in W])
     ax.plot(W, np.degrees(np.arctan(tan_stop)), "-", color="k", label=r"Eq. (24)")
     ax.axhline(np.degrees(np.arctan(params.alpha)), color="0.6", lw=0.8, label=r"$\arctan\alpha$ (W → ∞)")
     ax.set_xscale("log")
@@ -80,15 +75,3 @@ def figure4(params: TheoryParameters):
     ax.legend(fontsize=8)
     ax.set_title(f"e={params.e:g}, α={params.alpha:g}, μ_w={params.mu_w:g}", fontsize=9)
     return fig
-
-
-def save_figure(fig, path) -> str:
-    """Save atomically in the format the suffix names (png, pdf or svg), close the figure, return the
-    file name. The one figure writer of the suite."""
-    fmt = str(path).rsplit(".", 1)[-1].lower() if "." in str(path) else ""
-    if fmt not in SUPPORTED_FORMATS:
-        raise InvalidParameter("-o", str(path), "a file name ending in " + ", ".join(f".{f}" for f in SUPPORTED_FORMATS))
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format=fmt, dpi=150, bbox_inches="tight")
-    plt.close(fig)
-    return Path(path).name

@@ -19,17 +19,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 from scipy.integrate import cumulative_trapezoid, solve_bvp
 
-from .analytical import solve_analytical, stopping_angle
-from .constitutive import (G_DENSE_COEFFICIENT, NU_SINGULAR, NU_SWITCH, SQRT_PI, conductivity_function,
-                           conductivity_function_dense, contact_value_log_slope, garzo_dufty_ratio,
-                           radial_distribution, viscosity_function)
+from . import constitutive as ct
+from .analytical import DEPTH_LEVELS, NU_DENSE, depth_key, solve_analytical, stopping_angle
+from .constitutive import G_DENSE_COEFFICIENT, NU_SINGULAR, NU_SWITCH
 from .parameters import TheoryParameters
 
-DEPTH_LEVELS = (0.5, 0.1, 0.01)
 #: Bed pressure below which a converged solution is the trivial one (no flowing layer: a thousandth of a
 #: particle's weight). Just above the stopping angle p₀ is ~1.8 (reference set), so the two never mix.
 NO_LAYER_PRESSURE = 1e-3
@@ -37,12 +36,11 @@ NO_LAYER_PRESSURE = 1e-3
 #: Garzó–Dufty flux (:func:`solve_full`).
 CUTOFF_CHECK_TOLERANCE = 1e-3
 #: The coefficient of the dense branch of G that makes G continuous at ν = 0.49 (THEORY.md §1):
-#: G_CS(0.49) (0.60 − 0.49)/0.49 = 0.626079…, computed, not rounded (THEORY.md's 0.6261 leaves a jump of
-#: 2e-5 in G that stalled the collocation at tan θ = 0.667, reference set, where a mesh interval
-#: straddled it). The full solver uses it by default: with the paper's 0.63 the right-hand side jumps
-#: where ν crosses 0.49 and the collocation cannot meet tolerances below 1e-3 (measured: holdup and q
-#: change by < 1e-4 between the two at tan θ = 0.5, reference set).
-CONTINUOUS_G_COEFFICIENT = float(radial_distribution(NU_SWITCH)) * (NU_SINGULAR - NU_SWITCH) / NU_SWITCH
+#: G_CS(0.49) (0.60 − 0.49)/0.49 = 0.626079…, computed, not rounded (a rounded value leaves a jump in G
+#: that the collocation cannot resolve). The full solver uses it by default: with the paper's 0.63 the
+#: right-hand side jumps where ν crosses 0.49 and the collocation cannot meet tolerances below 1e-3
+#: (measured: holdup and q change by < 1e-4 between the two at tan θ = 0.5, reference set).
+CONTINUOUS_G_COEFFICIENT = float(ct.radial_distribution(NU_SWITCH)) * (NU_SINGULAR - NU_SWITCH) / NU_SWITCH
 #: Half-width of the band around ν = 0.49 over which the Garzó–Dufty flux joins the two branches'
 #: slopes ν ∂ln χ/∂ν (:func:`surfaceflow.constitutive.contact_value_log_slope`). The flux contains
 #: G′, which jumps at 0.49 even with the continuous G; with the jump the collocation cannot meet its
@@ -52,14 +50,14 @@ GD_SLOPE_BLEND = 0.02
 
 
 def volume_fraction(ratio, e, dense_coefficient=G_DENSE_COEFFICIENT):
-    """ν with ν[1 + 2(1+e)G(ν)] = ratio (= p/T), by bisection on whole arrays; monotone in ν. Where
-    the jump of G at ν = 0.49 leaves a gap in ratio, ν = 0.49."""
+    """ν with p(ν, T = 1) = ratio (= p/T, :func:`surfaceflow.constitutive.pressure`), by bisection on
+    whole arrays; monotone in ν. Where the jump of G at ν = 0.49 leaves a gap in ratio, ν = 0.49."""
     ratio = np.asarray(ratio, dtype=float)
     lo = np.zeros_like(ratio)
     hi = np.full_like(ratio, NU_SINGULAR * (1 - 1e-12))
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        f = mid * (1.0 + 2.0 * (1.0 + e) * radial_distribution(mid, dense_coefficient))
+        f = ct.pressure(mid, ct.radial_distribution(mid, dense_coefficient), e, 1.0)
         below = f < ratio
         lo = np.where(below, mid, lo)
         hi = np.where(below, hi, mid)
@@ -68,16 +66,18 @@ def volume_fraction(ratio, e, dense_coefficient=G_DENSE_COEFFICIENT):
 
 def atmosphere_exponent(e):
     """b of T ∝ p^(−b) in the dilute top with the Garzó–Dufty flux: there Q → 0, ν ≈ p/T and
-    λ/κ = (T/ν) a with a = μ*/κ* → 20(1 − e)/(19 − 3e) (:func:`garzo_dufty_ratio` at ν = G = 0), so
-    d ln T = −a d ln ν and b = a/(1 − a) (0.87 at e = 0.6, 0.14 at e = 0.9)."""
-    a = float(garzo_dufty_ratio(e, 0.0, 0.0))
+    λ/κ = (T/ν) a with a = μ*/κ* → 20(1 − e)/(19 − 3e) (:func:`surfaceflow.constitutive.garzo_dufty_ratio`
+    at ν = G = 0), so d ln T = −a d ln ν and b = a/(1 − a) (0.87 at e = 0.6, 0.14 at e = 0.9)."""
+    a = float(ct.garzo_dufty_ratio(e, 0.0, 0.0))
     return a / (1.0 - a)
 
 
 @dataclass
 class FullSolution:
     """Result of :func:`solve_full`, in the style of scipy's solve_bvp: success, status, message;
-    the profiles against the independent variable xi = p/p₀ and against y; holdup, q, depths.
+    the profiles against the independent variable xi = p/p₀ and against y; holdup, q, depths (the keys
+    of :meth:`surfaceflow.analytical.AnalyticalSolution.depths`, "nu=0.5", "nu=0.1", "nu=0.01" and
+    "paper", and "dense_layer", the top of the layer where L > 1).
 
     status: 0 converged; 1 (mesh nodes exceeded) and 2 (singular Jacobian) are solve_bvp's; 3 the
     solver raised; 4 a non-physical or trivial solution; 5 continuation in W stalled; 6 the
@@ -98,6 +98,17 @@ class FullSolution:
     residual: float = float("nan")
 
 
+class _Closures(NamedTuple):
+    """The closures of Table I at the points of a profile (:mod:`surfaceflow.constitutive`)."""
+
+    nu: np.ndarray
+    G: np.ndarray
+    eta: np.ndarray
+    kappa: np.ndarray
+    L: np.ndarray
+    gamma: np.ndarray
+
+
 class _System:
     def __init__(self, params: TheoryParameters, tan_theta: float, dense_coefficient: float,
                  wall_friction: bool, correlation_length: bool, density_gradient_flux: bool = False,
@@ -110,46 +121,44 @@ class _System:
         self.blend = slope_blend
         self.tan, self.cos = tan_theta, 1.0 / math.sqrt(1.0 + tan_theta ** 2)
         self.a = dense_coefficient
-        self.m0 = float(conductivity_function_dense(self.e))
+        self.m0 = float(ct.conductivity_function_dense(self.e))
 
-    def closures(self, p, T, s):
+    def closures(self, p, T, s) -> _Closures:
+        """ν from p/T, then G, η, κ, L (with du/dy = s/η) and Γ of Table I."""
         T = np.maximum(T, 1e-300)
         nu = np.maximum(volume_fraction(p / T, self.e, self.a), 1e-300)
-        G = radial_distribution(nu, self.a)
-        sqT = np.sqrt(T)
-        eta = 8.0 * viscosity_function(self.e, G) / (5.0 * SQRT_PI) * nu * G * sqT
-        kappa = 4.0 / SQRT_PI * nu * G * conductivity_function(self.e, G) * sqT
-        L = np.maximum(1.0, 0.5 * self.c * np.cbrt(G) * np.abs(s / eta) / sqT) if self.correlation else np.ones_like(G)
-        gamma = 12.0 / SQRT_PI * nu * G / L * (1.0 - self.e ** 2) * T * sqT
-        return nu, eta, kappa, L, gamma
+        G = ct.radial_distribution(nu, self.a)
+        eta = ct.shear_viscosity(nu, G, self.e, T)
+        kappa = ct.conductivity(nu, G, self.e, T)
+        L = ct.correlation_length(G, s / eta, T, self.c) if self.correlation else np.ones_like(G)
+        return _Closures(nu, G, eta, kappa, L, ct.dissipation_rate(nu, G, self.e, T, L))
 
-    def temperature_slope(self, p, T, nu, kappa, Q):
-        """dT/dp from Q = −κ dT/dy − λ dν/dy with d/dy = −ν cos θ d/dp and ν = ν(r), r = p/T:
-        dν/dp = ν_r (1/T − p T_p/T²), so T_p = [Q/(ν cos θ) − λ ν_r/T] / (κ − λ ν_r p/T²);
-        without the Garzó–Dufty term (λ = 0) T_p = Q/(κ ν cos θ)."""
+    def temperature_slope(self, p, T, Q, c: _Closures):
+        """dT/dp from Q = −κ dT/dy − λ dν/dy with d/dy = −ν cos θ d/dp and ν = ν(p, T): along the
+        profile dν/dp = (1 − (p/T) T_p)/p_ν with p_ν = ∂p/∂ν at fixed T (p ∝ T at fixed ν), so
+        T_p = [Q/(ν cos θ) − λ/p_ν] / (κ − λ p/(T p_ν)); without the Garzó–Dufty term (λ = 0)
+        T_p = Q/(κ ν cos θ)."""
         if not self.density_gradient:
-            return Q / (kappa * nu * self.cos)
-        G = radial_distribution(nu, self.a)
-        dG = G * (1.0 + contact_value_log_slope(nu, self.blend)) / nu  # G = ν χ: ν G'/G = 1 + ν ∂ln χ/∂ν
-        nu_r = 1.0 / (1.0 + 2.0 * (1.0 + self.e) * (G + nu * dG))
-        lam_over_kappa = T * garzo_dufty_ratio(self.e, nu, G, self.blend) / nu
-        return (Q / (kappa * nu * self.cos) - lam_over_kappa * nu_r / T) / (1.0 - lam_over_kappa * nu_r * p / (T * T))
+            return Q / (c.kappa * c.nu * self.cos)
+        lam = ct.density_gradient_conductivity(c.nu, c.G, self.e, T, self.blend)
+        p_nu = ct.pressure_derivative(c.nu, c.G, self.e, T, self.blend)
+        return (Q / (c.nu * self.cos) - lam / p_nu) / (c.kappa - lam * p / (T * p_nu))
 
     def rhs(self, xi, y, params):
         p0 = params[0]
         p = xi * p0
         s, u, log_T, Q = y
         T = np.exp(log_T)
-        nu, eta, kappa, L, gamma = self.closures(p, T, s)
-        dydp = -1.0 / (nu * self.cos)
-        return p0 * np.vstack([self.tan - 2.0 * self.mu_w * p / (self.W * nu * self.cos),
-                               (s / eta) * dydp, self.temperature_slope(p, T, nu, kappa, Q) / T,
-                               (s * s / eta - gamma) * dydp])
+        c = self.closures(p, T, s)
+        dydp = -1.0 / (c.nu * self.cos)
+        return p0 * np.vstack([self.tan - 2.0 * self.mu_w * p / (self.W * c.nu * self.cos),
+                               (s / c.eta) * dydp, self.temperature_slope(p, T, Q, c) / T,
+                               (s * s / c.eta - c.gamma) * dydp])
 
     def bc(self, top, bed, params):
         p0 = params[0]
         T0 = math.exp(bed[2])
-        L0 = float(self.closures(np.array([p0]), np.array([T0]), np.array([bed[0]]))[3][0])
+        L0 = float(self.closures(np.array([p0]), np.array([T0]), np.array([bed[0]])).L[0])
         q0 = -2.0 * p0 * math.sqrt(T0) / L0 * math.sqrt(3.0 * (1.0 - self.e) * self.m0 / math.pi)
         return np.array([top[0], top[3], bed[1], bed[0] - self.alpha * p0, bed[3] - q0])
 
@@ -235,18 +244,19 @@ def _solve_once(system: _System, params: TheoryParameters, cutoff: float, tol: f
         return FullSolution(False, 4, f"converged to the trivial solution (p_0 = {p0:.3g}, no layer) above the "
                                       f"stopping angle tan θ = {t_stop:.4g}")
     p = res.x * p0
-    nu, eta, kappa, L, gamma = system.closures(p, T, s)
+    closures = system.closures(p, T, s)
+    nu, L = closures.nu, closures.L
     # y from the bed upwards: y(p) = ∫_p^{p0} dp / (ν cos θ)
     inv = 1.0 / (nu * system.cos)
     y = -cumulative_trapezoid(inv[::-1], p[::-1], initial=0.0)[::-1]
     y = y - y[-1]
     q = float(np.trapezoid(u, p)) / system.cos
-    depths = {f"nu={lvl:g}": float(np.interp(lvl, nu, y)) if nu.max() > lvl else 0.0 for lvl in DEPTH_LEVELS}
+    depths = {depth_key(lvl): float(np.interp(lvl, nu, y)) if nu.max() > lvl else 0.0 for lvl in DEPTH_LEVELS}
     # the paper's h applied to the full profiles: the top H of the dense algebraic layer (the highest
     # point with L > 1) plus the diffuse layer its pressure holds at ν = 0.6 → 0 (Eq. 9)
     dense = np.flatnonzero(L > 1.0 + 1e-9)
     k = int(dense[0]) if dense.size else p.size - 1  # xi ascending: the first index is the highest point
-    depths["paper"] = float(y[k] + p[k] / (0.3 * system.cos))
+    depths["paper"] = float(y[k] + p[k] / (0.5 * NU_DENSE * system.cos))
     depths["dense_layer"] = float(y[k])
     q_dense = float(np.trapezoid(u[k:], p[k:])) / system.cos
     profiles = {"xi": res.x, "p": p, "y": y, "s": s, "u": u, "T": T, "Q": Q, "nu": nu, "L": L,

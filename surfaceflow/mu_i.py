@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .parameters import InvalidParameter, check_real
+from infra.errors import InvalidParameter, check_real
 
 # Gauss–Legendre nodes on [0, 1]; with x = s² the integrands below are smooth rational functions.
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(48)

@@ -2,13 +2,14 @@
 
 Positions and velocities are given in the theory's units (d, (g d)^½, ρ_p g d³ for forces) and
 written in SI, as LIGGGHTS would, through :class:`dem_cases.units.DemUnits`."""
-import json
 import tomllib
 
 import numpy as np
 
+from analysis.records import ProfilesMeta
 from dem_cases import builtin_scene_text, scene_from_mapping
 from dem_cases.units import DemUnits
+from liggghts_inputs.records import RunRecord, SteadyState
 from liggghts_inputs.render import CONTACT_COLUMNS, PARTICLE_COLUMNS, WALL_FORCE_COLUMNS
 
 UNITS = DemUnits(1e-3, 2500.0, 9.81)
@@ -60,11 +61,26 @@ def write_run(path, frames, box, walls="frictional", contacts=None, steady_since
         (path / "contacts.dump").write_text("".join(local))
         files["contacts"] = "contacts.dump"
     (path / "scene.toml").write_text(scene.to_toml())
-    record = {"status": "completed", "reason": None, "scene_name": scene.name, "scene_hash": scene.scene_hash(),
-              "scene": scene.as_dict(), "liggghts_version": "synthetic",
-              "plan": {"diameter": UNITS.diameter, "density": UNITS.density, "gravity": UNITS.gravity,
-                       "timestep": {"timestep": DT}, "files": files, "particle_columns": list(columns)},
-              "steady": {"steady": steady_since is not None, "since": steady_since}}
-    (path / "run.json").write_text(json.dumps(record))
+    record = RunRecord(
+        status="completed", reason=None, scene_name=scene.name, scene_hash=scene.scene_hash(), scene=scene.as_dict(),
+        plan={"diameter": UNITS.diameter, "density": UNITS.density, "gravity": UNITS.gravity,
+              "timestep": {"timestep": DT}, "files": files, "particle_columns": list(columns),
+              "pile": {"particles": len(frames[0]["position"])}},
+        np=1, liggghts_version="synthetic", started="synthetic",
+        steady=SteadyState(steady=steady_since is not None, since=steady_since,
+                           verdict="steady" if steady_since is not None else "drifting", drift={}, criterion={},
+                           message="synthetic"))
+    record.write(path / "run.json")
     return path
 
+
+
+def profiles_meta(scene, **changes):
+    """The metadata of a profile set built by a test rather than coarse-grained from a run of ``scene``."""
+    record = RunRecord(status="completed", reason=None, scene_name=scene.name, scene_hash=scene.scene_hash(),
+                       scene=scene.as_dict(), plan={}, np=1, liggghts_version="synthetic", started="synthetic")
+    meta = ProfilesMeta(kernel="heaviside", width=0.25, grid_spacing=0.5, t_start=0.0, t_end=1.0, snapshots=10,
+                        snapshots_in_blocks=10, block_snapshots=1, blocks=10, correlation_time=0.1,
+                        snapshot_interval=0.1, area=1.0, length=1.0, width_z=1.0, source="synthetic",
+                        scene_hash=scene.scene_hash(), scene_toml=scene.to_toml(), run_json=record.to_json(indent=None))
+    return meta.replace(**changes)

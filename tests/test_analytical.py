@@ -5,10 +5,22 @@ import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
+from infra.errors import InvalidParameter
 from surfaceflow import constitutive as ct
-from surfaceflow.analytical import (DENSE, DENSE_DIFFUSE, NO_FLOW, algebraic_G, algebraic_correlation_length,
-                                    critical_stress_ratio, solve_analytical, stopping_angle, stopping_height)
-from surfaceflow.parameters import InvalidParameter, TheoryParameters
+from surfaceflow.analytical import (
+    DENSE,
+    DENSE_DIFFUSE,
+    DEPTH_LEVELS,
+    NO_FLOW,
+    algebraic_correlation_length,
+    algebraic_G,
+    critical_stress_ratio,
+    depth_key,
+    solve_analytical,
+    stopping_angle,
+    stopping_height,
+)
+from surfaceflow.parameters import TheoryParameters
 
 REF = TheoryParameters()
 
@@ -224,3 +236,13 @@ def test_depth_at_a_volume_fraction_level_follows_the_linear_diffuse_layer():
     d = sol.depth_at_volume_fraction(0.3)  # half of 0.6: the middle of the diffuse layer
     assert d[0] == pytest.approx(sol.h[0])  # no diffuse layer: the free surface
     assert d[1] == pytest.approx(0.5 * (sol.H[1] + sol.h[1]))
+
+
+def test_depths_report_every_depth_level_and_the_papers_h():
+    sol = solve_analytical(REF, [0.5, 0.7])
+    depths = sol.depths(1)
+    assert list(depths) == [depth_key(level) for level in DEPTH_LEVELS] + ["paper"]
+    assert list(depths)[:3] == ["nu=0.5", "nu=0.1", "nu=0.01"]
+    for level in DEPTH_LEVELS:
+        assert depths[depth_key(level)] == float(sol.depth_at_volume_fraction(level)[1])
+    assert depths["paper"] == float(sol.h[1]) and sol.depths() == sol.depths(0)

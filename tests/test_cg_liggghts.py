@@ -30,7 +30,7 @@ def pile_scene(fmt="text"):
 def pile(tmp_path_factory):
     out = tmp_path_factory.mktemp("pile")
     record = run_scene(pile_scene(), out / "run", progress=False)
-    assert record["status"] == "completed", record["reason"]
+    assert record.status == "completed", record.reason
     ingest_run(out / "run", out / "p.h5")
     return out
 
@@ -56,7 +56,7 @@ def test_static_pile_contact_stress_balances_the_weight(pile):
 
 def test_binary_and_text_dumps_give_the_same_store(pile, tmp_path):
     record = run_scene(pile_scene("binary"), tmp_path / "run", progress=False)
-    assert record["status"] == "completed", record["reason"]
+    assert record.status == "completed", record.reason
     ingest_run(tmp_path / "run", tmp_path / "b.h5")
     with ParticleStore(pile / "p.h5") as text, ParticleStore(tmp_path / "b.h5") as binary:
         assert text.time.size == binary.time.size

@@ -7,7 +7,7 @@ import pytest
 
 
 def run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "surfaceflow", *args], capture_output=True, text=True, cwd=cwd)
+    return subprocess.run([sys.executable, "-m", "app", *args], capture_output=True, text=True, cwd=cwd)
 
 
 def test_predict_json_is_one_object_with_the_documented_keys():
@@ -37,9 +37,9 @@ def test_predict_table_is_readable():
 
 
 @pytest.mark.parametrize("args, field", [
-    (["--e", "1.0"], "e="), (["--e", "-0.2"], "e="), (["--c", "0"], "c="), (["--mu-w", "0"], "mu_w="),
-    (["--W", "-3"], "W="), (["--W", "nan"], "W="), (["--alpha", "inf"], "alpha="), (["--e", "0.95"], "e="),
-    (["--tan-theta", "-1"], "tan_theta="), (["--tan-theta", "nan"], "tan_theta="), (["--e", "x"], "--e"),
+    (["--e", "1.0"], "--e="), (["--e", "-0.2"], "--e="), (["--c", "0"], "--c="), (["--mu-w", "0"], "--mu-w="),
+    (["--W", "-3"], "--W="), (["--W", "nan"], "--W="), (["--alpha", "inf"], "--alpha="), (["--e", "0.95"], "--e="),
+    (["--tan-theta", "-1"], "--tan-theta="), (["--tan-theta", "nan"], "--tan-theta="), (["--e", "x"], "--e"),
 ])
 def test_bad_input_is_one_line_exit_2_no_traceback(args, field):
     base = ["predict", "--tan-theta", "0.5"] if "--tan-theta" not in args else ["predict"]

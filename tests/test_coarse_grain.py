@@ -3,11 +3,11 @@ import math
 
 import numpy as np
 import pytest
+from synthetic import write_run
 
 from analysis.coarse_grain import CoarseGrainer, integrated_autocorrelation_time
 from analysis.kernels import Kernel
 from analysis.store import ParticleStore, ingest_run
-from synthetic import write_run
 
 RNG = np.random.default_rng(7)
 
@@ -73,7 +73,7 @@ def test_uniform_shear_with_maxwellian_fluctuations(tmp_path, shear_frames, kern
     assert np.mean(nu) == pytest.approx(nu_exact, rel=0.01)
     np.testing.assert_allclose(f["kinetic_stress_xx"][inside], nu * T, rtol=0.1)
     assert np.all(np.abs(f["kinetic_stress_xy"][inside]) < 5 * e["kinetic_stress_xy"][inside] + 1e-4)
-    assert res.attrs["blocks"] >= 2 and res.attrs["correlation_time"] > 0
+    assert res.meta.blocks >= 2 and res.meta.correlation_time > 0
 
 
 @pytest.mark.parametrize("kernel, width", [("heaviside", 0.5), ("heaviside", 0.3), ("gauss", 0.4), ("lucy", 1.2)])

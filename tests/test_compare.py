@@ -6,9 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from synthetic import profiles_meta
 
 from analysis.coarse_grain import CoarseGrainResults, read_profiles
 from analysis.compare import compare
+from analysis.records import Parameter
 from dem_cases import builtin_scene_text, scene_from_mapping
 from surfaceflow.analytical import solve_analytical
 from surfaceflow.parameters import TheoryParameters
@@ -46,37 +48,37 @@ def theory_results(noise=0.01, blocks=10, seed=0):
     per_block = {k: v[None, :] * (1 + noise * rng.standard_normal((blocks, y.size))) for k, v in fields.items()}
     mean = {k: v.mean(axis=0) for k, v in per_block.items()}
     stderr = {k: v.std(axis=0, ddof=1) / math.sqrt(blocks) for k, v in per_block.items()}
-    return CoarseGrainResults(y, mean, stderr, per_block, {"scene_toml": scene.to_toml()}), sol
+    return CoarseGrainResults(y, mean, stderr, per_block, profiles_meta(scene)), sol
 
 
 def test_agrees_on_a_case_built_to_agree():
     res, sol = theory_results()
     report = compare(res, e=0.6, c=0.5)
-    verdicts = {c["name"]: c["verdict"] for c in report["comparisons"]}
+    verdicts = {c.name: c.verdict for c in report.comparisons}
     for name in ("holdup", "flow_rate", "surface_velocity", "depth_paper", "depth_nu=0.5", "depth_nu=0.1"):
-        assert verdicts[name] == "agree", (name, report["comparisons"])
-    assert report["parameters"]["alpha"]["value"] == pytest.approx(0.4, abs=0.02)
-    assert report["parameters"]["mu_w"]["source"].startswith("scene")
-    profiles = {q["name"]: q["verdict"] for q in report["profiles"]}
+        assert verdicts[name] == "agree", (name, report.comparisons)
+    assert report.parameters["alpha"].value == pytest.approx(0.4, abs=0.02)
+    assert report.parameters["mu_w"].source.startswith("scene")
+    profiles = {q.name: q.verdict for q in report.profiles}
     assert profiles["velocity"] == "agree" and profiles["volume_fraction"] == "agree"
-    assert report["walls"]["effective_friction"]["verdict"] == "agree"
+    assert report.walls.effective_friction.verdict == "agree"
 
 
 def test_a_doubled_wall_friction_disagrees_on_the_case_built_to_agree():
     res, _ = theory_results()
     report = compare(res, e=0.6, c=0.5, mu_w=2 * MU_W)
-    verdicts = {c["name"]: c["verdict"] for c in report["comparisons"]}
+    verdicts = {c.name: c.verdict for c in report.comparisons}
     assert verdicts["holdup"] == "disagree" and verdicts["depth_paper"] == "disagree"
-    assert report["parameters"]["mu_w"] == {"value": 2 * MU_W, "source": "given"}
+    assert report.parameters["mu_w"] == Parameter(2 * MU_W, "given")
 
 
 def test_real_profiles_agree_with_the_measured_wall_friction_and_not_with_twice_it():
     res = read_profiles(DATA / "default_profiles.h5")  # coarse-grained from a real LIGGGHTS run of `default`
     first = compare(res)
-    eff = first["walls"]["effective_friction"]["dem"]
-    assert 0.05 < eff < first["parameters"]["mu_w"]["value"]  # the walls do not mobilise their friction
-    assert first["momentum_balance"]["verdict"] == "agree"  # the coarse-grained stresses balance the weight
-    good = {c["name"]: c["verdict"] for c in compare(res, mu_w=eff)["comparisons"]}
-    bad = {c["name"]: c["verdict"] for c in compare(res, mu_w=2 * eff)["comparisons"]}
+    eff = first.walls.effective_friction.dem
+    assert 0.05 < eff < first.parameters["mu_w"].value  # the walls do not mobilise their friction
+    assert first.momentum_balance.verdict == "agree"  # the coarse-grained stresses balance the weight
+    good = {c.name: c.verdict for c in compare(res, mu_w=eff).comparisons}
+    bad = {c.name: c.verdict for c in compare(res, mu_w=2 * eff).comparisons}
     assert good["holdup"] == "agree" and good["depth_paper"] == "agree"
     assert bad["holdup"] == "disagree" and bad["depth_paper"] == "disagree"

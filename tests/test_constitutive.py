@@ -35,13 +35,13 @@ def test_elastic_limit_is_classical_enskog():
     np.testing.assert_allclose(ct.conductivity_function(1.0, G), 1.0 + 9.0 * np.pi / 32.0 * (1.0 + 5.0 / (12.0 * G)) ** 2)
 
 
-def test_dilute_limits_of_J_M_eta_kappa_gamma():
+def test_dilute_limits_of_eta_kappa_gamma():
+    # J → 25π/{32[24 − 6(1−e)² − 5(1−e²)]ν²} (Sec. III D) and M → 25π/[16(1+e)(9+7e)ν²] (THEORY.md §2)
+    # as G → ν: η and κ tend to the dilute values below
     nu = np.array([1e-4, 1e-6])
     G = ct.radial_distribution(nu)
     np.testing.assert_allclose(G, nu, rtol=3e-4)  # G → ν
     for e in E:
-        np.testing.assert_allclose(ct.viscosity_function(e, nu), ct.viscosity_function_dilute(e, nu), rtol=1e-3)
-        np.testing.assert_allclose(ct.conductivity_function(e, nu), ct.conductivity_function_dilute(e, nu), rtol=1e-3)
         T = 2.0
         eta0 = 5.0 * np.sqrt(np.pi * T) / (4.0 * (13.0 + 12.0 * e - e * e))
         kappa0 = 25.0 * np.sqrt(np.pi * T) / (4.0 * (1.0 + e) * (9.0 + 7.0 * e))
@@ -69,37 +69,32 @@ def test_radial_distribution_branches_and_the_jump_at_0_49():
     assert np.all(np.diff(ct.radial_distribution(nu)) > 0)
 
 
-def test_viscosity_form_p_over_F_equals_nu_G_form():
+def test_pressure_and_viscosity_are_the_forms_of_Table_I():
+    # p = 4νGFT and η = (2J/5π^½) p/(F T^½) with F = (1+e)/2 + 1/(4G)
     nu, e, T = 0.55, 0.7, 0.3
     G = ct.radial_distribution(nu)
+    F = (1 + e) / 2 + 1 / (4 * G)
     p = ct.pressure(nu, G, e, T)
-    eta_p = 2 * ct.viscosity_function(e, G) / (5 * np.sqrt(np.pi)) * p / (ct.pressure_function(e, G) * np.sqrt(T))
+    assert p == pytest.approx(4 * nu * G * F * T, rel=1e-14)
+    eta_p = 2 * ct.viscosity_function(e, G) / (5 * np.sqrt(np.pi)) * p / (F * np.sqrt(T))
     assert ct.shear_viscosity(nu, G, e, T) == pytest.approx(eta_p)
+
+
+@pytest.mark.parametrize("dense_coefficient", [ct.G_DENSE_COEFFICIENT, 0.626])
+def test_pressure_derivative_is_the_derivative_of_the_pressure(dense_coefficient):
+    nu = np.array([0.01, 0.2, 0.4, 0.48, 0.5, 0.55, 0.58])  # away from the jump of the slope at 0.49
+    e, T, h = 0.7, 1.3, 1e-7
+    def p(v):
+        return ct.pressure(v, ct.radial_distribution(v, dense_coefficient), e, T)
+
+    numeric = (p(nu + h) - p(nu - h)) / (2 * h)
+    G = ct.radial_distribution(nu, dense_coefficient)
+    np.testing.assert_allclose(ct.pressure_derivative(nu, G, e, T), numeric, rtol=1e-6)
 
 
 def test_correlation_length_is_at_least_one():
     assert ct.correlation_length(10.0, 1e-9, 1.0, 0.5) == 1.0
     assert ct.correlation_length(8.0, 4.0, 1.0, 0.5) == pytest.approx(0.25 * 2.0 * 4.0)
-
-
-def test_effective_restitution_limits_and_closed_form():
-    en = np.array([0.5, 0.8, 0.95, 1.0])
-    np.testing.assert_allclose(ct.effective_restitution(en, -1.0), en)
-    assert ct.effective_restitution(1.0, 1.0) == pytest.approx(1.0)
-    # (1+β)/7 − ((1+β)/7)²[1 + 5(1+β)/(14−5(1+β))] = x(2−x)/(14−5x), x = 1+β
-    beta = np.linspace(-1, 1, 9)
-    x = 1 + beta
-    e = ct.effective_restitution(0.95, beta)
-    np.testing.assert_allclose((1 - e ** 2) / 4, (1 - 0.95 ** 2) / 4 + x * (2 - x) / (14 - 5 * x), rtol=1e-12)
-
-
-def test_effective_restitution_rejects_impossible_combinations():
-    with pytest.raises(ValueError, match="perfectly inelastic"):
-        ct.effective_restitution(0.5, 0.0)
-    with pytest.raises(ValueError, match="e_n"):
-        ct.effective_restitution(1.2, 0.0)
-    with pytest.raises(ValueError, match="beta_0"):
-        ct.effective_restitution(0.9, 1.5)
 
 
 # -- the Garzó–Dufty density-gradient flux (off in the paper) -------------------------------------

@@ -10,14 +10,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from scipy.signal import lfilter
+from test_compare import TAN, W, theory_results
 
 from analysis.compare import dem_numbers
-from analysis.cost import HEADLINE, _acceptable, _errors, averaging_time_errors
-from test_compare import TAN, W, theory_results
+from analysis.cost.errors import HEADLINE, acceptable, setting_errors
+from infra.timeseries import averaging_time_errors
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "surfaceflow", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "app", *args], capture_output=True, text=True)
 
 
 def test_blocking_on_an_exponentially_correlated_series_follows_one_over_root_t():
@@ -25,7 +26,7 @@ def test_blocking_on_an_exponentially_correlated_series_follows_one_over_root_t(
     phi, n = 0.8, 40_000
     series = 10.0 + lfilter([1.0], [1.0, -phi], np.random.default_rng(3).standard_normal(n))
     windows = [1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024]
-    r = averaging_time_errors(series, 0.5, windows, 0.03)
+    r = averaging_time_errors(series, 0.5, windows, 0.03, sigmas=2.0)
     tau_exact = 0.5 * (1 + phi) / (2 * (1 - phi))
     assert r["correlation_time"] == pytest.approx(tau_exact, rel=0.1)
     assert r["slope_past_5tau"] == pytest.approx(-0.5, abs=0.06)
@@ -44,11 +45,11 @@ def test_blocking_on_an_exponentially_correlated_series_follows_one_over_root_t(
 
 def test_profiles_compared_with_themselves_have_no_error_and_paired_noise_cancels():
     res, _ = theory_results(noise=0.01)
-    paired = _errors(res, res, TAN, W, paired=True)
+    paired = setting_errors(res, res, TAN, W, paired=True)
     for name in (*HEADLINE, "velocity", "volume_fraction"):
         assert paired[name]["error"] == pytest.approx(0.0, abs=1e-12)
         assert paired[name]["stderr"] == pytest.approx(0.0, abs=1e-12)
-    independent = _errors(res, res, TAN, W, paired=False)
+    independent = setting_errors(res, res, TAN, W, paired=False)
     numbers, errs = dem_numbers(res, TAN, W)  # two runs: the errors add in quadrature
     assert independent["flow_rate"]["stderr"] == pytest.approx(np.sqrt(2) * errs["flow_rate"] / numbers["flow_rate"])
     assert independent["velocity"]["excess"] == 0.0
@@ -59,7 +60,7 @@ def test_a_known_velocity_change_is_measured():
     faster = replace(res, fields={**res.fields, "velocity_x": 1.05 * res.fields["velocity_x"]},
                      blocks={**res.blocks, "velocity_x": 1.05 * res.blocks["velocity_x"]},
                      stderr={**res.stderr, "velocity_x": 1.05 * res.stderr["velocity_x"]})
-    e = _errors(faster, res, TAN, W, paired=True)
+    e = setting_errors(faster, res, TAN, W, paired=True)
     assert e["flow_rate"]["error"] == pytest.approx(0.05, abs=1e-3)
     assert e["surface_velocity"]["error"] == pytest.approx(0.05, abs=1e-3)
     assert e["holdup"]["error"] == pytest.approx(0.0, abs=1e-9)
@@ -67,18 +68,18 @@ def test_a_known_velocity_change_is_measured():
     # rms over the flowing layer of 0.05 u / u_surface
     assert 0.0 < e["velocity"]["error"] < 0.05
     assert e["velocity"]["excess"] == pytest.approx(e["velocity"]["error"], rel=0.05)
-    assert not _acceptable(e, 0.03) and _acceptable(e, 0.06)
+    assert not acceptable(e, 0.03) and acceptable(e, 0.06)
 
 
 def test_acceptance_needs_a_small_and_resolved_change():
     small = {"holdup": {"error": 0.01, "stderr": 0.005}}
-    assert _acceptable(small, 0.03)
-    assert not _acceptable({"holdup": {"error": 0.04, "stderr": 0.005}}, 0.03)  # too large
-    assert not _acceptable({"holdup": {"error": 0.0, "stderr": 0.04}}, 0.03)  # cannot resolve 3 %
-    assert _acceptable({"holdup": {"error": 0.0, "stderr": 0.02}}, 0.03)  # resolved at one sigma
-    assert not _acceptable({"holdup": {"error": None, "stderr": None}}, 0.03)  # undefined
-    assert _acceptable({"velocity": {"error": 0.05, "stderr": 0.049, "excess": 0.01}}, 0.03)  # noise, not bias
-    assert not _acceptable({"velocity": {"error": 0.05, "stderr": 0.01, "excess": 0.049}}, 0.03)
+    assert acceptable(small, 0.03)
+    assert not acceptable({"holdup": {"error": 0.04, "stderr": 0.005}}, 0.03)  # too large
+    assert not acceptable({"holdup": {"error": 0.0, "stderr": 0.04}}, 0.03)  # cannot resolve 3 %
+    assert acceptable({"holdup": {"error": 0.0, "stderr": 0.02}}, 0.03)  # resolved at one sigma
+    assert not acceptable({"holdup": {"error": None, "stderr": None}}, 0.03)  # undefined
+    assert acceptable({"velocity": {"error": 0.05, "stderr": 0.049, "excess": 0.01}}, 0.03)  # noise, not bias
+    assert not acceptable({"velocity": {"error": 0.05, "stderr": 0.01, "excess": 0.049}}, 0.03)
 
 
 needs_liggghts = pytest.mark.skipif(shutil.which("liggghts") is None, reason="LIGGGHTS is not installed")

@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 
 from surfaceflow import constitutive as ct
-from surfaceflow.full import (CONTINUOUS_G_COEFFICIENT, _System, atmosphere_exponent, solve_full, sweep_full,
-                             volume_fraction)
+from surfaceflow.full import (
+    CONTINUOUS_G_COEFFICIENT,
+    _System,
+    atmosphere_exponent,
+    solve_full,
+    sweep_full,
+    volume_fraction,
+)
 from surfaceflow.parameters import TheoryParameters
 
 REF = TheoryParameters()
@@ -22,6 +28,11 @@ def test_converges_and_reports_success(at_half):
     assert at_half.success and at_half.status == 0 and "converged" in at_half.message
     assert at_half.holdup == pytest.approx(at_half.p_0 * math.sqrt(1.25))
     assert 0 < at_half.q and all(v > 0 for v in at_half.depths.values())
+
+
+def test_both_solutions_report_depths_under_the_same_keys(at_half):
+    from surfaceflow.analytical import solve_analytical
+    assert set(solve_analytical(REF, [0.5]).depths()) == set(at_half.depths) - {"dense_layer"}
 
 
 def test_results_do_not_depend_on_the_surface_cutoff():
@@ -42,8 +53,8 @@ def test_global_energy_balance_closes(at_half):
     """∫ (s du/dy − Γ) dy over the layer equals the net flux through its boundaries, Q_top − Q_bed = −Q_0."""
     pr = at_half.profiles
     system = _System(REF, 0.5, CONTINUOUS_G_COEFFICIENT, True, True)
-    nu, eta, kappa, L, gamma = system.closures(pr["p"], pr["T"], pr["s"])
-    source = (pr["s"] ** 2 / eta - gamma) / (nu * system.cos)  # per unit p (dy = dp / (ν cos θ))
+    c = system.closures(pr["p"], pr["T"], pr["s"])
+    source = (pr["s"] ** 2 / c.eta - c.gamma) / (c.nu * system.cos)  # per unit p (dy = dp / (ν cos θ))
     produced = np.trapezoid(source, pr["p"])
     assert produced == pytest.approx(-(pr["Q"][-1] - pr["Q"][0]), rel=2e-3)
     assert pr["Q"][-1] < 0  # energy flows into the bed
@@ -66,12 +77,12 @@ def test_scaling_with_W_at_fixed_inclination():
 def test_the_solver_uses_the_constitutive_limits():
     system = _System(REF, 0.5, CONTINUOUS_G_COEFFICIENT, True, True)
     p, T = np.array([1e-7]), np.array([2.0])
-    nu, eta, kappa, L, gamma = system.closures(p, T, np.array([0.0]))
-    assert nu[0] == pytest.approx(p[0] / T[0], rel=1e-5)  # dilute: ν → p/T
+    c = system.closures(p, T, np.array([0.0]))
+    assert c.nu[0] == pytest.approx(p[0] / T[0], rel=1e-5)  # dilute: ν → p/T
     e = REF.e
-    assert eta[0] == pytest.approx(5 * math.sqrt(math.pi * 2.0) / (4 * (13 + 12 * e - e * e)), rel=1e-4)
-    assert kappa[0] == pytest.approx(25 * math.sqrt(math.pi * 2.0) / (4 * (1 + e) * (9 + 7 * e)), rel=1e-4)
-    assert L[0] == 1.0
+    assert c.eta[0] == pytest.approx(5 * math.sqrt(math.pi * 2.0) / (4 * (13 + 12 * e - e * e)), rel=1e-4)
+    assert c.kappa[0] == pytest.approx(25 * math.sqrt(math.pi * 2.0) / (4 * (1 + e) * (9 + 7 * e)), rel=1e-4)
+    assert c.L[0] == 1.0
     r = np.array([0.3, 3.0, 30.0])
     nu = volume_fraction(r, e, CONTINUOUS_G_COEFFICIENT)
     np.testing.assert_allclose(nu * (1 + 2 * (1 + e) * ct.radial_distribution(nu, CONTINUOUS_G_COEFFICIENT)), r, rtol=1e-9)
@@ -175,12 +186,14 @@ def test_the_density_gradient_flux_enters_the_temperature_equation_exactly():
     nu = volume_fraction(p / T, params.e, CONTINUOUS_G_COEFFICIENT)
     dnu = (volume_fraction((p + h) / temperature(p + h), params.e, CONTINUOUS_G_COEFFICIENT)
            - volume_fraction((p - h) / temperature(p - h), params.e, CONTINUOUS_G_COEFFICIENT)) / (2 * h)
-    nu_, eta, kappa, L, gamma = system.closures(p, T, 0.3 * p)
-    lam = density_gradient_conductivity(nu, radial_distribution(nu, CONTINUOUS_G_COEFFICIENT), params.e, T)
-    Q = nu * system.cos * (kappa * dT + lam * dnu)
-    assert np.allclose(system.temperature_slope(p, T, nu, kappa, Q), dT, rtol=1e-5)
+    c = system.closures(p, T, 0.3 * p)
+    assert np.array_equal(c.nu, nu)
+    lam = density_gradient_conductivity(nu, radial_distribution(nu, CONTINUOUS_G_COEFFICIENT), params.e, T,
+                                        system.blend)
+    Q = nu * system.cos * (c.kappa * dT + lam * dnu)
+    assert np.allclose(system.temperature_slope(p, T, Q, c), dT, rtol=1e-5)
     off = _System(params, 0.55, CONTINUOUS_G_COEFFICIENT, True, True)
-    assert np.allclose(off.temperature_slope(p, T, nu, kappa, nu * system.cos * kappa * dT), dT)
+    assert np.allclose(off.temperature_slope(p, T, nu * system.cos * c.kappa * dT, c), dT)
 
 
 @pytest.mark.parametrize("params, angles", [(TheoryParameters(mu_w=0.05), [0.45, 0.55, 0.65]),

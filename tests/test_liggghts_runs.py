@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from dem_cases import builtin_scene_text, get_scene, scene_from_mapping
+from liggghts_inputs.records import RunRecord
 from liggghts_inputs.render import render
 from liggghts_inputs.run import run_rendered, run_scene
 from liggghts_inputs.thermo import thermo_table
@@ -31,7 +32,7 @@ def smoke_run(tmp_path_factory):
 
 def test_smoke_scene_runs_end_to_end(smoke_run):
     out, record = smoke_run
-    assert record["status"] == "completed", record["reason"]
+    assert record.status == "completed", record.reason
     on_disk = json.loads((out / "run.json").read_text())
     assert on_disk["status"] == "completed" and on_disk["scene_hash"] == get_scene("smoke").scene_hash()
     for name in ("scene.toml", "prepare.in", "flow.in", "pile.restart", "particles.dump", "contacts.dump",
@@ -56,7 +57,7 @@ def test_snapshots_have_the_expected_columns_and_count(smoke_run):
     out, record = smoke_run
     text = (out / "particles.dump").read_text()
     headers = re.findall(r"ITEM: ATOMS (.*)", text)
-    plan = record["plan"]
+    plan = record.plan
     assert len(headers) == plan["flow_steps"] // plan["snapshot_every"] + 1
     assert headers[0].split()[:5] == ["id", "type", "x", "y", "z"] and "f_force_wall_lo[3]" in headers[0]
     assert all(n == "150" for n in re.findall(r"ITEM: NUMBER OF ATOMS\n(\d+)", text))
@@ -66,9 +67,9 @@ def test_two_mpi_ranks(tmp_path):
     if shutil.which("mpirun") is None:
         pytest.skip("mpirun is not installed")
     record = run_scene(get_scene("smoke"), tmp_path, np_ranks=2, progress=False)
-    assert record["status"] == "completed", record["reason"]
-    assert record["np"] == 2 and record["stages"]["flow"]["command"].startswith("mpirun")
-    assert record["stages"]["flow"]["atoms"] == 150
+    assert record.status == "completed", record.reason
+    assert record.np == 2 and record.stages["flow"].command.startswith("mpirun")
+    assert record.stages["flow"].atoms == 150
     assert "2 procs" in (tmp_path / "log.flow").read_text()
 
 
@@ -80,8 +81,8 @@ def test_an_impossible_timestep_is_reported_failed(tmp_path):
     forced = rendered.flow.replace(f"timestep {dt!r}", f"timestep {dt * 40!r}")
     assert forced != rendered.flow
     record = run_rendered(dataclasses.replace(rendered, flow=forced), scene, tmp_path, progress=False)
-    assert record["status"] == "failed"
-    assert record["reason"].startswith("flow stage:")
+    assert record.status == "failed"
+    assert record.reason.startswith("flow stage:")
     assert json.loads((tmp_path / "run.json").read_text())["status"] == "failed"
 
 
@@ -97,7 +98,7 @@ def _long_smoke(tmp_path):
 def test_a_killed_liggghts_is_reported_failed(tmp_path):
     scene_file = _long_smoke(tmp_path)
     out = tmp_path / "run"
-    cli = subprocess.Popen([sys.executable, "-m", "surfaceflow", "run", str(scene_file), "-o", str(out), "--quiet"],
+    cli = subprocess.Popen([sys.executable, "-m", "app", "run", str(scene_file), "-o", str(out), "--quiet"],
                            stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
     while not (out / "log.flow").exists() and time.time() < deadline:
@@ -110,14 +111,14 @@ def test_a_killed_liggghts_is_reported_failed(tmp_path):
         os.kill(int(pid), signal.SIGKILL)
     _, err = cli.communicate(timeout=60)
     assert cli.returncode == 1
-    record = json.loads((out / "run.json").read_text())
-    assert record["status"] == "failed" and "killed by signal 9" in record["reason"]
+    record = RunRecord.read(out / "run.json")
+    assert record.status == "failed" and "killed by signal 9" in record.reason
     assert "run failed" in err
 
 
 def test_missing_liggghts_is_one_line_with_the_install_command(tmp_path):
     env = dict(os.environ, PATH=str(Path(sys.executable).parent))
-    out = subprocess.run([sys.executable, "-m", "surfaceflow", "run", "smoke", "-o", str(tmp_path / "r")],
+    out = subprocess.run([sys.executable, "-m", "app", "run", "smoke", "-o", str(tmp_path / "r")],
                          capture_output=True, text=True, env=env)
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
@@ -128,12 +129,12 @@ def test_missing_liggghts_is_one_line_with_the_install_command(tmp_path):
 def test_a_finished_pile_is_reused_when_only_the_flow_changes(tmp_path):
     data = tomllib.loads(builtin_scene_text("smoke"))
     first = run_scene(scene_from_mapping(data), tmp_path, progress=False)
-    assert first["status"] == "completed" and "reused" not in first["stages"]["prepare"]
+    assert first.status == "completed" and not first.stages["prepare"].reused
     restart_mtime = (tmp_path / "pile.restart").stat().st_mtime_ns
     data["inclination"]["tan_theta"] = 0.7
     second = run_scene(scene_from_mapping(data), tmp_path, progress=False)
-    assert second["status"] == "completed" and second["stages"]["prepare"]["reused"] is True
+    assert second.status == "completed" and second.stages["prepare"].reused is True
     assert (tmp_path / "pile.restart").stat().st_mtime_ns == restart_mtime
     data["numerics"]["settle_time"] = 5.0  # a preparation field: the pile is made anew
     third = run_scene(scene_from_mapping(data), tmp_path, progress=False)
-    assert third["status"] == "completed" and "reused" not in third["stages"]["prepare"]
+    assert third.status == "completed" and not third.stages["prepare"].reused

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
+from infra.errors import InvalidParameter
 from surfaceflow.mu_i import MuIRheology
-from surfaceflow.parameters import InvalidParameter
 
 RHEO = MuIRheology()
 

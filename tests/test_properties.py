@@ -1,10 +1,12 @@
 """Property-based checks over the documented parameter ranges (issue: e ∈ [0.3, 0.95], α ∈ [0.2, 0.6],
 c ∈ [0.2, 2], μ_w ∈ [0.02, 1], W ∈ [3, 10⁴], tan θ ∈ [0, 3])."""
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from infra.errors import InvalidParameter
 from surfaceflow.analytical import solve_analytical
-from surfaceflow.parameters import InvalidParameter, TheoryParameters
+from surfaceflow.parameters import TheoryParameters
 
 FIELDS = ("H", "h", "p_H", "p_0", "G_bar", "A", "u_H", "q_H", "q")
 

@@ -12,22 +12,23 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from synthetic import write_run
 
 from analysis.readers import BinaryDumpReader, TextDumpReader
 from dem_cases import builtin_scene_text, get_scene, scene_from_mapping
 from dem_cases.scene import SCHEMA, load_scene
+from infra.errors import InputError
 from liggghts_inputs.render import render
 from liggghts_inputs.run import run_rendered
-from surfaceflow.parameters import InputError
-from synthetic import write_run
 
 HAS_LIGGGHTS = shutil.which("liggghts") is not None
 DATA = Path(__file__).parent / "data"
 
 
 def cli(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "surfaceflow", *args], capture_output=True, text=True, **kw)
+    return subprocess.run([sys.executable, "-m", "app", *args], capture_output=True, text=True, **kw)
 
 
 def big_run(tmp_path, frames=60, n=3000):
@@ -40,7 +41,7 @@ def test_a_killed_ingest_leaves_the_previous_store_intact_and_the_next_one_clean
     run = big_run(tmp_path)
     target = tmp_path / "particles.h5"
     target.write_bytes(b"previous good store")
-    proc = subprocess.Popen([sys.executable, "-m", "surfaceflow", "ingest", str(run), "-o", str(target)],
+    proc = subprocess.Popen([sys.executable, "-m", "app", "ingest", str(run), "-o", str(target)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 30
     while not list(tmp_path.glob(".particles.h5.tmp-*")) and time.time() < deadline:
@@ -94,7 +95,7 @@ def test_a_second_runner_on_the_same_directory_is_refused(tmp_path):
     from dem_cases.scene import dump_toml
     scene_file.write_text(dump_toml(data))
     out = tmp_path / "run"
-    first = subprocess.Popen([sys.executable, "-m", "surfaceflow", "run", str(scene_file), "-o", str(out), "--quiet"],
+    first = subprocess.Popen([sys.executable, "-m", "app", "run", str(scene_file), "-o", str(out), "--quiet"],
                              stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL, start_new_session=True)
     try:
         deadline = time.time() + 30
@@ -118,8 +119,8 @@ def test_lost_particles_make_the_run_failed(tmp_path):
     flow = "".join(line + "\n" for line in rendered.flow.splitlines() if not line.startswith("fix wall_hi"))
     assert flow != rendered.flow
     record = run_rendered(dataclasses.replace(rendered, flow=flow), scene, tmp_path, progress=False)
-    assert record["status"] == "failed"
-    assert "Lost atoms" in record["reason"] or "lost" in record["reason"].lower(), record["reason"]
+    assert record.status == "failed"
+    assert "Lost atoms" in record.reason or "lost" in record.reason.lower(), record.reason
     result = cli("ingest", str(tmp_path), "-o", str(tmp_path / "p.h5"))
     assert result.returncode == 2 and "'failed'" in result.stderr and not (tmp_path / "p.h5").exists()
 
@@ -228,7 +229,7 @@ def test_a_kill_during_coarse_graining_or_report_writing_keeps_the_previous_resu
     assert cli(stage, *args).returncode == 0
     before = {p.name: p.read_bytes() for p in ([target] if target.is_file() else sorted(target.iterdir()))}
     for delay in (0.2, 0.6, 1.0):  # kill at several moments: whatever was being written, nothing old is damaged
-        proc = subprocess.Popen([sys.executable, "-m", "surfaceflow", stage, *args],
+        proc = subprocess.Popen([sys.executable, "-m", "app", stage, *args],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(delay)
         proc.send_signal(signal.SIGKILL)

@@ -1,37 +1,68 @@
 """Steady-state detection, log parsing and the progress line, on synthetic series and log text with known answers."""
+import math
 import re
 
 import numpy as np
 import pytest
 
-from liggghts_inputs.steady import steady_time
+from liggghts_inputs.steady import STEADY_TOLERANCE, steady_state, window_state
 from liggghts_inputs.thermo import failure_reason, liggghts_version, thermo_table
 
 
+def noisy(t, level, seed, relative=0.01, phi=0.8):
+    """``level`` (array over t) times 1 + AR(1) noise of the given relative size."""
+    from scipy.signal import lfilter
+    e = lfilter([1.0], [1.0, -phi], np.random.default_rng(seed).standard_normal(t.size)) * math.sqrt(1 - phi ** 2)
+    return level * (1 + relative * e)
+
+
 def test_ramp_then_plateau_is_steady_from_the_end_of_the_ramp():
-    t = np.arange(0, 200, 0.5)
-    ke = np.where(t < 60, t / 60, 1.0)
-    rng = np.random.default_rng(1)
-    vx = np.where(t < 60, 0.02 * t, 1.2) * (1 + 0.01 * rng.standard_normal(t.size))
-    since = steady_time(t, ke, vx, window=10)
-    assert since == pytest.approx(60.0)
+    t = np.arange(0, 300, 0.5)
+    ke = noisy(t, np.where(t < 60, 0.2 + t / 75, 1.0), 1)
+    vx = noisy(t, np.where(t < 60, 0.02 * t + 0.1, 1.3), 2)
+    state = steady_state(t, {"kinetic_energy": ke, "mean_velocity": vx})
+    assert state.steady and state.verdict == "steady" and 60.0 <= state.since <= 80.0
+    assert set(state.drift) == {"kinetic_energy", "mean_velocity"}
+    assert all(abs(d.relative) <= STEADY_TOLERANCE for d in state.drift.values())
 
 
-def test_a_growing_flow_is_never_steady():
-    t = np.arange(0, 200, 0.5)
-    assert steady_time(t, np.exp(t / 50), 1 + t) is None
+def test_a_flow_that_keeps_accelerating_is_drifting():
+    t = np.arange(0, 300, 0.5)
+    vx = noisy(t, 1 + t / 100, 3)  # +3 % per 10 (d/g)^1/2: no window of 40 is within 2 %
+    state = steady_state(t, {"kinetic_energy": vx ** 2, "mean_velocity": vx})
+    assert not state.steady and state.verdict == "drifting" and state.since is None
+    assert state.drift["mean_velocity"].relative > STEADY_TOLERANCE
+    assert "drifting" in state.message
+
+
+def test_a_planted_slow_drift_within_the_window_is_caught():
+    # the issue's case: +7.5 % of q across a 100-long window, noise about 1 %: drifting by both rules
+    t = np.arange(200, 300, 1.0)
+    q = noisy(t, 24.1 * (1 + 0.075 * (t - 200) / 100), 4)
+    state = window_state(t, {"flow_rate": q})
+    assert not state.steady and state.drift["flow_rate"].relative == pytest.approx(0.075, abs=0.02)
+    flat = window_state(t, {"flow_rate": noisy(t, np.full(t.size, 24.1), 4)})
+    assert flat.steady and abs(flat.drift["flow_rate"].relative) < STEADY_TOLERANCE
+
+
+def test_a_small_but_resolved_drift_is_drifting_and_a_tighter_tolerance_is_respected():
+    t = np.arange(0, 2000, 0.5)
+    x = noisy(t, 1 + 0.015 * t / t[-1], 5, relative=0.002)  # 1.5 %: below 2 %, but far beyond its noise
+    assert not window_state(t, {"x": x}).steady
+    assert window_state(t, {"x": noisy(t, np.ones(t.size), 5, relative=0.002)}, tolerance=0.001).steady
 
 
 def test_too_short_a_run_is_not_called_steady():
     t = np.arange(0, 25, 0.5)
-    assert steady_time(t, np.ones_like(t), np.ones_like(t), window=10) is None
-    assert steady_time(np.arange(0, 50, 0.5), np.ones(100), np.ones(100), window=10) == 0.0
+    assert not steady_state(t, {"x": np.ones_like(t)}).steady
+    assert steady_state(np.arange(0, 50, 0.5), {"x": np.ones(100)}).since == 0.0
 
 
-def test_a_late_jump_resets_the_steady_time():
-    t = np.arange(0, 200, 1.0)
-    ke = np.where(t < 150, 1.0, 2.0)
-    assert steady_time(t, ke, np.ones_like(t), window=10) == pytest.approx(150.0)
+def test_a_late_jump_moves_the_steady_time():
+    t = np.arange(0, 300, 0.5)
+    x = noisy(t, np.where(t < 150, 1.0, 2.0), 6)
+    state = steady_state(t, {"x": x})
+    assert state.steady and 150.0 <= state.since <= 160.0
 
 
 LOG = """LIGGGHTS (Version LIGGGHTS-PUBLIC 3.8.0, compiled 2022-01-26-19:42:32 by buildd, git commit unknown)

@@ -4,11 +4,12 @@ import json
 import h5py
 import numpy as np
 import pytest
+from synthetic import UNITS, write_run
 
 from analysis.readers import TextDumpReader
 from analysis.store import LAYOUT_VERSION, ParticleStore, ingest_run
-from surfaceflow.parameters import InputError
-from synthetic import UNITS, write_run
+from infra.errors import InputError
+from liggghts_inputs.records import RunRecord
 
 
 def small_run(tmp_path, n_frames=3, **kw):
@@ -46,9 +47,8 @@ def test_h5md_layout(tmp_path):
 
 def test_failed_runs_are_not_ingested(tmp_path):
     run, _ = small_run(tmp_path)
-    record = json.loads((run / "run.json").read_text())
-    record.update(status="failed", reason="flow stage: lost particles")
-    (run / "run.json").write_text(json.dumps(record))
+    record = RunRecord.read(run / "run.json")
+    record.replace(status="failed", reason="flow stage: lost particles").write(run / "run.json")
     (tmp_path / "p.h5").write_bytes(b"previous")
     with pytest.raises(InputError, match="'failed'.*lost particles"):
         ingest_run(run, tmp_path / "p.h5")

@@ -10,7 +10,7 @@ pytestmark = pytest.mark.skipif(shutil.which("liggghts") is None, reason="LIGGGH
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "surfaceflow", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "app", *args], capture_output=True, text=True)
 
 
 @pytest.fixture(scope="module")
@@ -45,9 +45,12 @@ def test_stages_done_with_the_same_inputs_are_reused(quick):
     assert report["stages"]["run"]["status"] == "reused"
 
 
-@pytest.mark.parametrize("args, field", [(["--mu-w", "-1"], "--mu-w"), (["--e", "2"], "--e"), (["--np", "0"], "--np")])
+@pytest.mark.parametrize("args, field", [(["--mu-w", "-1"], "--mu-w=-1"), (["--e", "2"], "--e=2"), (["--np", "0"], "--np=0"),
+                                         (["--width", "-1"], "--width=-1"), (["--kernel", "box"], "--kernel='box'"),
+                                         (["--t-start", "-5"], "--t-start=-5")])
 def test_bad_options_are_one_line_exit_2(tmp_path, args, field):
     result = run("verify", "--quick", "-o", str(tmp_path / "v"), *args)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and field in lines[0] and "Traceback" not in result.stderr
+    assert not (tmp_path / "v").exists()  # refused before anything is written

@@ -14,10 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from analysis.criteria import COST_TOLERANCE
 from analysis.kernels import DEFAULT_KERNEL
-
-from .analytical import REGIMES, solve_analytical, stopping_angle, stopping_height
-from .parameters import InputError, TheoryParameters
+from infra.errors import InputError
+from surfaceflow.analytical import REGIMES, solve_analytical, stopping_angle, stopping_height
+from surfaceflow.parameters import TheoryParameters
 
 EXIT_BAD_INPUT = 2
 EXIT_NO_SPACE = 1
@@ -132,7 +133,7 @@ def _build_parser() -> argparse.ArgumentParser:
     cost.add_argument("--np", type=int, default=1, help="MPI ranks of each flow stage (default 1)")
     cost.add_argument("--quick", action="store_true", help="the study on the smoke scene (seconds per run)")
     cost.add_argument("--tolerance", type=float, default=None,
-                      help="relative error a setting may make (default 0.03), in (0, 1)")
+                      help=f"relative error a setting may make (default {COST_TOLERANCE:g}), in (0, 1)")
     cost.set_defaults(func=_cmd_cost)
 
     campaign = sub.add_parser("campaign", help="sweeps of scenes: plan, run, status")
@@ -161,6 +162,36 @@ def _build_parser() -> argparse.ArgumentParser:
     cstatus.add_argument("directory")
     cstatus.set_defaults(func=_cmd_campaign_status)
     return parser
+
+
+#: Library field names that the command line spells differently from its option's dest.
+_FIELD_DEST = {"np_ranks": "np", "time_limit": "time", "path": "output"}
+
+
+def _flag_of(parser: argparse.ArgumentParser, argv) -> dict:
+    """{dest: flag} of the (sub)command that ``argv`` invokes, e.g. {"mu_w": "--mu-w", "output": "-o"}."""
+    flags = {}
+    while True:
+        sub = None
+        for action in parser._actions:
+            if action.option_strings:
+                flags[action.dest] = min(action.option_strings, key=len) if action.dest == "output" else max(
+                    action.option_strings, key=len)
+            elif isinstance(action, argparse._SubParsersAction):
+                sub = action
+        word = next((a for a in argv if sub is not None and a in sub.choices), None)
+        if word is None:
+            return flags
+        parser, argv = sub.choices[word], argv[argv.index(word) + 1:]
+
+
+def _in_flags(exc: InputError, flags: dict) -> str:
+    """The error's one line, its leading field name replaced by the flag the user typed."""
+    text = " ".join(str(exc).split())
+    flag = flags.get(_FIELD_DEST.get(exc.field, exc.field)) if exc.field else None
+    if flag and text.startswith(exc.field):
+        text = flag + text[len(exc.field):]
+    return text
 
 
 def _add_given_theory(p: argparse.ArgumentParser) -> None:
@@ -210,7 +241,7 @@ def _full_prediction(params: TheoryParameters, tan_theta, density_gradient_flux:
     dense algebraic layer, where L reaches 1; h: the paper's depth applied to it), with status and
     message per angle and the profiles; no_flow below the analytical stopping angle (Eq. 24);
     ``"effects"`` records the optional Garzó–Dufty flux."""
-    from .full import sweep_full
+    from surfaceflow.full import sweep_full
 
     result = _prediction(params, tan_theta)
     flowing = [i for i, row in enumerate(result["solutions"]) if row["regime"] != "no_flow"]
@@ -250,23 +281,24 @@ def _cmd_predict(args) -> int:
 
 
 def _cmd_figure(args) -> int:
-    from . import figures  # matplotlib is imported only for the commands that draw
+    from infra.plotting import save_figure  # matplotlib is imported only for the commands that draw
+    from surfaceflow import figures
 
     params = _theory_parameters(args)
     if args.name == "fig2":
         fig = figures.figure2(params)
     elif args.name == "fig3":
-        from .mu_i import MuIRheology
+        from surfaceflow.mu_i import MuIRheology
         fig = figures.figure3(params, MuIRheology(mu_w=params.mu_w, W=params.W))
     else:
         fig = figures.figure4(params)
-    figures.save_figure(fig, args.output)
+    save_figure(fig, args.output)
     print(f"wrote {args.output}")
     return 0
 
 
 def _cmd_accuracy(args) -> int:
-    from .accuracy import accuracy_table, write_accuracy
+    from surfaceflow.accuracy import accuracy_table, write_accuracy
 
     written = write_accuracy(args.output, accuracy_table())
     print((Path(args.output) / "accuracy.md").read_text(), end="")
@@ -312,11 +344,11 @@ def _cmd_run(args) -> int:
     from liggghts_inputs.run import run_scene
 
     record = run_scene(get_scene(args.scene), args.output, np_ranks=args.np, progress=not args.quiet)
-    if record["status"] != "completed":
-        print(f"surfaceflow: run failed: {record['reason']} (see {args.output}/run.json)", file=sys.stderr)
+    if not record.completed:
+        print(f"surfaceflow: run failed: {record.reason} (see {args.output}/run.json)", file=sys.stderr)
         return 1
-    print(f"run completed in {record['wall_time_s']:.1f} s ({record['atom_steps_per_s']:.3g} atom-steps/s); "
-          f"{record['steady']['message']}; wrote {args.output}/run.json")
+    print(f"run completed in {record.wall_time_s:.1f} s ({record.atom_steps_per_s:.3g} atom-steps/s); "
+          f"{record.steady.message}; wrote {args.output}/run.json")
     return 0
 
 
@@ -338,10 +370,10 @@ def _cmd_coarse_grain(args) -> int:
     with ParticleStore(args.store) as store:
         results = CoarseGrainer(store, args.kernel, args.width, args.t_start).run().results
         write_profiles(results, store, args.output)
-    a = results.attrs
-    print(f"wrote {args.output}: {results.y.size} points ({a['kernel']}, width {a['width']:g} d), "
-          f"{a['snapshots']} snapshots from t = {a['t_start']:.4g}, {a['blocks']} blocks of {a['block_snapshots']} "
-          f"(correlation time {a['correlation_time']:.3g} (d/g)^1/2)")
+    m = results.meta
+    print(f"wrote {args.output}: {results.y.size} points ({m.kernel}, width {m.width:g} d), "
+          f"{m.snapshots} snapshots from t = {m.t_start:.4g}, {m.blocks} blocks of {m.block_snapshots} "
+          f"(correlation time {m.correlation_time:.3g} (d/g)^1/2)")
     return 0
 
 
@@ -355,7 +387,7 @@ def _cmd_compare(args) -> int:
     report = compare(read_profiles(args.profiles), **_given_theory(args))
     written = write_report(report, args.output)
     if args.json:
-        print(json.dumps(report, allow_nan=False))
+        print(report.to_json(indent=None))
     else:
         print("\n".join(summary_lines(report)))
         print(f"wrote {args.output}/{{{','.join(written)}}}")
@@ -363,8 +395,8 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_verify(args) -> int:
-    from dem_cases import get_scene
     from analysis.verify import summary_lines, verify
+    from dem_cases import get_scene
 
     scene = get_scene("smoke" if args.quick else args.scene)
     report = verify(scene, args.output, np_ranks=args.np, kernel=args.kernel, width=args.width,
@@ -375,11 +407,11 @@ def _cmd_verify(args) -> int:
 
 
 def _cmd_cost(args) -> int:
-    from analysis.cost import TOLERANCE, CostSettings, CostStudy
+    from analysis.cost import CostSettings, CostStudy
     from dem_cases import get_scene
     from liggghts_inputs.run import check_ranks
 
-    settings = CostSettings(tolerance=TOLERANCE if args.tolerance is None else args.tolerance)
+    settings = CostSettings() if args.tolerance is None else CostSettings(tolerance=args.tolerance)
     check_ranks(args.np)
     scene = get_scene("smoke" if args.quick else args.scene)
     CostStudy(scene, args.output, np_ranks=args.np, settings=settings,
@@ -464,11 +496,16 @@ def _cmd_campaign_status(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = _build_parser()
     try:
-        args = _build_parser().parse_args(argv)
+        args = parser.parse_args(argv)
         return args.func(args)
-    except (UsageError, InputError) as exc:
+    except UsageError as exc:
         print(f"surfaceflow: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except InputError as exc:
+        print(f"surfaceflow: error: {_in_flags(exc, _flag_of(parser, argv))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as exc:
         if exc.errno not in (errno.ENOSPC, errno.EDQUOT):

@@ -7,7 +7,7 @@ import os
 from contextlib import contextmanager
 from pathlib import Path
 
-from .parameters import InputError
+from .errors import InputError
 
 LOCK_NAME = ".surfaceflow.lock"
 
@@ -80,6 +80,22 @@ def directory_lock(directory):
         yield
     finally:
         os.close(fd)
+
+
+def lock_held(directory) -> bool:
+    """Whether another process holds the :func:`directory_lock` of ``directory`` now (a probe: the
+    lock is taken and released at once when free)."""
+    lock = Path(directory) / LOCK_NAME
+    if not lock.exists():
+        return False
+    fd = os.open(lock, os.O_RDWR)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
 
 
 def refuse_links(directory, names) -> None:

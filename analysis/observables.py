@@ -1,0 +1,92 @@
+"""The DEM's numbers from a set of profiles: the bed, the free surface, holdup, flow rate, depths,
+the effective wall friction, the wall slip and the depth-averaged momentum residual.
+
+Conventions (the levels are :mod:`analysis.criteria`'s and the theory's ``DEPTH_LEVELS``):
+
+* the free surface y_s is the highest y where ν = ``SURFACE_NU`` (0.1); the surface velocity is u(y_s);
+* the bed y_0 (the theory's y = 0, where rate-independent rigidity sets in) is the highest y below y_s
+  where u falls to ``CREEP_FRACTION`` (1 %) of the surface velocity; α is measured as s/p there;
+* depths are measured from y_0 to where ν falls to 0.5, 0.1 and 0.01 ("depth_nu=0.5", ...), and
+  "depth_paper" is y_0 to the free surface ν → 0 (the theory's h; in the DEM, where ν = 0.01);
+* the holdup is ∫ ν dy above y_0 (the theory's p_0 / cos θ); q = ∫ ν u dy over the whole profile.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from surfaceflow import DEPTH_LEVELS, depth_key
+
+from .criteria import CREEP_FRACTION, SURFACE_NU
+
+
+def depth_name(level) -> str:
+    """The report's name of the depth to ν = ``level`` (a number) or to the free surface ("paper"):
+    "depth_" and the theory's key of that depth (``surfaceflow.depth_key``)."""
+    return "depth_paper" if level == "paper" else f"depth_{depth_key(level)}"
+
+
+def _crossing_from_top(y, f, level):
+    """The highest y where f crosses ``level`` going down from the top (linear interpolation), or None."""
+    above = f >= level
+    if not above.any():
+        return None
+    k = int(np.flatnonzero(above)[-1])
+    if k == y.size - 1:
+        return float(y[-1])
+    f0, f1 = f[k], f[k + 1]
+    return float(y[k] + (y[k + 1] - y[k]) * (f0 - level) / (f0 - f1))
+
+
+def _bed(y, nu, u):
+    """(y_0, y_s, u_s) of one profile, or Nones where undefined."""
+    y_s = _crossing_from_top(y, nu, SURFACE_NU)
+    if y_s is None:
+        return None, None, None
+    u_s = float(np.interp(y_s, y, u))
+    below = (y < y_s) & np.isfinite(u) & (u <= CREEP_FRACTION * u_s)
+    if u_s <= 0 or not below.any():
+        return None, y_s, u_s
+    k = int(np.flatnonzero(below)[-1])
+    u0, u1 = u[k], u[k + 1]
+    level = CREEP_FRACTION * u_s
+    return float(y[k] + (y[k + 1] - y[k]) * (level - u0) / (u1 - u0)), y_s, u_s
+
+
+def _integral_above(y, f, y0):
+    fine = np.linspace(y0, y[-1], 4001)
+    return float(np.trapezoid(np.nan_to_num(np.interp(fine, y, f)), fine))
+
+
+def measure(y, fields, tan_theta, W):
+    """Every DEM number of one profile set (the time average or one block)."""
+    nu, u = fields["volume_fraction"], np.nan_to_num(fields["velocity_x"])
+    y0, y_s, u_s = _bed(y, nu, u)
+    out = {"bed": y0, "surface": y_s, "surface_velocity": u_s,
+           "flow_rate": float(np.trapezoid(nu * u, y))}
+    if y0 is None:
+        return out
+    out["alpha"] = float(np.interp(y0, y, np.nan_to_num(fields["stress_ratio"])))
+    out["holdup"] = _integral_above(y, nu, y0)
+    for level in DEPTH_LEVELS:
+        top = _crossing_from_top(y, nu, level)
+        out[depth_name(level)] = None if top is None else top - y0
+    out["depth_paper"] = out[depth_name(min(DEPTH_LEVELS))]
+    sin = tan_theta / math.sqrt(1 + tan_theta ** 2)
+    s0 = float(np.interp(y0, y, fields["shear_stress"]))
+    weight = sin * out["holdup"]
+    if "wall_shear_stress" in fields:
+        wall = _integral_above(y, fields["wall_shear_stress"], y0)
+        normal = _integral_above(y, fields["wall_normal_stress"], y0)
+        out["effective_wall_friction"] = wall / normal if normal > 0 else None
+        # depth-averaged x-momentum (Eq. 1 from y_0 up): s(y_0) = sin θ ∫ν dy − (2/W) ∫ τ_w dy
+        out["momentum_residual"] = (s0 - weight + 2.0 * wall / W) / weight if weight > 0 else None
+        flowing = (y > y0) & (y < y_s)
+        slip, uu = fields["wall_slip_velocity"][flowing], u[flowing]
+        ok = np.isfinite(slip) & (uu > 0)
+        out["slip_ratio"] = (float(np.sum(slip[ok] * nu[flowing][ok]) / np.sum(uu[ok] * nu[flowing][ok]))
+                             if ok.any() else None)
+    else:
+        out["momentum_residual"] = (s0 - weight) / weight if weight > 0 else None
+    return out

@@ -1,0 +1,181 @@
+"""Typed hand-offs of the analysis stage (:class:`infra.records.Record`): the profiles' metadata, the
+comparison report (``report.json``) and a campaign's summary row.
+
+Each is a frozen dataclass read with its layout and version checked, so a reader fails at load with
+one line naming the file and the field.
+"""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from dem_cases.scene import Scene, scene_from_mapping
+from infra.records import Record
+from liggghts_inputs.records import RunRecord
+
+
+@dataclass(frozen=True)
+class ProfilesMeta(Record):
+    """How a profile set was averaged, and what it came from (the attributes of ``/profiles``).
+
+    kernel, width (d), grid_spacing (d); t_start, t_end: the first and last snapshot averaged, (d/g)^½;
+    snapshots (from t_start), snapshots_in_blocks, block_snapshots (b), blocks; correlation_time, snapshot_interval
+    ((d/g)^½); area = length × width_z of the x–z cross-section (d²); source: the particle store; scene_hash,
+    scene_toml and run_json: the resolved scene and the run record it was simulated with."""
+
+    LAYOUT = "surfaceflow.profiles"
+    LAYOUT_VERSION = 2
+
+    kernel: str
+    width: float
+    grid_spacing: float
+    t_start: float
+    t_end: float
+    snapshots: int
+    snapshots_in_blocks: int
+    block_snapshots: int
+    blocks: int
+    correlation_time: float
+    snapshot_interval: float
+    area: float
+    length: float
+    width_z: float
+    source: str
+    scene_hash: str
+    scene_toml: str
+    run_json: str
+    units: str = "dimensionless: lengths in d, stresses in rho_p g d, velocities in (g d)^1/2"
+
+    @cached_property
+    def run(self) -> RunRecord:
+        return RunRecord.from_json(self.run_json, f"{self.source}: run_json")
+
+    @cached_property
+    def scene(self) -> Scene:
+        return scene_from_mapping(tomllib.loads(self.scene_toml))
+
+    @classmethod
+    def from_attributes(cls, attrs, source: str) -> "ProfilesMeta":
+        """From HDF5 attributes (numpy scalars and bytes become Python values)."""
+        plain = {k: (v.decode() if isinstance(v, bytes) else v.item() if isinstance(v, np.generic) else v)
+                 for k, v in attrs.items()}
+        return cls.from_dict(plain, source)
+
+
+@dataclass(frozen=True)
+class Parameter(Record):
+    """A theory input: its value and where it came from (given, the scene, measured)."""
+
+    value: float | None
+    source: str
+
+
+@dataclass(frozen=True)
+class Measurement(Record):
+    """A DEM number with its standard error (None where undefined)."""
+
+    value: float | None
+    stderr: float | None
+
+
+@dataclass(frozen=True)
+class Comparison(Record):
+    """One integrated number, DEM against theory: ``bound`` is the allowed |DEM − theory| and
+    ``verdict`` agree | disagree | not comparable."""
+
+    name: str
+    dem: float | None
+    dem_stderr: float | None
+    theory: float | None
+    bound: float | None
+    verdict: str
+    theory_with_effective_mu_w: float | None = None
+    note: str | None = None
+
+
+@dataclass(frozen=True)
+class ProfileComparison(Record):
+    """A profile, DEM against theory, on the DEM's grid: ``points`` compared in the flowing layer, the
+    fraction of them within bounds, the verdict, and the arrays (n,) that figures draw."""
+
+    name: str
+    points: int
+    fraction_within: float | None
+    verdict: str
+    y: list[float | None]
+    y_above_bed: list[float | None]
+    dem: list[float | None]
+    dem_stderr: list[float | None]
+    theory: list[float | None]
+    in_flowing_layer: list[bool]
+
+
+@dataclass(frozen=True)
+class TheoryNumbers(Record):
+    """The theory's numbers for the comparison's parameters (``numbers`` empty and ``error`` set where
+    it does not apply), and with the measured effective wall friction (``mu_w``, ``numbers``)."""
+
+    numbers: dict
+    error: str | None
+    with_effective_wall_friction: dict | None = None
+
+
+@dataclass(frozen=True)
+class SlipRatio(Record):
+    dem: float | None
+    dem_stderr: float | None
+    meaning: str
+
+
+@dataclass(frozen=True)
+class WallCheck(Record):
+    """Is the sidewall friction one fully mobilised Coulomb coefficient on p?"""
+
+    friction_profile: ProfileComparison
+    normal_stress_vs_pressure: ProfileComparison
+    stress_zz_vs_stress_yy: ProfileComparison
+    effective_friction: Comparison
+    slip_ratio: SlipRatio
+
+
+@dataclass(frozen=True)
+class MomentumBalance(Record):
+    residual: float | None
+    stderr: float | None
+    tolerance: float
+    verdict: str
+    meaning: str
+
+
+@dataclass(frozen=True)
+class ComparisonReport(Record):
+    """``report.json``: DEM profiles against the theory (written by :func:`analysis.compare.compare`,
+    drawn by :mod:`analysis.report`). ``stages``, ``run`` and ``versions`` are added by ``verify``."""
+
+    LAYOUT = "surfaceflow.report"
+    LAYOUT_VERSION = 1
+
+    scene: str
+    scene_hash: str
+    tan_theta: float
+    W: float
+    criteria: dict
+    parameters: dict[str, Parameter]
+    measured: dict[str, Measurement]
+    theory: TheoryNumbers
+    comparisons: list[Comparison]
+    profiles: list[ProfileComparison]
+    walls: WallCheck | None
+    momentum_balance: MomentumBalance
+    stages: dict | None = None
+    run: dict | None = None
+    versions: dict | None = None
+
+    def comparison(self, name: str) -> Comparison:
+        return next(c for c in self.comparisons if c.name == name)
+
+    def profile(self, name: str) -> ProfileComparison:
+        return next(p for p in self.profiles if p.name == name)

@@ -1,0 +1,93 @@
+"""The run record (``run.json``): what a LIGGGHTS run was asked to do and what happened, typed.
+
+:class:`RunRecord` is written by :mod:`liggghts_inputs.run` and read by every later stage (the particle
+store keeps a copy, the profiles keep the store's). Reading it checks its layout, version and types
+(:class:`infra.records.Record`), so a damaged or foreign run.json is one error line at load.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from infra.records import Record
+
+
+@dataclass(frozen=True)
+class StageRecord(Record):
+    """One LIGGGHTS stage (``prepare`` or ``flow``): its command line, exit status, wall time, the
+    atoms and steps of its thermo output and their rate, and ``status`` (completed | failed).
+    ``input_sha256`` (prepare) fingerprints the input whose pile may be reused; ``reused`` says it was."""
+
+    command: str
+    returncode: int | None
+    wall_time_s: float
+    atoms: int | None
+    steps: int
+    atom_steps_per_s: float | None
+    status: str
+    input_sha256: str | None = None
+    reused: bool = False
+
+
+@dataclass(frozen=True)
+class DriftRecord(Record):
+    """The relative drift of one observable across a window, its standard error and degrees of freedom
+    (:class:`infra.timeseries.Drift`)."""
+
+    relative: float
+    stderr: float | None
+    dof: int
+
+
+@dataclass(frozen=True)
+class SteadyState(Record):
+    """Whether a window of the flow is steady (:mod:`liggghts_inputs.steady`): ``verdict`` steady |
+    drifting, ``since`` the window's start in (d/g)^½ of the flow stage (None: no steady window), the
+    ``drift`` of each observable tested, the criterion that decided it and a sentence for the terminal."""
+
+    steady: bool
+    since: float | None
+    verdict: str
+    drift: dict[str, DriftRecord]
+    criterion: dict
+    message: str
+
+
+@dataclass(frozen=True)
+class RunRecord(Record):
+    """``run.json``. ``status`` is running | completed | failed (``reason`` says why); ``scene`` and
+    ``plan`` are the resolved scene and every number the inputs were rendered from; ``np`` the ranks of
+    the flow stage; ``wall_time_s`` the sum over stages, ``atom_steps_per_s`` the flow stage's rate."""
+
+    LAYOUT = "surfaceflow.run"
+    LAYOUT_VERSION = 2  # 2: steady is a trend test (verdict, drift per observable)
+
+    status: str
+    reason: str | None
+    scene_name: str
+    scene_hash: str
+    scene: dict
+    plan: dict
+    np: int
+    liggghts_version: str | None
+    started: str
+    stages: dict[str, StageRecord] = field(default_factory=dict)
+    steady: SteadyState | None = None
+    wall_time_s: float | None = None
+    atom_steps_per_s: float | None = None
+
+    @property
+    def completed(self) -> bool:
+        return self.status == "completed"
+
+    @property
+    def particles(self) -> int:
+        return int(self.plan["pile"]["particles"])
+
+    @property
+    def sidewalls(self) -> str:
+        """The sidewall kind of the scene: frictional | frictionless | none."""
+        return self.scene["sidewalls"]["kind"]
+
+    @property
+    def steady_since(self) -> float | None:
+        return self.steady.since if self.steady is not None else None
