@@ -30,11 +30,13 @@ at a point) are NaN.
 from __future__ import annotations
 
 import math
+import tomllib
 from dataclasses import dataclass
 
 import h5py
 import numpy as np
 
+from dem_cases.scene import scene_from_mapping
 from dem_cases.units import DemUnits
 from infra.errors import InputError, check_positive_int, check_real
 from infra.files import atomic_path
@@ -42,6 +44,7 @@ from infra.timeseries import integrated_autocorrelation_time
 
 from . import binning
 from .kernels import DEFAULT_KERNEL, DEFAULT_WIDTH, Kernel, accumulate, interpolate
+from .observables import measure
 from .records import ProfilesMeta
 from .store import ParticleStore
 
@@ -95,13 +98,52 @@ def derive_fields(s: dict, area: float, length: float) -> dict:
 class CoarseGrainResults:
     """y (n,); fields and stderr: name → (n,); blocks: name → (n_blocks, n), the field of each
     block (for the errors of anything derived from the profiles); meta: how they were averaged and
-    from what (:class:`analysis.records.ProfilesMeta`)."""
+    from what (:class:`analysis.records.ProfilesMeta`); series: the DEM's numbers as time series over
+    the window, name → (G,) with "time" (:func:`observable_series`)."""
 
     y: np.ndarray
     fields: dict
     stderr: dict
     blocks: dict
     meta: ProfilesMeta
+    series: dict
+
+
+def total_kinetic_energy(radius, velocity) -> np.ndarray:
+    """Σ_i ½ V_i |v_i|² per frame (ρ_p = 1, so the mass is the volume), (F,) for radius (F, N) and
+    velocity (F, N, 3)."""
+    return 0.5 * np.sum((4.0 * np.pi / 3.0) * radius ** 3 * np.sum(velocity * velocity, axis=-1), axis=-1)
+
+
+#: A series of observables keeps at least this many points when snapshots are grouped.
+MIN_SERIES_POINTS = 20
+
+
+def observable_series(y, sums: dict, kinetic_energy, time, area: float, length: float, tan_theta: float,
+                      W: float) -> tuple[dict, int]:
+    """The DEM numbers of :func:`analysis.observables.measure` as time series, ({name: (G,)}, m).
+
+    Each point is the number of the profiles of m consecutive snapshots (their primitive sums averaged,
+    as the time average is); m is the smallest power of two for which every number defined for the
+    whole window is defined at every point (the bed of a single snapshot can be undefined), with at
+    least ``MIN_SERIES_POINTS`` points. ``time`` and ``kinetic_energy`` (Σ ½ m v²) are series too;
+    undefined values are NaN."""
+    frames = time.size
+    whole = measure(y, derive_fields({k: v.mean(axis=0) for k, v in sums.items()}, area, length), tan_theta, W)
+    wanted = [k for k, v in whole.items() if v is not None]
+    m = 1
+    while True:
+        g = frames // m
+        grouped = derive_fields({k: v[:g * m].reshape(g, m, -1).mean(axis=1) for k, v in sums.items()}, area, length)
+        rows = [measure(y, {k: f[i] for k, f in grouped.items()}, tan_theta, W) for i in range(g)]
+        complete = all(r.get(k) is not None for r in rows for k in wanted)
+        if complete or frames // (2 * m) < MIN_SERIES_POINTS:
+            break
+        m *= 2
+    out = {k: np.array([np.nan if r.get(k) is None else r[k] for r in rows], dtype=float) for k in whole}
+    out["time"] = time[:g * m].reshape(g, m).mean(axis=1)
+    out["kinetic_energy"] = kinetic_energy[:g * m].reshape(g, m).mean(axis=1)
+    return out, m
 
 
 def check_settings(kernel: str, width: float | None, t_start: float | None) -> float:
@@ -268,11 +310,14 @@ class CoarseGrainer:
         """Mass and momentum sums per frame, (frames, n); the grid is then cut a support above the
         highest particle (the box is at least as tall as the insertion region)."""
         first = {name: [] for name in PASS1}
+        kinetic = []
         for start, stop in self._batches(self._selected):
             fr = self._frames(start, stop, BASE_ELEMENTS)
             for name, v in self.accumulate_first_pass(self._kernel, fr["position"], fr["radius"], fr["velocity"]).items():
                 first[name].append(v)
+            kinetic.append(total_kinetic_energy(fr["radius"], fr["velocity"]))
         first = {name: np.concatenate(v) for name, v in first.items()}
+        self._kinetic_energy = np.concatenate(kinetic)
         occupied = np.flatnonzero(first["mass"].max(axis=0) > 0)
         top = float(self._kernel.y[occupied[-1]]) + self._kernel.support + 0.5
         trimmed = Kernel(self.kernel_name, self.width, 0.0, top)
@@ -325,14 +370,18 @@ class CoarseGrainer:
         with np.errstate(invalid="ignore"):
             stderr = {name: np.std(v, axis=0, ddof=1) / math.sqrt(n_blocks) for name, v in per_block.items()}
         provenance = self.store.file["parameters/surfaceflow"].attrs
+        scene = scene_from_mapping(tomllib.loads(str(provenance["scene_toml"])))
+        observables, group = observable_series(self._kernel.y, series, self._kinetic_energy, time[frames], area, length,
+                                               scene.tan_theta, scene["sidewalls.gap"])
         meta = ProfilesMeta(
             kernel=self.kernel_name, width=float(self.width), grid_spacing=float(self._kernel.spacing),
             t_start=float(time[frames[0]]), t_end=float(time[frames[-1]]), snapshots=int(frames.size),
             snapshots_in_blocks=int(n_blocks * block), block_snapshots=int(block), blocks=int(n_blocks),
             correlation_time=float(tau_frames * dt), snapshot_interval=dt, area=area, length=length,
             width_z=self._width_z, source=str(self.store.path), scene_hash=str(provenance["scene_hash"]),
-            scene_toml=str(provenance["scene_toml"]), run_json=self.store.run.to_json(indent=None))
-        return CoarseGrainResults(self._kernel.y.copy(), fields, stderr, per_block, meta)
+            scene_toml=str(provenance["scene_toml"]), run_json=self.store.run.to_json(indent=None),
+            series_snapshots=group)
+        return CoarseGrainResults(self._kernel.y.copy(), fields, stderr, per_block, meta, observables)
 
 
 def write_profiles(results: CoarseGrainResults, store: ParticleStore, path) -> None:
@@ -341,7 +390,9 @@ def write_profiles(results: CoarseGrainResults, store: ParticleStore, path) -> N
     Layout: ``/profiles`` (attributes: ``layout`` = "surfaceflow.profiles", ``layout_version`` and the
     fields of :class:`ProfilesMeta`), ``/profiles/y`` (n,) in d, an HDF5 dimension scale, and per field
     ``/profiles/<field>`` and ``/profiles/<field>_stderr`` (n,), dimensionless, with attributes
-    ``si_scale`` (multiply to get SI) and ``si_unit``; ``/profiles/blocks/<field>`` (blocks, n).
+    ``si_scale`` (multiply to get SI) and ``si_unit``; ``/profiles/blocks/<field>`` (blocks, n);
+    ``/profiles/series/<number>`` (G,) the DEM's numbers as time series against ``/profiles/series/time``
+    (a dimension scale), each point ``series_snapshots`` snapshots.
     """
     units = DemUnits(store.diameter, store.density, store.gravity)
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
@@ -359,6 +410,12 @@ def write_profiles(results: CoarseGrainResults, store: ParticleStore, path) -> N
                 ds.attrs.update({"si_scale": scale, "si_unit": unit})
                 ds.dims[0].attach_scale(y)
             g.create_dataset(f"blocks/{name}", data=results.blocks[name]).dims[1].attach_scale(y)
+        t = g.create_dataset("series/time", data=results.series["time"])
+        t.attrs.update({"si_scale": units.scale("time"), "si_unit": "s"})
+        t.make_scale("time")
+        for name, values in results.series.items():
+            if name != "time":
+                g.create_dataset(f"series/{name}", data=values).dims[0].attach_scale(t)
 
 
 def read_profiles(path) -> CoarseGrainResults:
@@ -375,7 +432,8 @@ def read_profiles(path) -> CoarseGrainResults:
         meta = ProfilesMeta.from_attributes(g.attrs, f"{path}: /profiles")
         names = [k for k in g if k in FIELD_UNITS]
         return CoarseGrainResults(g["y"][()], {k: g[k][()] for k in names}, {k: g[k + "_stderr"][()] for k in names},
-                                  {k: g["blocks"][k][()] for k in names}, meta)
+                                  {k: g["blocks"][k][()] for k in names}, meta,
+                                  {k: g["series"][k][()] for k in g["series"]})
 
 
 SI_UNITS = {"velocity": "m s-1", "stress": "Pa", "temperature": "m2 s-2"}

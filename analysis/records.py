@@ -14,7 +14,7 @@ import numpy as np
 
 from dem_cases.scene import Scene, scene_from_mapping
 from infra.records import Record
-from liggghts_inputs.records import RunRecord
+from liggghts_inputs.records import RunRecord, SteadyState
 
 
 @dataclass(frozen=True)
@@ -24,7 +24,8 @@ class ProfilesMeta(Record):
     kernel, width (d), grid_spacing (d); t_start, t_end: the first and last snapshot averaged, (d/g)^½;
     snapshots (from t_start), snapshots_in_blocks, block_snapshots (b), blocks; correlation_time, snapshot_interval
     ((d/g)^½); area = length × width_z of the x–z cross-section (d²); source: the particle store; scene_hash,
-    scene_toml and run_json: the resolved scene and the run record it was simulated with."""
+    scene_toml and run_json: the resolved scene and the run record it was simulated with; series_snapshots:
+    snapshots per point of the observables' time series."""
 
     LAYOUT = "surfaceflow.profiles"
     LAYOUT_VERSION = 2
@@ -47,6 +48,7 @@ class ProfilesMeta(Record):
     scene_hash: str
     scene_toml: str
     run_json: str
+    series_snapshots: int = 1
     units: str = "dimensionless: lengths in d, stresses in rho_p g d, velocities in (g d)^1/2"
 
     @cached_property
@@ -75,10 +77,15 @@ class Parameter(Record):
 
 @dataclass(frozen=True)
 class Measurement(Record):
-    """A DEM number with its standard error (None where undefined)."""
+    """A DEM number with its standard error (None where undefined), read by blocking its time series
+    on the plateau (``dof`` = blocks − 1, ``block_snapshots`` their length in series points; ``note``
+    says when no plateau was reached and how few blocks there were)."""
 
     value: float | None
     stderr: float | None
+    dof: int | None = None
+    block_snapshots: int | None = None
+    note: str = ""
 
 
 @dataclass(frozen=True)
@@ -98,8 +105,9 @@ class Comparison(Record):
 
 @dataclass(frozen=True)
 class ProfileComparison(Record):
-    """A profile, DEM against theory, on the DEM's grid: ``points`` compared in the flowing layer, the
-    fraction of them within bounds, the verdict, and the arrays (n,) that figures draw."""
+    """A profile, DEM against theory, on the DEM's grid: ``points`` compared (the independent points of
+    the flowing layer, one per kernel support, marked in ``counted``), the fraction of them within
+    bounds, the verdict, and the arrays (n,) that figures draw."""
 
     name: str
     points: int
@@ -111,6 +119,7 @@ class ProfileComparison(Record):
     dem_stderr: list[float | None]
     theory: list[float | None]
     in_flowing_layer: list[bool]
+    counted: list[bool]
 
 
 @dataclass(frozen=True)
@@ -153,7 +162,8 @@ class MomentumBalance(Record):
 @dataclass(frozen=True)
 class ComparisonReport(Record):
     """``report.json``: DEM profiles against the theory (written by :func:`analysis.compare.compare`,
-    drawn by :mod:`analysis.report`). ``stages``, ``run`` and ``versions`` are added by ``verify``."""
+    drawn by :mod:`analysis.report`). ``steady_state`` is the trend test of the averaging window; when it
+    is drifting every verdict is ``not steady``. ``stages``, ``run`` and ``versions`` are added by ``verify``."""
 
     LAYOUT = "surfaceflow.report"
     LAYOUT_VERSION = 1
@@ -163,6 +173,7 @@ class ComparisonReport(Record):
     tan_theta: float
     W: float
     criteria: dict
+    steady_state: SteadyState
     parameters: dict[str, Parameter]
     measured: dict[str, Measurement]
     theory: TheoryNumbers

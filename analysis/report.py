@@ -19,12 +19,24 @@ def _fmt(x, digits=4):
     return f"{x:.{digits}g}"
 
 
+def _steady_lines(steady) -> list[str]:
+    """The report's first lines: is the averaging window steady, and how much did each observable drift."""
+    head = ("**Steady**: " if steady.steady else "**Not steady: no verdict.** ") + steady.message + "."
+    drifts = ", ".join(f"{name} {100 * d.relative:+.2f} ± {_fmt(None if d.stderr is None else 100 * d.stderr, 2)} %"
+                       for name, d in steady.drift.items())
+    return [head, "", f"Drift across the window (tolerance {100 * steady.criterion['tolerance']:g} %): {drifts}."]
+
+
 def markdown(report: ComparisonReport) -> str:
     p = report.parameters
+    steady = report.steady_state
+    c = report.criteria
     lines = [f"# surfaceflow verification: scene `{report.scene}` (hash {report.scene_hash})", "",
+             *_steady_lines(steady), "",
              f"tan θ = {report.tan_theta:.4g}, W = {report.W:g} d. Units: d, ρ_p, g. Verdict: agree when "
-             f"|DEM − theory| ≤ {report.criteria['sigmas']:g} σ_DEM + {report.criteria['model_tolerance']:g} |theory|"
-             f"; a profile agrees when ≥ {report.criteria['profile_fraction']:.0%} of its flowing-layer points do.", "",
+             f"|DEM − theory| ≤ t σ_DEM + {c['model_tolerance']:g} |theory| (t: Student, {c['confidence']:.0%} two-sided, "
+             f"the blocks' degrees of freedom); a profile agrees when ≥ {c['profile_fraction']:.0%} of its independent "
+             "flowing-layer points (one per kernel support) do.", "",
              "## Theory parameters", "", "| parameter | value | source |", "|---|---|---|"]
     lines += [f"| {k} | {_fmt(v.value)} | {v.source} |" for k, v in p.items()]
     th = report.theory

@@ -130,8 +130,10 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
 
 
 def summary_lines(report: ComparisonReport) -> list[str]:
-    """A few lines for the terminal: the verdicts."""
-    lines = [f"{c.name:>18}: DEM {c.dem if c.dem is None else round(c.dem, 4)} "
+    """A few lines for the terminal: whether the window is steady, then the verdicts."""
+    steady = report.steady_state
+    lines = [f"{'steady state':>18}: {steady.verdict} ({steady.message})"]
+    lines += [f"{c.name:>18}: DEM {c.dem if c.dem is None else round(c.dem, 4)} "
              f"theory {c.theory if c.theory is None else round(c.theory, 4)} -> {c.verdict}"
              for c in report.comparisons]
     lines += [f"{q.name:>18}: {q.verdict}" for q in report.profiles]

@@ -86,6 +86,20 @@ def _build_parser() -> argparse.ArgumentParser:
     render.add_argument("-o", "--output", required=True, help="run directory")
     render.set_defaults(func=_cmd_render)
 
+    state = sub.add_parser("state", help="stored initial states: flowing piles to start a scene's flow from")
+    state_sub = state.add_subparsers(dest="state_command", required=True, parser_class=_Parser)
+    state_sub.add_parser("list", help="the stored states and what made them").set_defaults(func=_cmd_state_list)
+    save = state_sub.add_parser("save", help="store the final state of a run (outputs.final_state = true)")
+    save.add_argument("run_dir")
+    save.add_argument("name", help="the state's name (letters, digits, - and _)")
+    save.add_argument("-o", "--output", required=True, help="states directory (built-in: dem_cases/builtin/states)")
+    save.set_defaults(func=_cmd_state_save)
+
+    collide = sub.add_parser("collide", help="binary collisions of a scene's particles in LIGGGHTS: e_n, beta, beta0")
+    collide.add_argument("scene", help="a built-in scene name or a scene TOML file")
+    collide.add_argument("-o", "--output", required=True, help="directory for collisions.{json,png}")
+    collide.set_defaults(func=_cmd_collide)
+
     run = sub.add_parser("run", help="render a scene and run it in LIGGGHTS")
     run.add_argument("scene", help="a built-in scene name or a scene TOML file")
     run.add_argument("-o", "--output", required=True, help="run directory")
@@ -334,8 +348,42 @@ def _cmd_render(args) -> int:
     rendered = render(scene)
     write_inputs(rendered, scene, Path(args.output))
     plan = rendered.plan
-    print(f"wrote {args.output}/{{scene.toml,prepare.in,flow.in}}: {plan.pile.particles} particles, "
+    inputs = "scene.toml,flow.in" if rendered.prepare is None else "scene.toml,prepare.in,flow.in"
+    start = f"from the stored state {plan.initial_state!r}, " if plan.initial_state else ""
+    print(f"wrote {args.output}/{{{inputs}}}: {plan.pile.particles} particles, {start}"
           f"timestep {plan.timestep['timestep']:.4g} s, {plan.settle_steps} + {plan.flow_steps} steps")
+    return 0
+
+
+def _cmd_collide(args) -> int:
+    from dem_cases import get_scene
+    from liggghts_inputs.collisions import run_collisions
+
+    record = run_collisions(get_scene(args.scene), args.output)
+    for kind, s in record.summary.items():
+        slide = "none slid" if s["sliding_friction"] is None else f"sliding friction {s['sliding_friction']:.3f}"
+        print(f"{kind:>5} impacts: e_n = {s['normal_restitution']:.4f} (set {s['set']['restitution']:g}), "
+              f"beta0 = {s['beta0']:.3f}, {slide} (set {s['set']['friction']:g})")
+    print(f"wrote {args.output}/{{collisions.json,collisions.png}}")
+    return 0
+
+
+def _cmd_state_list(args) -> int:
+    from dem_cases.states import load_state, state_names
+
+    for name in state_names():
+        st = load_state(name)
+        stiff = " then ".join(f"{h['flow_time']:g} at E = {h['youngs_modulus']:.3g} Pa" for h in st.history)
+        print(f"{name:20s} scene {st.scene['name']}, {st.particles} particles, flowed {st.flow_time:g} (d/g)^1/2 "
+              f"({stiff})")
+    return 0
+
+
+def _cmd_state_save(args) -> int:
+    from liggghts_inputs.run import save_final_state
+
+    written = save_final_state(args.run_dir, args.name, args.output)
+    print(f"wrote {args.output}/{{{','.join(written)}}}")
     return 0
 
 

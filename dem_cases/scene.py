@@ -23,13 +23,15 @@ from pathlib import Path
 
 from infra.errors import InputError
 
+from .states import check_compatible, load_state
+
 REQUIRED = object()
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 
 
 @dataclass(frozen=True)
 class Field:
-    """One scene key: its type (float, int, bool, choice), range, default, unit and meaning."""
+    """One scene key: its type (float, int, bool, choice, name), range, default, unit and meaning."""
 
     kind: str
     default: object = REQUIRED  # REQUIRED, None (optional: absent unless given) or a value
@@ -46,6 +48,8 @@ class Field:
             return "true or false"
         if self.kind == "choice":
             return "one of " + ", ".join(f'"{c}"' for c in self.choices)
+        if self.kind == "name":
+            return "a name of letters, digits, '-' and '_'"
         left = "(" if self.low_open or self.low is None else "["
         right = ")" if self.high_open or self.high is None else "]"
         low = "-inf" if self.low is None else f"{self.low:g}"
@@ -61,6 +65,10 @@ class Field:
             return value
         if self.kind == "choice":
             if not isinstance(value, str) or value not in self.choices:
+                raise InputError(f"{where}={value!r}: expected {self.allowed()}")
+            return value
+        if self.kind == "name":
+            if not isinstance(value, str) or not NAME_PATTERN.match(value):
                 raise InputError(f"{where}={value!r}: expected {self.allowed()}")
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -135,6 +143,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "steady_tolerance": _f(0.02, 0.0, 0.5, lo_open=True,
                                doc="largest relative drift of an observable across a steady window"),
         "thermo_interval": _f(0.5, 0.001, 100.0, unit="(d/g)^1/2", doc="interval of thermo output"),
+        "initial_state": Field("name", None,
+                               doc="start the flow from this stored flowing pile (dem_cases/builtin/states) "
+                                   "instead of a freshly settled one"),
     },
     "outputs": {
         "snapshots": Field("bool", True, doc="particle snapshots (dump custom)"),
@@ -143,6 +154,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "snapshot_format": Field("choice", "text", choices=SNAPSHOT_FORMATS, doc="dump custom as text or binary"),
         "contacts": Field("bool", False, doc="contact forces (needed for contact stresses)"),
         "wall_forces": Field("bool", False, doc="sidewall forces (needed for the wall-friction check)"),
+        "final_state": Field("bool", False, doc="save the flowing pile at the end (state.restart), to store "
+                                                "as an initial state with 'surfaceflow state save'"),
     },
     "sizing": {
         "e": _f(0.6, 0.0, 1.0, lo_open=True, hi_open=True, doc="theory restitution used to size the pile"),
@@ -264,6 +277,8 @@ def _check_consistency(v: dict) -> None:
         raise InputError("outputs.contacts=true needs outputs.snapshots=true (contacts are written with the snapshots)")
     if out["wall_forces"] and walls["kind"] == "none":
         raise InputError('outputs.wall_forces=true needs sidewalls: not allowed with sidewalls.kind="none"')
+    if num["initial_state"] is not None:
+        check_compatible(v, load_state(num["initial_state"]))
 
 
 def load_scene(path) -> Scene:

@@ -29,6 +29,7 @@ INSERTION_PACKING = 0.2
 CONTACT_MODEL = "model hertz tangential history"
 
 RESTART_FILE = "pile.restart"
+FINAL_STATE_FILE = "state.restart"
 PARTICLE_DUMP = {"text": "particles.dump", "binary": "particles.bin"}
 CONTACT_DUMP = "contacts.dump"
 WALL_FORCE_FILE = "wall_forces.txt"
@@ -72,6 +73,7 @@ class RunPlan:
     snapshot_first_step: int | None
     particle_columns: tuple = ()
     files: dict = field(default_factory=dict)
+    initial_state: str | None = None
 
     @property
     def time_unit_steps(self) -> float:
@@ -86,13 +88,16 @@ class RunPlan:
                 "box_m": list(self.box), "timestep": self.timestep, "settle_steps": self.settle_steps,
                 "flow_steps": self.flow_steps, "thermo_every": self.thermo_every,
                 "snapshot_every": self.snapshot_every, "snapshot_first_step": self.snapshot_first_step,
-                "particle_columns": list(self.particle_columns), "files": self.files}
+                "particle_columns": list(self.particle_columns), "files": self.files,
+                "initial_state": self.initial_state}
 
 
 @dataclass(frozen=True)
 class RenderedRun:
+    """The plan and the inputs; ``prepare`` is None when the flow starts from a stored state."""
+
     plan: RunPlan
-    prepare: str
+    prepare: str | None
     flow: str
 
 
@@ -117,8 +122,11 @@ def plan_run(scene: Scene) -> RunPlan:
         return max(1, round(t * steps_per_unit))
 
     thermo_every = steps(num["thermo_interval"])
-    files = {"prepare_input": "prepare.in", "flow_input": "flow.in", "restart": RESTART_FILE,
-             "prepare_log": "log.prepare", "flow_log": "log.flow"}
+    files = {"flow_input": "flow.in", "restart": RESTART_FILE, "flow_log": "log.flow"}
+    if num["initial_state"] is None:  # a stored state replaces the preparation
+        files.update(prepare_input="prepare.in", prepare_log="log.prepare")
+    if out["final_state"]:
+        files["final_state"] = FINAL_STATE_FILE
     snapshot_every = snapshot_first = None
     columns = ()
     if out["snapshots"]:
@@ -130,9 +138,10 @@ def plan_run(scene: Scene) -> RunPlan:
             files["contacts"] = CONTACT_DUMP
     if out["wall_forces"]:
         files["wall_forces"] = WALL_FORCE_FILE
+    settle_steps = steps(num["settle_time"]) if num["initial_state"] is None else 0
     return RunPlan(scene.name, scene.scene_hash(), units, pile, (L, box_height, W), dt,
-                   steps(num["settle_time"]), steps(num["flow_time"]), thermo_every,
-                   snapshot_every, snapshot_first, columns, files)
+                   settle_steps, steps(num["flow_time"]), thermo_every,
+                   snapshot_every, snapshot_first, columns, files, num["initial_state"])
 
 
 #: LIGGGHTS 3.8 stops on a Young's modulus below this (SI) unless ``soft_particles yes`` is given.
@@ -291,7 +300,9 @@ def render_flow(scene: Scene, plan: RunPlan) -> str:
     out = scene.values["outputs"]
     tan = scene.tan_theta
     sin_t, cos_t = tan / math.sqrt(1 + tan * tan), 1 / math.sqrt(1 + tan * tan)
-    lines = _header(scene, plan, "flow") + [
+    origin = ([f"# numerics.initial_state: the stored flowing pile {plan.initial_state!r}, copied to {RESTART_FILE}"]
+              if plan.initial_state is not None else [])
+    lines = _header(scene, plan, "flow") + origin + [
         f"read_restart {RESTART_FILE}",
         *_pair_and_neighbours(scene, plan, exclude_base=True),
         f"# inclination: tan(theta) = {tan:.6g}, gravity (sin, -cos, 0) g",
@@ -329,10 +340,14 @@ def render_flow(scene: Scene, plan: RunPlan) -> str:
         lines += ["# numerics.flow_time", f"run {plan.flow_steps - (first or 0)}"]
     else:
         lines += ["# numerics.flow_time", f"run {plan.flow_steps}"]
+    if out["final_state"]:
+        lines += ["# outputs.final_state: the flowing pile at the end, its step counter reset (a stored initial state)",
+                  "reset_timestep 0", f"write_restart {FINAL_STATE_FILE}"]
     return "\n".join(lines) + "\n"
 
 
 def render(scene: Scene) -> RenderedRun:
     """Resolve and render a scene: the run plan and the two inputs."""
     plan = plan_run(scene)
-    return RenderedRun(plan, render_prepare(scene, plan), render_flow(scene, plan))
+    prepare = render_prepare(scene, plan) if plan.initial_state is None else None
+    return RenderedRun(plan, prepare, render_flow(scene, plan))

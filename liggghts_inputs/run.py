@@ -20,9 +20,10 @@ import sys
 import time
 from pathlib import Path
 
-from dem_cases.scene import Scene
+from dem_cases.scene import NAME_PATTERN, Scene
+from dem_cases.states import StateRecord, load_state, restart_bytes, save_state
 from infra.errors import InputError, check_positive_int
-from infra.files import directory_lock, refuse_links, write_text_atomic
+from infra.files import atomic_path, directory_lock, refuse_links, write_text_atomic
 
 from .records import RunRecord, StageRecord, SteadyState
 from .render import RenderedRun, render
@@ -49,7 +50,8 @@ def liggghts_command(np_ranks: int, input_file: str, log_file: str) -> list[str]
 def write_inputs(rendered: RenderedRun, scene: Scene, out_dir: Path) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out_dir / "scene.toml", scene.to_toml())
-    write_text_atomic(out_dir / rendered.plan.files["prepare_input"], rendered.prepare)
+    if rendered.prepare is not None:
+        write_text_atomic(out_dir / rendered.plan.files["prepare_input"], rendered.prepare)
     write_text_atomic(out_dir / rendered.plan.files["flow_input"], rendered.flow)
 
 
@@ -134,6 +136,8 @@ def sha256_text(text: str) -> str:
 def _reusable_preparation(out_dir: Path, rendered: RenderedRun) -> StageRecord | None:
     """The prepare-stage record of an earlier run in ``out_dir`` if its pile can be reused: it
     completed, from an identical ``prepare.in``, and ``pile.restart`` is still there."""
+    if rendered.prepare is None:
+        return None
     try:
         stage = RunRecord.read(out_dir / RUN_FILE).stages["prepare"]
     except (InputError, KeyError):
@@ -158,8 +162,9 @@ def run_rendered(rendered: RenderedRun, scene: Scene, out_dir, np_ranks: int = 1
     check_ranks(np_ranks)
     plan = rendered.plan
     # before anything is created: a missing LIGGGHTS or mpirun is a one-line error
-    commands = {"prepare": liggghts_command(1, plan.files["prepare_input"], plan.files["prepare_log"]),
-                "flow": liggghts_command(np_ranks, plan.files["flow_input"], plan.files["flow_log"])}
+    commands = {"flow": liggghts_command(np_ranks, plan.files["flow_input"], plan.files["flow_log"])}
+    if rendered.prepare is not None:
+        commands["prepare"] = liggghts_command(1, plan.files["prepare_input"], plan.files["prepare_log"])
     with directory_lock(out_dir):
         return _run_locked(rendered, scene, Path(out_dir), np_ranks, commands, progress)
 
@@ -173,6 +178,8 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
     refuse_links(out_dir, [*RUN_FILES, *rendered.plan.files.values()])
     plan = rendered.plan
     previous = _reusable_preparation(out_dir, rendered)  # before run.json is rewritten below
+    if plan.initial_state is not None:
+        previous = _stored_state(out_dir, plan)
     write_inputs(rendered, scene, out_dir)
     record = RunRecord(status="running", reason=None, scene_name=scene.name, scene_hash=plan.scene_hash,
                        scene=scene.as_dict(), plan=plan.as_dict(), np=np_ranks, liggghts_version=None,
@@ -181,7 +188,7 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
     per_unit = plan.time_unit_steps
     stages: dict[str, StageRecord] = {}
     try:
-        for stage, total, log_name in (("prepare", plan.settle_steps + 1, plan.files["prepare_log"]),
+        for stage, total, log_name in (("prepare", plan.settle_steps + 1, plan.files.get("prepare_log")),
                                        ("flow", plan.flow_steps, plan.files["flow_log"])):
             if stage == "prepare" and previous is not None:
                 stages["prepare"] = previous
@@ -207,6 +214,19 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
                                 atom_steps_per_s=flow.atom_steps_per_s if flow else None)
         record.write(out_dir / RUN_FILE)
     return record
+
+
+def _stored_state(out_dir: Path, plan) -> StageRecord:
+    """The preparation of a run that starts from a stored state: its restart copied to the pile file."""
+    state = load_state(plan.initial_state)
+    if state.particles != plan.pile.particles:
+        raise InputError(f"numerics.initial_state={state.name!r}: the stored state has {state.particles} particles, "
+                         f"the scene {plan.pile.particles}", field="initial_state")
+    with atomic_path(out_dir / plan.files["restart"]) as tmp:
+        tmp.write_bytes(restart_bytes(state))
+    return StageRecord(command=f"stored state {state.name} ({state.restart})", returncode=0, wall_time_s=0.0,
+                       atoms=state.particles, steps=0, atom_steps_per_s=None, status="completed",
+                       input_sha256=state.sha256, reused=True)
 
 
 def _stage_record(result: dict, status: str, input_sha256: str | None) -> StageRecord:
@@ -238,3 +258,28 @@ def _steady_state(table: dict, steps_per_unit: float, tolerance: float) -> Stead
     of the flowing particles (LIGGGHTS heads v_vx as "vx")."""
     return steady_state(table["Step"] / steps_per_unit, {"kinetic_energy": table["KinEng"], "mean_velocity": table["vx"]},
                         tolerance=tolerance)
+
+
+def save_final_state(run_dir, name: str, directory) -> list[str]:
+    """Store the flowing pile a completed run saved (``outputs.final_state``) as the initial state
+    ``name`` in ``directory`` (:mod:`dem_cases.states`); its history continues the run's own initial
+    state's. Returns the names written."""
+    if not isinstance(name, str) or not NAME_PATTERN.match(name):
+        raise InputError(f"name={name!r}: expected a name of letters, digits, '-' and '_' (at most 64)", field="name")
+    run_dir = Path(run_dir)
+    record = RunRecord.read(run_dir / RUN_FILE)
+    if not record.completed:
+        raise InputError(f"{run_dir}: the run is {record.status!r}, not 'completed'; no state to store")
+    if "final_state" not in record.plan["files"]:
+        raise InputError(f"{run_dir}: the scene did not save its final state (outputs.final_state=false)")
+    restart = (run_dir / record.plan["files"]["final_state"]).read_bytes()
+    origin = record.plan.get("initial_state")
+    history = list(load_state(origin).history) if origin else []
+    history.append({"scene_hash": record.scene_hash, "youngs_modulus": record.scene["material"]["youngs_modulus"],
+                    "flow_time": record.scene["numerics"]["flow_time"], "initial_state": origin})
+    state = StateRecord(name=name, scene=record.scene, particles=record.particles,
+                        flow_time=float(sum(h["flow_time"] for h in history)), history=history,
+                        restart=f"{name}.restart.gz", sha256=hashlib.sha256(restart).hexdigest(),
+                        liggghts_version=record.liggghts_version,
+                        steady=record.steady.to_dict() if record.steady else None)
+    return save_state(state, restart, directory)

@@ -2,6 +2,7 @@
 disagreement when the theory is given a wrong parameter on real LIGGGHTS profiles."""
 import math
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +10,7 @@ import pytest
 from synthetic import profiles_meta
 
 from analysis.coarse_grain import CoarseGrainResults, read_profiles
-from analysis.compare import compare
+from analysis.compare import compare, per_block_numbers
 from analysis.records import Parameter
 from dem_cases import builtin_scene_text, scene_from_mapping
 from surfaceflow.analytical import solve_analytical
@@ -19,7 +20,7 @@ DATA = Path(__file__).parent / "data"
 TAN, W, MU_W, BED = 0.62, 57.0, 0.25, 6.0
 
 
-def theory_results(noise=0.01, blocks=10, seed=0):
+def theory_results(noise=0.01, blocks=40, seed=0, drift=0.0):
     """Profiles that are the theory's (reference set, W = 57) above a static bed at y = BED, with
     Gaussian noise of relative size ``noise`` per block."""
     data = tomllib.loads(builtin_scene_text("default"))
@@ -45,10 +46,20 @@ def theory_results(noise=0.01, blocks=10, seed=0):
               "wall_shear_stress": MU_W * p, "wall_friction": np.full(y.shape, MU_W), "wall_slip_velocity": th(prof.u, 0.0)}
     fields["stress_xy"] = -fields["shear_stress"]
     rng = np.random.default_rng(seed)
+    # each block is one point of the time series (a frame, in a real run); ``drift`` ramps the velocities
+    ramp = 1 + drift * (np.arange(blocks) / (blocks - 1) - 0.5)
     per_block = {k: v[None, :] * (1 + noise * rng.standard_normal((blocks, y.size))) for k, v in fields.items()}
+    for k in ("velocity_x", "wall_slip_velocity"):
+        per_block[k] = per_block[k] * ramp[:, None]
     mean = {k: v.mean(axis=0) for k, v in per_block.items()}
     stderr = {k: v.std(axis=0, ddof=1) / math.sqrt(blocks) for k, v in per_block.items()}
-    return CoarseGrainResults(y, mean, stderr, per_block, profiles_meta(scene)), sol
+    meta = profiles_meta(scene, blocks=blocks, kernel="heaviside", width=0.25, grid_spacing=0.5)
+    blocked = CoarseGrainResults(y, mean, stderr, per_block, meta, {})
+    rows = per_block_numbers(blocked, TAN, W)
+    series = {k: np.array([np.nan if r.get(k) is None else r[k] for r in rows]) for k in rows[0]}
+    series["time"] = np.arange(blocks, dtype=float)
+    series["kinetic_energy"] = np.array([0.5 * np.sum(b * b) for b in per_block["velocity_x"]])
+    return CoarseGrainResults(y, mean, stderr, per_block, meta, series), sol
 
 
 def test_agrees_on_a_case_built_to_agree():
@@ -82,3 +93,39 @@ def test_real_profiles_agree_with_the_measured_wall_friction_and_not_with_twice_
     bad = {c.name: c.verdict for c in compare(res, mu_w=2 * eff).comparisons}
     assert good["holdup"] == "agree" and good["depth_paper"] == "agree"
     assert bad["holdup"] == "disagree" and bad["depth_paper"] == "disagree"
+
+
+def test_a_drifting_window_gets_no_verdict():
+    res, _ = theory_results(drift=0.08)  # u rises by 8 % across the window
+    report = compare(res, e=0.6, c=0.5)
+    assert not report.steady_state.steady and report.steady_state.verdict == "drifting"
+    assert report.steady_state.drift["flow_rate"].relative == pytest.approx(0.08, abs=0.02)
+    assert {c.verdict for c in report.comparisons} <= {"not steady", "not comparable"}
+    assert {q.verdict for q in report.profiles} == {"not steady"}
+    assert report.walls.effective_friction.verdict == "not steady"
+    steady = compare(theory_results()[0], e=0.6, c=0.5)
+    assert steady.steady_state.steady and steady.comparison("holdup").verdict == "agree"
+
+
+def test_errors_come_from_each_numbers_own_series_with_student_t():
+    res, _ = theory_results()
+    report = compare(res, e=0.6, c=0.5)
+    holdup = report.measured["holdup"]
+    x = res.series["holdup"]
+    assert holdup.dof is not None and holdup.dof >= 9
+    assert holdup.stderr == pytest.approx(np.std(x, ddof=1) / np.sqrt(x.size), rel=0.5)
+    c = report.comparison("holdup")
+    from scipy.stats import t
+    assert c.bound == pytest.approx(t.ppf(0.975, holdup.dof) * holdup.stderr + 0.15 * abs(c.theory))
+
+
+def test_profile_verdicts_count_one_point_per_kernel_support():
+    res, _ = theory_results()
+    report = compare(res, e=0.6, c=0.5)
+    u = report.profile("velocity")
+    flowing = int(np.sum(u.in_flowing_layer))
+    # heaviside half-width 0.25 on a 0.5 grid: bins of 0.5 d are independent; a lucy half-support of 1 d on
+    # 0.25-spaced points counts every 8th
+    assert 0 < u.points <= flowing
+    lucy = replace(res, meta=res.meta.replace(kernel="lucy", width=1.0, grid_spacing=0.25))
+    assert compare(lucy, e=0.6, c=0.5).profile("velocity").points <= (flowing + 7) // 8 + 1
