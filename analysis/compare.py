@@ -1,39 +1,51 @@
 """DEM profiles against the Berzi–Jenkins theory, and the check of its sidewall assumption.
 
-Everything is dimensionless (d, ρ_p, g); profiles come from :mod:`analysis.coarse_grain`, whose
-per-block fields give the standard error of every derived number (each number is computed per block,
-stderr = std/√blocks).
+Everything is dimensionless (d, ρ_p, g). The DEM's numbers and their conventions (bed, surface,
+depths, holdup, q) are :mod:`analysis.observables`'; each has a standard error from its own time
+series, read on the blocking plateau (:func:`series_errors`), and an interval from Student's t.
 
-The DEM's numbers and their conventions (bed, surface, depths, holdup, q) are
-:mod:`analysis.observables`'; the theory's are mapped onto the same names here.
+The theory is the full boundary-value solution (:mod:`analysis.prediction`; the analytical one beside
+it, and in its place, marked, where the full one fails), evaluated twice: with the measured inputs
+(the effective wall friction ∫τ_w/∫σ_w, α at the bed, e mapped from the particles' collisions) — the
+test of the theory's closures — and with the scene's particle–wall friction as μ_w — the test of its
+assumption that the sidewalls mobilise their friction. Each prediction carries a band from its
+inputs' uncertainties. A verdict is ``agree`` when the DEM's interval and the theory's band overlap at
+``CONFIDENCE``, |DEM − theory| ≤ t σ_DEM + z σ_theory; ``disagree`` otherwise; ``not comparable`` when a
+side has no value; ``not steady`` for every verdict when the averaging window drifts.
 
-Verdicts follow :mod:`analysis.criteria`: ``agree`` inside the bound, ``disagree`` outside, ``not
-comparable`` when one side has no value (no diffuse layer, no walls, a theory that does not apply).
-
-:func:`compare` runs in steps a reader can follow: measure the DEM numbers, choose the theory's
-inputs (each with its source), solve the theory, then compare the integrated numbers, the profiles,
-the sidewalls and the momentum balance, and assemble the :class:`ComparisonReport`.
+:func:`compare` runs in steps a reader can follow: the steady-state test of the window, the DEM
+numbers, the theory's inputs (each with its source and uncertainty), the two predictions, then the
+integrated numbers, the profiles, the sidewalls and the momentum balance.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 from scipy.stats import t as student_t
 
 from infra.errors import InvalidParameter, check_real
 from infra.timeseries import BlockedError, blocked_stderr
+from liggghts_inputs.collisions import CollisionRecord
 from liggghts_inputs.records import SteadyState
 from liggghts_inputs.steady import window_state
-from surfaceflow import DEPTH_LEVELS, depth_key
-from surfaceflow.analytical import REGIMES, AnalyticalSolution, solve_analytical
+from surfaceflow import DEPTH_LEVELS
 from surfaceflow.parameters import TheoryParameters
+from surfaceflow.restitution import MAPPINGS, effective_restitution
 
 from .coarse_grain import CoarseGrainResults
-from .criteria import CONFIDENCE, CREEP_FRACTION, MODEL_TOLERANCE, MOMENTUM_TOLERANCE, PROFILE_FRACTION, SURFACE_NU
+from .criteria import (
+    BED_FRACTIONS,
+    CONFIDENCE,
+    CREEP_FRACTION,
+    MOMENTUM_TOLERANCE,
+    PROFILE_FRACTION,
+    SURFACE_NU,
+    THEORY_Z,
+)
 from .kernels import Kernel
 from .observables import _integral_above, depth_name, measure
+from .prediction import Prediction, predict
 from .records import (
     Comparison,
     ComparisonReport,
@@ -42,10 +54,11 @@ from .records import (
     Parameter,
     ProfileComparison,
     SlipRatio,
-    TheoryNumbers,
     WallCheck,
 )
 
+#: The mapping of the particles' (e_n, β₀, μ) to the theory's e unless another is asked for.
+DEFAULT_MAPPING = "seed"
 #: The observables whose drift across the averaging window decides whether it is steady.
 STEADY_OBSERVABLES = ("holdup", "flow_rate", "surface_velocity", "bed", "effective_wall_friction", "kinetic_energy")
 NOT_STEADY = "not steady"
@@ -84,90 +97,95 @@ def _measurement(value, error: BlockedError | None) -> Measurement:
 
 
 # -- the theory side -----------------------------------------------------------------------------------
-def analytical_numbers(sol: AnalyticalSolution, i: int = 0) -> dict:
-    """The comparable numbers of angle ``i`` of an analytical solution: holdup, flow_rate,
-    surface_velocity (u where ν = ``SURFACE_NU`` in its linear diffuse layer) and the depths."""
-    prof = sol.profiles(n_dense=400, n_diffuse=100)
-    depths = {f"depth_{key}": value for key, value in sol.depths(i).items()}
-    surface = float(sol.depth_at_volume_fraction(SURFACE_NU)[i])
-    return {"holdup": float(sol.holdup[i]), "flow_rate": float(sol.q[i]),
-            "surface_velocity": float(np.interp(surface, prof.y[i], prof.u[i])), **depths}
-
-
-def full_numbers(sol) -> dict:
-    """The comparable numbers of a converged :class:`surfaceflow.full.FullSolution` (same keys as
-    :func:`analytical_numbers`)."""
-    y, u = sol.profiles["y"], sol.profiles["u"]
-    depths = {f"depth_{key}": float(sol.depths[key]) for key in (*map(depth_key, DEPTH_LEVELS), "paper")}
-    return {"holdup": float(sol.holdup), "flow_rate": float(sol.q),
-            "surface_velocity": float(np.interp(sol.depths[depth_key(SURFACE_NU)], y, u)), **depths}
-
-
-def _theory_numbers(params: TheoryParameters, tan_theta: float):
-    sol = solve_analytical(params, [tan_theta])
-    numbers = {"regime": REGIMES[sol.regime[0]], "k": sol.k, **analytical_numbers(sol),
-               "dense_depth": float(sol.H[0]), "diffuse_depth": float(sol.h[0] - sol.H[0])}
-    return sol.profiles(n_dense=400, n_diffuse=100), numbers
-
-
-def theory_inputs(scene, dem: dict, e=None, alpha=None, c=None, mu_w=None) -> dict[str, Parameter]:
-    """The theory's e, α, c and μ_w for a DEM scene: given, or each from its stated source."""
-    defaults = TheoryParameters()
-    choices = (
-        ("e", e, scene["material.restitution"],
-         "scene: material.restitution (e_n), taken as the effective e (Table I with beta_0 = -1: the "
-         "particle friction's extra dissipation is not mapped)"),
-        ("alpha", alpha, dem.get("alpha"), f"measured: s/p at the bed y_0 (u = {CREEP_FRACTION:g} u_surface)"),
-        ("c", c, defaults.c, "the paper's reference value"),
-        ("mu_w", mu_w, scene.wall_friction, "scene: sidewalls.friction (particle-wall coefficient)"))
-    return {name: Parameter(float(given), "given") if given is not None else Parameter(value, source)
-            for name, given, value, source in choices}
-
-
-def _solve_theory(params: dict[str, Parameter], tan_theta: float, W: float, dem: dict):
-    """(TheoryNumbers, profiles of the theory or None)."""
-    value = {k: p.value for k, p in params.items()}
+def _mapped(mapping: str, e_n: float, mu: float, beta0):
     try:
-        if value["alpha"] is None:
-            raise InvalidParameter("alpha", None, "a measured bed", "the DEM profile has no bed (no creep below the flow)")
-        if value["mu_w"] <= 0:
-            raise InvalidParameter("mu_w", value["mu_w"], "(0, inf)", "no wall friction: the theory's depth is unbounded")
-        theory_params = TheoryParameters(e=value["e"], alpha=value["alpha"], c=value["c"], mu_w=value["mu_w"], W=W)
-        prof, numbers = _theory_numbers(theory_params, tan_theta)
+        return effective_restitution(mapping, e_n, mu, beta0)
+    except InvalidParameter:
+        return None
+
+
+def mapped_restitution(scene, mapping: str, collisions: CollisionRecord | None) -> Parameter:
+    """The theory's e for the scene's particles by ``mapping`` (:mod:`surfaceflow.restitution`), with
+    β₀ of the particle–particle impacts of ``collisions`` for "seed"; its source says how. Its
+    uncertainty is half the range of the mappings that apply (0 if only one does). A mapping outside
+    its range gives the value None and the reason as the source."""
+    e_n, mu = scene["material.restitution"], scene["material.friction"]
+    beta0 = collisions.beta0("pair") if collisions is not None else None
+    try:
+        value = effective_restitution(mapping, e_n, mu, beta0)
     except InvalidParameter as exc:
-        return TheoryNumbers(numbers={}, error=str(exc)), None
+        return Parameter(None, f"mapping '{mapping}' does not apply: {exc}")
+    if mapping == "seed":
+        how = f"beta0 = {beta0:.3f} measured in LIGGGHTS binary collisions (surfaceflow collide)"
+    elif mapping == "chialvo-sundaresan":
+        how = f"material.friction = {mu:g}"
+    else:
+        how = "frictionless particles"
+    others = [v for v in (_mapped(m, e_n, mu, beta0) for m in MAPPINGS) if v is not None]
+    spread = 0.5 * (max(others) - min(others)) if len(others) > 1 else 0.0
+    return Parameter(value, f"mapping '{mapping}' from material.restitution e_n = {e_n:g}, {how}; uncertainty: half "
+                            f"the range of the {len(others)} mapping(s) that apply", spread)
+
+
+def _alpha(dem: dict, errors: dict) -> Parameter:
+    """α measured at the bed, its uncertainty the standard error and half its spread over the bed
+    definitions (``BED_FRACTIONS``), combined."""
+    if dem.get("alpha") is None:
+        return Parameter(None, "measured: the DEM profile has no bed (no creep below the flow)")
+    at = [dem[k] for k in (f"alpha_bed_{f:g}" for f in BED_FRACTIONS) if dem.get(k) is not None]
+    spread = 0.5 * (max(at) - min(at)) if len(at) > 1 else 0.0
+    se = errors["alpha"].stderr if "alpha" in errors else 0.0
+    return Parameter(dem["alpha"], f"measured: s/p at the bed y_0 (u = {CREEP_FRACTION:g} u_surface); uncertainty: "
+                                   f"its standard error {se:.2g} and half its spread {spread:.2g} over beds at u = "
+                                   + ", ".join(f"{f:g}" for f in BED_FRACTIONS) + " u_surface",
+                     math.hypot(se, spread))
+
+
+def theory_inputs(scene, dem: dict, errors: dict, e=None, alpha=None, c=None, mu_w=None,
+                  e_mapping: str = DEFAULT_MAPPING, collisions: CollisionRecord | None = None) -> dict[str, Parameter]:
+    """The theory's e, α, c and μ_w for a DEM case, each given (exact) or from its source with its
+    uncertainty: e mapped, α and μ_w (the effective wall friction) measured, c the paper's."""
     eff = dem.get("effective_wall_friction")
-    with_eff = None
-    if eff and eff > 0:
-        with_eff = {"mu_w": eff, "numbers": _theory_numbers(replace(theory_params, mu_w=eff), tan_theta)[1]}
-    return TheoryNumbers(numbers=numbers, error=None, with_effective_wall_friction=with_eff), prof
+    measured_mu = (Parameter(eff, "measured: effective wall friction, integral of tau_w over integral of sigma_w "
+                                  "above the bed", errors["effective_wall_friction"].stderr
+                             if "effective_wall_friction" in errors else 0.0) if eff else
+                   Parameter(None, "measured: no wall forces in this run"))
+    chosen = {"e": mapped_restitution(scene, e_mapping, collisions), "alpha": _alpha(dem, errors),
+              "c": Parameter(TheoryParameters().c, "the paper's reference value"), "mu_w": measured_mu}
+    for name, given in (("e", e), ("alpha", alpha), ("c", c), ("mu_w", mu_w)):
+        if given is not None:
+            chosen[name] = Parameter(float(given), "given")
+    return chosen
 
 
 # -- comparisons ---------------------------------------------------------------------------------------
 def _t(dof) -> float:
     """The two-sided Student-t factor of ``CONFIDENCE`` for ``dof`` degrees of freedom (normal if None)."""
-    return float(student_t.ppf(0.5 + CONFIDENCE / 2, dof)) if dof else float(student_t.ppf(0.5 + CONFIDENCE / 2, 1e9))
+    return float(student_t.ppf(0.5 + CONFIDENCE / 2, dof if dof else 1e9))
 
 
-def _verdict(dem, error: BlockedError | None, theory):
+def _verdict(dem, error: BlockedError | None, theory, band: float = 0.0):
+    """(verdict, bound): the DEM's interval and the theory's band overlap at CONFIDENCE, or not."""
     if dem is None or theory is None or not np.isfinite(dem) or not np.isfinite(theory):
         return "not comparable", None
     statistical = _t(error.dof) * error.stderr if error is not None else 0.0
-    bound = statistical + MODEL_TOLERANCE * abs(theory)
+    bound = statistical + THEORY_Z * (band or 0.0)
     return ("agree" if abs(dem - theory) <= bound else "disagree"), bound
 
 
-def _integrated(dem: dict, errors: dict, theory: TheoryNumbers) -> list[Comparison]:
-    th = theory.numbers
-    th_eff = (theory.with_effective_wall_friction or {}).get("numbers", {})
+def _integrated(dem: dict, errors: dict, theory: Prediction, scene_theory: Prediction) -> list[Comparison]:
     out = []
     for name in COMPARED:
         error = errors.get(name)
-        verdict, bound = _verdict(dem.get(name), error, th.get(name))
+        verdict, bound = _verdict(dem.get(name), error, theory.numbers.get(name), theory.band.get(name))
+        verdict_scene, _ = _verdict(dem.get(name), error, scene_theory.numbers.get(name), scene_theory.band.get(name))
         out.append(Comparison(name=name, dem=dem.get(name), dem_stderr=error.stderr if error else None,
-                              theory=th.get(name), bound=bound, verdict=verdict,
-                              theory_with_effective_mu_w=th_eff.get(name)))
-    if th.get("regime") == "dense" and dem.get(depth_name(min(DEPTH_LEVELS))) is not None:
+                              theory=theory.numbers.get(name), bound=bound, verdict=verdict,
+                              theory_band=theory.band.get(name), theory_solution=theory.solution,
+                              theory_analytical=theory.analytical.get(name),
+                              theory_scene=scene_theory.numbers.get(name), theory_scene_band=scene_theory.band.get(name),
+                              verdict_scene=verdict_scene))
+    if theory.regime == "dense" and dem.get(depth_name(min(DEPTH_LEVELS))) is not None:
         out.append(Comparison(name="diffuse_layer", dem=None, dem_stderr=None, theory=0.0, bound=None,
                               verdict="not comparable", note="the theory predicts no diffuse layer at this inclination"))
     return out
@@ -183,57 +201,63 @@ def independent_points(y, meta) -> np.ndarray:
     return out
 
 
-def _profile(name, y, dem, stderr, y0, flowing, theory, independent, dof) -> ProfileComparison:
-    ok = flowing & independent & np.isfinite(dem) & np.isfinite(theory)
-    bound = _t(dof) * np.nan_to_num(stderr) + MODEL_TOLERANCE * np.abs(theory)
-    within = ok & (np.abs(dem - theory) <= bound)
-    n = int(ok.sum())
-    fraction = float(within.sum() / n) if n else None
-    verdict = "not comparable" if not n else ("agree" if fraction >= PROFILE_FRACTION else "disagree")
-    return ProfileComparison(name=name, points=n, fraction_within=fraction, verdict=verdict, y=y, y_above_bed=y - y0,
-                             dem=dem, dem_stderr=stderr, theory=theory, in_flowing_layer=flowing,
-                             counted=ok)
-
-
 class _ProfileJudge:
-    """Compares profiles of one result set over its flowing layer at its independent points."""
+    """Compares profiles of one result set over its flowing layer at its independent points: a point
+    agrees when the DEM's interval (t, the blocks' degrees of freedom) and the theory's band overlap."""
 
     def __init__(self, results: CoarseGrainResults, dem: dict):
         self.y, self.y0 = results.y, dem["bed"]
         self.flowing = (self.y > self.y0) & (self.y < dem["surface"])
         self.independent = independent_points(self.y, results.meta)
-        self.dof = results.meta.blocks - 1
+        self.t = _t(results.meta.blocks - 1)
 
-    def __call__(self, name, dem, stderr, theory) -> ProfileComparison:
-        return _profile(name, self.y, dem, stderr, self.y0, self.flowing, theory, self.independent, self.dof)
+    def __call__(self, name, dem, stderr, theory, band=None) -> ProfileComparison:
+        ok = self.flowing & self.independent & np.isfinite(dem) & np.isfinite(theory)
+        bound = self.t * np.nan_to_num(stderr) + THEORY_Z * (np.nan_to_num(band) if band is not None else 0.0)
+        within = ok & (np.abs(dem - theory) <= bound)
+        n = int(ok.sum())
+        fraction = float(within.sum() / n) if n else None
+        verdict = "not comparable" if not n else ("agree" if fraction >= PROFILE_FRACTION else "disagree")
+        return ProfileComparison(name=name, points=n, fraction_within=fraction, verdict=verdict, y=self.y,
+                                 y_above_bed=self.y - self.y0, dem=dem, dem_stderr=stderr, theory=theory,
+                                 in_flowing_layer=self.flowing, counted=ok,
+                                 theory_band=band if band is not None else np.zeros_like(self.y))
 
 
-def _profiles(results: CoarseGrainResults, dem: dict, mu_w: float, tan_theta: float, W: float,
-              theory_profiles) -> list[ProfileComparison]:
-    """u, ν, T and s/p against the theory's profiles, and s/p against Eq. (4) and its integral form
-    evaluated with the DEM's own p and ν."""
-    if theory_profiles is None or dem.get("bed") is None:
+def _profiles(results: CoarseGrainResults, dem: dict, theory: Prediction, tan_theta: float,
+              W: float) -> list[ProfileComparison]:
+    """u, ν, T and s/p against the theory's profiles (with their bands), and s/p against Eq. (4) and its
+    integral form evaluated with the DEM's own p and ν and the theory's μ_w."""
+    if not theory.profiles or dem.get("bed") is None:
         return []
     judge = _ProfileJudge(results, dem)
     y, f, err = results.y, results.fields, results.stderr
-    y0, ty = dem["bed"], theory_profiles.y[0]
-    out = [judge(name, f[field], err[field], np.interp(y - y0, ty, theory[0], left=np.nan, right=np.nan))
-           for name, field, theory in (("velocity", "velocity_x", theory_profiles.u),
-                                       ("volume_fraction", "volume_fraction", theory_profiles.nu),
-                                       ("granular_temperature", "granular_temperature", theory_profiles.T),
-                                       ("stress_ratio", "stress_ratio", theory_profiles.stress_ratio))]
+    above = y - dem["bed"]
+    prof = theory.profiles
+
+    def on_dem_grid(key):
+        return np.interp(above, prof["y"], prof[key], left=np.nan, right=np.nan)
+
+    out = [judge(name, f[field], err[field], on_dem_grid(key), on_dem_grid(f"{key}_band") if f"{key}_band" in prof
+                 else None)
+           for name, field, key in (("velocity", "velocity_x", "u"), ("volume_fraction", "volume_fraction", "nu"),
+                                    ("granular_temperature", "granular_temperature", "T"),
+                                    ("stress_ratio", "stress_ratio", "stress_ratio"))]
+    mu_w = theory.inputs["mu_w"].value
     cos = 1 / math.sqrt(1 + tan_theta ** 2)
     p, nu = f["stress_yy"], f["volume_fraction"]
     with np.errstate(divide="ignore", invalid="ignore"):
         eq4 = tan_theta - mu_w * p / (nu * W * cos)
-        above = np.array([_integral_above(y, p, yy) for yy in y])
-        integral = tan_theta - 2.0 * mu_w * above / (W * p)
+        integral_above = np.array([_integral_above(y, p, yy) for yy in y])
+        integral = tan_theta - 2.0 * mu_w * integral_above / (W * p)
     out.append(judge("stress_ratio_vs_eq4", f["stress_ratio"], err["stress_ratio"], eq4))
     out.append(judge("stress_ratio_vs_integral_form", f["stress_ratio"], err["stress_ratio"], integral))
     return out
 
 
 def _walls(results: CoarseGrainResults, dem: dict, errors: dict, mu_w: float) -> WallCheck | None:
+    """The sidewall assumption: the mobilised friction against the scene's μ_w, the wall normal stress
+    and σ_zz against σ_yy, the slip."""
     f = results.fields
     if "wall_friction" not in f or dem.get("bed") is None:
         return None
@@ -242,7 +266,8 @@ def _walls(results: CoarseGrainResults, dem: dict, errors: dict, mu_w: float) ->
     verdict, bound = _verdict(eff, error, mu_w)
     slip = errors.get("slip_ratio")
     return WallCheck(
-        friction_profile=judge("wall_friction", f["wall_friction"], stderr["wall_friction"], np.full(f["wall_friction"].shape, mu_w)),
+        friction_profile=judge("wall_friction", f["wall_friction"], stderr["wall_friction"],
+                               np.full(f["wall_friction"].shape, mu_w)),
         normal_stress_vs_pressure=judge("wall_normal_stress_vs_stress_yy", f["wall_normal_stress"],
                                         stderr["wall_normal_stress"], f["stress_yy"]),
         stress_zz_vs_stress_yy=judge("stress_zz_vs_stress_yy", f["stress_zz"], stderr["stress_zz"], f["stress_yy"]),
@@ -285,30 +310,38 @@ def _unless_drifting(report: ComparisonReport) -> ComparisonReport:
                           walls=walls, momentum_balance=hold(report.momentum_balance))
 
 
-def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None) -> ComparisonReport:
+def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None, e_mapping: str = DEFAULT_MAPPING,
+            collisions: CollisionRecord | None = None) -> ComparisonReport:
     """The comparison of coarse-grained DEM profiles with the theory (``e``, ``alpha``, ``c``, ``mu_w``
-    override the scene's or the measured inputs)."""
+    replace the mapped or measured inputs; ``e_mapping`` names the mapping of the particles'
+    restitution and friction to the theory's e, with β₀ from ``collisions`` for "seed")."""
     scene = results.meta.scene
     tan_theta, W = scene.tan_theta, scene["sidewalls.gap"]
     dem = measure(results.y, results.fields, tan_theta, W)
     errors = series_errors(results)
-    params = theory_inputs(scene, dem, e, alpha, c, mu_w)
-    theory, theory_profiles = _solve_theory(params, tan_theta, W, dem)
+    inputs = theory_inputs(scene, dem, errors, e, alpha, c, mu_w, e_mapping, collisions)
+    theory = predict(inputs, tan_theta, W)
+    scene_mu = (Parameter(scene.wall_friction, "scene: sidewalls.friction (the theory's assumption: fully mobilised)")
+                if scene.wall_friction > 0 else Parameter(None, "scene: frictionless sidewalls"))
+    scene_theory = predict({**inputs, "mu_w": scene_mu}, tan_theta, W)
     report = ComparisonReport(
         scene=scene.name, scene_hash=scene.scene_hash(), tan_theta=tan_theta, W=W,
-        criteria={"confidence": CONFIDENCE, "model_tolerance": MODEL_TOLERANCE, "profile_fraction": PROFILE_FRACTION,
-                  "creep_fraction": CREEP_FRACTION, "surface_nu": SURFACE_NU,
-                  "profile_points": "one per kernel support (independent points)"},
+        criteria={"confidence": CONFIDENCE, "theory_z": THEORY_Z, "profile_fraction": PROFILE_FRACTION,
+                  "creep_fraction": CREEP_FRACTION, "bed_fractions": list(BED_FRACTIONS), "surface_nu": SURFACE_NU,
+                  "profile_points": "one per kernel support (independent points)",
+                  "rule": "agree when |DEM - theory| <= t sigma_DEM + z sigma_theory"},
         steady_state=steady_window(results),
-        parameters=params, measured={k: _measurement(dem[k], errors.get(k)) for k in dem}, theory=theory,
-        comparisons=_integrated(dem, errors, theory),
-        profiles=_profiles(results, dem, params["mu_w"].value, tan_theta, W, theory_profiles),
-        walls=_walls(results, dem, errors, params["mu_w"].value), momentum_balance=_momentum_balance(dem, errors))
+        parameters=inputs, measured={k: _measurement(dem[k], errors.get(k)) for k in dem}, theory=theory,
+        theory_scene=scene_theory, comparisons=_integrated(dem, errors, theory, scene_theory),
+        profiles=_profiles(results, dem, theory, tan_theta, W),
+        walls=_walls(results, dem, errors, scene.wall_friction), momentum_balance=_momentum_balance(dem, errors))
     return _unless_drifting(report)
 
 
-def check_inputs(e=None, alpha=None, c=None, mu_w=None) -> None:
+def check_inputs(e=None, alpha=None, c=None, mu_w=None, e_mapping: str = DEFAULT_MAPPING) -> None:
     """Validate given theory parameters up front (one-line errors naming the parameter)."""
+    if e_mapping not in MAPPINGS:
+        raise InvalidParameter("e_mapping", e_mapping, "one of " + ", ".join(MAPPINGS))
     for name, value, low, high in (("e", e, 0.0, 1.0), ("alpha", alpha, 0.0, None), ("c", c, 0.0, None),
                                    ("mu_w", mu_w, 0.0, None)):
         if value is not None:

@@ -18,7 +18,7 @@ import numpy as np
 
 from surfaceflow import DEPTH_LEVELS, depth_key
 
-from .criteria import CREEP_FRACTION, SURFACE_NU
+from .criteria import BED_FRACTIONS, CREEP_FRACTION, SURFACE_NU
 
 
 def depth_name(level) -> str:
@@ -39,18 +39,19 @@ def _crossing_from_top(y, f, level):
     return float(y[k] + (y[k + 1] - y[k]) * (f0 - level) / (f0 - f1))
 
 
-def _bed(y, nu, u):
-    """(y_0, y_s, u_s) of one profile, or Nones where undefined."""
+def _bed(y, nu, u, fraction=CREEP_FRACTION):
+    """(y_0, y_s, u_s) of one profile, or Nones where undefined: y_0 the highest point below the
+    surface where u = ``fraction`` × u_s."""
     y_s = _crossing_from_top(y, nu, SURFACE_NU)
     if y_s is None:
         return None, None, None
     u_s = float(np.interp(y_s, y, u))
-    below = (y < y_s) & np.isfinite(u) & (u <= CREEP_FRACTION * u_s)
+    below = (y < y_s) & np.isfinite(u) & (u <= fraction * u_s)
     if u_s <= 0 or not below.any():
         return None, y_s, u_s
     k = int(np.flatnonzero(below)[-1])
     u0, u1 = u[k], u[k + 1]
-    level = CREEP_FRACTION * u_s
+    level = fraction * u_s
     return float(y[k] + (y[k + 1] - y[k]) * (level - u0) / (u1 - u0)), y_s, u_s
 
 
@@ -67,7 +68,12 @@ def measure(y, fields, tan_theta, W):
            "flow_rate": float(np.trapezoid(nu * u, y))}
     if y0 is None:
         return out
-    out["alpha"] = float(np.interp(y0, y, np.nan_to_num(fields["stress_ratio"])))
+    ratio = np.nan_to_num(fields["stress_ratio"])
+    out["alpha"] = float(np.interp(y0, y, ratio))
+    # α at the other bed definitions: their spread is part of α's uncertainty
+    for fraction in BED_FRACTIONS:
+        bed = _bed(y, nu, u, fraction)[0]
+        out[f"alpha_bed_{fraction:g}"] = None if bed is None else float(np.interp(bed, y, ratio))
     out["holdup"] = _integral_above(y, nu, y0)
     for level in DEPTH_LEVELS:
         top = _crossing_from_top(y, nu, level)

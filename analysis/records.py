@@ -7,7 +7,7 @@ one line naming the file and the field.
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -69,10 +69,12 @@ class ProfilesMeta(Record):
 
 @dataclass(frozen=True)
 class Parameter(Record):
-    """A theory input: its value and where it came from (given, the scene, measured)."""
+    """A theory input: its value, where it came from (given, the scene, measured, a mapping) and its
+    standard uncertainty (1σ; 0 where it is exact or given)."""
 
     value: float | None
     source: str
+    uncertainty: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -90,8 +92,11 @@ class Measurement(Record):
 
 @dataclass(frozen=True)
 class Comparison(Record):
-    """One integrated number, DEM against theory: ``bound`` is the allowed |DEM − theory| and
-    ``verdict`` agree | disagree | not comparable."""
+    """One integrated number, DEM against theory: ``theory`` (with the measured inputs, by
+    ``theory_solution``) ± ``theory_band`` (1σ from its inputs), ``bound`` the allowed |DEM − theory|
+    and ``verdict`` agree | disagree | not comparable | not steady; ``theory_scene`` and
+    ``verdict_scene`` the same with the scene's wall friction; ``theory_analytical`` the analytical
+    solution's number beside."""
 
     name: str
     dem: float | None
@@ -99,7 +104,12 @@ class Comparison(Record):
     theory: float | None
     bound: float | None
     verdict: str
-    theory_with_effective_mu_w: float | None = None
+    theory_band: float | None = None
+    theory_solution: str | None = None
+    theory_analytical: float | None = None
+    theory_scene: float | None = None
+    theory_scene_band: float | None = None
+    verdict_scene: str | None = None
     note: str | None = None
 
 
@@ -120,16 +130,27 @@ class ProfileComparison(Record):
     theory: list[float | None]
     in_flowing_layer: list[bool]
     counted: list[bool]
+    theory_band: list[float | None] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
-class TheoryNumbers(Record):
-    """The theory's numbers for the comparison's parameters (``numbers`` empty and ``error`` set where
-    it does not apply), and with the measured effective wall friction (``mu_w``, ``numbers``)."""
+class Prediction(Record):
+    """The theory for one set of inputs: ``solution`` full | analytical | none, its numbers (holdup,
+    flow_rate, surface_velocity, depths), their ``band`` (1σ from the inputs), the analytical numbers
+    beside, the regime and k, and ``error`` (why there is no prediction) or ``message`` (why the
+    analytical one stands in). ``profiles``: y (above the bed), u, nu, T, stress_ratio of the solution used."""
 
+    inputs: dict[str, Parameter]
+    solution: str
     numbers: dict
-    error: str | None
-    with_effective_wall_friction: dict | None = None
+    band: dict
+    analytical: dict
+    regime: str | None = None
+    k: float | None = None
+    error: str | None = None
+    message: str = ""
+    band_incomplete: list[str] = field(default_factory=list)
+    profiles: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -176,7 +197,8 @@ class ComparisonReport(Record):
     steady_state: SteadyState
     parameters: dict[str, Parameter]
     measured: dict[str, Measurement]
-    theory: TheoryNumbers
+    theory: Prediction
+    theory_scene: Prediction
     comparisons: list[Comparison]
     profiles: list[ProfileComparison]
     walls: WallCheck | None

@@ -27,31 +27,53 @@ def _steady_lines(steady) -> list[str]:
     return [head, "", f"Drift across the window (tolerance {100 * steady.criterion['tolerance']:g} %): {drifts}."]
 
 
+def _headlines(report: ComparisonReport) -> list[str]:
+    """One sentence per headline verdict, for the report's first lines."""
+    out = []
+    for c in report.comparisons:
+        if c.name not in ("holdup", "flow_rate", "depth_paper"):
+            continue
+        if c.theory is None:
+            out.append(f"- {c.name}: DEM {_fmt(c.dem)}; no theory ({report.theory.error or 'not comparable'}).")
+            continue
+        rel = f"{100 * (c.dem / c.theory - 1):+.0f} %" if c.dem is not None and c.theory else "—"
+        out.append(f"- {c.name}: DEM {_fmt(c.dem)} ± {_fmt(c.dem_stderr, 2)} against {_fmt(c.theory)} ± "
+                   f"{_fmt(c.theory_band, 2)} ({c.theory_solution} solution, measured inputs; DEM {rel}): **{c.verdict}**"
+                   + (f"; with the scene's μ_w {_fmt(c.theory_scene)}: {c.verdict_scene}" if c.theory_scene is not None
+                      else "") + ".")
+    return out
+
+
+def _prediction_lines(title: str, th) -> list[str]:
+    if th.error:
+        return [f"- {title}: **the theory does not apply**: {th.error}"]
+    mark = "" if th.solution == "full" else f" — **analytical stands in**: {th.message}"
+    return [f"- {title}: {th.solution} solution, regime `{th.regime}`, k = {_fmt(th.k)}"
+            f" (μ_w = {_fmt(th.inputs['mu_w'].value)}){mark}"
+            + (f"; band incomplete for {', '.join(th.band_incomplete)}" if th.band_incomplete else "")]
+
+
 def markdown(report: ComparisonReport) -> str:
     p = report.parameters
     steady = report.steady_state
     c = report.criteria
     lines = [f"# surfaceflow verification: scene `{report.scene}` (hash {report.scene_hash})", "",
-             *_steady_lines(steady), "",
-             f"tan θ = {report.tan_theta:.4g}, W = {report.W:g} d. Units: d, ρ_p, g. Verdict: agree when "
-             f"|DEM − theory| ≤ t σ_DEM + {c['model_tolerance']:g} |theory| (t: Student, {c['confidence']:.0%} two-sided, "
-             f"the blocks' degrees of freedom); a profile agrees when ≥ {c['profile_fraction']:.0%} of its independent "
-             "flowing-layer points (one per kernel support) do.", "",
-             "## Theory parameters", "", "| parameter | value | source |", "|---|---|---|"]
-    lines += [f"| {k} | {_fmt(v.value)} | {v.source} |" for k, v in p.items()]
-    th = report.theory
-    if th.error:
-        lines += ["", f"**The theory does not apply:** {th.error}"]
-    else:
-        n = th.numbers
-        lines += ["", f"Theory regime: `{n['regime']}`; k = {_fmt(n['k'])}; dense layer H = {_fmt(n['dense_depth'])} d, "
-                      f"diffuse layer h − H = {_fmt(n['diffuse_depth'])} d."]
-    eff = th.with_effective_wall_friction
+             *_steady_lines(steady), "", *_headlines(report), "",
+             f"tan θ = {report.tan_theta:.4g}, W = {report.W:g} d. Units: d, ρ_p, g. Verdict: agree when the DEM's "
+             f"interval and the theory's band overlap, |DEM − theory| ≤ t σ_DEM + z σ_theory (t: Student, "
+             f"{c['confidence']:.0%} two-sided, the blocks' degrees of freedom; z = {c['theory_z']:.2f}; σ_theory "
+             "propagated from the inputs' uncertainties through the solution); a profile agrees when ≥ "
+             f"{c['profile_fraction']:.0%} of its independent flowing-layer points (one per kernel support) do.", "",
+             "## Theory inputs", "", "| parameter | value | ± (1σ) | source |", "|---|---|---|---|"]
+    lines += [f"| {k} | {_fmt(v.value)} | {_fmt(v.uncertainty, 2)} | {v.source} |" for k, v in p.items()]
+    lines += ["", *_prediction_lines("with the measured inputs", report.theory),
+              *_prediction_lines("with the scene's wall friction", report.theory_scene)]
     lines += ["", "## Global quantities", "",
-              "| quantity | DEM | ± | theory | verdict | theory with measured μ_w" + (f" = {eff['mu_w']:.3g}" if eff else "") + " |",
-              "|---|---|---|---|---|---|"]
-    lines += [f"| {c.name} | {_fmt(c.dem)} | {_fmt(c.dem_stderr, 2)} | {_fmt(c.theory)} | {c.verdict} | "
-              f"{_fmt(c.theory_with_effective_mu_w)} |" for c in report.comparisons]
+              "| quantity | DEM | ± | theory (measured inputs) | ± | verdict | theory (scene μ_w) | ± | verdict | "
+              "analytical |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {c.name} | {_fmt(c.dem)} | {_fmt(c.dem_stderr, 2)} | {_fmt(c.theory)} | {_fmt(c.theory_band, 2)} | "
+              f"{c.verdict} | {_fmt(c.theory_scene)} | {_fmt(c.theory_scene_band, 2)} | {c.verdict_scene or '—'} | "
+              f"{_fmt(c.theory_analytical)} |" for c in report.comparisons]
     lines += ["", "## Profiles (flowing layer, y above the bed y₀)", "", "| profile | points | within bounds | verdict |",
               "|---|---|---|---|"]
     lines += [f"| {q.name} | {q.points} | {_fmt(q.fraction_within, 2)} | {q.verdict} |" for q in report.profiles]
@@ -101,7 +123,9 @@ def figures(report: ComparisonReport, directory: Path) -> list[str]:
             q = profiles[name]
             y = _as_float(q.y_above_bed)
             _band(ax, y, _as_float(q.dem), _as_float(q.dem_stderr), "DEM ± 2σ")
-            ax.plot(_as_float(q.theory), y, "k-", label="theory")
+            theory, band = _as_float(q.theory), _as_float(q.theory_band) if q.theory_band else 0.0
+            ax.plot(theory, y, "k-", label=f"theory ({report.theory.solution}, measured inputs)")
+            ax.fill_betweenx(y, theory - 2 * band, theory + 2 * band, color="0.5", alpha=0.3, lw=0)
             ax.set_xlabel(label)
             ax.set_title(f"{name}: {q.verdict}", fontsize=9)
         axes[0].set_ylabel("y − y₀ (d above the bed)")
@@ -113,7 +137,7 @@ def figures(report: ComparisonReport, directory: Path) -> list[str]:
         q = profiles["stress_ratio"]
         y = _as_float(q.y_above_bed)
         _band(ax, y, _as_float(q.dem), _as_float(q.dem_stderr), "DEM s/σ_yy ± 2σ")
-        ax.plot(_as_float(q.theory), y, "k-", label="theory (analytical)")
+        ax.plot(_as_float(q.theory), y, "k-", label=f"theory ({report.theory.solution})")
         ax.plot(_as_float(profiles["stress_ratio_vs_eq4"].theory), y, "--", color="C1", label="Eq. (4) with DEM p, ν")
         ax.plot(_as_float(profiles["stress_ratio_vs_integral_form"].theory), y, ":", color="C2",
                 label="integral form with DEM p")

@@ -22,6 +22,7 @@ from dem_cases.scene import Scene
 from infra import VERSION
 from infra.errors import InputError
 from infra.files import directory_lock, refuse_links, write_text_atomic
+from liggghts_inputs.collisions import COLLISIONS_FILE, CollisionRecord, run_collisions
 from liggghts_inputs.records import RunRecord
 from liggghts_inputs.run import RUN_FILE, check_ranks, run_scene, sha256_text
 
@@ -32,7 +33,7 @@ from .records import ComparisonReport
 from .report import write_report
 from .store import ParticleStore, ingest_run
 
-STAGES = ("run", "ingest", "coarse-grain", "compare")
+STAGES = ("collide", "run", "ingest", "coarse-grain", "compare")
 
 
 def _file_key(path: Path) -> str:
@@ -76,6 +77,16 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
         write_text_atomic(out / "stages.json", json.dumps(done, indent=1) + "\n")
         progress(f"[{number}/{len(STAGES)}] {name}: {message} ({stages[name]['wall_time_s']:.1f} s)")
 
+    collide_dir = out / "collide"
+    collisions_file = collide_dir / COLLISIONS_FILE
+
+    def do_collide():
+        record = run_collisions(scene, collide_dir)
+        return f"beta0 = {record.beta0('pair'):.3f}, e_n = {record.summary['pair']['normal_restitution']:.3f}"
+
+    stage("collide", scene.scene_hash(), collisions_file, do_collide)
+    collisions = CollisionRecord.read(collisions_file)
+
     run_dir = out / "run"
 
     def do_run():
@@ -115,8 +126,8 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
     stage("coarse-grain", f"{_file_key(store_path)}:{kernel}:{width}:{t_start}", profile_path, do_cg)
 
     start = time.monotonic()
-    progress(f"[4/{len(STAGES)}] compare ...")
-    report = compare(read_profiles(profile_path), **theory)
+    progress(f"[{len(STAGES)}/{len(STAGES)}] compare ...")
+    report = compare(read_profiles(profile_path), **theory, collisions=collisions)
     stages["compare"] = {"status": "done", "wall_time_s": time.monotonic() - start}
     report = report.replace(
         stages={k: {"status": v["status"], "wall_time_s": v["wall_time_s"]} for k, v in stages.items()},
@@ -125,7 +136,7 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
         versions={"surfaceflow": VERSION, "liggghts": record.liggghts_version, "python": platform.python_version(),
                   "numpy": np.__version__, "h5py": h5py.__version__, "platform": platform.platform()})
     written = write_report(report, out)
-    progress(f"[4/{len(STAGES)}] compare: wrote " + ", ".join(written))
+    progress(f"[{len(STAGES)}/{len(STAGES)}] compare: wrote " + ", ".join(written))
     return report
 
 

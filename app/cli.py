@@ -127,6 +127,9 @@ def _build_parser() -> argparse.ArgumentParser:
     compare.add_argument("profiles", help="profile file written by 'surfaceflow coarse-grain'")
     compare.add_argument("-o", "--output", required=True, help="report directory")
     _add_given_theory(compare)
+    compare.add_argument("--collisions", default=None,
+                         help="collisions.json of 'surfaceflow collide' (default: collide/collisions.json beside the "
+                              "profiles, as verify writes it)")
     compare.add_argument("--json", action="store_true", help="print report.json to stdout")
     compare.set_defaults(func=_cmd_compare)
 
@@ -209,7 +212,11 @@ def _in_flags(exc: InputError, flags: dict) -> str:
 
 
 def _add_given_theory(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--e", type=float, default=None, help="theory restitution (default: the scene's e_n)")
+    p.add_argument("--e", type=float, default=None,
+                   help="theory restitution (default: mapped from the particles' e_n, beta0 and friction)")
+    p.add_argument("--e-mapping", default="seed",
+                   help="seed | chialvo-sundaresan | normal: how the particles' restitution and friction map to e "
+                        "(default seed, with beta0 from surfaceflow collide)")
     p.add_argument("--alpha", type=float, default=None, help="bed stress ratio (default: measured from the DEM)")
     p.add_argument("--c", type=float, default=None, help="correlation-length coefficient (default 0.5)")
     p.add_argument("--mu-w", type=float, default=None,
@@ -217,7 +224,7 @@ def _add_given_theory(p: argparse.ArgumentParser) -> None:
 
 
 def _given_theory(args) -> dict:
-    return {"e": args.e, "alpha": args.alpha, "c": args.c, "mu_w": args.mu_w}
+    return {"e": args.e, "alpha": args.alpha, "c": args.c, "mu_w": args.mu_w, "e_mapping": args.e_mapping}
 
 
 def _prediction(params: TheoryParameters, tan_theta) -> dict:
@@ -425,6 +432,16 @@ def _cmd_coarse_grain(args) -> int:
     return 0
 
 
+def _collisions(args):
+    """The collision record for ``compare``: the one named, or verify's beside the profiles, or None."""
+    from liggghts_inputs.collisions import COLLISIONS_FILE, CollisionRecord
+
+    path = Path(args.collisions) if args.collisions else Path(args.profiles).parent / "collide" / COLLISIONS_FILE
+    if args.collisions is None and not path.exists():
+        return None
+    return CollisionRecord.read(path)
+
+
 def _cmd_compare(args) -> int:
     from analysis.coarse_grain import read_profiles
     from analysis.compare import check_inputs, compare
@@ -432,7 +449,7 @@ def _cmd_compare(args) -> int:
     from analysis.verify import summary_lines
 
     check_inputs(**_given_theory(args))
-    report = compare(read_profiles(args.profiles), **_given_theory(args))
+    report = compare(read_profiles(args.profiles), **_given_theory(args), collisions=_collisions(args))
     written = write_report(report, args.output)
     if args.json:
         print(report.to_json(indent=None))

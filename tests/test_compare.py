@@ -1,5 +1,6 @@
 """The comparison with the theory: agreement on profiles built from the theory with known noise, and
 disagreement when the theory is given a wrong parameter on real LIGGGHTS profiles."""
+import functools
 import math
 import tomllib
 from dataclasses import replace
@@ -13,37 +14,51 @@ from analysis.coarse_grain import CoarseGrainResults, read_profiles
 from analysis.compare import compare, per_block_numbers
 from analysis.records import Parameter
 from dem_cases import builtin_scene_text, scene_from_mapping
-from surfaceflow.analytical import solve_analytical
+from surfaceflow.full import sweep_full
 from surfaceflow.parameters import TheoryParameters
 
 DATA = Path(__file__).parent / "data"
 TAN, W, MU_W, BED = 0.62, 57.0, 0.25, 6.0
 
 
+@functools.cache
+def full_solution():
+    sol = sweep_full(TheoryParameters(W=W, mu_w=MU_W), list(np.linspace(0.45, TAN, 6)))[-1]
+    assert sol.success, sol.message
+    return sol
+
+
+@functools.cache
+def built_to_agree():
+    """The comparison of the case built to agree (computed once: each comparison solves the theory
+    fifteen times for its bands)."""
+    return compare(theory_results()[0], e=0.6, c=0.5)
+
+
 def theory_results(noise=0.01, blocks=40, seed=0, drift=0.0):
-    """Profiles that are the theory's (reference set, W = 57) above a static bed at y = BED, with
+    """Profiles that are the full solution's (reference set, W = 57) above a static bed at y = BED, with
     Gaussian noise of relative size ``noise`` per block."""
     data = tomllib.loads(builtin_scene_text("default"))
     data["sidewalls"].update(gap=W, friction=MU_W)
     data["inclination"]["tan_theta"] = TAN
     scene = scene_from_mapping(data)
-    params = TheoryParameters(W=W, mu_w=MU_W)
-    sol = solve_analytical(params, [TAN])
-    prof = sol.profiles(n_dense=400, n_diffuse=100)
-    y = np.arange(0.25, BED + sol.h[0] + 6.0, 0.5)
+    sol = full_solution()
+    order = np.argsort(sol.profiles["y"])
+    prof = {k: v[order] for k, v in sol.profiles.items()}
+    y = np.arange(0.25, BED + sol.depths["paper"] + 6.0, 0.5)
     above = y - BED
     cos = 1 / math.sqrt(1 + TAN ** 2)
 
     def th(values, below):
-        out = np.interp(above, prof.y[0], values[0], right=0.0)
+        out = np.interp(above, prof["y"], values, right=0.0)
         return np.where(above < 0, below, out)
 
-    p = th(prof.p, sol.p_0[0] + 0.6 * cos * (BED - y))
-    ratio = th(prof.stress_ratio, 0.4)
-    fields = {"volume_fraction": th(prof.nu, 0.6), "velocity_x": th(prof.u, 0.0),
-              "granular_temperature": th(prof.T, 0.0), "stress_yy": p, "stress_zz": p, "stress_xx": p,
+    p = th(prof["p"], sol.p_0 + 0.6 * cos * (BED - y))
+    ratio = th(prof["stress_ratio"], 0.4)
+    fields = {"volume_fraction": th(prof["nu"], 0.6), "velocity_x": th(prof["u"], 0.0),
+              "granular_temperature": th(prof["T"], 0.0), "stress_yy": p, "stress_zz": p, "stress_xx": p,
               "shear_stress": ratio * p, "stress_ratio": ratio, "wall_normal_stress": p,
-              "wall_shear_stress": MU_W * p, "wall_friction": np.full(y.shape, MU_W), "wall_slip_velocity": th(prof.u, 0.0)}
+              "wall_shear_stress": MU_W * p, "wall_friction": np.full(y.shape, MU_W), "wall_slip_velocity": th(prof["u"], 0.0)}
     fields["stress_xy"] = -fields["shear_stress"]
     rng = np.random.default_rng(seed)
     # each block is one point of the time series (a frame, in a real run); ``drift`` ramps the velocities
@@ -63,13 +78,14 @@ def theory_results(noise=0.01, blocks=40, seed=0, drift=0.0):
 
 
 def test_agrees_on_a_case_built_to_agree():
-    res, sol = theory_results()
-    report = compare(res, e=0.6, c=0.5)
+    report = built_to_agree()
     verdicts = {c.name: c.verdict for c in report.comparisons}
     for name in ("holdup", "flow_rate", "surface_velocity", "depth_paper", "depth_nu=0.5", "depth_nu=0.1"):
         assert verdicts[name] == "agree", (name, report.comparisons)
     assert report.parameters["alpha"].value == pytest.approx(0.4, abs=0.02)
-    assert report.parameters["mu_w"].source.startswith("scene")
+    assert report.parameters["mu_w"].source.startswith("measured")
+    assert report.theory_scene.inputs["mu_w"].source.startswith("scene") and report.theory.solution == "full"
+    assert all(c.verdict_scene == "agree" for c in report.comparisons if c.name in ("holdup", "flow_rate"))
     profiles = {q.name: q.verdict for q in report.profiles}
     assert profiles["velocity"] == "agree" and profiles["volume_fraction"] == "agree"
     assert report.walls.effective_friction.verdict == "agree"
@@ -81,6 +97,12 @@ def test_a_doubled_wall_friction_disagrees_on_the_case_built_to_agree():
     verdicts = {c.name: c.verdict for c in report.comparisons}
     assert verdicts["holdup"] == "disagree" and verdicts["depth_paper"] == "disagree"
     assert report.parameters["mu_w"] == Parameter(2 * MU_W, "given")
+
+
+def test_a_wrong_restitution_disagrees_on_the_case_built_to_agree():
+    report = compare(theory_results()[0], e=0.95, c=0.5)
+    verdicts = {c.name: c.verdict for c in report.comparisons}
+    assert verdicts["flow_rate"] == "disagree" or report.theory.error  # e = 0.95 leaves no dense layer or a wrong q
 
 
 def test_real_profiles_agree_with_the_measured_wall_friction_and_not_with_twice_it():
@@ -103,25 +125,26 @@ def test_a_drifting_window_gets_no_verdict():
     assert {c.verdict for c in report.comparisons} <= {"not steady", "not comparable"}
     assert {q.verdict for q in report.profiles} == {"not steady"}
     assert report.walls.effective_friction.verdict == "not steady"
-    steady = compare(theory_results()[0], e=0.6, c=0.5)
+    steady = built_to_agree()
     assert steady.steady_state.steady and steady.comparison("holdup").verdict == "agree"
 
 
 def test_errors_come_from_each_numbers_own_series_with_student_t():
     res, _ = theory_results()
-    report = compare(res, e=0.6, c=0.5)
+    report = built_to_agree()
     holdup = report.measured["holdup"]
     x = res.series["holdup"]
     assert holdup.dof is not None and holdup.dof >= 9
     assert holdup.stderr == pytest.approx(np.std(x, ddof=1) / np.sqrt(x.size), rel=0.5)
     c = report.comparison("holdup")
     from scipy.stats import t
-    assert c.bound == pytest.approx(t.ppf(0.975, holdup.dof) * holdup.stderr + 0.15 * abs(c.theory))
+    assert c.bound == pytest.approx(t.ppf(0.975, holdup.dof) * holdup.stderr + 1.959963984540054 * c.theory_band)
+    assert c.theory_band > 0  # alpha's spread over the bed definitions propagates through the full solution
 
 
 def test_profile_verdicts_count_one_point_per_kernel_support():
     res, _ = theory_results()
-    report = compare(res, e=0.6, c=0.5)
+    report = built_to_agree()
     u = report.profile("velocity")
     flowing = int(np.sum(u.in_flowing_layer))
     # heaviside half-width 0.25 on a 0.5 grid: bins of 0.5 d are independent; a lucy half-support of 1 d on

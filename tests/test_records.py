@@ -46,12 +46,9 @@ def test_the_profiles_metadata_round_trips():
 
 
 def test_the_comparison_report_round_trips():
-    from test_compare import theory_results
+    from test_compare import built_to_agree
 
-    from analysis.compare import compare
-
-    res, _ = theory_results()
-    report = compare(res, e=0.6, c=0.5)
+    report = built_to_agree()
     back = ComparisonReport.from_json(report.to_json())
     assert back.to_dict() == report.to_dict()
     assert back.comparison("holdup").verdict == report.comparison("holdup").verdict

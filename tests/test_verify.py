@@ -25,12 +25,14 @@ def test_verify_quick_writes_a_report_that_parses(quick):
     assert result.returncode == 0, result.stderr[-2000:]
     report = json.loads((out / "report.json").read_text())
     assert report["scene"] == "smoke"
-    assert set(report["stages"]) == {"run", "ingest", "coarse-grain", "compare"}
+    assert set(report["stages"]) == {"collide", "run", "ingest", "coarse-grain", "compare"}
     assert report["versions"]["liggghts"].startswith("LIGGGHTS-PUBLIC 3.8")
     assert {c["name"] for c in report["comparisons"]} >= {"holdup", "flow_rate", "depth_paper"}
-    assert all(c["verdict"] in ("agree", "disagree", "not comparable") for c in report["comparisons"])
+    assert all(c["verdict"] in ("agree", "disagree", "not comparable", "not steady") for c in report["comparisons"])
+    assert report["steady_state"]["verdict"] in ("steady", "drifting")
+    assert report["parameters"]["e"]["source"].startswith("mapping 'seed'")
     assert (out / "report.md").read_text().startswith("# surfaceflow verification: scene `smoke`")
-    for stage in ("[1/4] run", "[2/4] ingest", "[3/4] coarse-grain", "[4/4] compare"):
+    for stage in ("[1/5] collide", "[2/5] run", "[3/5] ingest", "[4/5] coarse-grain", "[5/5] compare"):
         assert stage in result.stderr
     assert (out / "particles.h5").exists() and (out / "profiles.h5").exists()
 
@@ -39,7 +41,7 @@ def test_stages_done_with_the_same_inputs_are_reused(quick):
     out, _ = quick
     again = run("verify", "--quick", "-o", str(out))
     assert again.returncode == 0, again.stderr[-2000:]
-    for stage in ("run", "ingest", "coarse-grain"):
+    for stage in ("collide", "run", "ingest", "coarse-grain"):
         assert f"{stage}: reused" in again.stderr
     report = json.loads((out / "report.json").read_text())
     assert report["stages"]["run"]["status"] == "reused"
@@ -47,7 +49,8 @@ def test_stages_done_with_the_same_inputs_are_reused(quick):
 
 @pytest.mark.parametrize("args, field", [(["--mu-w", "-1"], "--mu-w=-1"), (["--e", "2"], "--e=2"), (["--np", "0"], "--np=0"),
                                          (["--width", "-1"], "--width=-1"), (["--kernel", "box"], "--kernel='box'"),
-                                         (["--t-start", "-5"], "--t-start=-5")])
+                                         (["--t-start", "-5"], "--t-start=-5"),
+                                         (["--e-mapping", "walton"], "--e-mapping='walton'")])
 def test_bad_options_are_one_line_exit_2(tmp_path, args, field):
     result = run("verify", "--quick", "-o", str(tmp_path / "v"), *args)
     assert result.returncode == 2

@@ -25,8 +25,8 @@ reference ± its standard error (of two runs: the errors combined; of one run co
 scatter of the blocks' differences, in which the shared noise cancels); for the profiles the root mean
 square over the reference's flowing layer of Δu / u_surface and Δν / max ν, with the rms of its noise.
 
-A setting is acceptable when every headline change is within ``tolerance`` (default ``COST_TOLERANCE`` of :mod:`analysis.criteria`, 3 %, a
-fifth of its 15 % model tolerance) and resolved to it (σ ≤ tolerance: a comparison noisier than
+A setting is acceptable when every headline change is within ``tolerance`` (default ``COST_TOLERANCE``
+of :mod:`analysis.criteria`, 3 %) and resolved to it (σ ≤ tolerance: a comparison noisier than
 the tolerance cannot vouch for a setting), and every profile's rms difference in excess of its noise,
 √(rms² − noise²), is within the tolerance. The recommended setting of a family is its cheapest
 acceptable one, the reference when none is (coarse-graining: the acceptable one with the smallest
@@ -53,10 +53,11 @@ from surfaceflow.analytical import check_dense_layer_exists, solve_analytical, s
 from surfaceflow.parameters import TheoryParameters
 
 from ..coarse_grain import CoarseGrainer, read_profiles
-from ..compare import analytical_numbers, dem_numbers, full_numbers, per_block_numbers
+from ..compare import dem_numbers, per_block_numbers
 from ..criteria import COST_TOLERANCE, SIGMAS
 from ..records import ComparisonReport
 from ..store import ParticleStore
+from ..theory_numbers import analytical_numbers, full_numbers
 from ..verify import verify
 from .errors import HEADLINE, PROFILES, acceptable, number_errors, setting_errors
 from .output import OUTPUTS, write_cost
