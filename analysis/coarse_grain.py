@@ -109,6 +109,28 @@ class CoarseGrainResults:
     series: dict
 
 
+#: quantity of an SI scale → its unit in the theory's units (d, ρ_p, g)
+THEORY_UNITS = {None: "1", "length": "d", "velocity": "(g d)^1/2", "temperature": "g d", "stress": "rho_p g d",
+                "time": "(d/g)^1/2"}
+#: field → what it is (the long_name of its variable)
+LONG_NAMES = {
+    "volume_fraction": "solid volume fraction", "velocity_x": "downslope velocity", "velocity_y": "bed-normal velocity",
+    "velocity_z": "cross-channel velocity", "granular_temperature": "granular temperature",
+    **{f"{kind}stress_{ab}": f"{label}stress {ab} (compressive positive)" for kind, label in
+       (("kinetic_", "kinetic "), ("contact_", "contact "), ("", "")) for ab in ("xx", "yy", "zz", "xy")},
+    "pressure": "pressure (trace of the stress / 3)", "shear_stress": "shear stress s = -stress_xy",
+    "stress_ratio": "stress ratio s / stress_yy", "wall_normal_stress": "sidewall normal stress",
+    "wall_shear_stress": "sidewall shear stress", "wall_friction": "mobilised wall friction",
+    "wall_slip_velocity": "wall slip velocity"}
+
+
+def _cf(quantity, long_name: str, units: DemUnits) -> dict:
+    """CF attributes of a dimensionless variable (``units`` "1", what it is and in which unit of the
+    theory) with the factor to SI beside (``si_scale``, ``si_unit``)."""
+    return {"units": "1", "long_name": f"{long_name}, in {THEORY_UNITS[quantity]}",
+            "si_scale": units.scale(quantity) if quantity else 1.0, "si_unit": SI_UNITS.get(quantity, "")}
+
+
 def total_kinetic_energy(radius, velocity) -> np.ndarray:
     """Σ_i ½ V_i |v_i|² per frame (ρ_p = 1, so the mass is the volume), (F,) for radius (F, N) and
     velocity (F, N, 3)."""
@@ -399,23 +421,33 @@ def write_profiles(results: CoarseGrainResults, store: ParticleStore, path) -> N
         g = h5.create_group("profiles")
         g.attrs.update(results.meta.to_dict())
         y = g.create_dataset("y", data=results.y)
-        y.attrs.update({"si_scale": units.scale("length"), "si_unit": "m"})
+        y.attrs.update({**_cf("length", "height above the base", units), "axis": "Y"})
         y.make_scale("y")
+        blocks = g.create_group("blocks")
+        block = blocks.create_dataset("block", data=np.arange(results.meta.blocks))
+        block.attrs.update({"units": "1", "long_name": "block of consecutive snapshots (time order)"})
+        block.make_scale("block")
         for name, values in results.fields.items():
             quantity = FIELD_UNITS[name]
-            scale = units.scale(quantity) if quantity else 1.0
-            unit = SI_UNITS[quantity] if quantity else ""
-            for suffix, data in (("", values), ("_stderr", results.stderr[name])):
+            for suffix, data, what in (("", values, LONG_NAMES[name]),
+                                       ("_stderr", results.stderr[name], f"standard error of the {LONG_NAMES[name]}")):
                 ds = g.create_dataset(name + suffix, data=data)
-                ds.attrs.update({"si_scale": scale, "si_unit": unit})
+                ds.attrs.update(_cf(quantity, what, units))
                 ds.dims[0].attach_scale(y)
-            g.create_dataset(f"blocks/{name}", data=results.blocks[name]).dims[1].attach_scale(y)
+            g[name].attrs["ancillary_variables"] = f"{name}_stderr"
+            per_block = blocks.create_dataset(name, data=results.blocks[name])
+            per_block.attrs.update(_cf(quantity, f"{LONG_NAMES[name]} of one block", units))
+            per_block.dims[0].attach_scale(block)
+            per_block.dims[1].attach_scale(y)
         t = g.create_dataset("series/time", data=results.series["time"])
-        t.attrs.update({"si_scale": units.scale("time"), "si_unit": "s"})
+        t.attrs.update({**_cf("time", "flow time", units), "axis": "T"})
         t.make_scale("time")
         for name, values in results.series.items():
             if name != "time":
-                g.create_dataset(f"series/{name}", data=values).dims[0].attach_scale(t)
+                ds = g.create_dataset(f"series/{name}", data=values)
+                ds.attrs.update({"units": "1", "long_name": f"{name} (analysis.observables) of "
+                                                            f"{results.meta.series_snapshots} snapshot(s)"})
+                ds.dims[0].attach_scale(t)
 
 
 def read_profiles(path) -> CoarseGrainResults:
@@ -436,4 +468,4 @@ def read_profiles(path) -> CoarseGrainResults:
                                   {k: g["series"][k][()] for k in g["series"]})
 
 
-SI_UNITS = {"velocity": "m s-1", "stress": "Pa", "temperature": "m2 s-2"}
+SI_UNITS = {"length": "m", "velocity": "m s-1", "stress": "Pa", "temperature": "m2 s-2", "time": "s"}
