@@ -53,6 +53,10 @@ PASS1 = ("mass", "momentum_x", "momentum_y", "momentum_z")
 PASS2 = ("kinetic_xx", "kinetic_yy", "kinetic_zz", "kinetic_xy",
          "contact_xx", "contact_yy", "contact_zz", "contact_xy")
 WALL = ("wall_normal", "wall_shear", "slip_mass", "slip_momentum")
+#: Per-frame sums on the y–z grid (kernel points in y × cells of ``MAP_CELL`` d in z), by particle centre.
+MAP = ("map_mass", "map_momentum_x", "map_momentum_y", "map_momentum_z", "map_kinetic")
+#: width of the cross-channel cells of the y–z maps, d (the channel is cut into round(W / MAP_CELL) cells)
+MAP_CELL = 1.0
 #: Frames coarse-grained together: the per-call overhead of numpy is shared by a batch, whose
 #: arrays (BATCH × N particles) stay small.
 BATCH = 4
@@ -71,8 +75,38 @@ FIELD_UNITS = {  # field → quantity of its SI scale (DemUnits)
 }
 
 
+def spanwise_covariance(maps: dict) -> dict:
+    """The mass-weighted covariance across z of the cell velocities of the y–z maps, ab → (..., n):
+    Σ_z M_z (u_a,z − ū_a)(u_b,z − ū_b) / Σ_z M_z with ū the row's mean; what the spanwise variation of
+    the mean velocity (the wall slip makes u depend on z) adds to velocity fluctuations taken about u(y)."""
+    m = maps["map_mass"]
+    total = m.sum(axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = {c: np.where(m > 0, maps[f"map_momentum_{c}"] / m, 0.0) for c in "xyz"}
+        mean = {c: np.where(total > 0, maps[f"map_momentum_{c}"].sum(axis=-1) / total, 0.0) for c in "xyz"}
+        return {a + b: np.where(total > 0, np.sum(m * (u[a] - mean[a][..., None]) * (u[b] - mean[b][..., None]),
+                                                  axis=-1) / total, 0.0)
+                for a, b in ("xx", "yy", "zz", "xy")}
+
+
+def map_fields(maps: dict) -> dict:
+    """u and T on the y–z grid from (averaged) map sums: u = momentum / mass, T = (Σ V|v|² / M − |u|²)/3,
+    about the time-mean u(y, z) when the sums are time averages; NaN where no particle was."""
+    m = maps["map_mass"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = {c: np.where(m > 0, maps[f"map_momentum_{c}"] / m, np.nan) for c in "xyz"}
+        T = np.where(m > 0, (maps["map_kinetic"] / m - (u["x"] ** 2 + u["y"] ** 2 + u["z"] ** 2)) / 3.0, np.nan)
+    return {"velocity_x": u["x"], "granular_temperature": T, "mass": m}
+
+
 def derive_fields(s: dict, area: float, length: float) -> dict:
-    """Fields from (time- or block-) averaged primitive sums, arrays over the grid."""
+    """Fields from (time- or block-) averaged primitive sums, arrays over the grid. With the y–z map
+    sums (``MAP``) in ``s``, the kinetic sums are taken about the local mean velocity u(y, z): the
+    parallel-axis identity Σ m|v − u(y)|² = Σ m|v − u(y, z)|² + Σ_z M_z |u(y, z) − u(y)|² removes the
+    spanwise variation of u from T and the kinetic stress."""
+    if "map_mass" in s:
+        cov = spanwise_covariance(s)
+        s = {**s, **{f"kinetic_{ab}": s[f"kinetic_{ab}"] - s["mass"] * cov[ab] for ab in cov}}
     with np.errstate(divide="ignore", invalid="ignore"):
         mass = s["mass"]
         out = {"volume_fraction": mass / area}
@@ -99,7 +133,8 @@ class CoarseGrainResults:
     """y (n,); fields and stderr: name → (n,); blocks: name → (n_blocks, n), the field of each
     block (for the errors of anything derived from the profiles); meta: how they were averaged and
     from what (:class:`analysis.records.ProfilesMeta`); series: the DEM's numbers as time series over
-    the window, name → (G,) with "time" (:func:`observable_series`)."""
+    the window, name → (G,) with "time" (:func:`observable_series`); maps: the y–z maps of u and T
+    (:func:`map_fields`), (n, cells) each, with "z" (cells,), the cell centres."""
 
     y: np.ndarray
     fields: dict
@@ -107,6 +142,7 @@ class CoarseGrainResults:
     blocks: dict
     meta: ProfilesMeta
     series: dict
+    maps: dict
 
 
 #: quantity of an SI scale → its unit in the theory's units (d, ρ_p, g)
@@ -156,7 +192,8 @@ def observable_series(y, sums: dict, kinetic_energy, time, area: float, length: 
     m = 1
     while True:
         g = frames // m
-        grouped = derive_fields({k: v[:g * m].reshape(g, m, -1).mean(axis=1) for k, v in sums.items()}, area, length)
+        grouped = derive_fields({k: v[:g * m].reshape(g, m, *v.shape[1:]).mean(axis=1) for k, v in sums.items()},
+                                area, length)
         rows = [measure(y, {k: f[i] for k, f in grouped.items()}, tan_theta, W) for i in range(g)]
         complete = all(r.get(k) is not None for r in rows for k in wanted)
         if complete or frames // (2 * m) < MIN_SERIES_POINTS:
@@ -225,6 +262,26 @@ class CoarseGrainer:
         values = np.concatenate([np.ones((1,) + radius.shape), np.moveaxis(velocity, -1, 0)])
         sums = accumulate(index, weight, values, n)
         return dict(zip(PASS1, sums))
+
+    @staticmethod
+    def accumulate_map(kernel: Kernel, position, radius, velocity, width_z: float, cells: int) -> dict:
+        """Mass, momentum and Σ V|v|² on the y–z grid, (F, n_points, cells) each: the kernel's point
+        weights in y (the bin of the centre for heaviside), cells of width_z / cells in z."""
+        y = position[..., 1]
+        n = kernel.y.size
+        if kernel.name == "heaviside":
+            k = np.floor((y - kernel.y[0]) / kernel.spacing + 0.5).astype(np.int64)[..., None]
+            inside = (k >= 0) & (k < n)
+            index, weight = np.where(inside, k, 0), np.where(inside, 1.0 / kernel.spacing, 0.0)
+        else:
+            index, weight = kernel.point_weights(y)
+        cell = np.clip((position[..., 2] / width_z * cells).astype(np.int64), 0, cells - 1)
+        flat = index * cells + cell[..., None]
+        volume = (4.0 * np.pi / 3.0) * radius ** 3
+        values = np.stack([volume, volume * velocity[..., 0], volume * velocity[..., 1], volume * velocity[..., 2],
+                           volume * np.sum(velocity * velocity, axis=-1)])
+        sums = accumulate(flat, weight, values, n * cells)
+        return dict(zip(MAP, sums.reshape(len(MAP), radius.shape[0], n, cells)))
 
     @staticmethod
     def accumulate_second_pass(kernel: Kernel, position, radius, velocity, mean_velocity,
@@ -327,17 +384,21 @@ class CoarseGrainer:
         self._kernel = Kernel(self.kernel_name, self.width, 0.0, float(edges[:, 1].max()) + 1.0)
         self._has_walls = "wall_force_lo" in store.elements
         self._z_periodic = store.run.sidewalls == "none"
+        self._map_cells = max(1, int(round(self._width_z / MAP_CELL)))
 
     def _first_pass(self) -> dict:
         """Mass and momentum sums per frame, (frames, n); the grid is then cut a support above the
         highest particle (the box is at least as tall as the insertion region)."""
-        first = {name: [] for name in PASS1}
+        first = {name: [] for name in PASS1 + MAP}
         kinetic = []
         for start, stop in self._batches(self._selected):
             fr = self._frames(start, stop, BASE_ELEMENTS)
             for name, v in self.accumulate_first_pass(self._kernel, fr["position"], fr["radius"], fr["velocity"]).items():
                 first[name].append(v)
             kinetic.append(total_kinetic_energy(fr["radius"], fr["velocity"]))
+            for name, v in self.accumulate_map(self._kernel, fr["position"], fr["radius"], fr["velocity"],
+                                               self._width_z, self._map_cells).items():
+                first[name].append(v)
         first = {name: np.concatenate(v) for name, v in first.items()}
         self._kinetic_energy = np.concatenate(kinetic)
         occupied = np.flatnonzero(first["mass"].max(axis=0) > 0)
@@ -403,7 +464,9 @@ class CoarseGrainer:
             width_z=self._width_z, source=str(self.store.path), scene_hash=str(provenance["scene_hash"]),
             scene_toml=str(provenance["scene_toml"]), run_json=self.store.run.to_json(indent=None),
             series_snapshots=group)
-        return CoarseGrainResults(self._kernel.y.copy(), fields, stderr, per_block, meta, observables)
+        maps = map_fields({k: series[k].mean(axis=0) for k in MAP})
+        maps["z"] = (np.arange(self._map_cells) + 0.5) * self._width_z / self._map_cells
+        return CoarseGrainResults(self._kernel.y.copy(), fields, stderr, per_block, meta, observables, maps)
 
 
 def write_profiles(results: CoarseGrainResults, store: ParticleStore, path) -> None:
@@ -414,7 +477,8 @@ def write_profiles(results: CoarseGrainResults, store: ParticleStore, path) -> N
     ``/profiles/<field>`` and ``/profiles/<field>_stderr`` (n,), dimensionless, with attributes
     ``si_scale`` (multiply to get SI) and ``si_unit``; ``/profiles/blocks/<field>`` (blocks, n);
     ``/profiles/series/<number>`` (G,) the DEM's numbers as time series against ``/profiles/series/time``
-    (a dimension scale), each point ``series_snapshots`` snapshots.
+    (a dimension scale), each point ``series_snapshots`` snapshots; ``/profiles/yz/{velocity_x,
+    granular_temperature}`` (n, cells) against ``/profiles/y`` and ``/profiles/yz/z``.
     """
     units = DemUnits(store.diameter, store.density, store.gravity)
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
@@ -439,6 +503,16 @@ def write_profiles(results: CoarseGrainResults, store: ParticleStore, path) -> N
             per_block.attrs.update(_cf(quantity, f"{LONG_NAMES[name]} of one block", units))
             per_block.dims[0].attach_scale(block)
             per_block.dims[1].attach_scale(y)
+        yz = g.create_group("yz")
+        z = yz.create_dataset("z", data=results.maps["z"])
+        z.attrs.update({**_cf("length", "distance from the z = 0 sidewall (cell centre)", units), "axis": "Z"})
+        z.make_scale("z")
+        for name, quantity, what in (("velocity_x", "velocity", "downslope velocity u(y, z)"),
+                                     ("granular_temperature", "temperature", "granular temperature about u(y, z)")):
+            ds = yz.create_dataset(name, data=results.maps[name])
+            ds.attrs.update(_cf(quantity, what, units))
+            ds.dims[0].attach_scale(y)
+            ds.dims[1].attach_scale(z)
         t = g.create_dataset("series/time", data=results.series["time"])
         t.attrs.update({**_cf("time", "flow time", units), "axis": "T"})
         t.make_scale("time")
@@ -465,7 +539,7 @@ def read_profiles(path) -> CoarseGrainResults:
         names = [k for k in g if k in FIELD_UNITS]
         return CoarseGrainResults(g["y"][()], {k: g[k][()] for k in names}, {k: g[k + "_stderr"][()] for k in names},
                                   {k: g["blocks"][k][()] for k in names}, meta,
-                                  {k: g["series"][k][()] for k in g["series"]})
+                                  {k: g["series"][k][()] for k in g["series"]}, {k: g["yz"][k][()] for k in g["yz"]})
 
 
 SI_UNITS = {"length": "m", "velocity": "m s-1", "stress": "Pa", "temperature": "m2 s-2", "time": "s"}

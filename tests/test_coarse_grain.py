@@ -149,3 +149,32 @@ def test_autocorrelation_time_of_an_ar1_series():
         x[i] = a * x[i - 1] + noise[i]
     expected = 0.5 * (1 + a) / (1 - a)  # τ_int = 1/2 + Σ a^k = (1 + a) / (2 (1 − a))
     assert integrated_autocorrelation_time(x) == pytest.approx(expected, rel=0.1)
+
+
+@pytest.mark.parametrize("kernel, width", [("heaviside", 0.5), ("lucy", 1.0)])
+def test_a_spanwise_shear_is_not_counted_as_temperature(tmp_path, kernel, width):
+    # u = S (z - W/2) across the channel, no dependence on y, Maxwellian fluctuations of T = 0.04: T about
+    # u(y) alone would be 0.04 + S² var(z)/3 = 0.04 + 0.04 (W = 8: var(z) = 64/12)
+    rng = np.random.default_rng(11)
+    S = math.sqrt(0.12 / (64 / 12))
+    frames = []
+    for _ in range(24):
+        pos = rng.uniform([0.5, 1.0, 0.5], [7.5, 19.0, 7.5], (2000, 3))
+        vel = 0.2 * rng.standard_normal((2000, 3))
+        vel[:, 0] += S * (pos[:, 2] - 4.0)
+        frames.append({"position": pos, "velocity": vel})
+    res = profiles(tmp_path, frames, (8, 24, 8), kernel=kernel, width=width)
+    inside = (res.y > 3.0) & (res.y < 17.0)
+    T, T_err = res.fields["granular_temperature"][inside], res.stderr["granular_temperature"][inside]
+    # the cells of 1 d keep a little of the shear inside them: S² (1 d)²/12 / 3 = 0.0006
+    assert np.mean(T) == pytest.approx(0.04 + S ** 2 / 36, rel=0.03)
+    assert np.all(np.abs(T - 0.04 - S ** 2 / 36) < 5 * T_err + 2e-3)
+    nu = res.fields["volume_fraction"][inside]
+    np.testing.assert_allclose(res.fields["kinetic_stress_xx"][inside], nu * (0.04 + S ** 2 / 12), rtol=0.1)
+    # the y–z map shows the shear: u(z) across the cells, and T about it
+    maps, z = res.maps, res.maps["z"]
+    rows = (res.y > 3.0) & (res.y < 17.0)
+    u_z = np.nanmean(maps["velocity_x"][rows], axis=0)
+    centre = np.clip(z, 0.75, 7.25)  # the particles of the edge cells lie in [0.5, 1] and [7, 7.5]
+    np.testing.assert_allclose(u_z, S * (centre - 4.0), atol=0.02)
+    assert np.nanmean(maps["granular_temperature"][rows]) == pytest.approx(0.04 + S ** 2 / 36, rel=0.05)

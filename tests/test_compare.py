@@ -69,12 +69,12 @@ def theory_results(noise=0.01, blocks=40, seed=0, drift=0.0):
     mean = {k: v.mean(axis=0) for k, v in per_block.items()}
     stderr = {k: v.std(axis=0, ddof=1) / math.sqrt(blocks) for k, v in per_block.items()}
     meta = profiles_meta(scene, blocks=blocks, kernel="heaviside", width=0.25, grid_spacing=0.5)
-    blocked = CoarseGrainResults(y, mean, stderr, per_block, meta, {})
+    blocked = CoarseGrainResults(y, mean, stderr, per_block, meta, {}, {})
     rows = per_block_numbers(blocked, TAN, W)
     series = {k: np.array([np.nan if r.get(k) is None else r[k] for r in rows]) for k in rows[0]}
     series["time"] = np.arange(blocks, dtype=float)
     series["kinetic_energy"] = np.array([0.5 * np.sum(b * b) for b in per_block["velocity_x"]])
-    return CoarseGrainResults(y, mean, stderr, per_block, meta, series), sol
+    return CoarseGrainResults(y, mean, stderr, per_block, meta, series, {}), sol
 
 
 def test_agrees_on_a_case_built_to_agree():

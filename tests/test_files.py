@@ -50,3 +50,11 @@ def test_the_time_series_open_against_time(profile_file):
     ds = xr.open_dataset(path, engine="h5netcdf", group="profiles/series")
     assert ds["flow_rate"].dims == ("time",) and ds["time"].attrs["axis"] == "T"
     np.testing.assert_allclose(ds["flow_rate"].values, results.series["flow_rate"], equal_nan=True)
+
+
+def test_the_yz_maps_open_with_both_coordinates(profile_file):
+    path, results = profile_file
+    ds = xr.open_dataset(path, engine="h5netcdf", group="profiles/yz")
+    assert ds["velocity_x"].dims == ("y", "z") and ds["granular_temperature"].dims == ("y", "z")
+    np.testing.assert_allclose(ds["z"].values, results.maps["z"])
+    assert ds["z"].attrs["axis"] == "Z" and "about u(y, z)" in ds["granular_temperature"].attrs["long_name"]
