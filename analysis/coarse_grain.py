@@ -53,6 +53,9 @@ PASS1 = ("mass", "momentum_x", "momentum_y", "momentum_z")
 PASS2 = ("kinetic_xx", "kinetic_yy", "kinetic_zz", "kinetic_xy",
          "contact_xx", "contact_yy", "contact_zz", "contact_xy")
 WALL = ("wall_normal", "wall_shear", "slip_mass", "slip_momentum")
+#: Per-frame sums of the particles touching a sidewall, by the kernel's point weights: the wall contacts'
+#: zz stress Σ F_z (z_i − z_wall), the walls' y-force, and the mass and momentum of the contact points.
+WALL_CONTACT = ("wall_contact_zz", "wall_force_y", "contact_slip_mass", "contact_slip_momentum")
 #: Per-frame sums on the y–z grid (kernel points in y × cells of ``MAP_CELL`` d in z), by particle centre.
 MAP = ("map_mass", "map_momentum_x", "map_momentum_y", "map_momentum_z", "map_kinetic")
 #: width of the cross-channel cells of the y–z maps, d (the channel is cut into round(W / MAP_CELL) cells)
@@ -71,7 +74,8 @@ FIELD_UNITS = {  # field → quantity of its SI scale (DemUnits)
     "stress_xx": "stress", "stress_yy": "stress", "stress_zz": "stress", "stress_xy": "stress",
     "pressure": "stress", "shear_stress": "stress", "stress_ratio": None,
     "wall_normal_stress": "stress", "wall_shear_stress": "stress", "wall_friction": None,
-    "wall_slip_velocity": "velocity",
+    "wall_slip_velocity": "velocity", "wall_contact_slip_velocity": "velocity", "wall_shear_stress_y": "stress",
+    "wall_contact_stress_zz": "stress", "stress_zz_with_walls": "stress",
 }
 
 
@@ -125,6 +129,11 @@ def derive_fields(s: dict, area: float, length: float) -> dict:
             out["wall_shear_stress"] = s["wall_shear"] / (2.0 * length)
             out["wall_friction"] = np.where(s["wall_normal"] > 0, s["wall_shear"] / s["wall_normal"], np.nan)
             out["wall_slip_velocity"] = np.where(s["slip_mass"] > 0, s["slip_momentum"] / s["slip_mass"], np.nan)
+            out["wall_contact_slip_velocity"] = np.where(s["contact_slip_mass"] > 0,
+                                                         s["contact_slip_momentum"] / s["contact_slip_mass"], np.nan)
+            out["wall_shear_stress_y"] = s["wall_force_y"] / (2.0 * length)
+            out["wall_contact_stress_zz"] = s["wall_contact_zz"] / area
+            out["stress_zz_with_walls"] = out["stress_zz"] + out["wall_contact_stress_zz"]
     return out
 
 
@@ -157,7 +166,11 @@ LONG_NAMES = {
     "pressure": "pressure (trace of the stress / 3)", "shear_stress": "shear stress s = -stress_xy",
     "stress_ratio": "stress ratio s / stress_yy", "wall_normal_stress": "sidewall normal stress",
     "wall_shear_stress": "sidewall shear stress", "wall_friction": "mobilised wall friction",
-    "wall_slip_velocity": "wall slip velocity"}
+    "wall_slip_velocity": "mass-weighted centre velocity of the particles touching a wall",
+    "wall_contact_slip_velocity": "sliding velocity of the wall contact points, v_x -+ R omega_y",
+    "wall_shear_stress_y": "sidewall y-force on the particles per wall area (both walls averaged)",
+    "wall_contact_stress_zz": "zz stress of the particle-wall contacts (branch from the centre to the wall)",
+    "stress_zz_with_walls": "stress zz with the particle-wall contacts"}
 
 
 def _cf(quantity, long_name: str, units: DemUnits) -> dict:
@@ -246,6 +259,8 @@ class CoarseGrainer:
                                ("wall_force_lo", "force"), ("wall_force_hi", "force")):
             if name in raw:
                 frames[name] = d.from_si(quantity, raw[name])
+        if "angular_velocity" in raw:  # s⁻¹ → (g/d)^½
+            frames["angular_velocity"] = raw["angular_velocity"] * d.scale("time")
         return frames
 
     @staticmethod
@@ -264,17 +279,40 @@ class CoarseGrainer:
         return dict(zip(PASS1, sums))
 
     @staticmethod
+    def point_weights(kernel: Kernel, y):
+        """(index, weight) of point quantities at heights y (..., N): the kernel's, or for heaviside
+        1/(2w) in the bin of the point."""
+        if kernel.name != "heaviside":
+            return kernel.point_weights(y)
+        k = np.floor((y - kernel.y[0]) / kernel.spacing + 0.5).astype(np.int64)[..., None]
+        inside = (k >= 0) & (k < kernel.y.size)
+        return np.where(inside, k, 0), np.where(inside, 1.0 / kernel.spacing, 0.0)
+
+    @staticmethod
+    def accumulate_wall_contacts(kernel: Kernel, position, radius, velocity, angular_velocity, lo, hi,
+                                 width_z: float) -> dict:
+        """Sums of ``WALL_CONTACT``, (F, n_points) each: Σ F_z (z_i − z_wall) of the particle–wall contacts
+        (their branch from the particle centre to the wall, compressive positive), Σ F_y of the walls on
+        the particles, and the mass and x-momentum of the contact points of the particles touching a
+        wall, v_x − R ω_y at z = 0 and v_x + R ω_y at z = W."""
+        index, weight = CoarseGrainer.point_weights(kernel, position[..., 1])
+        z = position[..., 2]
+        on_lo = np.abs(lo).sum(axis=-1) > 0
+        on_hi = np.abs(hi).sum(axis=-1) > 0
+        mass = (4.0 * np.pi / 3.0) * radius ** 3
+        contact_u = np.where(on_lo, velocity[..., 0] - radius * angular_velocity[..., 1], 0.0) + np.where(
+            on_hi, velocity[..., 0] + radius * angular_velocity[..., 1], 0.0)
+        touching = (on_lo | on_hi).astype(float)
+        values = np.stack([lo[..., 2] * z + hi[..., 2] * (z - width_z), lo[..., 1] + hi[..., 1],
+                           touching * mass, mass * contact_u])
+        return dict(zip(WALL_CONTACT, accumulate(index, weight, values, kernel.y.size)))
+
+    @staticmethod
     def accumulate_map(kernel: Kernel, position, radius, velocity, width_z: float, cells: int) -> dict:
         """Mass, momentum and Σ V|v|² on the y–z grid, (F, n_points, cells) each: the kernel's point
         weights in y (the bin of the centre for heaviside), cells of width_z / cells in z."""
-        y = position[..., 1]
         n = kernel.y.size
-        if kernel.name == "heaviside":
-            k = np.floor((y - kernel.y[0]) / kernel.spacing + 0.5).astype(np.int64)[..., None]
-            inside = (k >= 0) & (k < n)
-            index, weight = np.where(inside, k, 0), np.where(inside, 1.0 / kernel.spacing, 0.0)
-        else:
-            index, weight = kernel.point_weights(y)
+        index, weight = CoarseGrainer.point_weights(kernel, position[..., 1])
         cell = np.clip((position[..., 2] / width_z * cells).astype(np.int64), 0, cells - 1)
         flat = index * cells + cell[..., None]
         volume = (4.0 * np.pi / 3.0) * radius ** 3
@@ -419,8 +457,8 @@ class CoarseGrainer:
 
     def _second_pass(self, mean_velocity: np.ndarray) -> dict:
         """Kinetic, contact and wall sums per frame, (frames, n), about ``mean_velocity``."""
-        names = PASS2 + (WALL if self._has_walls else ())
-        walls = ["wall_force_lo", "wall_force_hi"] if self._has_walls else []
+        names = PASS2 + (WALL + WALL_CONTACT if self._has_walls else ())
+        walls = ["wall_force_lo", "wall_force_hi", "angular_velocity"] if self._has_walls else []
         second = {name: [] for name in names}
         for start, stop in self._batches(self._selected):
             fr = self._frames(start, stop, BASE_ELEMENTS + walls)
@@ -428,6 +466,10 @@ class CoarseGrainer:
                 self._kernel, fr["position"], fr["radius"], fr["velocity"], mean_velocity,
                 contacts=self._contacts(start, stop, self._length, self._width_z, self._z_periodic),
                 walls=(fr["wall_force_lo"], fr["wall_force_hi"]) if self._has_walls else None)
+            if self._has_walls:
+                sums.update(self.accumulate_wall_contacts(self._kernel, fr["position"], fr["radius"], fr["velocity"],
+                                                          fr["angular_velocity"], fr["wall_force_lo"],
+                                                          fr["wall_force_hi"], self._width_z))
             for name in names:
                 second[name].append(sums[name])
         return {name: np.concatenate(v) for name, v in second.items()}

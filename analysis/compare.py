@@ -144,11 +144,12 @@ def _alpha(dem: dict, errors: dict) -> Parameter:
 def theory_inputs(scene, dem: dict, errors: dict, e=None, alpha=None, c=None, mu_w=None,
                   e_mapping: str = DEFAULT_MAPPING, collisions: CollisionRecord | None = None) -> dict[str, Parameter]:
     """The theory's e, α, c and μ_w for a DEM case, each given (exact) or from its source with its
-    uncertainty: e mapped, α and μ_w (the effective wall friction) measured, c the paper's."""
-    eff = dem.get("effective_wall_friction")
-    measured_mu = (Parameter(eff, "measured: effective wall friction, integral of tau_w over integral of sigma_w "
-                                  "above the bed", errors["effective_wall_friction"].stderr
-                             if "effective_wall_friction" in errors else 0.0) if eff else
+    uncertainty: e mapped, α and μ_w (∫τ_w/∫σ_yy, the theory's form of the wall term) measured, c the
+    paper's."""
+    on_p = dem.get("wall_friction_on_p")
+    measured_mu = (Parameter(on_p, "measured: integral of tau_w over integral of sigma_yy above the bed (the "
+                                   "theory's wall term is mu_w p, p = sigma_yy)", errors["wall_friction_on_p"].stderr
+                             if "wall_friction_on_p" in errors else 0.0) if on_p else
                    Parameter(None, "measured: no wall forces in this run"))
     chosen = {"e": mapped_restitution(scene, e_mapping, collisions), "alpha": _alpha(dem, errors),
               "c": Parameter(TheoryParameters().c, "the paper's reference value"), "mu_w": measured_mu}
@@ -274,18 +275,27 @@ def _walls(results: CoarseGrainResults, dem: dict, errors: dict, mu_w: float) ->
         effective_friction=Comparison(name="effective_wall_friction", dem=eff, dem_stderr=error.stderr if error else None,
                                       theory=mu_w, bound=bound, verdict=verdict),
         slip_ratio=SlipRatio(dem=dem.get("slip_ratio"), dem_stderr=slip.stderr if slip else None,
-                             meaning="mass-weighted wall slip velocity over the mean velocity in the flowing layer"))
+                             meaning="mass-weighted wall slip velocity over the mean velocity in the flowing layer"),
+        numbers={k: _measurement(dem.get(k), errors.get(k)) for k in
+                 ("wall_friction_on_p", "janssen_ratio", "wall_weight_share", "contact_slip_ratio")},
+        z_balance=_balance(dem, errors, "z_balance_residual",
+                           "integral of sigma_zz with the particle-wall contacts over integral of sigma_w, minus 1"))
 
 
-def _momentum_balance(dem: dict, errors: dict) -> MomentumBalance:
-    res, error = dem.get("momentum_residual"), errors.get("momentum_residual")
+def _balance(dem: dict, errors: dict, name: str, meaning: str) -> MomentumBalance:
+    """A conservation check: the residual ``name`` agrees when within t σ + ``MOMENTUM_TOLERANCE``."""
+    res, error = dem.get(name), errors.get(name)
     statistical = _t(error.dof) * error.stderr if error is not None else 0.0
     verdict = "not comparable" if res is None else (
         "agree" if abs(res) <= statistical + MOMENTUM_TOLERANCE else "disagree")
     return MomentumBalance(residual=res, stderr=error.stderr if error else None, tolerance=MOMENTUM_TOLERANCE,
-                           verdict=verdict,
-                           meaning="(s(y_0) - sin(theta) * holdup + (2/W) * integral of tau_w) / (sin(theta) * holdup); "
-                                   "it checks the bookkeeping of the coarse-grained stresses, not the theory")
+                           verdict=verdict, meaning=meaning)
+
+
+def _momentum_balance(dem: dict, errors: dict) -> MomentumBalance:
+    return _balance(dem, errors, "momentum_residual",
+                    "(s(y_0) - sin(theta) * holdup + (2/W) * integral of tau_w) / (sin(theta) * holdup); it checks the "
+                    "bookkeeping of the coarse-grained stresses, not the theory")
 
 
 def steady_window(results: CoarseGrainResults) -> SteadyState:

@@ -85,7 +85,18 @@ def measure(y, fields, tan_theta, W):
     if "wall_shear_stress" in fields:
         wall = _integral_above(y, fields["wall_shear_stress"], y0)
         normal = _integral_above(y, fields["wall_normal_stress"], y0)
+        p_integral = _integral_above(y, fields["stress_yy"], y0)
         out["effective_wall_friction"] = wall / normal if normal > 0 else None
+        # the theory's wall term is mu_w p with p = sigma_yy: the friction it needs is tau_w over sigma_yy
+        out["wall_friction_on_p"] = wall / p_integral if p_integral > 0 else None
+        out["janssen_ratio"] = normal / p_integral if p_integral > 0 else None
+        # the share of the weight above the bed the walls carry (their y-force; cos θ ∫ν dy is the weight)
+        cos = 1.0 / math.sqrt(1 + tan_theta ** 2)
+        out["wall_weight_share"] = (2.0 / W) * _integral_above(y, fields["wall_shear_stress_y"], y0) / (
+            cos * out["holdup"]) if out["holdup"] > 0 else None
+        # z-momentum across the channel: the zz stress with the wall contacts against the wall normal stress
+        zz = _integral_above(y, fields["stress_zz_with_walls"], y0)
+        out["z_balance_residual"] = zz / normal - 1.0 if normal > 0 else None
         # depth-averaged x-momentum (Eq. 1 from y_0 up): s(y_0) = sin θ ∫ν dy − (2/W) ∫ τ_w dy
         out["momentum_residual"] = (s0 - weight + 2.0 * wall / W) / weight if weight > 0 else None
         flowing = (y > y0) & (y < y_s)
@@ -93,6 +104,10 @@ def measure(y, fields, tan_theta, W):
         ok = np.isfinite(slip) & (uu > 0)
         out["slip_ratio"] = (float(np.sum(slip[ok] * nu[flowing][ok]) / np.sum(uu[ok] * nu[flowing][ok]))
                              if ok.any() else None)
+        contact = fields["wall_contact_slip_velocity"][flowing]
+        ok = np.isfinite(contact) & (uu > 0)
+        out["contact_slip_ratio"] = (float(np.sum(contact[ok] * nu[flowing][ok]) / np.sum(uu[ok] * nu[flowing][ok]))
+                                     if ok.any() else None)
     else:
         out["momentum_residual"] = (s0 - weight) / weight if weight > 0 else None
     return out

@@ -161,23 +161,28 @@ class SlipRatio(Record):
 
 
 @dataclass(frozen=True)
-class WallCheck(Record):
-    """Is the sidewall friction one fully mobilised Coulomb coefficient on p?"""
-
-    friction_profile: ProfileComparison
-    normal_stress_vs_pressure: ProfileComparison
-    stress_zz_vs_stress_yy: ProfileComparison
-    effective_friction: Comparison
-    slip_ratio: SlipRatio
-
-
-@dataclass(frozen=True)
 class MomentumBalance(Record):
     residual: float | None
     stderr: float | None
     tolerance: float
     verdict: str
     meaning: str
+
+
+@dataclass(frozen=True)
+class WallCheck(Record):
+    """Is the sidewall friction one fully mobilised Coulomb coefficient on p? ``numbers``: the friction
+    the theory's wall term needs, ∫τ_w/∫σ_yy (``wall_friction_on_p``), the Janssen ratio ∫σ_w/∫σ_yy, the
+    share of the weight the walls carry, the contact points' slip over the mean velocity
+    (``contact_slip_ratio``); ``z_balance``: ∫σ_zz (with the wall contacts) against ∫σ_w above the bed."""
+
+    friction_profile: ProfileComparison
+    normal_stress_vs_pressure: ProfileComparison
+    stress_zz_vs_stress_yy: ProfileComparison
+    effective_friction: Comparison
+    slip_ratio: SlipRatio
+    numbers: dict[str, Measurement] = field(default_factory=dict)
+    z_balance: MomentumBalance | None = None
 
 
 @dataclass(frozen=True)

@@ -87,7 +87,15 @@ def markdown(report: ComparisonReport) -> str:
                   f"({_fmt(walls.friction_profile.fraction_within, 2)} of points within bounds)",
                   f"- wall normal stress against σ_yy (the theory's p): {walls.normal_stress_vs_pressure.verdict}",
                   f"- σ_zz against σ_yy: {walls.stress_zz_vs_stress_yy.verdict}",
-                  f"- wall slip velocity / mean velocity in the flowing layer: {_fmt(walls.slip_ratio.dem)}"]
+                  f"- wall slip velocity / mean velocity in the flowing layer: {_fmt(walls.slip_ratio.dem)} (centres), "
+                  f"{_fmt(walls.numbers['contact_slip_ratio'].value)} (contact points, v_x ∓ R ω_y)",
+                  f"- the friction the theory's wall term μ_w p needs, ∫τ_w dy / ∫σ_yy dy: "
+                  f"{_fmt(walls.numbers['wall_friction_on_p'].value)} ± {_fmt(walls.numbers['wall_friction_on_p'].stderr, 2)}"
+                  " (this is the measured μ_w the theory is given)",
+                  f"- Janssen ratio ∫σ_w / ∫σ_yy: {_fmt(walls.numbers['janssen_ratio'].value)}; share of the weight "
+                  f"above the bed carried by the walls: {_fmt(walls.numbers['wall_weight_share'].value)}",
+                  f"- z-balance, ∫σ_zz (with the wall contacts) / ∫σ_w − 1: {_fmt(walls.z_balance.residual)} ± "
+                  f"{_fmt(walls.z_balance.stderr, 2)}: **{walls.z_balance.verdict}**"]
     mb = report.momentum_balance
     lines += ["", f"Depth-averaged x-momentum balance (Eq. 1 with the measured wall shear): residual {_fmt(mb.residual)} "
                   f"± {_fmt(mb.stderr, 2)} of the weight: **{mb.verdict}** (tolerance {mb.tolerance:g}).", ""]

@@ -40,7 +40,8 @@ def write_run(path, frames, box, walls="frictional", contacts=None, steady_since
         pos = UNITS.to_si("length", np.asarray(fr["position"], float))
         vel = UNITS.to_si("velocity", np.asarray(fr["velocity"], float))
         radius = UNITS.to_si("length", np.asarray(fr.get("radius", np.full(n, 0.5)), float))
-        table = np.column_stack([np.arange(1, n + 1), np.ones(n), pos, vel, np.zeros((n, 3)), radius,
+        omega = np.asarray(fr.get("omega", np.zeros((n, 3))), float) / UNITS.scale("time")
+        table = np.column_stack([np.arange(1, n + 1), np.ones(n), pos, vel, omega, radius,
                                  np.zeros((n, 3))]
                                 + ([UNITS.to_si("force", fr["wall_lo"]), UNITS.to_si("force", fr["wall_hi"])]
                                    if has_walls else []))

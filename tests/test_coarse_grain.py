@@ -178,3 +178,52 @@ def test_a_spanwise_shear_is_not_counted_as_temperature(tmp_path, kernel, width)
     centre = np.clip(z, 0.75, 7.25)  # the particles of the edge cells lie in [0.5, 1] and [7, 7.5]
     np.testing.assert_allclose(u_z, S * (centre - 4.0), atol=0.02)
     assert np.nanmean(maps["granular_temperature"][rows]) == pytest.approx(0.04 + S ** 2 / 36, rel=0.05)
+
+
+def chains_across_the_channel(F=2.0, L=4, W=4, layers=(2.5, 3.5, 4.5)):
+    """Columns of W touching particles from wall to wall (z = 0.5 .. W − 0.5), each pushed by both
+    walls with F and pushing its neighbours with F: the exact z-balance of a channel at rest."""
+    pos, lo, hi, pairs = [], [], [], []
+    for y in layers:
+        for x in np.arange(L) + 0.5:
+            first = len(pos)
+            for k in range(W):
+                pos.append((x, y, k + 0.5))
+                lo.append((0.0, 0.0, F) if k == 0 else (0.0, 0.0, 0.0))
+                hi.append((0.0, 0.0, -F) if k == W - 1 else (0.0, 0.0, 0.0))
+            pairs += [(first + k, first + k + 1) for k in range(W - 1)]
+    pos = np.array(pos)
+    i, j = np.array(pairs).T
+    contacts = {"i": i, "j": j, "force": np.tile([0.0, 0.0, -F], (len(i), 1)), "periodic": np.zeros(len(i))}
+    frame = {"position": pos, "velocity": np.zeros_like(pos), "wall_lo": np.array(lo), "wall_hi": np.array(hi)}
+    return frame, contacts
+
+
+def test_the_wall_contacts_close_the_zz_stress_on_the_wall_normal_stress(tmp_path):
+    frame, contacts = chains_across_the_channel()
+    res = profiles(tmp_path, [frame] * 4, (4, 8, 4), contacts=[contacts] * 4)
+    f = res.fields
+    rows = (res.y > 2.0) & (res.y < 5.0)
+    # particle contacts alone carry F (W − 1) per column, the wall contacts the missing F (two half-diameter branches)
+    np.testing.assert_allclose(f["stress_zz"][rows], 0.75 * f["stress_zz_with_walls"][rows], rtol=1e-9)
+    np.testing.assert_allclose(f["stress_zz_with_walls"][rows], f["wall_normal_stress"][rows], rtol=1e-9)
+    assert np.all(f["wall_normal_stress"][rows] > 0)
+
+
+def test_particles_rolling_on_the_walls_do_not_slide_at_their_contact_points(tmp_path):
+    # a layer touching each wall, moving at u = 1: rolling (v_x ∓ R ω_y = 0 at the contact) on z = 0,
+    # sliding at the full speed (ω = 0) on z = W
+    n = 16
+    x = np.arange(n) * 0.25 + 0.1
+    pos = np.concatenate([np.column_stack([x, np.full(n, 3.5), np.full(n, 0.5)]),
+                          np.column_stack([x, np.full(n, 3.5), np.full(n, 3.5)])])
+    vel = np.tile([1.0, 0.0, 0.0], (2 * n, 1))
+    omega = np.zeros((2 * n, 3))
+    omega[:n, 1] = 1.0 / 0.5  # ω_y = u / R on the z = 0 wall
+    lo, hi = np.zeros((2 * n, 3)), np.zeros((2 * n, 3))
+    lo[:n, 2], hi[n:, 2] = 1.0, -1.0
+    frame = {"position": pos, "velocity": vel, "omega": omega, "wall_lo": lo, "wall_hi": hi}
+    res = profiles(tmp_path, [frame] * 4, (4, 8, 4))
+    row = np.argmin(np.abs(res.y - 3.5))
+    assert res.fields["wall_slip_velocity"][row] == pytest.approx(1.0, rel=1e-9)  # the centres all move at 1
+    assert res.fields["wall_contact_slip_velocity"][row] == pytest.approx(0.5, rel=1e-9)  # half of them roll

@@ -58,7 +58,9 @@ def theory_results(noise=0.01, blocks=40, seed=0, drift=0.0):
     fields = {"volume_fraction": th(prof["nu"], 0.6), "velocity_x": th(prof["u"], 0.0),
               "granular_temperature": th(prof["T"], 0.0), "stress_yy": p, "stress_zz": p, "stress_xx": p,
               "shear_stress": ratio * p, "stress_ratio": ratio, "wall_normal_stress": p,
-              "wall_shear_stress": MU_W * p, "wall_friction": np.full(y.shape, MU_W), "wall_slip_velocity": th(prof["u"], 0.0)}
+              "wall_shear_stress": MU_W * p, "wall_friction": np.full(y.shape, MU_W), "wall_slip_velocity": th(prof["u"], 0.0),
+              "wall_contact_slip_velocity": th(prof["u"], 0.0), "wall_shear_stress_y": np.zeros(y.shape),
+              "stress_zz_with_walls": p}
     fields["stress_xy"] = -fields["shear_stress"]
     rng = np.random.default_rng(seed)
     # each block is one point of the time series (a frame, in a real run); ``drift`` ramps the velocities
