@@ -3,8 +3,9 @@
 ``summary.h5``: the group ``/cases`` holds one dataset per column, one row per done case (label,
 directory, tan_theta, W, mu_w (the particle–wall friction), e_n, friction; the DEM's holdup, depths,
 flow rate, surface velocity, effective wall friction and measured alpha, each with ``<name>_stderr``;
-the analytical and the full theory's holdup, depth (ν = 0.1 convention) and q, with the comparison's
-parameters: e = e_n, α measured, c = 0.5, μ_w the particle–wall friction). Figures: q against tan θ per
+the analytical and the full theory's holdup, depth (ν = 0.1 convention) and q of the case's own report,
+with its measured inputs (e mapped, α and μ_w measured, c = 0.5), and ``theory_error`` where the theory
+does not apply). Figures: q against tan θ per
 W (Fig. 2 style), h/W against q/W^{5/2} (Fig. 3 style) and, where some case does not flow, tan θ_stop
 against W (Fig. 4 style); written atomically.
 """
@@ -19,8 +20,7 @@ from dem_cases.campaign import Campaign
 from infra.errors import InvalidParameter
 from infra.files import atomic_path
 from infra.plotting import new_figure, save_figure
-from surfaceflow.analytical import NO_FLOW, solve_analytical, stopping_angle
-from surfaceflow.full import solve_full
+from surfaceflow.analytical import solve_analytical, stopping_angle
 from surfaceflow.parameters import TheoryParameters
 
 from .campaign import case_state
@@ -30,23 +30,16 @@ MEASURED = ("holdup", "flow_rate", "surface_velocity", "depth_nu=0.5", "depth_nu
             "effective_wall_friction", "alpha")
 
 
-def _theory(p: dict, W: float, tan_theta: float) -> dict:
-    """Analytical and full predictions with the comparison's parameters; {} where the theory does not
-    apply (e.g. a measured α out of range, k ≤ α)."""
-    out = {}
-    try:
-        params = TheoryParameters(e=p["e"], alpha=p["alpha"], c=p["c"], mu_w=p["mu_w"], W=W)
-        sol = solve_analytical(params, [tan_theta])
-        out.update(analytical_holdup=float(sol.holdup[0]), analytical_q=float(sol.q[0]),
-                   analytical_depth=float(sol.depth_at_volume_fraction(0.1)[0]))
-        if sol.regime[0] == NO_FLOW:  # the full problem has no stopping criterion: Eq. (24) decides
-            out.update(full_holdup=0.0, full_q=0.0, full_depth=0.0)
-            return out
-        full = solve_full(params, tan_theta)
-        if full.success:
-            out.update(full_holdup=full.holdup, full_q=full.q, full_depth=full.depths["nu=0.1"])
-    except InvalidParameter:
-        pass
+def _theory(report: ComparisonReport) -> dict:
+    """The report's own predictions (measured inputs): the full solution's holdup, depth (ν = 0.1) and q
+    where it was the comparator, the analytical solution's beside; NaN where the theory does not apply,
+    with the reason in ``theory_error``."""
+    th = report.theory
+    full = th.numbers if th.solution == "full" else {}
+    out = {"theory_error": th.error or ""}
+    for prefix, numbers in (("analytical", th.analytical), ("full", full)):
+        out.update({f"{prefix}_holdup": numbers.get("holdup"), f"{prefix}_q": numbers.get("flow_rate"),
+                    f"{prefix}_depth": numbers.get("depth_nu=0.1")})
     return out
 
 
@@ -63,7 +56,7 @@ def summary_rows(campaign: Campaign, root: Path) -> list[dict]:
         for name in MEASURED:
             m = report.measured.get(name, Measurement(None, None))
             row[name], row[f"{name}_stderr"] = m.value, m.stderr
-        row.update(_theory({k: v.value for k, v in report.parameters.items()}, row["W"], row["tan_theta"]))
+        row.update(_theory(report))
         rows.append(row)
     return rows
 

@@ -544,11 +544,15 @@ def _cmd_campaign_summary(args) -> int:
     campaign = _campaign_of(args.directory)
     written = write_summary(campaign, Path(args.directory))
     rows = summary_rows(campaign, Path(args.directory))
+    def num(row, key):
+        value = row.get(key)
+        return float("nan") if value is None else value
+
     print(f"{'case':36s} {'holdup':>8} {'theory':>8} {'full':>8} {'q':>9} {'theory':>9} {'full':>9} {'mu_w eff':>8}")
     for r in rows:
-        print(f"{r['label']:36s} {r['holdup'] or float('nan'):8.3f} {r.get('analytical_holdup', float('nan')):8.3f} "
-              f"{r.get('full_holdup', float('nan')):8.3f} {r['flow_rate']:9.3f} {r.get('analytical_q', float('nan')):9.3f} "
-              f"{r.get('full_q', float('nan')):9.3f} {r['effective_wall_friction'] or float('nan'):8.3f}")
+        print(f"{r['label']:36s} {num(r, 'holdup'):8.3f} {num(r, 'analytical_holdup'):8.3f} {num(r, 'full_holdup'):8.3f} "
+              f"{num(r, 'flow_rate'):9.3f} {num(r, 'analytical_q'):9.3f} {num(r, 'full_q'):9.3f} "
+              f"{num(r, 'effective_wall_friction'):8.3f}")
     print(f"wrote {args.directory}/{{{','.join(written)}}}")
     return 0
 

@@ -5,6 +5,7 @@ A campaign TOML::
     name = "scaling"
     base = "default"                  # a built-in scene (names only: no paths)
     combine = "grid"                  # or "zip" (axes of equal length, taken together)
+    drop = ["numerics.initial_state"] # optional: fields of the base left at their defaults
     [overrides.numerics]              # optional: fields changed for every case
     flow_time = 200.0
     [[axes]]
@@ -60,7 +61,7 @@ def _label_value(value) -> str:
 
 def campaign_from_mapping(data: dict) -> Campaign:
     """Validate a parsed campaign TOML; every fault is one ``InputError`` line naming the key."""
-    allowed = {"name", "base", "combine", "overrides", "axes"}
+    allowed = {"name", "base", "combine", "overrides", "axes", "drop"}
     for key in data:
         if key not in allowed:
             raise InputError(f"unknown campaign key {key!r}{_nearest(key, allowed)}")
@@ -74,6 +75,15 @@ def campaign_from_mapping(data: dict) -> Campaign:
     if combine not in COMBINATIONS:
         raise InputError(f"combine={combine!r}: expected one of {', '.join(COMBINATIONS)}")
     scene_data = tomllib.loads(builtin_scene_text(base))
+    drop = data.get("drop", [])
+    if not isinstance(drop, list):
+        raise InputError("drop: expected a list of scene fields (section.key)")
+    for field in drop:
+        section, _, key = str(field).partition(".")
+        if section not in SCHEMA or key not in SCHEMA[section]:
+            options = [f"{s}.{k}" for s in SCHEMA for k in SCHEMA[s]]
+            raise InputError(f"drop: {field!r} is not a scene field{_nearest(str(field), options)}")
+        scene_data.get(section, {}).pop(key, None)
     overrides = data.get("overrides", {})
     if not isinstance(overrides, dict):
         raise InputError("overrides: expected tables [overrides.<section>]")
