@@ -35,7 +35,7 @@ from infra.files import directory_lock, write_text_atomic
 from infra.plotting import new_figure, save_figure
 from infra.records import Record
 
-from .render import CONTACT_MODEL, _materials, _num
+from .render import CONTACT_MODEL, _materials, _num, soft_particles
 from .run import liggghts_command
 from .thermo import failure_reason, liggghts_version
 from .timestep import hertz_time, stable_timestep
@@ -111,7 +111,7 @@ def render_collisions(scene: Scene) -> tuple[str, dict]:
     length_y = SPACING * d * (len(impacts) + 1)
     z_pair = 3.0 * d
     lines = [f"# surfaceflow: binary collisions of scene {scene.name} (its contact model and materials)",
-             "atom_style granular", "atom_modify map array", "boundary f f f", "newton off",
+             "atom_style granular", "atom_modify map array", "boundary f f f", "newton off", *soft_particles(scene),
              "communicate single vel yes", "units si",
              f"region box block {_num(-2 * d)} {_num(2 * d)} 0.0 {_num(length_y)} 0.0 {_num(6 * d)} units box",
              f"create_box {2 if has_walls else 1} box", f"neighbor {_num(0.25 * d)} bin", "neigh_modify delay 0",

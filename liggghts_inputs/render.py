@@ -148,6 +148,12 @@ def plan_run(scene: Scene) -> RunPlan:
 SOFT_PARTICLES_BELOW = 5e6
 
 
+def soft_particles(scene: Scene) -> list[str]:
+    """The ``soft_particles yes`` a Young's modulus below ``SOFT_PARTICLES_BELOW`` needs, or nothing."""
+    return (["# material.youngs_modulus < 5e6 Pa: LIGGGHTS refuses softer particles in SI units unless told",
+             "soft_particles yes"] if scene["material.youngs_modulus"] < SOFT_PARTICLES_BELOW else [])
+
+
 def _header(scene: Scene, plan: RunPlan, stage: str) -> list[str]:
     walls = scene["sidewalls.kind"]
     return [
@@ -161,8 +167,7 @@ def _header(scene: Scene, plan: RunPlan, stage: str) -> list[str]:
         + "; y: fixed floor, shrink-wrapped top so no particle leaves through it",
         "boundary p fm " + ("p" if walls == "none" else "f"),
         "newton off",
-        *(["# material.youngs_modulus < 5e6 Pa: LIGGGHTS refuses softer particles in SI units unless told",
-           "soft_particles yes"] if scene["material.youngs_modulus"] < SOFT_PARTICLES_BELOW else []),
+        *soft_particles(scene),
         "communicate single vel yes",
         "units si",
         "# split the box along the periodic flow direction only (LIGGGHTS.md: the one split that scales)",

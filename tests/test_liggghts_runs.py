@@ -95,6 +95,12 @@ def _long_smoke(tmp_path):
     return path
 
 
+def descendants(pid: int) -> list[int]:
+    """Every process below ``pid`` (only this test's LIGGGHTS is killed, never another run's)."""
+    children = [int(c) for c in subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout.split()]
+    return children + [d for c in children for d in descendants(c)]
+
+
 def test_a_killed_liggghts_is_reported_failed(tmp_path):
     scene_file = _long_smoke(tmp_path)
     out = tmp_path / "run"
@@ -105,7 +111,7 @@ def test_a_killed_liggghts_is_reported_failed(tmp_path):
         time.sleep(0.2)
     time.sleep(0.5)
     assert json.loads((out / "run.json").read_text())["status"] == "running"
-    pids = subprocess.run(["pgrep", "-f", "liggghts -in flow.in"], capture_output=True, text=True).stdout.split()
+    pids = [pid for pid in descendants(cli.pid) if b"liggghts" in Path(f"/proc/{pid}/cmdline").read_bytes()]
     assert pids
     for pid in pids:
         os.kill(int(pid), signal.SIGKILL)
