@@ -121,3 +121,20 @@ def test_profile_files_that_are_not_ours_are_refused(tmp_path):
         h5["data"] = [1, 2]
     with pytest.raises(InputError, match="not a surfaceflow profile file"):
         read_profiles(tmp_path / "y.h5")
+
+
+def test_an_independent_h5md_reader_reads_the_store(tmp_path):
+    pyh5md = pytest.importorskip("pyh5md", reason="pyh5md is in the test extras")
+    run, frames = small_run(tmp_path)
+    ingest_run(run, tmp_path / "p.h5")
+    f = pyh5md.File(str(tmp_path / "p.h5"), "r")
+    try:
+        group = f.particles_group("all")
+        position = pyh5md.element(group, "position")
+        np.testing.assert_allclose(position.value[1], UNITS.to_si("length", frames[1]["position"]), rtol=1e-9)
+        assert position.value.attrs["unit"] == "m" and list(position.step[:]) == [0, 1000, 2000]
+        np.testing.assert_allclose(pyh5md.element(group, "velocity").value[2],
+                                   UNITS.to_si("velocity", frames[2]["velocity"]), rtol=1e-9)
+        assert pyh5md.element(group["box"], "edges").value.shape == (3, 3)
+    finally:
+        f.close()
