@@ -112,6 +112,13 @@ def _build_parser() -> argparse.ArgumentParser:
     ingest.add_argument("-o", "--output", required=True, help="particle store, e.g. particles.h5")
     ingest.set_defaults(func=_cmd_ingest)
 
+    export = sub.add_parser("export", help="particle store -> snapshots OVITO opens (LAMMPS dump or extended XYZ)")
+    export.add_argument("store", help="particle store written by 'surfaceflow ingest'")
+    export.add_argument("-o", "--output", required=True, help="directory for snapshots.dump or snapshots.xyz")
+    export.add_argument("--format", default="lammps-dump", help="lammps-dump | extxyz (default lammps-dump)")
+    export.add_argument("--frames", default=None, help="an index or start:stop[:step] (default: all)")
+    export.set_defaults(func=_cmd_export)
+
     cg = sub.add_parser("coarse-grain", help="particle store -> profiles against y with standard errors")
     cg.add_argument("store", help="particle store written by 'surfaceflow ingest'")
     cg.add_argument("-o", "--output", required=True, help="profile file, e.g. profiles.h5")
@@ -415,6 +422,16 @@ def _cmd_ingest(args) -> int:
         print(f"surfaceflow: warning: {problem}", file=sys.stderr)
     print(f"wrote {args.output}: {report.frames} snapshots of {report.particles} particles, "
           f"{report.contacts} contacts")
+    return 0
+
+
+def _cmd_export(args) -> int:
+    from analysis.export import export
+    from analysis.store import ParticleStore
+
+    with ParticleStore(args.store) as store:
+        name = export(store, args.output, args.format, args.frames)
+    print(f"wrote {args.output}/{name}")
     return 0
 
 
