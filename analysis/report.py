@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dem_cases.units import DemUnits
 from infra.files import write_text_atomic
 from infra.plotting import new_figure, save_figure
 
@@ -59,6 +60,7 @@ def markdown(report: ComparisonReport) -> str:
     c = report.criteria
     lines = [f"# surfaceflow verification: scene `{report.scene}` (hash {report.scene_hash})", "",
              *_steady_lines(steady), "", *_headlines(report), "",
+             "![the flow](flow_snapshot.png)", "", "![DEM profiles against the theory](profiles.png)", "",
              f"tan θ = {report.tan_theta:.4g}, W = {report.W:g} d. Units: d, ρ_p, g. Verdict: agree when the DEM's "
              f"interval and the theory's band overlap, |DEM − theory| ≤ t σ_DEM + z σ_theory (t: Student, "
              f"{c['confidence']:.0%} two-sided, the blocks' degrees of freedom; z = {c['theory_z']:.2f}; σ_theory "
@@ -180,3 +182,52 @@ def write_report(report: ComparisonReport, directory) -> list[str]:
     report.write(directory / "report.json")
     write_text_atomic(directory / "report.md", markdown(report))
     return ["report.json", "report.md", *figures(report, directory)]
+
+
+def flow_figures(results, store, directory) -> list[str]:
+    """Pictures of the flow itself: the last snapshot of the window (``flow_snapshot.png``: the particles as
+    discs of their radius coloured by downslope velocity, seen through the z = 0 sidewall (those within
+    2 d of it) and in a cross-section (those within 1 d of the middle of the period)), and the y–z maps
+    of u and T (``yz_maps.png``); ``results`` the coarse-grained profiles, ``store`` their particle store."""
+    from matplotlib.collections import EllipseCollection
+
+    directory = Path(directory)
+    k = store.time.size - 1
+    units = store_units(store)
+    fr = store.frames(k, k + 1, ["position", "velocity", "radius"])
+    pos, vel, rad = (units.from_si(q, fr[n][0]) for n, q in (("position", "length"), ("velocity", "velocity"),
+                                                              ("radius", "length")))
+    length, width = results.meta.length, results.meta.width_z
+    height = float(pos[:, 1].max()) + 1
+    size = (min(14.0, 2.5 + 0.3 * (length + width)), min(12.0, 1.5 + 0.3 * height))
+    fig, (side, cross) = new_figure(1, 2, figsize=size, width_ratios=[length, width])
+    umax = float(np.percentile(vel[:, 0], 99)) or 1.0
+    for ax, sel, (a, b), title in ((side, pos[:, 2] < 2.0, (0, 1), "seen through the z = 0 wall (z < 2 d)"),
+                                   (cross, np.abs(pos[:, 0] - 0.5 * length) < 1.0, (2, 1),
+                                    "cross-section (|x − L/2| < 1 d)")):
+        discs = EllipseCollection(2 * rad[sel], 2 * rad[sel], np.zeros(sel.sum()), units="xy",
+                                  offsets=pos[sel][:, [a, b]], offset_transform=ax.transData, cmap="viridis",
+                                  array=vel[sel, 0], clim=(0.0, umax), linewidths=0)
+        ax.add_collection(discs)
+        ax.set_xlim(0, length if a == 0 else width)
+        ax.set_ylim(0, height)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (d)" if a == 0 else "z (d)")
+        ax.set_title(title, fontsize=9)
+    side.set_ylabel("y (d)")
+    fig.colorbar(discs, ax=cross, label="u (downslope velocity, (g d)$^{1/2}$)")
+    fig.suptitle(f"snapshot at t = {units.from_si('time', store.time[k]):.1f} (d/g)$^{{1/2}}$")
+    written = [save_figure(fig, directory / "flow_snapshot.png")]
+    maps = results.maps
+    fig, axes = new_figure(1, 2, figsize=(10, 5), sharey=True)
+    for ax, name, label in zip(axes, ("velocity_x", "granular_temperature"), ("u, (g d)$^{1/2}$", "T about u(y, z), g d")):
+        mesh = ax.pcolormesh(maps["z"], results.y, maps[name], shading="nearest", cmap="viridis")
+        fig.colorbar(mesh, ax=ax, label=label)
+        ax.set_xlabel("z (d)")
+    axes[0].set_ylabel("y (d)")
+    written.append(save_figure(fig, directory / "yz_maps.png"))
+    return written
+
+
+def store_units(store) -> DemUnits:
+    return DemUnits(store.diameter, store.density, store.gravity)

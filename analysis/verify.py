@@ -30,7 +30,7 @@ from .coarse_grain import CoarseGrainer, check_settings, read_profiles, write_pr
 from .compare import check_inputs, compare
 from .kernels import DEFAULT_KERNEL
 from .records import ComparisonReport
-from .report import write_report
+from .report import flow_figures, write_report
 from .store import ParticleStore, ingest_run
 
 STAGES = ("collide", "run", "ingest", "coarse-grain", "compare")
@@ -52,7 +52,7 @@ def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = DEFAULT_KERNE
     out = Path(out_dir)
     with directory_lock(out):
         refuse_links(out, ["particles.h5", "profiles.h5", "report.json", "report.md", "stages.json",
-                           "profiles.png", "stress_ratio.png", "wall_friction.png"])
+                           "profiles.png", "stress_ratio.png", "wall_friction.png", "flow_snapshot.png", "yz_maps.png"])
         return _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progress)
 
 
@@ -127,7 +127,8 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
 
     start = time.monotonic()
     progress(f"[{len(STAGES)}/{len(STAGES)}] compare ...")
-    report = compare(read_profiles(profile_path), **theory, collisions=collisions)
+    results = read_profiles(profile_path)
+    report = compare(results, **theory, collisions=collisions)
     stages["compare"] = {"status": "done", "wall_time_s": time.monotonic() - start}
     report = report.replace(
         stages={k: {"status": v["status"], "wall_time_s": v["wall_time_s"]} for k, v in stages.items()},
@@ -136,6 +137,8 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
         versions={"surfaceflow": VERSION, "liggghts": record.liggghts_version, "python": platform.python_version(),
                   "numpy": np.__version__, "h5py": h5py.__version__, "platform": platform.platform()})
     written = write_report(report, out)
+    with ParticleStore(store_path) as store:
+        written += flow_figures(results, store, out)
     progress(f"[{len(STAGES)}/{len(STAGES)}] compare: wrote " + ", ".join(written))
     return report
 

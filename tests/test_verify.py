@@ -35,6 +35,14 @@ def test_verify_quick_writes_a_report_that_parses(quick):
     for stage in ("[1/5] collide", "[2/5] run", "[3/5] ingest", "[4/5] coarse-grain", "[5/5] compare"):
         assert stage in result.stderr
     assert (out / "particles.h5").exists() and (out / "profiles.h5").exists()
+    for name in ("profiles.png", "flow_snapshot.png", "yz_maps.png", "wall_friction.png"):
+        if name == "profiles.png" and not report["profiles"]:
+            continue  # no theory to draw the profiles against
+        png = (out / name).read_bytes()
+        width, height = int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and width > 300 and height > 300, name
+    md = (out / "report.md").read_text()
+    assert "![the flow](flow_snapshot.png)" in md and md.lower().index("steady") < md.index("## Theory inputs")
 
 
 def test_stages_done_with_the_same_inputs_are_reused(quick):
