@@ -133,7 +133,7 @@ def figures(report: ComparisonReport, directory: Path) -> list[str]:
             q = profiles[name]
             y = _as_float(q.y_above_bed)
             _band(ax, y, _as_float(q.dem), _as_float(q.dem_stderr), "DEM ± 2σ")
-            theory, band = _as_float(q.theory), _as_float(q.theory_band) if q.theory_band else 0.0
+            theory, band = _as_float(q.theory), _as_float(q.theory_band) if len(q.theory_band) else 0.0
             ax.plot(theory, y, "k-", label=f"theory ({report.theory.solution}, measured inputs)")
             ax.fill_betweenx(y, theory - 2 * band, theory + 2 * band, color="0.5", alpha=0.3, lw=0)
             ax.set_xlabel(label)

@@ -14,8 +14,10 @@ from analysis.coarse_grain import CoarseGrainResults, read_profiles
 from analysis.compare import compare, per_block_numbers
 from analysis.records import Parameter
 from dem_cases import builtin_scene_text, scene_from_mapping
+from liggghts_inputs.collisions import CollisionRecord
 from surfaceflow.full import sweep_full
 from surfaceflow.parameters import TheoryParameters
+from surfaceflow.restitution import effective_restitution
 
 DATA = Path(__file__).parent / "data"
 TAN, W, MU_W, BED = 0.62, 57.0, 0.25, 6.0
@@ -39,6 +41,7 @@ def theory_results(noise=0.01, blocks=40, seed=0, drift=0.0):
     """Profiles that are the full solution's (reference set, W = 57) above a static bed at y = BED, with
     Gaussian noise of relative size ``noise`` per block."""
     data = tomllib.loads(builtin_scene_text("default"))
+    data["numerics"].pop("initial_state", None)  # another gap: not the stored pile's scene
     data["sidewalls"].update(gap=W, friction=MU_W)
     data["inclination"]["tan_theta"] = TAN
     scene = scene_from_mapping(data)
@@ -107,16 +110,32 @@ def test_a_wrong_restitution_disagrees_on_the_case_built_to_agree():
     assert verdicts["flow_rate"] == "disagree" or report.theory.error  # e = 0.95 leaves no dense layer or a wrong q
 
 
-def test_real_profiles_agree_with_the_measured_wall_friction_and_not_with_twice_it():
-    res = read_profiles(DATA / "default_profiles.h5")  # coarse-grained from a real LIGGGHTS run of `default`
-    first = compare(res)
-    eff = first.walls.effective_friction.dem
-    assert 0.05 < eff < first.parameters["mu_w"].value  # the walls do not mobilise their friction
-    assert first.momentum_balance.verdict == "agree"  # the coarse-grained stresses balance the weight
-    good = {c.name: c.verdict for c in compare(res, mu_w=eff).comparisons}
-    bad = {c.name: c.verdict for c in compare(res, mu_w=2 * eff).comparisons}
-    assert good["holdup"] == "agree" and good["depth_paper"] == "agree"
-    assert bad["holdup"] == "disagree" and bad["depth_paper"] == "disagree"
+@functools.cache
+def real(mu_w=None):
+    """The comparison of the profiles of a real LIGGGHTS run of `default` (its stored verify output)."""
+    collisions = CollisionRecord.read(DATA / "default_collisions.json")
+    return compare(read_profiles(DATA / "default_profiles.h5"), mu_w=mu_w, collisions=collisions), collisions
+
+
+def test_real_profiles_a_steady_window_inputs_from_their_sources_and_closed_balances():
+    report, collisions = real()
+    assert report.steady_state.steady and all(abs(d.relative) <= 0.02 for d in report.steady_state.drift.values())
+    e = report.parameters["e"]
+    assert e.value == pytest.approx(effective_restitution("seed", 0.9, 0.5, collisions.beta0()), rel=1e-12)
+    assert e.source.startswith("mapping 'seed'") and 0 < e.uncertainty < 0.05
+    assert report.parameters["mu_w"].source.startswith("measured: integral of tau_w over integral of sigma_yy")
+    assert report.theory.solution == "full" and report.theory_scene.solution == "full"
+    assert report.momentum_balance.verdict == "agree"  # the coarse-grained stresses balance the weight
+    # the walls mobilise less than their friction, and the theory with the scene's μ_w is too shallow
+    assert report.walls.effective_friction.verdict == "disagree" and report.walls.effective_friction.dem < 0.3
+    assert report.comparison("holdup").verdict_scene == "disagree"
+
+
+def test_real_profiles_agree_on_holdup_and_depth_with_the_measured_inputs_and_not_with_twice_the_wall_friction():
+    report, _ = real()
+    assert report.comparison("holdup").verdict == "agree" and report.comparison("depth_paper").verdict == "agree"
+    doubled, _ = real(mu_w=2 * report.parameters["mu_w"].value)
+    assert doubled.comparison("holdup").verdict == "disagree" and doubled.comparison("depth_paper").verdict == "disagree"
 
 
 def test_a_drifting_window_gets_no_verdict():

@@ -31,6 +31,11 @@ def test_golden_inputs(name):
     rendered = render(get_scene(name))
     for stage, text in (("prepare", rendered.prepare), ("flow", rendered.flow)):
         path = GOLDEN / name / f"{stage}.in"
+        if text is None:  # the flow starts from a stored state: nothing to prepare
+            if UPDATE:
+                path.unlink(missing_ok=True)
+            assert not path.exists(), f"{path}: the scene starts from a stored state"
+            continue
         if UPDATE:
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(text)
@@ -40,7 +45,7 @@ def test_golden_inputs(name):
 @pytest.mark.parametrize("name", builtin_scene_names())
 def test_only_allowed_commands_and_no_free_text(name):
     rendered = render(get_scene(name))
-    for text in (rendered.prepare, rendered.flow):
+    for text in filter(None, (rendered.prepare, rendered.flow)):
         for line in commands(text):
             assert line.split()[0] in ALLOWED_COMMANDS, line
             assert "$" not in line and "&" not in line and "#" not in line, line

@@ -37,7 +37,7 @@ def test_builtin_scenes_include_smoke_and_default_and_all_load():
 def test_builtin_sizes():
     assert 100 <= size_pile(get_scene("smoke")).particles <= 200
     default = get_scene("default")
-    assert 4000 <= size_pile(default).particles <= 6000
+    assert 8000 <= size_pile(default).particles <= 9000
     assert default["sidewalls.gap"] == 10.0
 
 
@@ -97,7 +97,7 @@ def test_depth_is_sized_from_the_theory_when_not_given():
     assert theory.mu_w == pytest.approx(0.5 * 0.3)
     h = float(solve_analytical(theory, [0.65]).h[0])
     assert size.source == "theory" and size.predicted_flowing_depth == pytest.approx(h)
-    assert size.depth == pytest.approx(2.0 + h + 8.0)
+    assert size.depth == pytest.approx(2.0 + h + 24.0)
     assert size.particles == round(size.depth * PILE_PACKING * 16 * 10 / (math.pi / 6))
 
 
