@@ -47,6 +47,14 @@ def _theory_parameters(args) -> TheoryParameters:
     return TheoryParameters(e=args.e, alpha=args.alpha, c=args.c, mu_w=args.mu_w, W=args.W)
 
 
+def _group(sub, name: str, help_text: str, list_help: str, list_func):
+    """A command with subcommands (``scene``, ``state``) and its ``list``; returns its subparsers."""
+    group = sub.add_parser(name, help=help_text).add_subparsers(dest=f"{name}_command", required=True,
+                                                                 parser_class=_Parser)
+    group.add_parser("list", help=list_help).set_defaults(func=list_func)
+    return group
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="surfaceflow", description="DEM verification of granular surface flows "
                      "against the Berzi & Jenkins (2011) kinetic theory.")
@@ -74,9 +82,7 @@ def _build_parser() -> argparse.ArgumentParser:
     accuracy.add_argument("-o", "--output", required=True, help="directory for accuracy.{json,md,png}")
     accuracy.set_defaults(func=_cmd_accuracy)
 
-    scene = sub.add_parser("scene", help="the built-in scenes")
-    scene_sub = scene.add_subparsers(dest="scene_command", required=True, parser_class=_Parser)
-    scene_sub.add_parser("list", help="list the built-in scenes").set_defaults(func=_cmd_scene_list)
+    scene_sub = _group(sub, "scene", "the built-in scenes", "list the built-in scenes", _cmd_scene_list)
     show = scene_sub.add_parser("show", help="print a scene's TOML (built-in name or file)")
     show.add_argument("name")
     show.set_defaults(func=_cmd_scene_show)
@@ -86,9 +92,8 @@ def _build_parser() -> argparse.ArgumentParser:
     render.add_argument("-o", "--output", required=True, help="run directory")
     render.set_defaults(func=_cmd_render)
 
-    state = sub.add_parser("state", help="stored initial states: flowing piles to start a scene's flow from")
-    state_sub = state.add_subparsers(dest="state_command", required=True, parser_class=_Parser)
-    state_sub.add_parser("list", help="the stored states and what made them").set_defaults(func=_cmd_state_list)
+    state_sub = _group(sub, "state", "stored initial states: flowing piles to start a scene's flow from",
+                       "the stored states and what made them", _cmd_state_list)
     save = state_sub.add_parser("save", help="store the final state of a run (outputs.final_state = true)")
     save.add_argument("run_dir")
     save.add_argument("name", help="the state's name (letters, digits, - and _)")
