@@ -243,7 +243,7 @@ class CoarseGrainer:
     def __init__(self, store: ParticleStore, kernel: str = DEFAULT_KERNEL, width: float | None = None,
                  t_start: float | None = None, block_snapshots: int | None = None):
         self.store = store
-        self.units = DemUnits(store.diameter, store.density, store.gravity)
+        self.units = store.units
         self.kernel_name = kernel
         self.width = check_settings(kernel, width, t_start)
         self.t_start = float(store.run.steady_since or 0.0) if t_start is None else float(t_start)
@@ -522,7 +522,7 @@ def write_profiles(results: CoarseGrainResults, store: ParticleStore, path) -> N
     (a dimension scale), each point ``series_snapshots`` snapshots; ``/profiles/yz/{velocity_x,
     granular_temperature}`` (n, cells) against ``/profiles/y`` and ``/profiles/yz/z``.
     """
-    units = DemUnits(store.diameter, store.density, store.gravity)
+    units = store.units
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
         g = h5.create_group("profiles")
         g.attrs.update(results.meta.to_dict())

@@ -5,7 +5,6 @@ from pathlib import Path
 
 import numpy as np
 
-from dem_cases.units import DemUnits
 from infra.files import write_text_atomic
 from infra.plotting import new_figure, save_figure
 
@@ -193,7 +192,7 @@ def flow_figures(results, store, directory) -> list[str]:
 
     directory = Path(directory)
     k = store.time.size - 1
-    units = store_units(store)
+    units = store.units
     fr = store.frames(k, k + 1, ["position", "velocity", "radius"])
     pos, vel, rad = (units.from_si(q, fr[n][0]) for n, q in (("position", "length"), ("velocity", "velocity"),
                                                               ("radius", "length")))
@@ -227,7 +226,3 @@ def flow_figures(results, store, directory) -> list[str]:
     axes[0].set_ylabel("y (d)")
     written.append(save_figure(fig, directory / "yz_maps.png"))
     return written
-
-
-def store_units(store) -> DemUnits:
-    return DemUnits(store.diameter, store.density, store.gravity)

@@ -34,6 +34,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from dem_cases.units import DemUnits
 from infra import VERSION
 from infra.errors import InputError
 from infra.files import atomic_path
@@ -261,6 +262,11 @@ class ParticleStore:
         self.run = RunRecord.from_json(attrs["run_json"], f"{path}: /parameters/surfaceflow run_json")
         self.diameter, self.density, self.gravity = (float(attrs[k]) for k in ("diameter", "density", "gravity"))
         self.particles = self.file["particles/all"]
+
+    @property
+    def units(self) -> DemUnits:
+        """The SI ↔ dimensionless conversion of this store's particles."""
+        return DemUnits(self.diameter, self.density, self.gravity)
 
     def close(self) -> None:
         self.file.close()
