@@ -160,7 +160,7 @@ def theory_inputs(scene, dem: dict, errors: dict, e=None, alpha=None, c=None, mu
 
 
 # -- comparisons ---------------------------------------------------------------------------------------
-def _t(dof) -> float:
+def student_factor(dof) -> float:
     """The two-sided Student-t factor of ``CONFIDENCE`` for ``dof`` degrees of freedom (normal if None)."""
     return float(student_t.ppf(0.5 + CONFIDENCE / 2, dof if dof else 1e9))
 
@@ -169,7 +169,7 @@ def _verdict(dem, error: BlockedError | None, theory, band: float = 0.0):
     """(verdict, bound): the DEM's interval and the theory's band overlap at CONFIDENCE, or not."""
     if dem is None or theory is None or not np.isfinite(dem) or not np.isfinite(theory):
         return "not comparable", None
-    statistical = _t(error.dof) * error.stderr if error is not None else 0.0
+    statistical = student_factor(error.dof) * error.stderr if error is not None else 0.0
     bound = statistical + THEORY_Z * (band or 0.0)
     return ("agree" if abs(dem - theory) <= bound else "disagree"), bound
 
@@ -210,7 +210,7 @@ class _ProfileJudge:
         self.y, self.y0 = results.y, dem["bed"]
         self.flowing = (self.y > self.y0) & (self.y < dem["surface"])
         self.independent = independent_points(self.y, results.meta)
-        self.t = _t(results.meta.blocks - 1)
+        self.t = student_factor(results.meta.blocks - 1)
 
     def __call__(self, name, dem, stderr, theory, band=None) -> ProfileComparison:
         ok = self.flowing & self.independent & np.isfinite(dem) & np.isfinite(theory)
@@ -285,7 +285,7 @@ def _walls(results: CoarseGrainResults, dem: dict, errors: dict, mu_w: float) ->
 def _balance(dem: dict, errors: dict, name: str, meaning: str) -> MomentumBalance:
     """A conservation check: the residual ``name`` agrees when within t σ + ``MOMENTUM_TOLERANCE``."""
     res, error = dem.get(name), errors.get(name)
-    statistical = _t(error.dof) * error.stderr if error is not None else 0.0
+    statistical = student_factor(error.dof) * error.stderr if error is not None else 0.0
     verdict = "not comparable" if res is None else (
         "agree" if abs(res) <= statistical + MOMENTUM_TOLERANCE else "disagree")
     return MomentumBalance(residual=res, stderr=error.stderr if error else None, tolerance=MOMENTUM_TOLERANCE,

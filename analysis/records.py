@@ -217,3 +217,55 @@ class ComparisonReport(Record):
 
     def profile(self, name: str) -> ProfileComparison:
         return next(p for p in self.profiles if p.name == name)
+
+
+@dataclass(frozen=True)
+class ClosureTest(Record):
+    """One relation of Table I tested point by point (:mod:`analysis.closures`): ``points`` independent
+    flowing-layer heights compared (``outside_range`` more where Table I is undefined, ν ≥ 0.60);
+    ``coefficient`` the weighted mean of DEM / Table I with its standard error; ``rms_misfit`` the rms of
+    DEM / Table I − 1; ``fraction_within`` of the points where DEM and Table I agree; ``fit`` the relation's
+    own fitted constants (the singularity of G, c of L); the arrays (one per counted point) that figures draw."""
+
+    name: str
+    formula: str
+    measured_as: str
+    points: int
+    outside_range: int
+    coefficient: float | None
+    coefficient_stderr: float | None
+    rms_misfit: float | None
+    fraction_within: float | None
+    verdict: str
+    nu_range: list[float | None]
+    T_range: list[float | None]
+    fit: dict[str, float | None]
+    note: str
+    y: list[float | None]
+    nu: list[float | None]
+    dem: list[float | None]
+    dem_stderr: list[float | None]
+    theory: list[float | None]
+    theory_band: list[float | None]
+
+
+@dataclass(frozen=True)
+class ClosuresRecord(Record):
+    """``closures.json``: Table I against one set of coarse-grained DEM profiles. ``e`` and ``c`` the
+    theory's inputs used, ``bed`` and ``surface`` the flowing layer (d), ``steady`` the window's
+    steady-state verdict (a drifting window's relations are ``not steady``), ``untested`` the relations
+    these profiles cannot test, with the reason."""
+
+    LAYOUT = "surfaceflow.closures"
+    LAYOUT_VERSION = 1
+
+    scene: str
+    scene_hash: str
+    e: Parameter
+    c: Parameter
+    bed: float
+    surface: float
+    blocks: int
+    steady: str
+    relations: dict[str, ClosureTest]
+    untested: dict[str, str]

@@ -26,6 +26,7 @@ from liggghts_inputs.collisions import COLLISIONS_FILE, CollisionRecord, run_col
 from liggghts_inputs.records import RunRecord
 from liggghts_inputs.run import RUN_FILE, check_ranks, run_scene, sha256_text
 
+from .closures import RELATIONS, closure_tests, write_closures
 from .coarse_grain import CoarseGrainer, check_settings, read_profiles, write_profiles
 from .compare import check_inputs, compare
 from .kernels import DEFAULT_KERNEL
@@ -52,7 +53,8 @@ def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = DEFAULT_KERNE
     out = Path(out_dir)
     with directory_lock(out):
         refuse_links(out, ["particles.h5", "profiles.h5", "report.json", "report.md", "stages.json",
-                           "profiles.png", "stress_ratio.png", "wall_friction.png", "flow_snapshot.png", "yz_maps.png"])
+                           "profiles.png", "stress_ratio.png", "wall_friction.png", "flow_snapshot.png", "yz_maps.png",
+                           "closures.json", *(f"closure_{name}.png" for name in RELATIONS)])
         return _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progress)
 
 
@@ -136,7 +138,13 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
              "steady": record.steady.to_dict() if record.steady else None, "particles": record.particles},
         versions={"surfaceflow": VERSION, "liggghts": record.liggghts_version, "python": platform.python_version(),
                   "numpy": np.__version__, "h5py": h5py.__version__, "platform": platform.platform()})
-    written = write_report(report, out)
+    try:
+        table_one = closure_tests(results, report.parameters["e"], report.parameters["c"].value)
+        written = write_closures(table_one, out)
+    except InputError as exc:  # no e or no flowing layer: the report says why the closures are missing
+        table_one, written = None, []
+        progress(f"[{len(STAGES)}/{len(STAGES)}] compare: no closures ({exc})")
+    written = write_report(report, out, table_one) + written
     with ParticleStore(store_path) as store:
         written += flow_figures(results, store, out)
     progress(f"[{len(STAGES)}/{len(STAGES)}] compare: wrote " + ", ".join(written))

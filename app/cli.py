@@ -145,6 +145,19 @@ def _build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--json", action="store_true", help="print report.json to stdout")
     compare.set_defaults(func=_cmd_compare)
 
+    closures = sub.add_parser("closures", help="Table I height by height: equation of state, viscosity, energy balance")
+    closures.add_argument("profiles", help="profile file written by 'surfaceflow coarse-grain'")
+    closures.add_argument("-o", "--output", required=True, help="directory for closures.json and closure_*.png")
+    closures.add_argument("--e", type=float, default=None,
+                          help="theory restitution (default: mapped from the particles, as compare maps it)")
+    closures.add_argument("--e-mapping", default="seed", help="seed | chialvo-sundaresan | normal (default seed)")
+    closures.add_argument("--c", type=float, default=None, help="correlation-length coefficient (default 0.5)")
+    closures.add_argument("--collisions", default=None,
+                          help="collisions.json of 'surfaceflow collide' (default: collide/collisions.json beside the "
+                               "profiles)")
+    closures.add_argument("--json", action="store_true", help="print closures.json to stdout")
+    closures.set_defaults(func=_cmd_closures)
+
     verify = sub.add_parser("verify", help="run a scene in LIGGGHTS and verify it against the theory")
     verify.add_argument("scene", nargs="?", default="default", help="built-in scene or TOML file (default: default)")
     verify.add_argument("-o", "--output", required=True, help="output directory")
@@ -477,6 +490,22 @@ def _cmd_compare(args) -> int:
         print(report.to_json(indent=None))
     else:
         print("\n".join(summary_lines(report)))
+        print(f"wrote {args.output}/{{{','.join(written)}}}")
+    return 0
+
+
+def _cmd_closures(args) -> int:
+    from analysis.closures import closures, markdown_lines, write_closures
+    from analysis.coarse_grain import read_profiles
+    from analysis.compare import check_inputs
+
+    check_inputs(e=args.e, c=args.c, e_mapping=args.e_mapping)
+    record = closures(read_profiles(args.profiles), args.e, args.c, args.e_mapping, _collisions(args))
+    written = write_closures(record, args.output)
+    if args.json:
+        print(record.to_json(indent=None))
+    else:
+        print("\n".join(markdown_lines(record)))
         print(f"wrote {args.output}/{{{','.join(written)}}}")
     return 0
 

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from infra.errors import InvalidParameter, check_real
 
 MAPPINGS = ("seed", "chialvo-sundaresan", "normal")
@@ -53,17 +55,26 @@ def effective_restitution(mapping: str, e_n: float, friction: float, beta0: floa
     if loss > 0.25:
         raise InvalidParameter("e", f"1 - e^2 = {4 * loss:.3f}", "a solution of the mapping 'seed' (1 - e^2 <= 1)",
                                f"e_n={e_n:g} with beta0={beta0:.3g} dissipates more than a collision can; the "
-                               "seed's equation has a solution only for beta0 below "
-                               f"{_largest_beta0(e_n):.3g}")
+                               "seed's equation has no solution for beta0 in [%.3g, %.3g]" % no_solution_interval(e_n))
     return math.sqrt(1.0 - 4.0 * loss)
 
 
-def _largest_beta0(e_n: float) -> float:
-    """The β₀ at which the seed's dissipation reaches 1/4 for ``e_n`` (bisection; it rises with β₀ there)."""
-    lo, hi = -1.0, 1.0
-    if seed_dissipation(e_n, hi) <= 0.25:
-        return hi
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if seed_dissipation(e_n, mid) <= 0.25 else (lo, mid)
-    return lo
+def no_solution_interval(e_n: float) -> tuple[float, float] | None:
+    """The interval of β₀ in [−1, 1] where the seed's dissipation exceeds 1/4 for ``e_n`` (no e), or None.
+    The dissipation is a concave quadratic in b = (1 + β₀)/7 times a rational factor, so that set is one
+    interval; its ends are found on a grid of 2,001 points and refined by bisection."""
+    grid = np.linspace(-1.0, 1.0, 2001)
+    over = seed_dissipation(e_n, grid) > 0.25
+    if not over.any():
+        return None
+    first, last = int(np.flatnonzero(over)[0]), int(np.flatnonzero(over)[-1])
+
+    def edge(inside: float, outside: float) -> float:
+        for _ in range(60):
+            mid = 0.5 * (inside + outside)
+            inside, outside = (mid, outside) if seed_dissipation(e_n, mid) > 0.25 else (inside, mid)
+        return inside
+
+    low = grid[0] if first == 0 else edge(grid[first], grid[first - 1])
+    high = grid[-1] if last == grid.size - 1 else edge(grid[last], grid[last + 1])
+    return float(low), float(high)

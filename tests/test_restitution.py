@@ -5,7 +5,7 @@ import math
 import pytest
 
 from infra.errors import InvalidParameter
-from surfaceflow.restitution import MAPPINGS, effective_restitution
+from surfaceflow.restitution import MAPPINGS, effective_restitution, no_solution_interval, seed_dissipation
 
 
 @pytest.mark.parametrize("e_n, beta0, e", [(0.95, 0.0, 0.68), (0.95, 0.35, 0.65), (0.9, 0.0, 0.60), (0.6, -0.5, 0.31)])
@@ -49,3 +49,14 @@ def test_a_mapping_outside_its_range_is_an_error_naming_it(mapping, kw, message)
 
 def test_the_mappings_are_named():
     assert MAPPINGS == ("seed", "chialvo-sundaresan", "normal")
+
+
+def test_the_seed_has_no_solution_on_one_interval_of_beta0_whose_ends_dissipate_exactly_a_quarter():
+    low, high = no_solution_interval(0.6)
+    assert -0.3 < low < -0.25 and 0.7 < high < 0.75  # THEORY.md §8: e_n = 0.6 needs beta0 < -0.3 (about)
+    for end in (low, high):
+        assert seed_dissipation(0.6, end) == pytest.approx(0.25, abs=1e-12)
+    assert effective_restitution("seed", 0.6, 0.5, high + 0.01) > 0.0  # beyond the interval: a solution again
+    with pytest.raises(InvalidParameter, match=r"no solution for beta0 in \[-0.266, 0.716\]"):
+        effective_restitution("seed", 0.6, 0.5, 0.0)
+    assert no_solution_interval(0.9) is None

@@ -43,6 +43,11 @@ def test_verify_quick_writes_a_report_that_parses(quick):
         assert png[:8] == b"\x89PNG\r\n\x1a\n" and width > 300 and height > 300, name
     md = (out / "report.md").read_text()
     assert "![the flow](flow_snapshot.png)" in md and md.lower().index("steady") < md.index("## Theory inputs")
+    # Table I height by height: its section and closures.json, or the reason there are none
+    if (out / "closures.json").exists():
+        assert "## Table I, height by height" in md and (out / "closure_viscosity.png").exists()
+    else:
+        assert "compare: no closures (" in result.stderr
 
 
 def test_stages_done_with_the_same_inputs_are_reused(quick):

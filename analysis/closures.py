@@ -1,0 +1,265 @@
+"""Table I of Berzi & Jenkins (2011) tested height by height on coarse-grained DEM profiles.
+
+At every independent point (one per kernel support) of the flowing layer y_0 < y < y_s, with the measured
+ν, T, u' = du/dy, p (the trace of the stress over 3: the kinetic theory's isotropic pressure) and s, and
+Table I's G(ν) (:mod:`surfaceflow.constitutive`):
+
+* ``equation_of_state`` — p/(ν T) against f₁ = 1 + 2(1 + e)G (Table I: p = 4νGFT, F = (1 + e)/2 + 1/(4G));
+  fit: the singularity ν_c of the dense branch G = 0.63 ν/(ν_c − ν), from the points with ν > 0.49, each
+  giving ν_c = ν (1 + 0.63/G_DEM) with G_DEM = (p/(νT) − 1)/[2(1 + e)];
+* ``viscosity`` — s/u' against η = (8J/5π^½) ν G T^½;
+* ``shear_rate`` — u'/T^½ against the energy balance production = dissipation, η u'² = Γ, that is
+  (u'/T^½)² L = 15(1 − e²)/(2J) with L = max[1, (c/2) G^{1/3} u'/T^½]: where L > 1 the seed's Eq. (5),
+  (u'/T^½)³ = 15(1 − e²)/(J c G^{1/3});
+* ``dissipation`` — Γ_DEM = s u' (the production, which the dense layer dissipates where the divergence of
+  the energy flux is negligible) against Γ = (12/π^½)(νG/L)(1 − e²)T^{3/2} with L of the measured shear
+  rate; fit: c from the points where the measured L_DEM = Γ(L = 1)/Γ_DEM exceeds 1, each giving
+  c = 2 L_DEM T^½/(G^{1/3} u').
+
+The two energy-balance relations are tested where ν > 0.49 (the dense layer, where the theory itself
+neglects the flux divergence); the energy flux Q is not tested: the profiles hold no coarse-grained flux
+of fluctuation energy (``ClosuresRecord.untested`` says so). Where ν ≥ 0.60, Table I's G is undefined: such
+points are counted (``outside_range``), never compared.
+
+Statistics: the ratio DEM / Table I at a point and its standard error by the delete-one-block jackknife
+over the profiles' blocks (the derivative u' taken on each replicate); Table I's band from e's uncertainty
+(a central difference). A point agrees when |ratio − 1| ≤ t σ + z σ_band (t the Student factor at
+``CONFIDENCE`` for blocks − 1 degrees of freedom, z = ``THEORY_Z``); a relation agrees when at least
+``PROFILE_FRACTION`` of its points do — the profile rule of :mod:`analysis.compare`. Coefficients and fits
+are weighted means (weights 1/σ²) whose standard error is inflated by the Birge ratio √(χ²/dof) when it
+exceeds 1 (the scatter about the mean is then larger than the points' errors).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from infra.errors import InputError
+from infra.plotting import new_figure, save_figure
+from surfaceflow.constitutive import (
+    G_DENSE_COEFFICIENT,
+    NU_SINGULAR,
+    NU_SWITCH,
+    correlation_length,
+    dissipation_rate,
+    pressure,
+    radial_distribution,
+    shear_viscosity,
+    viscosity_function,
+)
+from surfaceflow.parameters import TheoryParameters
+
+from .coarse_grain import CoarseGrainResults
+from .compare import DEFAULT_MAPPING, independent_points, mapped_restitution, steady_window, student_factor
+from .criteria import PROFILE_FRACTION, THEORY_Z
+from .observables import measure
+from .records import ClosuresRecord, ClosureTest, Parameter
+
+#: the relations tested, with what is measured and what Table I gives
+RELATIONS = {
+    "equation_of_state": ("p / (nu T)", "f1 = 1 + 2 (1 + e) G"),
+    "viscosity": ("s / u'", "eta = (8 J / 5 pi^1/2) nu G T^1/2"),
+    "shear_rate": ("u' / T^1/2", "(u'/T^1/2)^2 L = 15 (1 - e^2) / (2 J), L = max[1, (c/2) G^1/3 u'/T^1/2]"),
+    "dissipation": ("s u' (the production)", "Gamma = (12 / pi^1/2) (nu G / L) (1 - e^2) T^3/2, L of the measured u'"),
+}
+#: relations of the energy balance, tested in the dense layer only
+DENSE_ONLY = ("shear_rate", "dissipation")
+CLOSURES_FILE = "closures.json"
+FIELDS = ("volume_fraction", "velocity_x", "granular_temperature", "pressure", "shear_stress")
+
+
+def energy_balance_shear_rate(G, e, c):
+    """u'/T^½ at which Table I's production η u'² equals its dissipation Γ, for G (array) and e, c:
+    √[15(1 − e²)/(2J)] where that leaves L = 1, else the root of Eq. (5), [15(1 − e²)/(J c G^{1/3})]^{1/3}."""
+    G = np.asarray(G, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        J = viscosity_function(e, G)
+        short = np.sqrt(7.5 * (1.0 - e * e) / J)
+        long = np.cbrt(15.0 * (1.0 - e * e) / (J * c * np.cbrt(G)))
+    return np.where(0.5 * c * np.cbrt(G) * short <= 1.0, short, long)
+
+
+def _table_one(f: dict, y, e: float, c: float) -> dict:
+    """Each relation's (DEM value, Table I's value) on the grid, arrays (..., n) for fields (..., n)."""
+    nu, T, p, s = f["volume_fraction"], f["granular_temperature"], f["pressure"], f["shear_stress"]
+    du = np.gradient(f["velocity_x"], y, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        G = np.where(nu < NU_SINGULAR, radial_distribution(np.clip(nu, 0.0, None)), np.nan)
+        root_T = np.sqrt(T)
+        L = correlation_length(G, du, T, c)
+        return {"equation_of_state": (p / (nu * T), pressure(nu, G, e, T) / (nu * T)),
+                "viscosity": (s / du, shear_viscosity(nu, G, e, T)),
+                "shear_rate": (du / root_T, energy_balance_shear_rate(G, e, c)),
+                "dissipation": (s * du, dissipation_rate(nu, G, e, T, L)),
+                "singular_nu": (nu * (1.0 + G_DENSE_COEFFICIENT * 2.0 * (1.0 + e) / (p / (nu * T) - 1.0)), None),
+                "c": (2.0 * dissipation_rate(nu, G, e, T, 1.0) / (s * du) * root_T / (np.cbrt(G) * du), None),
+                "L": (dissipation_rate(nu, G, e, T, 1.0) / (s * du), None)}
+
+
+def _jackknife(blocks: dict, y, e, c) -> list[dict]:
+    """:func:`_table_one` of each delete-one-block mean of the profiles."""
+    n = next(iter(blocks.values())).shape[0]
+    total = {k: v.sum(axis=0) for k, v in blocks.items()}
+    return [_table_one({k: (total[k] - blocks[k][i]) / (n - 1) for k in blocks}, y, e, c) for i in range(n)]
+
+
+def _jackknife_stderr(values: np.ndarray) -> np.ndarray:
+    """√[(n − 1)/n Σ (θ_i − θ̄)²] over axis 0 of the replicates θ_i, (n, m) → (m,)."""
+    n = values.shape[0]
+    with np.errstate(invalid="ignore"):
+        return np.sqrt((n - 1) / n * np.sum((values - values.mean(axis=0)) ** 2, axis=0))
+
+
+def weighted_mean(values, stderr) -> tuple[float | None, float | None]:
+    """The 1/σ²-weighted mean of ``values`` and its standard error, inflated by the Birge ratio
+    √(χ²/(n − 1)) when that exceeds 1; (None, None) without points."""
+    values, stderr = np.asarray(values, float), np.asarray(stderr, float)
+    ok = np.isfinite(values) & np.isfinite(stderr) & (stderr > 0)
+    if not ok.any():
+        return None, None
+    w = 1.0 / stderr[ok] ** 2
+    mean = float(np.sum(w * values[ok]) / np.sum(w))
+    error = float(1.0 / np.sqrt(np.sum(w)))
+    if ok.sum() > 1:
+        birge = float(np.sqrt(np.sum(w * (values[ok] - mean) ** 2) / (ok.sum() - 1)))
+        error *= max(1.0, birge)
+    return mean, error
+
+
+def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = None) -> ClosuresRecord:
+    """Table I against ``results`` with the theory's e (a :class:`Parameter`, its uncertainty giving
+    Table I's band) and c (default: the paper's)."""
+    if e.value is None:
+        raise InputError(f"e: no effective restitution ({e.source}); give e explicitly", field="e")
+    c = TheoryParameters().c if c is None else float(c)
+    if results.meta.blocks < 3 or not all(k in results.blocks for k in FIELDS):
+        raise InputError(f"{results.meta.source}: the closures need per-block profiles of {', '.join(FIELDS)} in "
+                         f"at least 3 blocks (got {results.meta.blocks})", field="blocks")
+    scene = results.meta.scene
+    y = results.y
+    dem = measure(y, results.fields, scene.tan_theta, scene["sidewalls.gap"])
+    if dem.get("bed") is None:
+        raise InputError(f"{results.meta.source}: no flowing layer (no bed below the free surface)", field="profiles")
+    steady = steady_window(results)
+    central = _table_one(results.fields, y, e.value, c)
+    replicates = _jackknife({k: results.blocks[k] for k in FIELDS}, y, e.value, c)
+    de = e.uncertainty or 0.0
+    shifted = ((_table_one(results.fields, y, min(e.value + de, 1.0), c), _table_one(results.fields, y, e.value - de, c))
+               if de > 0 else None)
+    flowing = (y > dem["bed"]) & (y < dem["surface"]) & independent_points(y, results.meta)
+    nu, T = results.fields["volume_fraction"], results.fields["granular_temperature"]
+    t = student_factor(results.meta.blocks - 1)
+    relations = {}
+    for name, (measured_as, formula) in RELATIONS.items():
+        here = flowing & (nu > NU_SWITCH) if name in DENSE_ONLY else flowing
+        measured, theory = central[name]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = measured / theory
+            ratio_err = _jackknife_stderr(np.array([r[name][0] / r[name][1] for r in replicates]))
+            band = (np.abs(shifted[0][name][1] - shifted[1][name][1]) / 2.0 if shifted else np.zeros_like(y))
+            relative_band = np.nan_to_num(band / np.abs(theory))
+        outside = here & (nu >= NU_SINGULAR)
+        ok = here & np.isfinite(ratio) & np.isfinite(ratio_err) & (ratio_err > 0) & ~outside
+        within = np.abs(ratio - 1.0) <= t * ratio_err + THEORY_Z * relative_band
+        points = int(ok.sum())
+        fraction = float(np.sum(within & ok) / points) if points else None
+        verdict = ("not comparable" if not points else "not steady" if not steady.steady else
+                   "agree" if fraction >= PROFILE_FRACTION else "disagree")
+        coefficient, coefficient_err = weighted_mean(ratio[ok], ratio_err[ok])
+        relations[name] = ClosureTest(
+            name=name, formula=formula, measured_as=measured_as, points=points, outside_range=int(outside.sum()),
+            coefficient=coefficient, coefficient_stderr=coefficient_err,
+            rms_misfit=float(np.sqrt(np.mean((ratio[ok] - 1.0) ** 2))) if points else None,
+            fraction_within=fraction, verdict=verdict,
+            nu_range=[float(nu[ok].min()), float(nu[ok].max())] if points else [None, None],
+            T_range=[float(T[ok].min()), float(T[ok].max())] if points else [None, None],
+            fit=_fit(name, central, replicates, ok, nu), note=_note(name, points, int(outside.sum())),
+            y=y[ok].tolist(), nu=nu[ok].tolist(), dem=measured[ok].tolist(),
+            dem_stderr=(ratio_err * np.abs(theory))[ok].tolist(), theory=theory[ok].tolist(), theory_band=band[ok].tolist())
+    return ClosuresRecord(
+        scene=scene.name, scene_hash=scene.scene_hash(), e=e,
+        c=Parameter(c, "the paper's reference value" if c == TheoryParameters().c else "given"),
+        bed=float(dem["bed"]), surface=float(dem["surface"]), blocks=int(results.meta.blocks),
+        steady=steady.verdict, relations=relations,
+        untested={"energy_flux": "Q = -kappa dT/dy needs the flux of fluctuation energy (kinetic and collisional), "
+                                 "which the profiles do not coarse-grain"})
+
+
+def closures(results: CoarseGrainResults, e: float | None = None, c: float | None = None,
+             e_mapping: str = DEFAULT_MAPPING, collisions=None) -> ClosuresRecord:
+    """:func:`closure_tests` with e given (exact) or mapped from the particles as ``compare`` maps it
+    (``e_mapping``, β₀ from ``collisions`` for "seed")."""
+    chosen = (Parameter(float(e), "given") if e is not None else
+              mapped_restitution(results.meta.scene, e_mapping, collisions))
+    return closure_tests(results, chosen, c)
+
+
+def _fit(name: str, central: dict, replicates: list[dict], ok, nu) -> dict:
+    """A relation's own constants: ν_c of G from the dense points of the equation of state, c of L from
+    the points of the dissipation where L_DEM > 1."""
+    if name == "equation_of_state":
+        key, use = "singular_nu", ok & (nu > NU_SWITCH)
+    elif name == "dissipation":
+        key, use = "c", ok & (central["L"][0] > 1.0)
+    else:
+        return {}
+    values = central[key][0]
+    errors = _jackknife_stderr(np.array([r[key][0] for r in replicates]))
+    mean, error = weighted_mean(values[use], errors[use])
+    return {key: mean, f"{key}_stderr": error, "points": float(use.sum())}
+
+
+def _note(name: str, points: int, outside: int) -> str:
+    where = "flowing-layer points with nu > 0.49 (the dense layer)" if name in DENSE_ONLY else "flowing-layer points"
+    text = f"{points} independent {where}"
+    if outside:
+        text += f"; {outside} more at nu >= {NU_SINGULAR:g}, where Table I's G is undefined"
+    return text
+
+
+def write_closures(record: ClosuresRecord, directory) -> list[str]:
+    """``closures.json`` and one figure per relation (``closure_<name>.png``: DEM and Table I against ν)
+    in ``directory``; returns the names written."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    record.write(directory / CLOSURES_FILE)
+    names = [CLOSURES_FILE]
+    for name, test in record.relations.items():
+        fig, ax = new_figure(1, 1, figsize=(5.0, 3.8))
+        nu = np.asarray(test.nu, float)
+        dem, err = np.asarray(test.dem, float), np.asarray(test.dem_stderr, float)
+        theory, band = np.asarray(test.theory, float), np.asarray(test.theory_band, float)
+        ax.errorbar(nu, dem, yerr=err, fmt="o", ms=3, label=f"DEM: {test.measured_as}")
+        ax.errorbar(nu, theory, yerr=THEORY_Z * band, fmt="s", ms=3, mfc="none", label="Table I")
+        ax.set_xlabel("volume fraction ν")
+        ax.set_yscale("log")
+        coefficient = "—" if test.coefficient is None else f"{test.coefficient:.3g} ± {test.coefficient_stderr:.2g}"
+        ax.set_title(f"{name}: DEM / Table I = {coefficient} ({test.verdict})", fontsize=9)
+        ax.legend(fontsize=7)
+        save_figure(fig, directory / f"closure_{name}.png")
+        names.append(f"closure_{name}.png")
+    return names
+
+
+def markdown_lines(record: ClosuresRecord) -> list[str]:
+    """The closures section of a report: one row per relation."""
+    lines = ["## Table I, height by height", "",
+             f"e = {record.e.value:.3f} ({record.e.source}), c = {record.c.value:g}; flowing layer "
+             f"{record.bed:.1f} < y < {record.surface:.1f} d, {record.blocks} blocks (`closures.json`, "
+             "`closure_*.png`).", "",
+             "| relation | DEM | Table I | DEM / Table I | rms misfit | points within | ν range | fit | verdict |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for test in record.relations.values():
+        coefficient = "—" if test.coefficient is None else f"{test.coefficient:.3g} ± {test.coefficient_stderr:.2g}"
+        fraction = "—" if test.fraction_within is None else f"{test.fraction_within:.0%} of {test.points}"
+        span = "—" if test.nu_range[0] is None else f"{test.nu_range[0]:.2f}–{test.nu_range[1]:.2f}"
+        fit = ", ".join(f"{k} = {v:.3g} ± {test.fit[k + '_stderr']:.2g}" for k, v in test.fit.items()
+                        if not k.endswith("_stderr") and k != "points" and v is not None) or "—"
+        misfit = "—" if test.rms_misfit is None else f"{test.rms_misfit:.2g}"
+        lines.append(f"| {test.name} | {test.measured_as} | {test.formula} | {coefficient} | {misfit} | {fraction} | "
+                     f"{span} | {fit} | {test.verdict} |")
+        if test.outside_range:
+            lines.append(f"| | {test.note} | | | | | | | |")
+    lines += [""] + [f"Not tested: {k} — {v}." for k, v in record.untested.items()] + [""]
+    return lines
