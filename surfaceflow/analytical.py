@@ -120,13 +120,19 @@ def check_dense_layer_exists(params: TheoryParameters) -> float:
     return k
 
 
-def _as_tan_theta(tan_theta) -> np.ndarray:
+#: The steepest inclination accepted, tan θ = 100 (θ = 89.4°): steeper is not a heap flow, and the
+#: solution's powers of p overflow long before an infinite tan θ (q is finite up to tan θ ≈ 1e106).
+TAN_THETA_MAX = 100.0
+
+
+def as_tan_theta(tan_theta) -> np.ndarray:
+    """``tan_theta`` as a 1-d float array, refused (one line) unless every value is in [0, TAN_THETA_MAX]."""
     t = np.atleast_1d(np.asarray(tan_theta, dtype=float))
     if t.ndim != 1:
         raise InvalidParameter("tan_theta", f"array of shape {t.shape}", "a 1-d array of values >= 0")
-    bad = ~np.isfinite(t) | (t < 0.0)
+    bad = ~np.isfinite(t) | (t < 0.0) | (t > TAN_THETA_MAX)
     if np.any(bad):
-        raise InvalidParameter("tan_theta", float(t[bad][0]), "[0, inf)")
+        raise InvalidParameter("tan_theta", float(t[bad][0]), f"[0, {TAN_THETA_MAX:g}]")
     return t
 
 
@@ -196,7 +202,7 @@ def solve_analytical(params: TheoryParameters, tan_theta) -> AnalyticalSolution:
     negative or non-finite tan θ and when k(e) ≤ α.
     """
     k = check_dense_layer_exists(params)
-    t = _as_tan_theta(tan_theta)
+    t = as_tan_theta(tan_theta)
     e = params.e
     jh = float(viscosity_function_dense(e))
     constants = dict(

@@ -25,7 +25,7 @@ import numpy as np
 from scipy.integrate import cumulative_trapezoid, solve_bvp
 
 from . import constitutive as ct
-from .analytical import DEPTH_LEVELS, NU_DENSE, depth_key, solve_analytical, stopping_angle
+from .analytical import DEPTH_LEVELS, NU_DENSE, as_tan_theta, depth_key, solve_analytical, stopping_angle
 from .constitutive import G_DENSE_COEFFICIENT, NU_SINGULAR, NU_SWITCH
 from .parameters import TheoryParameters
 
@@ -195,6 +195,7 @@ def solve_full(params: TheoryParameters, tan_theta: float, cutoff: float = 1e-6,
     independence is not a property of the formulation but checked on every case: the case is solved
     again at ``cutoff`` × 1e-3 and fails (status 6) unless holdup and q agree within
     ``CUTOFF_CHECK_TOLERANCE`` (at least 10 ``tol``)."""
+    tan_theta = float(as_tan_theta(tan_theta)[0])
     system = _System(params, tan_theta, dense_coefficient, wall_friction, correlation_length, density_gradient_flux,
                      slope_blend)
     sol = _solve_once(system, params, cutoff, tol, max_nodes, guess)

@@ -40,6 +40,7 @@ def test_predict_table_is_readable():
     (["--e", "1.0"], "--e="), (["--e", "-0.2"], "--e="), (["--c", "0"], "--c="), (["--mu-w", "0"], "--mu-w="),
     (["--W", "-3"], "--W="), (["--W", "nan"], "--W="), (["--alpha", "inf"], "--alpha="), (["--e", "0.95"], "--e="),
     (["--tan-theta", "-1"], "--tan-theta="), (["--tan-theta", "nan"], "--tan-theta="), (["--e", "x"], "--e"),
+    (["--tan-theta", "inf"], "--tan-theta="), (["--tan-theta", "1e300"], "--tan-theta=1e+300 is out of range: allowed [0, 100]"),
 ])
 def test_bad_input_is_one_line_exit_2_no_traceback(args, field):
     base = ["predict", "--tan-theta", "0.5"] if "--tan-theta" not in args else ["predict"]
