@@ -9,6 +9,7 @@ campaign directory itself is locked for the runner, so two runners never share o
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -16,7 +17,7 @@ import time
 from pathlib import Path
 
 from dem_cases.campaign import Campaign
-from infra.errors import InputError, check_positive_int
+from infra.errors import InputError, InvalidParameter, check_positive_int
 from infra.files import directory_lock, lock_held, write_text_atomic
 from liggghts_inputs.records import RunRecord
 from liggghts_inputs.render import render
@@ -81,16 +82,60 @@ def _stage_of(directory: Path) -> str:
     return "run"
 
 
-def run_campaign(campaign: Campaign, campaign_text: str, root, jobs: int = 1, np_ranks: int = 1,
+def machine_cores() -> int:
+    """The cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def layout(cases: int, cores: int, jobs: int | None = None, np_ranks: int | None = None) -> tuple[int, int]:
+    """(jobs, ranks per case) for ``cases`` pending cases on ``cores``: what is given is kept, the rest
+    fills the cores. With neither given, one rank per case and as many cases at a time as there are
+    cores (independent cases scale perfectly, MPI ranks of one case do not: 1.8–2.0× on 2 ranks,
+    docs/benchmarks.md), and the spare cores as ranks when there are fewer cases than cores. More than
+    ``cores`` in all (jobs × ranks) is refused: oversubscribed ranks only slow each other down."""
+    if jobs is not None:
+        check_positive_int("jobs", jobs)
+    if np_ranks is not None:
+        check_ranks(np_ranks)
+    cases = max(1, cases)
+    if jobs is None and np_ranks is None:
+        jobs = min(cases, cores)
+        np_ranks = max(1, cores // jobs)
+    elif jobs is None:
+        jobs = max(1, min(cases, cores // np_ranks))
+    elif np_ranks is None:
+        np_ranks = max(1, cores // jobs)
+    if jobs * np_ranks > cores:
+        raise InvalidParameter("jobs", f"{jobs} x np {np_ranks} = {jobs * np_ranks} ranks",
+                               f"at most the machine's {cores} cores in all")
+    return jobs, np_ranks
+
+
+def case_wall_time(directory: Path) -> float | None:
+    """The wall time a done case's verify spent in its stages, s (None before report.json exists)."""
+    try:
+        stages = json.loads((directory / "report.json").read_text())["stages"]
+        return float(sum(v["wall_time_s"] for v in stages.values()))
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def run_campaign(campaign: Campaign, campaign_text: str, root, jobs: int | None = None, np_ranks: int | None = None,
                  progress=None) -> dict:
-    """Run every case not done yet, ``jobs`` at a time; return the final status."""
-    check_ranks(np_ranks)
-    check_positive_int("jobs", jobs)
+    """Run every case not done yet, ``jobs`` at a time on ``np_ranks`` each (:func:`layout` fills the
+    machine's cores with what is not given); return the final status, with ``layout``, the campaign's
+    ``wall_time_s`` and ``case_time_s``, the sum of the cases' own times (run here)."""
     progress = progress or (lambda text: print(text, file=sys.stderr, flush=True))
     root = Path(root)
+    start = time.monotonic()
+    layout(len(campaign.cases), machine_cores(), jobs, np_ranks)  # bad input refused before anything is written
     with directory_lock(root):
         todo = prepare_cases(campaign, campaign_text, root)
+        jobs, np_ranks = layout(len(todo), machine_cores(), jobs, np_ranks)
         total, done = len(campaign.cases), len(campaign.cases) - len(todo)
+        ran = [case.directory for case in todo]
+        progress(f"campaign: {len(todo)} case(s) to run, {jobs} at a time on {np_ranks} rank(s) each "
+                 f"({machine_cores()} cores)")
         running: dict = {}
         last = 0.0
         while todo or running:
@@ -115,7 +160,11 @@ def run_campaign(campaign: Campaign, campaign_text: str, root, jobs: int = 1, np
                 stages = ", ".join(f"{c.label}: {_stage_of(root / k)}" for k, (c, _, _) in running.items())
                 progress(f"campaign [{bar}] {done}/{total} finished; running {stages}")
             time.sleep(0.5)
-        return status(campaign, root)
+        result = status(campaign, root)
+        times = [case_wall_time(root / d) for d in ran]
+        result.update(layout={"jobs": jobs, "np": np_ranks, "cores": machine_cores()},
+                      wall_time_s=time.monotonic() - start, case_time_s=float(sum(t for t in times if t)))
+        return result
 
 
 def prepare_cases(campaign: Campaign, campaign_text: str, root: Path) -> list:

@@ -186,8 +186,10 @@ def _build_parser() -> argparse.ArgumentParser:
     crun = csub.add_parser("run", help="run the cases not done yet (verify per case)")
     crun.add_argument("file", help="a built-in campaign name (scaling) or a campaign TOML file")
     crun.add_argument("-o", "--output", required=True, help="campaign directory")
-    crun.add_argument("--jobs", type=int, default=1, help="cases at a time (default 1)")
-    crun.add_argument("--np", type=int, default=1, help="MPI ranks per case (default 1)")
+    crun.add_argument("--jobs", type=int, default=None,
+                      help="cases at a time (default: fill the machine's cores, one rank per case)")
+    crun.add_argument("--np", type=int, default=None,
+                      help="MPI ranks per case (default: the cores the jobs leave, at least 1); jobs x np <= cores")
     crun.set_defaults(func=_cmd_campaign_run)
     cslurm = csub.add_parser("slurm", help="write (and with --submit, sbatch) a SLURM job array of the cases")
     cslurm.add_argument("file", help="a built-in campaign name or a campaign TOML file")
@@ -562,6 +564,10 @@ def _cmd_campaign_run(args) -> int:
     campaign = load_campaign(args.file)
     result = run_campaign(campaign, campaign_text(args.file), args.output, jobs=args.jobs, np_ranks=args.np)
     _print_status(result)
+    if result["case_time_s"] > 0:
+        print(f"campaign wall time {result['wall_time_s']:.0f} s for {result['case_time_s']:.0f} s of case time "
+              f"({result['case_time_s'] / result['wall_time_s']:.2f}x; {result['layout']['jobs']} job(s) x "
+              f"{result['layout']['np']} rank(s) on {result['layout']['cores']} cores)")
     return 0 if set(result["counts"]) <= {"done"} else 1
 
 

@@ -10,9 +10,9 @@ import tomllib
 
 import pytest
 
-from analysis.campaign import plan_rows
+from analysis.campaign import layout, machine_cores, plan_rows
 from dem_cases.campaign import campaign_from_mapping
-from infra.errors import InputError
+from infra.errors import InputError, InvalidParameter
 
 TINY = """
 name = "tiny"
@@ -59,6 +59,23 @@ def test_bad_campaigns_are_one_line_errors(edit, message):
     assert message in str(info.value) and "\n" not in str(info.value)
 
 
+def test_the_layout_fills_the_cores_and_refuses_more_ranks_than_cores():
+    assert layout(9, 2) == (2, 1)  # independent cases first: they scale perfectly
+    assert layout(1, 8) == (1, 8) and layout(3, 8) == (3, 2)  # spare cores become ranks
+    assert layout(9, 8, np_ranks=2) == (4, 2) and layout(9, 8, jobs=2) == (2, 4) and layout(9, 2, 1, 1) == (1, 1)
+    with pytest.raises(InvalidParameter, match="at most the machine's 2 cores"):
+        layout(9, 2, jobs=2, np_ranks=2)
+
+
+def test_too_many_ranks_for_the_machine_are_one_line_and_nothing_is_written(tmp_path):
+    campaign_file = tmp_path / "tiny.toml"
+    campaign_file.write_text(TINY)
+    out = subprocess.run([sys.executable, "-m", "app", "campaign", "run", str(campaign_file), "-o",
+                          str(tmp_path / "c"), "--jobs", str(machine_cores() + 1)], capture_output=True, text=True)
+    assert out.returncode == 2 and out.stderr.count("\n") == 1 and "--jobs=" in out.stderr, out.stderr
+    assert not (tmp_path / "c").exists()
+
+
 @pytest.mark.skipif(shutil.which("liggghts") is None, reason="LIGGGHTS is not installed")
 def test_a_campaign_killed_mid_case_resumes_and_finishes_every_case(tmp_path):
     campaign_file = tmp_path / "tiny.toml"
@@ -77,6 +94,7 @@ def test_a_campaign_killed_mid_case_resumes_and_finishes_every_case(tmp_path):
     assert status.returncode == 0 and "done" not in status.stdout.splitlines()[0]
     resumed = subprocess.run(cmd, capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert "campaign wall time" in resumed.stdout and "1 job(s) x " in resumed.stdout
     campaign = campaign_from_mapping(tomllib.loads(TINY))
     for case in campaign.cases:
         report = json.loads((out / case.directory / "report.json").read_text())
