@@ -132,14 +132,20 @@ def figures(report: ComparisonReport, directory: Path) -> list[str]:
     written = []
     if profiles:
         fig, axes = new_figure(1, 3, figsize=(11, 4.5), sharey=True)
-        for ax, name, label in zip(axes, ("velocity", "volume_fraction", "granular_temperature"),
-                                   ("u (downslope velocity)", "ν (volume fraction)", "T (granular temperature)")):
+        for ax, name, key, label in zip(axes, ("velocity", "volume_fraction", "granular_temperature"), ("u", "nu", "T"),
+                                        ("u (downslope velocity)", "ν (volume fraction)", "T (granular temperature)")):
             q = profiles[name]
             y = _as_float(q.y_above_bed)
             _band(ax, y, _as_float(q.dem), _as_float(q.dem_stderr), "DEM ± 2σ")
             theory, band = _as_float(q.theory), _as_float(q.theory_band) if len(q.theory_band) else 0.0
             ax.plot(theory, y, "k-", label=f"theory ({report.theory.solution}, measured inputs)")
             ax.fill_betweenx(y, theory - 2 * band, theory + 2 * band, color="0.5", alpha=0.3, lw=0)
+            scene = report.theory_scene.profiles
+            if scene:  # the theory with the scene's wall friction (fully mobilised walls), its own solution's y
+                ax.plot(_as_float(scene[key]), _as_float(scene["y"]), "--", color="C3",
+                        label=f"theory ({report.theory_scene.solution}, scene μ_w = "
+                              f"{report.theory_scene.inputs['mu_w'].value:g})")
+            ax.set_ylim(min(0.0, float(np.nanmin(y))), float(np.nanmax(y)))
             ax.set_xlabel(label)
             ax.set_title(f"{name}: {q.verdict}", fontsize=9)
         axes[0].set_ylabel("y − y₀ (d above the bed)")
