@@ -171,6 +171,7 @@ def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = N
             name=name, formula=formula, measured_as=measured_as, points=points, outside_range=int(outside.sum()),
             coefficient=coefficient, coefficient_stderr=coefficient_err,
             rms_misfit=float(np.sqrt(np.mean((ratio[ok] - 1.0) ** 2))) if points else None,
+            ratio_range=[float(ratio[ok].min()), float(ratio[ok].max())] if points else [None, None],
             fraction_within=fraction, verdict=verdict,
             nu_range=[float(nu[ok].min()), float(nu[ok].max())] if points else [None, None],
             T_range=[float(T[ok].min()), float(T[ok].max())] if points else [None, None],
@@ -248,10 +249,11 @@ def markdown_lines(record: ClosuresRecord) -> list[str]:
              f"e = {record.e.value:.3f} ({record.e.source}), c = {record.c.value:g}; flowing layer "
              f"{record.bed:.1f} < y < {record.surface:.1f} d, {record.blocks} blocks (`closures.json`, "
              "`closure_*.png`).", "",
-             "| relation | DEM | Table I | DEM / Table I | rms misfit | points within | ν range | fit | verdict |",
+             "| relation | DEM | Table I | DEM / Table I: mean, range | rms misfit | points within | ν range | fit | verdict |",
              "|---|---|---|---|---|---|---|---|---|"]
     for test in record.relations.values():
-        coefficient = "—" if test.coefficient is None else f"{test.coefficient:.3g} ± {test.coefficient_stderr:.2g}"
+        coefficient = "—" if test.coefficient is None else (
+            f"{test.coefficient:.3g} ± {test.coefficient_stderr:.2g}, {test.ratio_range[0]:.2g}–{test.ratio_range[1]:.2g}")
         fraction = "—" if test.fraction_within is None else f"{test.fraction_within:.0%} of {test.points}"
         span = "—" if test.nu_range[0] is None else f"{test.nu_range[0]:.2f}–{test.nu_range[1]:.2f}"
         fit = ", ".join(f"{k} = {v:.3g} ± {test.fit[k + '_stderr']:.2g}" for k, v in test.fit.items()

@@ -249,6 +249,34 @@ def prefetch(iterable, depth: int = 2):
         thread.join()
 
 
+class ChainedReader:
+    """The snapshots of the dumps of one run's flow chunks, in order, each step once (a chunk starts
+    with the step its predecessor ended with); ``problems`` of every reader after the iteration."""
+
+    def __init__(self, readers):
+        self.readers = list(readers)
+        self.problems: list[str] = []
+
+    def __iter__(self):
+        last = None
+        for reader in self.readers:
+            for snap in reader:
+                if last is None or snap.step > last:
+                    last = snap.step
+                    yield snap
+        self.problems = [p for reader in self.readers for p in reader.problems]
+
+
+def read_chained_wall_forces(paths) -> dict[str, np.ndarray]:
+    """:func:`read_wall_forces` of each chunk's file, joined, each step once."""
+    tables = [read_wall_forces(path) for path in paths]
+    out = tables[0]
+    for table in tables[1:]:
+        later = table["step"] > (out["step"][-1] if out["step"].size else -np.inf)
+        out = {k: np.concatenate([out[k], table[k][later]]) for k in out}
+    return out
+
+
 def read_wall_forces(path) -> dict[str, np.ndarray]:
     """The sidewall force file: step, and the total force (x, y, z) of the z = 0 wall (``lo``) and of the
     z = W wall (``hi``) on the particles, SI. Shape (n_rows,) each; a cut-short last row is dropped."""

@@ -224,7 +224,8 @@ class ClosureTest(Record):
     """One relation of Table I tested point by point (:mod:`analysis.closures`): ``points`` independent
     flowing-layer heights compared (``outside_range`` more where Table I is undefined, ν ≥ 0.60);
     ``coefficient`` the weighted mean of DEM / Table I with its standard error; ``rms_misfit`` the rms of
-    DEM / Table I − 1; ``fraction_within`` of the points where DEM and Table I agree; ``fit`` the relation's
+    DEM / Table I − 1 and ``ratio_range`` its smallest and largest value (a trend with ν shows there, not in
+    the mean); ``fraction_within`` of the points where DEM and Table I agree; ``fit`` the relation's
     own fitted constants (the singularity of G, c of L); the arrays (one per counted point) that figures draw."""
 
     name: str
@@ -235,6 +236,7 @@ class ClosureTest(Record):
     coefficient: float | None
     coefficient_stderr: float | None
     rms_misfit: float | None
+    ratio_range: list[float | None]
     fraction_within: float | None
     verdict: str
     nu_range: list[float | None]

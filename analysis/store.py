@@ -39,10 +39,10 @@ from infra import VERSION
 from infra.errors import InputError
 from infra.files import atomic_path
 from liggghts_inputs.records import RunRecord
-from liggghts_inputs.render import CONTACT_COLUMNS, WALL_FORCE_COLUMNS
+from liggghts_inputs.render import CONTACT_COLUMNS, WALL_FORCE_COLUMNS, chunk_file
 from liggghts_inputs.run import RUN_FILE
 
-from .readers import BinaryDumpReader, Snapshot, TextDumpReader, prefetch, read_wall_forces
+from .readers import BinaryDumpReader, ChainedReader, Snapshot, TextDumpReader, prefetch, read_chained_wall_forces
 
 LAYOUT_VERSION = 2  # 2: run_json is a typed RunRecord (liggghts_inputs.records)
 COMPRESSION = dict(compression="lzf")  # shuffle cost 20 % of the ingest time and saved nothing
@@ -145,9 +145,13 @@ def ingest_run(run_dir, output) -> IngestReport:
     files = plan["files"]
     dt = plan["timestep"]["timestep"]
     columns = plan["particle_columns"]
+    chunks = range(1, record.flow_chunks + 1)
     path = run_dir / files["particles"]
-    reader = (BinaryDumpReader(path, columns) if path.suffix == ".bin" else TextDumpReader(path))
-    contact_reader = TextDumpReader(run_dir / files["contacts"]) if "contacts" in files else None
+    reader = ChainedReader(BinaryDumpReader(run_dir / chunk_file(files["particles"], k), columns)
+                           if path.suffix == ".bin" else TextDumpReader(run_dir / chunk_file(files["particles"], k))
+                           for k in chunks)
+    contact_reader = (ChainedReader(TextDumpReader(run_dir / chunk_file(files["contacts"], k)) for k in chunks)
+                      if "contacts" in files else None)
     report = IngestReport()
     with atomic_path(output) as tmp, h5py.File(tmp, "w") as h5:
         _write_metadata(h5, record, run_dir)
@@ -196,7 +200,8 @@ def ingest_run(run_dir, output) -> IngestReport:
         if contacts is not None:
             report.contacts = contacts.total
         if "wall_forces" in files:
-            _write_wall_forces(h5, read_wall_forces(run_dir / files["wall_forces"]), dt)
+            _write_wall_forces(h5, read_chained_wall_forces(run_dir / chunk_file(files["wall_forces"], k)
+                                                            for k in chunks), dt)
         h5["parameters/surfaceflow"].attrs["ingest_problems"] = json.dumps(report.problems)
     return report
 

@@ -143,6 +143,12 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "steady_tolerance": _f(0.02, 0.0, 0.5, lo_open=True,
                                doc="largest relative drift of an observable across a steady window"),
         "thermo_interval": _f(0.5, 0.001, 100.0, unit="(d/g)^1/2", doc="interval of thermo output"),
+        "max_flow_time": _f(None, 1.0, 1e6, unit="(d/g)^1/2",
+                            doc="continue the flow in chunks of flow_time until it is steady (and, with target_stderr, "
+                                "precise enough), up to this much flow in all (absent: one stage of flow_time)"),
+        "target_stderr": _f(None, 0.0, 0.5, lo_open=True,
+                            doc="with max_flow_time: continue until the relative standard error of the mean of the "
+                                "kinetic energy and of the mean velocity over the steady window is at most this"),
         "initial_state": Field("name", None,
                                doc="start the flow from this stored flowing pile (dem_cases/builtin/states) "
                                    "instead of a freshly settled one"),
@@ -277,6 +283,16 @@ def _check_consistency(v: dict) -> None:
         raise InputError("outputs.contacts=true needs outputs.snapshots=true (contacts are written with the snapshots)")
     if out["wall_forces"] and walls["kind"] == "none":
         raise InputError('outputs.wall_forces=true needs sidewalls: not allowed with sidewalls.kind="none"')
+    if num["target_stderr"] is not None and num["max_flow_time"] is None:
+        raise InputError(f"numerics.target_stderr={num['target_stderr']!r} needs numerics.max_flow_time, the cap on "
+                         "the flow time spent reaching it")
+    if num["max_flow_time"] is not None:
+        if num["max_flow_time"] < num["flow_time"]:
+            raise InputError(f"numerics.max_flow_time={num['max_flow_time']!r} is out of range: allowed >= "
+                             f"numerics.flow_time={num['flow_time']:g} (its first chunk)")
+        if not num["steady_state"]:
+            raise InputError("numerics.max_flow_time needs numerics.steady_state=true: the flow continues until the "
+                             "steady-state test passes")
     if num["initial_state"] is not None:
         check_compatible(v, load_state(num["initial_state"]))
 

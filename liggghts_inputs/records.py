@@ -56,10 +56,12 @@ class SteadyState(Record):
 class RunRecord(Record):
     """``run.json``. ``status`` is running | completed | failed (``reason`` says why); ``scene`` and
     ``plan`` are the resolved scene and every number the inputs were rendered from; ``np`` the ranks of
-    the flow stage; ``wall_time_s`` the sum over stages, ``atom_steps_per_s`` the flow stage's rate."""
+    the flow stage; ``wall_time_s`` the sum over stages, ``atom_steps_per_s`` the flow stage's rate.
+    With ``numerics.max_flow_time`` the flow runs in chunks: ``chunks`` has one stage record per chunk
+    (``stages["flow"]`` their sum) and ``stop_reason`` says why the run stopped where it did."""
 
     LAYOUT = "surfaceflow.run"
-    LAYOUT_VERSION = 2  # 2: steady is a trend test (verdict, drift per observable)
+    LAYOUT_VERSION = 3  # 2: steady is a trend test (verdict, drift per observable); 3: flow chunks
 
     status: str
     reason: str | None
@@ -74,6 +76,13 @@ class RunRecord(Record):
     steady: SteadyState | None = None
     wall_time_s: float | None = None
     atom_steps_per_s: float | None = None
+    chunks: list[StageRecord] = field(default_factory=list)
+    stop_reason: str | None = None
+
+    @property
+    def flow_chunks(self) -> int:
+        """The number of flow chunks run (1 without numerics.max_flow_time)."""
+        return max(1, len(self.chunks))
 
     @property
     def completed(self) -> bool:

@@ -30,6 +30,8 @@ CONTACT_MODEL = "model hertz tangential history"
 
 RESTART_FILE = "pile.restart"
 FINAL_STATE_FILE = "state.restart"
+#: the pile at the end of each flow chunk, which the next chunk continues (numerics.max_flow_time)
+CHUNK_RESTART = "chunk.restart"
 PARTICLE_DUMP = {"text": "particles.dump", "binary": "particles.bin"}
 CONTACT_DUMP = "contacts.dump"
 WALL_FORCE_FILE = "wall_forces.txt"
@@ -74,6 +76,9 @@ class RunPlan:
     particle_columns: tuple = ()
     files: dict = field(default_factory=dict)
     initial_state: str | None = None
+    #: numerics.max_flow_time in steps (None: one flow stage of flow_steps) and numerics.target_stderr
+    max_flow_steps: int | None = None
+    target_stderr: float | None = None
 
     @property
     def time_unit_steps(self) -> float:
@@ -89,7 +94,8 @@ class RunPlan:
                 "flow_steps": self.flow_steps, "thermo_every": self.thermo_every,
                 "snapshot_every": self.snapshot_every, "snapshot_first_step": self.snapshot_first_step,
                 "particle_columns": list(self.particle_columns), "files": self.files,
-                "initial_state": self.initial_state}
+                "initial_state": self.initial_state, "max_flow_steps": self.max_flow_steps,
+                "target_stderr": self.target_stderr}
 
 
 @dataclass(frozen=True)
@@ -139,9 +145,23 @@ def plan_run(scene: Scene) -> RunPlan:
     if out["wall_forces"]:
         files["wall_forces"] = WALL_FORCE_FILE
     settle_steps = steps(num["settle_time"]) if num["initial_state"] is None else 0
+    max_flow_steps = None
+    if num["max_flow_time"] is not None:
+        max_flow_steps = steps(num["max_flow_time"])
+        files["chunk_restart"] = CHUNK_RESTART
     return RunPlan(scene.name, scene.scene_hash(), units, pile, (L, box_height, W), dt,
                    settle_steps, steps(num["flow_time"]), thermo_every,
-                   snapshot_every, snapshot_first, columns, files, num["initial_state"])
+                   snapshot_every, snapshot_first, columns, files, num["initial_state"], max_flow_steps,
+                   num["target_stderr"])
+
+
+def chunk_file(name: str, chunk: int) -> str:
+    """The file of flow chunk ``chunk`` (1, 2, ...) for the first chunk's ``name``: the name itself for
+    chunk 1, the chunk's number before the suffix after it (particles.bin → particles.2.bin)."""
+    if chunk == 1:
+        return name
+    stem, dot, suffix = name.rpartition(".")
+    return f"{stem}.{chunk}.{suffix}" if dot and stem else f"{name}.{chunk}"
 
 
 #: LIGGGHTS 3.8 stops on a Young's modulus below this (SI) unless ``soft_particles yes`` is given.
@@ -301,14 +321,21 @@ def render_prepare(scene: Scene, plan: RunPlan) -> str:
     return "\n".join(lines) + "\n"
 
 
-def render_flow(scene: Scene, plan: RunPlan) -> str:
+def render_flow(scene: Scene, plan: RunPlan, chunk: int = 1, steps: int | None = None) -> str:
+    """The flow stage; with ``chunk`` > 1 a continuation (numerics.max_flow_time) of ``steps`` steps from
+    the previous chunk's pile, its step counter kept, its outputs in the chunk's own files."""
     out = scene.values["outputs"]
     tan = scene.tan_theta
     sin_t, cos_t = tan / math.sqrt(1 + tan * tan), 1 / math.sqrt(1 + tan * tan)
-    origin = ([f"# numerics.initial_state: the stored flowing pile {plan.initial_state!r}, copied to {RESTART_FILE}"]
-              if plan.initial_state is not None else [])
+    if chunk > 1:
+        origin = [f"# numerics.max_flow_time: flow chunk {chunk}, continuing the pile the previous chunk left"]
+        source = CHUNK_RESTART
+    else:
+        origin = ([f"# numerics.initial_state: the stored flowing pile {plan.initial_state!r}, copied to "
+                   f"{RESTART_FILE}"] if plan.initial_state is not None else [])
+        source = RESTART_FILE
     lines = _header(scene, plan, "flow") + origin + [
-        f"read_restart {RESTART_FILE}",
+        f"read_restart {source}",
         *_pair_and_neighbours(scene, plan, exclude_base=True),
         f"# inclination: tan(theta) = {tan:.6g}, gravity (sin, -cos, 0) g",
         f"fix gravity all gravity {_num(STANDARD_GRAVITY)} vector {_num(sin_t)} {_num(-cos_t)} 0.0",
@@ -327,24 +354,27 @@ def render_flow(scene: Scene, plan: RunPlan) -> str:
             "compute wall_hi_force all reduce sum " + " ".join(WALL_FORCE_COLUMNS[3:]),
             f"fix wall_forces all ave/time {plan.thermo_every} 1 {plan.thermo_every} c_wall_lo_force[1] "
             "c_wall_lo_force[2] c_wall_lo_force[3] c_wall_hi_force[1] c_wall_hi_force[2] c_wall_hi_force[3] "
-            f"file {WALL_FORCE_FILE}",
+            f"file {chunk_file(WALL_FORCE_FILE, chunk)}",
         ]
+    total = plan.flow_steps if chunk == 1 else steps
     if out["snapshots"]:
-        first = plan.snapshot_first_step
+        first = plan.snapshot_first_step if chunk == 1 else 0
         if first:
             lines += ["# outputs.snapshot_start: flow before the first snapshot", f"run {first}"]
         lines += [f"# outputs.snapshots ({out['snapshot_format']}), outputs.snapshot_interval"
                   + (" (outputs.wall_forces: with the wall force on each particle)" if out["wall_forces"] else ""),
-                  f"dump particles all custom {plan.snapshot_every} {plan.files['particles']} "
+                  f"dump particles all custom {plan.snapshot_every} {chunk_file(plan.files['particles'], chunk)} "
                   + " ".join(plan.particle_columns),
                   "dump_modify particles sort id"]
         if out["contacts"]:
             entries = " ".join(f"c_contacts[{i}]" for i in range(1, len(CONTACT_COLUMNS) + 1))
             lines += ["# outputs.contacts: " + " ".join(CONTACT_COLUMNS),
-                      f"dump contacts all local {plan.snapshot_every} {CONTACT_DUMP} {entries}"]
-        lines += ["# numerics.flow_time", f"run {plan.flow_steps - (first or 0)}"]
+                      f"dump contacts all local {plan.snapshot_every} {chunk_file(CONTACT_DUMP, chunk)} {entries}"]
+        lines += ["# numerics.flow_time", f"run {total - (first or 0)}"]
     else:
-        lines += ["# numerics.flow_time", f"run {plan.flow_steps}"]
+        lines += ["# numerics.flow_time", f"run {total}"]
+    if plan.max_flow_steps is not None:
+        lines += ["# numerics.max_flow_time: the pile the next chunk would continue", f"write_restart {CHUNK_RESTART}"]
     if out["final_state"]:
         lines += ["# outputs.final_state: the flowing pile at the end, its step counter reset (a stored initial state)",
                   "reset_timestep 0", f"write_restart {FINAL_STATE_FILE}"]

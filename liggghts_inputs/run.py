@@ -20,14 +20,16 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from dem_cases.scene import NAME_PATTERN, Scene
 from dem_cases.states import StateRecord, load_state, restart_bytes, save_state
 from infra.errors import InputError, check_positive_int
 from infra.files import atomic_path, directory_lock, refuse_links, write_text_atomic
 
 from .records import RunRecord, StageRecord, SteadyState
-from .render import RenderedRun, render
-from .steady import steady_state
+from .render import RenderedRun, chunk_file, render, render_flow
+from .steady import chunk_decision, steady_state
 from .thermo import failure_reason, liggghts_version, thermo_table
 
 INSTALL_HINT = "install it with: apt-get update && apt-get install -y liggghts"
@@ -203,8 +205,11 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
                 record = record.replace(status="failed", reason=f"{stage} stage: {reason}")
                 break
         else:
-            record = record.replace(status="completed", steady=_steady_state(result["thermo"], per_unit,
-                                                                                  scene["numerics.steady_tolerance"]))
+            steady = _steady_state(result["thermo"], per_unit, scene["numerics.steady_tolerance"])
+            record = record.replace(status="completed", steady=steady)
+            if plan.max_flow_steps is not None:
+                record = _continue_in_chunks(rendered, scene, out_dir, np_ranks, record, stages, result["thermo"],
+                                             progress)
     except BaseException as exc:  # interrupted (Ctrl-C, SIGTERM): never leave "running" behind
         record = record.replace(status="failed", reason=f"interrupted ({exc.__class__.__name__})")
         raise
@@ -214,6 +219,60 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
                                 atom_steps_per_s=flow.atom_steps_per_s if flow else None)
         record.write(out_dir / RUN_FILE)
     return record
+
+
+def _continue_in_chunks(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: int, record: RunRecord,
+                        stages: dict, thermo: dict, progress: bool) -> RunRecord:
+    """numerics.max_flow_time: continue the flow in chunks of flow_time (restart files) as
+    :func:`liggghts_inputs.steady.chunk_decision` decides; ``stages["flow"]`` becomes the sum of the chunks."""
+    plan = rendered.plan
+    per_unit = plan.time_unit_steps
+    chunks, done = [stages["flow"]], plan.flow_steps
+    while True:
+        decision = chunk_decision(thermo["Step"] / per_unit, {n: thermo[c] for n, c in THERMO_OBSERVABLES.items()},
+                                  scene["numerics.steady_tolerance"], plan.target_stderr, done / per_unit,
+                                  plan.max_flow_steps / per_unit, plan.thermo_every / per_unit, len(chunks))
+        stages["flow"] = _sum_chunks(chunks)
+        record = record.replace(steady=decision.steady, chunks=list(chunks), stop_reason=decision.reason)
+        if decision.action == "fail":
+            return record.replace(status="failed", reason=decision.reason)
+        if decision.action == "stop":
+            return record
+        record.write(out_dir / RUN_FILE)
+        chunk, steps = len(chunks) + 1, min(plan.flow_steps, plan.max_flow_steps - done)
+        name, log = chunk_file(plan.files["flow_input"], chunk), chunk_file(plan.files["flow_log"], chunk)
+        write_text_atomic(out_dir / name, render_flow(scene, plan, chunk, steps))
+        result = _run_stage(liggghts_command(np_ranks, name, log), out_dir, log, f"screen.flow.{chunk}",
+                            _Progress(f"flow {chunk}", done + steps, per_unit, progress))
+        table = result["thermo"]
+        reason = result["reason"] or _check_chunk(table, plan, done + steps)
+        chunks.append(_stage_record(result, "failed" if reason else "completed", None))
+        if reason:
+            stages["flow"] = _sum_chunks(chunks)
+            return record.replace(status="failed", reason=f"flow chunk {chunk}: {reason}", chunks=list(chunks))
+        done += steps
+        later = table["Step"] > thermo["Step"][-1]  # a continuation repeats the last step of the chunk before
+        thermo = {k: np.concatenate([thermo[k], table[k][later]]) for k in thermo}
+
+
+def _sum_chunks(chunks: list[StageRecord]) -> StageRecord:
+    """The flow stage as a whole: the first chunk's command, the sums of wall time and steps."""
+    wall, steps = sum(c.wall_time_s for c in chunks), sum(c.steps for c in chunks)
+    atoms = chunks[-1].atoms
+    status = "failed" if any(c.status == "failed" for c in chunks) else "completed"
+    return chunks[0].replace(wall_time_s=wall, steps=steps, status=status,
+                             atom_steps_per_s=(atoms or 0) * steps / wall if wall > 0 else None)
+
+
+def _check_chunk(table: dict, plan, last_step: int) -> str | None:
+    if not table:
+        return "no thermo output in the log"
+    atoms = int(table["Atoms"][-1])
+    if atoms != plan.pile.particles:
+        return f"{atoms} particles in the box, {plan.pile.particles} expected"
+    if int(table["Step"][-1]) != last_step:
+        return f"stopped at step {int(table['Step'][-1])} of {last_step}"
+    return None
 
 
 def _stored_state(out_dir: Path, plan) -> StageRecord:
@@ -253,11 +312,15 @@ def _check_stage(result: dict, plan, stage: str) -> str | None:
     return None
 
 
+#: the thermo observables of the run's steady-state test: name → thermo column (LIGGGHTS heads v_vx "vx")
+THERMO_OBSERVABLES = {"kinetic_energy": "KinEng", "mean_velocity": "vx"}
+
+
 def _steady_state(table: dict, steps_per_unit: float, tolerance: float) -> SteadyState:
     """The trend test of the flow stage's thermo: total kinetic energy and the mean downslope velocity
-    of the flowing particles (LIGGGHTS heads v_vx as "vx")."""
-    return steady_state(table["Step"] / steps_per_unit, {"kinetic_energy": table["KinEng"], "mean_velocity": table["vx"]},
-                        tolerance=tolerance)
+    of the flowing particles."""
+    return steady_state(table["Step"] / steps_per_unit,
+                        {name: table[column] for name, column in THERMO_OBSERVABLES.items()}, tolerance=tolerance)
 
 
 def save_final_state(run_dir, name: str, directory) -> list[str]:

@@ -11,10 +11,13 @@ averaging window itself on the observables of the verdict (:mod:`analysis.compar
 """
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
 import numpy as np
 
 from dem_cases.scene import MIN_STEADY_FLOW_TIME, SCHEMA
-from infra.timeseries import relative_drift
+from infra.timeseries import blocked_stderr, relative_drift
 
 from .records import DriftRecord, SteadyState
 
@@ -71,3 +74,47 @@ def steady_state(time, series: dict, tolerance: float = STEADY_TOLERANCE, confid
         start += window
     criterion = {**state.criterion, "window_grid": window, "min_window": min_window}
     return state.replace(criterion=criterion)
+
+
+class ChunkDecision(NamedTuple):
+    """What a chunked run does next: ``action`` stop | continue | fail, the steady state of the flow so
+    far, and why (the run's ``stop_reason``)."""
+
+    action: str
+    steady: SteadyState
+    reason: str
+
+
+def relative_precision(time, series: dict, since: float) -> tuple[str, float]:
+    """The least precise of ``series`` over t ≥ ``since`` and its relative standard error of the mean
+    (blocked on its plateau, :func:`infra.timeseries.blocked_stderr`)."""
+    keep = np.asarray(time) >= since - 1e-9
+    relative = {}
+    for name, x in series.items():
+        error = blocked_stderr(np.asarray(x)[keep])
+        relative[name] = error.stderr / abs(error.mean) if error.mean else math.inf
+    worst = max(relative, key=relative.get)
+    return worst, relative[worst]
+
+
+def chunk_decision(time, series: dict, tolerance: float, target: float | None, flown: float, cap: float,
+                   min_chunk: float, chunks: int) -> ChunkDecision:
+    """numerics.max_flow_time: after ``flown`` (d/g)^½ of flow in ``chunks`` chunks, stop when the flow is
+    steady (:func:`steady_state`) and, with a ``target``, the relative standard error of every series
+    over the steady window is at most it; else continue, unless less than ``min_chunk`` is left of the
+    ``cap``: then a flow that is not steady fails, and a steady one stops, short of its target."""
+    steady = steady_state(time, series, tolerance)
+    worst, relative = relative_precision(time, series, steady.since) if steady.steady else (None, math.inf)
+    flow = f"after {flown:.6g} (d/g)^1/2 of flow in {chunks} chunk(s)"
+    at_cap = cap - flown < min_chunk
+    if steady.steady and (target is None or relative <= target):
+        precision = "" if target is None else f"; {worst} known to {100 * relative:.2g} % (target {100 * target:g} %)"
+        return ChunkDecision("stop", steady, f"{steady.message}{precision}, {flow}")
+    if not at_cap:
+        why = steady.message if not steady.steady else f"{worst} known to {100 * relative:.2g} % only"
+        return ChunkDecision("continue", steady, f"continuing {flow}: {why}")
+    if not steady.steady:
+        return ChunkDecision("fail", steady, f"not steady within numerics.max_flow_time={cap:.6g}, {flow}: "
+                                             f"{steady.message}")
+    return ChunkDecision("stop", steady, f"numerics.max_flow_time={cap:.6g} reached {flow}: steady, but {worst} is "
+                                         f"known to {100 * relative:.2g} %, above numerics.target_stderr={target:g}")

@@ -160,3 +160,15 @@ def test_the_command_writes_the_closures_of_real_profiles_and_refuses_bad_input_
         out = run_cli("closures", profiles, "-o", str(tmp_path / "bad"), *bad)
         assert out.returncode == 2 and out.stderr.count("\n") == 1 and flag in out.stderr, out.stderr
         assert not (tmp_path / "bad").exists()
+
+
+def test_the_ratio_range_shows_a_trend_that_the_mean_hides():
+    # viscosity off by +30 % at one end and -30 % at the other: a mean near 1, a range of 0.7-1.3
+    res = results(noise=0.002)
+    nu = res.fields["volume_fraction"]
+    tilt = 1.3 - 0.6 * (nu - nu.min()) / (nu.max() - nu.min())
+    fields = {**res.fields, "shear_stress": res.fields["shear_stress"] * tilt}
+    blocks = {**res.blocks, "shear_stress": res.blocks["shear_stress"] * tilt[None, :]}
+    from dataclasses import replace
+    visc = closure_tests(replace(res, fields=fields, blocks=blocks), Parameter(E, "given"), c=C).relations["viscosity"]
+    assert visc.verdict == "disagree" and visc.ratio_range[0] < 0.8 and visc.ratio_range[1] > 1.2

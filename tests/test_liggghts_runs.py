@@ -144,3 +144,33 @@ def test_a_finished_pile_is_reused_when_only_the_flow_changes(tmp_path):
     data["numerics"]["settle_time"] = 5.0  # a preparation field: the pile is made anew
     third = run_scene(scene_from_mapping(data), tmp_path, progress=False)
     assert third.status == "completed" and not third.stages["prepare"].reused
+
+
+def test_a_chunked_run_continues_from_its_restart_and_keeps_every_chunk_when_it_stops_at_its_cap(tmp_path):
+    from analysis.readers import ChainedReader, TextDumpReader
+    from liggghts_inputs.render import chunk_file
+
+    data = tomllib.loads(builtin_scene_text("smoke"))
+    # a target no run reaches: the flow must continue to its cap, in two chunks of 40
+    data["numerics"].update(steady_state=True, flow_time=40.0, max_flow_time=80.0, target_stderr=1e-9)
+    record = run_scene(scene_from_mapping(data), tmp_path, np_ranks=1, progress=False)
+    assert len(record.chunks) == 2 and record.flow_chunks == 2
+    chunk = record.plan["flow_steps"]
+    assert [c.steps for c in record.chunks] == [chunk, chunk] and record.stages["flow"].steps == 2 * chunk
+    assert record.stages["flow"].wall_time_s == pytest.approx(sum(c.wall_time_s for c in record.chunks))
+    if record.status == "failed":  # the smoke pile accelerates: not steady at the cap, every output kept
+        assert record.reason.startswith("not steady within numerics.max_flow_time=80")
+    else:
+        assert record.status == "completed" and "above numerics.target_stderr=1e-09" in record.stop_reason
+    first, second = (thermo_table((tmp_path / chunk_file("log.flow", k)).read_text()) for k in (1, 2))
+    assert second["Step"][0] == first["Step"][-1] == chunk and second["Step"][-1] == 2 * chunk  # the step counter goes on
+    steps = [s.step for s in ChainedReader(TextDumpReader(tmp_path / chunk_file("particles.dump", k)) for k in (1, 2))]
+    every = record.plan["snapshot_every"]
+    assert len(steps) == 2 * chunk // every + 1 and set(np_diff(steps)) == {every}  # each snapshot once
+    for k in (1, 2):
+        assert (tmp_path / chunk_file("contacts.dump", k)).stat().st_size > 0
+        assert (tmp_path / chunk_file("wall_forces.txt", k)).stat().st_size > 0
+
+
+def np_diff(values):
+    return [b - a for a, b in zip(values, values[1:])]

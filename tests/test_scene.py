@@ -115,6 +115,22 @@ def test_units_convert_in_one_place():
     assert u.to_si("flow_rate", 1.0) == pytest.approx(0.002 ** 1.5 * 9.81 ** 0.5)
 
 
+@pytest.mark.parametrize("numerics, message", [
+    ({"target_stderr": 0.01}, r"numerics.target_stderr=0.01 needs numerics.max_flow_time"),
+    ({"max_flow_time": 50.0, "flow_time": 100.0}, r"numerics.max_flow_time=50.0 is out of range: allowed >= "
+                                                   r"numerics.flow_time=100"),
+    ({"max_flow_time": 400.0, "steady_state": False}, r"numerics.max_flow_time needs numerics.steady_state=true"),
+    ({"max_flow_time": 400.0, "target_stderr": 0.0}, r"numerics.target_stderr=0.0 is out of range"),
+    ({"max_flow_time": 400.0, "target_stderr": -0.01}, r"numerics.target_stderr=-0.01 is out of range"),
+])
+def test_a_chunked_run_needs_a_cap_above_its_first_chunk_and_a_positive_target(numerics, message):
+    data = base()
+    data["numerics"].update(flow_time=100.0, steady_state=True)
+    data["numerics"].update(numerics)
+    with pytest.raises(InputError, match=message):
+        scene_from_mapping(data)
+
+
 def test_a_flow_stage_too_short_for_a_steady_state_is_refused():
     data = base()
     data["numerics"].update(flow_time=30.0, steady_state=True)

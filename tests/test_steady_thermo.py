@@ -5,7 +5,7 @@ import re
 import numpy as np
 import pytest
 
-from liggghts_inputs.steady import STEADY_TOLERANCE, steady_state, window_state
+from liggghts_inputs.steady import STEADY_TOLERANCE, chunk_decision, relative_precision, steady_state, window_state
 from liggghts_inputs.thermo import failure_reason, liggghts_version, thermo_table
 
 
@@ -101,3 +101,21 @@ def test_the_progress_line_has_no_eta_before_the_first_step(capsys):
     assert "ETA      - s" in first and "nan" not in first
     progress.update(500)
     assert re.search(r"50\.0%.*ETA +\d+\.\d s", capsys.readouterr().err)
+
+
+def test_a_chunked_run_stops_when_steady_and_precise_continues_otherwise_and_fails_not_steady_at_its_cap():
+    t = np.arange(0, 100, 0.5)
+    flat = {"kinetic_energy": noisy(t, np.ones(t.size), 6), "mean_velocity": noisy(t, np.full(t.size, 2.0), 7)}
+    stop = chunk_decision(t, flat, STEADY_TOLERANCE, None, 100.0, 400.0, 0.5, 1)
+    assert stop.action == "stop" and stop.steady.steady and "after 100 (d/g)^1/2 of flow in 1 chunk(s)" in stop.reason
+    worst, relative = relative_precision(t, flat, stop.steady.since)
+    assert 0.0 < relative < 0.01  # 1 % AR(1) noise over 200 values: its mean is known to a fraction of it
+    assert chunk_decision(t, flat, STEADY_TOLERANCE, 2 * relative, 100.0, 400.0, 0.5, 1).action == "stop"
+    more = chunk_decision(t, flat, STEADY_TOLERANCE, relative / 2, 100.0, 400.0, 0.5, 1)
+    assert more.action == "continue" and f"{worst} known to" in more.reason
+    short = chunk_decision(t, flat, STEADY_TOLERANCE, relative / 2, 400.0, 400.2, 0.5, 4)
+    assert short.action == "stop" and "above numerics.target_stderr" in short.reason  # less than a thermo step left
+    rising = {"kinetic_energy": noisy(t, 1 + t / 100, 8), "mean_velocity": noisy(t, 1 + t / 100, 9)}
+    assert chunk_decision(t, rising, STEADY_TOLERANCE, None, 100.0, 400.0, 0.5, 1).action == "continue"
+    fail = chunk_decision(t, rising, STEADY_TOLERANCE, None, 400.0, 400.0, 0.5, 4)
+    assert fail.action == "fail" and fail.reason.startswith("not steady within numerics.max_flow_time=400")
