@@ -165,7 +165,7 @@ def student_factor(dof) -> float:
     return float(student_t.ppf(0.5 + CONFIDENCE / 2, dof if dof else 1e9))
 
 
-def _verdict(dem, error: BlockedError | None, theory, band: float = 0.0):
+def integrated_verdict(dem, error: BlockedError | None, theory, band: float = 0.0):
     """(verdict, bound): the DEM's interval and the theory's band overlap at CONFIDENCE, or not."""
     if dem is None or theory is None or not np.isfinite(dem) or not np.isfinite(theory):
         return "not comparable", None
@@ -178,8 +178,8 @@ def _integrated(dem: dict, errors: dict, theory: Prediction, scene_theory: Predi
     out = []
     for name in COMPARED:
         error = errors.get(name)
-        verdict, bound = _verdict(dem.get(name), error, theory.numbers.get(name), theory.band.get(name))
-        verdict_scene, _ = _verdict(dem.get(name), error, scene_theory.numbers.get(name), scene_theory.band.get(name))
+        verdict, bound = integrated_verdict(dem.get(name), error, theory.numbers.get(name), theory.band.get(name))
+        verdict_scene, _ = integrated_verdict(dem.get(name), error, scene_theory.numbers.get(name), scene_theory.band.get(name))
         out.append(Comparison(name=name, dem=dem.get(name), dem_stderr=error.stderr if error else None,
                               theory=theory.numbers.get(name), bound=bound, verdict=verdict,
                               theory_band=theory.band.get(name), theory_solution=theory.solution,
@@ -264,7 +264,7 @@ def _walls(results: CoarseGrainResults, dem: dict, errors: dict, mu_w: float) ->
         return None
     judge, stderr = _ProfileJudge(results, dem), results.stderr
     eff, error = dem.get("effective_wall_friction"), errors.get("effective_wall_friction")
-    verdict, bound = _verdict(eff, error, mu_w)
+    verdict, bound = integrated_verdict(eff, error, mu_w)
     slip = errors.get("slip_ratio")
     return WallCheck(
         friction_profile=judge("wall_friction", f["wall_friction"], stderr["wall_friction"],

@@ -271,3 +271,63 @@ class ClosuresRecord(Record):
     steady: str
     relations: dict[str, ClosureTest]
     untested: dict[str, str]
+
+
+@dataclass(frozen=True)
+class WallLawFit(Record):
+    """The sidewall friction law τ_w/σ_w = μ_max [1 − exp(−(ξ/ξ₀)^n)], ξ = u/T^½, fitted to one set of
+    profiles (:mod:`analysis.wall_law`): the parameters with standard errors and their correlation,
+    χ²/dof, the heights used, the Janssen ratio K = ∫σ_w/∫σ_yy, and the points (ξ, mobilised fraction, σ)."""
+
+    success: bool
+    message: str
+    mu_max: float | None
+    xi_0: float | None = None
+    xi_0_stderr: float | None = None
+    n: float | None = None
+    n_stderr: float | None = None
+    correlation: float | None = None
+    chi2_per_dof: float | None = None
+    points: int = 0
+    janssen: float | None = None
+    janssen_stderr: float | None = None
+    xi: list[float | None] = field(default_factory=list)
+    mobilised: list[float | None] = field(default_factory=list)
+    mobilised_stderr: list[float | None] = field(default_factory=list)
+
+    @classmethod
+    def failed(cls, message: str, mu_max) -> "WallLawFit":
+        return cls(success=False, message=message, mu_max=float(mu_max) if mu_max else None)
+
+
+@dataclass(frozen=True)
+class WallLawComparison(Record):
+    """One DEM number against one theory (constant μ_w or the wall law), with the verdict rule of
+    :mod:`analysis.compare`."""
+
+    name: str
+    dem: float | None
+    dem_stderr: float | None
+    theory: float | None
+    theory_band: float | None
+    bound: float | None
+    verdict: str
+
+
+@dataclass(frozen=True)
+class WallLawRecord(Record):
+    """``wall_law.json``: the law fitted on a case and the full solution with the constant μ_w and with
+    the law, each against the DEM (``*_message``: why a theory or its band is missing or partial)."""
+
+    LAYOUT = "surfaceflow.wall_law"
+    LAYOUT_VERSION = 1
+
+    scene: str
+    scene_hash: str
+    steady: str
+    fit: WallLawFit
+    inputs: dict[str, Parameter]
+    constant: list[WallLawComparison]
+    law: list[WallLawComparison]
+    constant_message: str
+    law_message: str

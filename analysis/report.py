@@ -8,8 +8,9 @@ import numpy as np
 from infra.files import write_text_atomic
 from infra.plotting import new_figure, save_figure
 
-from .closures import markdown_lines
-from .records import ClosuresRecord, ComparisonReport
+from .closures import markdown_lines as closure_lines
+from .records import ClosuresRecord, ComparisonReport, WallLawRecord
+from .wall_law import markdown_lines as wall_law_lines
 
 
 def _fmt(x, digits=4):
@@ -54,9 +55,9 @@ def _prediction_lines(title: str, th) -> list[str]:
             + (f"; band incomplete for {', '.join(th.band_incomplete)}" if th.band_incomplete else "")]
 
 
-def markdown(report: ComparisonReport, closures: ClosuresRecord | None = None) -> str:
-    """report.md: the steady-state lines and headlines first, then the tables (with the closures section of
-    ``closures`` when given)."""
+def markdown(report: ComparisonReport, closures: ClosuresRecord | None = None, wall_law: WallLawRecord | None = None) -> str:
+    """report.md: the steady-state lines and headlines first, then the tables (with the sections of
+    ``closures`` and ``wall_law`` when given)."""
     p = report.parameters
     steady = report.steady_state
     c = report.criteria
@@ -107,7 +108,9 @@ def markdown(report: ComparisonReport, closures: ClosuresRecord | None = None) -
     lines += [f"Bed y₀ = {_fmt(bed.value)} ± {_fmt(bed.stderr, 2)} d (u = {report.criteria['creep_fraction']:g} × the "
               f"surface velocity); free surface where ν = {report.criteria['surface_nu']:g}.", ""]
     if closures is not None:
-        lines += markdown_lines(closures)
+        lines += closure_lines(closures)
+    if wall_law is not None:
+        lines += wall_law_lines(wall_law)
     if report.stages:
         lines += ["## Stages", "", "| stage | status | wall time (s) |", "|---|---|---|"]
         lines += [f"| {k} | {v['status']} | {v['wall_time_s']:.1f} |" for k, v in report.stages.items()]
@@ -185,13 +188,14 @@ def figures(report: ComparisonReport, directory: Path) -> list[str]:
     return written
 
 
-def write_report(report: ComparisonReport, directory, closures: ClosuresRecord | None = None) -> list[str]:
-    """report.json, report.md and the figures in ``directory`` (with ``closures``: its section in report.md);
-    returns the names written."""
+def write_report(report: ComparisonReport, directory, closures: ClosuresRecord | None = None,
+                 wall_law: WallLawRecord | None = None) -> list[str]:
+    """report.json, report.md and the figures in ``directory`` (with ``closures`` and ``wall_law``: their
+    sections in report.md); returns the names written."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     report.write(directory / "report.json")
-    write_text_atomic(directory / "report.md", markdown(report, closures))
+    write_text_atomic(directory / "report.md", markdown(report, closures, wall_law))
     return ["report.json", "report.md", *figures(report, directory)]
 
 

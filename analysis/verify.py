@@ -33,6 +33,7 @@ from .kernels import DEFAULT_KERNEL
 from .records import ComparisonReport
 from .report import flow_figures, write_report
 from .store import ParticleStore, ingest_run
+from .wall_law import wall_law_study, write_wall_law
 
 STAGES = ("collide", "run", "ingest", "coarse-grain", "compare")
 
@@ -54,7 +55,8 @@ def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = DEFAULT_KERNE
     with directory_lock(out):
         refuse_links(out, ["particles.h5", "profiles.h5", "report.json", "report.md", "stages.json",
                            "profiles.png", "stress_ratio.png", "wall_friction.png", "flow_snapshot.png", "yz_maps.png",
-                           "closures.json", *(f"closure_{name}.png" for name in RELATIONS)])
+                           "closures.json", *(f"closure_{name}.png" for name in RELATIONS), "wall_law.json",
+                           "wall_law.png"])
         return _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progress)
 
 
@@ -144,7 +146,9 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
     except InputError as exc:  # no e or no flowing layer: the report says why the closures are missing
         table_one, written = None, []
         progress(f"[{len(STAGES)}/{len(STAGES)}] compare: no closures ({exc})")
-    written = write_report(report, out, table_one) + written
+    law = wall_law_study(results, e=report.parameters["e"].value)
+    written += write_wall_law(law, out)
+    written = write_report(report, out, table_one, law) + written
     with ParticleStore(store_path) as store:
         written += flow_figures(results, store, out)
     progress(f"[{len(STAGES)}/{len(STAGES)}] compare: wrote " + ", ".join(written))

@@ -145,18 +145,10 @@ def _build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--json", action="store_true", help="print report.json to stdout")
     compare.set_defaults(func=_cmd_compare)
 
-    closures = sub.add_parser("closures", help="Table I height by height: equation of state, viscosity, energy balance")
-    closures.add_argument("profiles", help="profile file written by 'surfaceflow coarse-grain'")
-    closures.add_argument("-o", "--output", required=True, help="directory for closures.json and closure_*.png")
-    closures.add_argument("--e", type=float, default=None,
-                          help="theory restitution (default: mapped from the particles, as compare maps it)")
-    closures.add_argument("--e-mapping", default="seed", help="seed | chialvo-sundaresan | normal (default seed)")
-    closures.add_argument("--c", type=float, default=None, help="correlation-length coefficient (default 0.5)")
-    closures.add_argument("--collisions", default=None,
-                          help="collisions.json of 'surfaceflow collide' (default: collide/collisions.json beside the "
-                               "profiles)")
-    closures.add_argument("--json", action="store_true", help="print closures.json to stdout")
-    closures.set_defaults(func=_cmd_closures)
+    _profile_study(sub, "closures", "Table I height by height: equation of state, viscosity, energy balance",
+                   "closures.json and closure_*.png", _cmd_closures, with_c=True)
+    _profile_study(sub, "wall-law", "the sidewall friction law on the particles, fed back into the theory",
+                   "wall_law.json and wall_law.png", _cmd_wall_law)
 
     verify = sub.add_parser("verify", help="run a scene in LIGGGHTS and verify it against the theory")
     verify.add_argument("scene", nargs="?", default="default", help="built-in scene or TOML file (default: default)")
@@ -248,6 +240,22 @@ def _add_given_theory(p: argparse.ArgumentParser) -> None:
     p.add_argument("--c", type=float, default=None, help="correlation-length coefficient (default 0.5)")
     p.add_argument("--mu-w", type=float, default=None,
                    help="sidewall friction (default: the scene's particle-wall friction)")
+
+
+def _profile_study(sub, name: str, help_text: str, outputs: str, func, with_c: bool = False) -> None:
+    """A command that studies one profile file with the mapped (or given) e: closures, wall-law."""
+    p = sub.add_parser(name, help=help_text)
+    p.add_argument("profiles", help="profile file written by 'surfaceflow coarse-grain'")
+    p.add_argument("-o", "--output", required=True, help=f"directory for {outputs}")
+    p.add_argument("--e", type=float, default=None,
+                   help="theory restitution (default: mapped from the particles, as compare maps it)")
+    p.add_argument("--e-mapping", default="seed", help="seed | chialvo-sundaresan | normal (default seed)")
+    if with_c:
+        p.add_argument("--c", type=float, default=None, help="correlation-length coefficient (default 0.5)")
+    p.add_argument("--collisions", default=None,
+                   help="collisions.json of 'surfaceflow collide' (default: collide/collisions.json beside the profiles)")
+    p.add_argument("--json", action="store_true", help=f"print {outputs.split()[0]} to stdout")
+    p.set_defaults(func=func)
 
 
 def _given_theory(args) -> dict:
@@ -496,6 +504,15 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _print_study(args, record, written: list[str], lines: list[str]) -> int:
+    if args.json:
+        print(record.to_json(indent=None))
+    else:
+        print("\n".join(lines))
+        print(f"wrote {args.output}/{{{','.join(written)}}}")
+    return 0
+
+
 def _cmd_closures(args) -> int:
     from analysis.closures import closures, markdown_lines, write_closures
     from analysis.coarse_grain import read_profiles
@@ -503,13 +520,17 @@ def _cmd_closures(args) -> int:
 
     check_inputs(e=args.e, c=args.c, e_mapping=args.e_mapping)
     record = closures(read_profiles(args.profiles), args.e, args.c, args.e_mapping, _collisions(args))
-    written = write_closures(record, args.output)
-    if args.json:
-        print(record.to_json(indent=None))
-    else:
-        print("\n".join(markdown_lines(record)))
-        print(f"wrote {args.output}/{{{','.join(written)}}}")
-    return 0
+    return _print_study(args, record, write_closures(record, args.output), markdown_lines(record))
+
+
+def _cmd_wall_law(args) -> int:
+    from analysis.coarse_grain import read_profiles
+    from analysis.compare import check_inputs
+    from analysis.wall_law import markdown_lines, wall_law_study, write_wall_law
+
+    check_inputs(e=args.e, e_mapping=args.e_mapping)
+    record = wall_law_study(read_profiles(args.profiles), args.e, args.e_mapping, _collisions(args))
+    return _print_study(args, record, write_wall_law(record, args.output), markdown_lines(record))
 
 
 def _cmd_verify(args) -> int:

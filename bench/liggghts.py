@@ -3,9 +3,8 @@ and which neighbour skin is fastest — as ratios measured in one run.
 
 Run: .venv/bin/python bench/liggghts.py [--flow-time 20] [--out DIR]
 
-The pile of the `default` scene is prepared once; every variant then runs the same flow stage
-(shortened to --flow-time, snapshots from its start) from that pile, and the atom-steps per second
-of the flow stage are compared:
+Every variant runs the same flow stage (shortened to --flow-time, snapshots from its start) from the
+`default` scene's stored flowing pile, and the atom-steps per second of the flow stage are compared:
   * outputs: the scene as rendered (snapshots, contacts, wall forces) against thermo only;
   * ranks: 2 MPI ranks against 1, thermo only;
   * skin: the neighbour skin of the flow stage, 0.25 d, 0.5 d and 1 d, 2 ranks, thermo only.
@@ -52,7 +51,7 @@ def main() -> None:
     print(f"default scene: {render(full).plan.pile.particles} particles, flow stage of {args.flow_time:g} (d/g)^1/2;"
           f" working in {out}")
 
-    rates = {"full, 2 ranks": flow_rate(full, out, 2)}  # prepares the pile (1 rank), reused below
+    rates = {"full, 2 ranks": flow_rate(full, out, 2)}
     rates["thermo only, 2 ranks"] = flow_rate(thermo_only, out, 2)
     rates["full, 1 rank"] = flow_rate(full, out, 1)
     rates["thermo only, 1 rank"] = flow_rate(thermo_only, out, 1)

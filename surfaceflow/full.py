@@ -28,6 +28,7 @@ from . import constitutive as ct
 from .analytical import DEPTH_LEVELS, NU_DENSE, as_tan_theta, depth_key, solve_analytical, stopping_angle
 from .constitutive import G_DENSE_COEFFICIENT, NU_SINGULAR, NU_SWITCH
 from .parameters import TheoryParameters
+from .wall_law import WallFrictionLaw
 
 #: Bed pressure below which a converged solution is the trivial one (no flowing layer: a thousandth of a
 #: particle's weight). Just above the stopping angle p₀ is ~1.8 (reference set), so the two never mix.
@@ -112,10 +113,11 @@ class _Closures(NamedTuple):
 class _System:
     def __init__(self, params: TheoryParameters, tan_theta: float, dense_coefficient: float,
                  wall_friction: bool, correlation_length: bool, density_gradient_flux: bool = False,
-                 slope_blend: float = GD_SLOPE_BLEND):
+                 slope_blend: float = GD_SLOPE_BLEND, wall_friction_law: WallFrictionLaw | None = None):
         self.e, self.alpha, self.c = params.e, params.alpha, params.c
         self.wall_friction = wall_friction
         self.mu_w, self.W = (params.mu_w, params.W) if wall_friction else (0.0, math.inf)
+        self.law = wall_friction_law if wall_friction else None
         self.correlation = correlation_length
         self.density_gradient = density_gradient_flux
         self.blend = slope_blend
@@ -151,7 +153,8 @@ class _System:
         T = np.exp(log_T)
         c = self.closures(p, T, s)
         dydp = -1.0 / (c.nu * self.cos)
-        return p0 * np.vstack([self.tan - 2.0 * self.mu_w * p / (self.W * c.nu * self.cos),
+        mu_w = self.mu_w if self.law is None else self.law(np.maximum(u, 0.0) / np.sqrt(T))
+        return p0 * np.vstack([self.tan - 2.0 * mu_w * p / (self.W * c.nu * self.cos),
                                (s / c.eta) * dydp, self.temperature_slope(p, T, Q, c) / T,
                                (s * s / c.eta - c.gamma) * dydp])
 
@@ -180,9 +183,14 @@ def _initial_guess(params: TheoryParameters, tan_theta: float, xi):
 def solve_full(params: TheoryParameters, tan_theta: float, cutoff: float = 1e-6, tol: float = 1e-4,
                max_nodes: int = 20000, dense_coefficient: float = CONTINUOUS_G_COEFFICIENT, guess=None,
                wall_friction: bool = True, correlation_length: bool = True,
-               density_gradient_flux: bool = False, slope_blend: float = GD_SLOPE_BLEND) -> FullSolution:
+               density_gradient_flux: bool = False, slope_blend: float = GD_SLOPE_BLEND,
+               wall_friction_law: WallFrictionLaw | None = None) -> FullSolution:
     """The full solution at one inclination (module docstring). ``guess`` is an earlier
     FullSolution (continuation); otherwise the analytical solution is the first guess.
+
+    ``wall_friction_law`` (off: the constant ``params.mu_w``): the sidewall friction of Eq. (1) as the
+    function μ(u/T^½) of :class:`surfaceflow.wall_law.WallFrictionLaw` (a guess from the constant-μ_w
+    solution helps: :func:`solve_with_wall_law`).
 
     Effects, each explicit: ``wall_friction`` (off: W → ∞), ``correlation_length`` (off: L = 1),
     ``dense_coefficient`` of G (the paper's 0.63 or the continuous default), ``density_gradient_flux``
@@ -197,7 +205,7 @@ def solve_full(params: TheoryParameters, tan_theta: float, cutoff: float = 1e-6,
     ``CUTOFF_CHECK_TOLERANCE`` (at least 10 ``tol``)."""
     tan_theta = float(as_tan_theta(tan_theta)[0])
     system = _System(params, tan_theta, dense_coefficient, wall_friction, correlation_length, density_gradient_flux,
-                     slope_blend)
+                     slope_blend, wall_friction_law)
     sol = _solve_once(system, params, cutoff, tol, max_nodes, guess)
     if not (density_gradient_flux and sol.success):
         return sol
@@ -238,7 +246,8 @@ def _solve_once(system: _System, params: TheoryParameters, cutoff: float, tol: f
     p0 = float(res.p[0])
     if not (np.all(np.isfinite(res.y)) and np.all(np.isfinite(T)) and p0 > 0):
         return FullSolution(False, 4, "converged to a non-physical solution (non-positive p_0)")
-    t_stop = float(stopping_angle(params)) if wall_friction else params.alpha  # Eq. (24); α as W → ∞
+    # Eq. (24); α as W → ∞, and with a wall law, whose friction vanishes with the flow
+    t_stop = float(stopping_angle(params)) if wall_friction and system.law is None else params.alpha
     if p0 < NO_LAYER_PRESSURE and tan_theta > t_stop:
         # p₀ → 0 satisfies the equations at every angle (every term scales with p₀); above the
         # stopping angle the flowing layer is the answer, so the trivial one is a failure
@@ -361,3 +370,26 @@ def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **opt
             results[i] = deep if deep.success else replace(
                 results[i], message=f"{results[i].message}; {deep.message}")
     return results
+
+
+def solve_with_wall_law(params: TheoryParameters, tan_theta: float, law: WallFrictionLaw, start: FullSolution,
+                        max_solves: int = 16, **options) -> FullSolution:
+    """The full solution with the wall law ``law`` from ``start``, a converged solution with the constant
+    μ_w of ``params``: directly, else by continuation in ln ξ₀ (:func:`_march`) from 10⁻³ ξ₀, where the law
+    is all but the constant K μ_max, up to ξ₀. Fails (status 5) when ``max_solves`` are spent first."""
+    sol = solve_full(params, tan_theta, guess=start, wall_friction_law=law, **options)
+    if sol.success:
+        return sol
+    lo = math.log(law.xi_0 * 1e-3)
+
+    def at(x, guess):
+        return solve_full(params, tan_theta, guess=guess, wall_friction_law=replace(law, xi_0=math.exp(x)), **options)
+
+    first = at(lo, start)
+    if not first.success:
+        return replace(sol, message=f"{sol.message}; from a saturated law too: {first.message}")
+    marched, reached, _ = _march(at, lo, math.log(law.xi_0), first, (math.log(law.xi_0) - lo) / 4.0, max_solves)
+    if marched is not None:
+        return marched
+    return FullSolution(False, 5, f"continuation of the wall law stalled at xi_0 = {math.exp(reached):.4g} of "
+                                  f"{law.xi_0:.4g} after {max_solves} solves")

@@ -65,7 +65,7 @@ def test_non_finite_numbers_are_written_as_null():
 
 @pytest.mark.parametrize("change, message", [
     (lambda d: d.update(layout="surfaceflow.report"), "layout 'surfaceflow.report', expected 'surfaceflow.run'"),
-    (lambda d: d.update(layout_version=3), "layout_version 3"),
+    (lambda d: d.update(layout_version=4), "layout_version 4"),
     (lambda d: d.pop("scene_hash"), "missing field 'scene_hash'"),
     (lambda d: d.update(colour="red"), "unknown field 'colour'"),
     (lambda d: d.update(np="two"), "np: expected int"),

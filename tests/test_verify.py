@@ -44,6 +44,7 @@ def test_verify_quick_writes_a_report_that_parses(quick):
     md = (out / "report.md").read_text()
     assert "![the flow](flow_snapshot.png)" in md and md.lower().index("steady") < md.index("## Theory inputs")
     # Table I height by height: its section and closures.json, or the reason there are none
+    assert (out / "wall_law.json").exists() and "## The sidewall friction law" in md
     if (out / "closures.json").exists():
         assert "## Table I, height by height" in md and (out / "closure_viscosity.png").exists()
     else:

@@ -1,0 +1,230 @@
+"""The sidewall friction law measured on the particles and fed back into the theory.
+
+Measured: at every independent height (one per kernel support) of the flowing layer, the theory's domain
+between the bed y₀ and the free surface (below y₀ the pile creeps and its wall friction is partly static,
+not a function of the flow), where the walls carry a normal stress, the mobilised fraction τ_w/(σ_w μ_max) of the
+particle–wall coefficient μ_max against ξ = u/T^½, the theory's own variables
+(:mod:`surfaceflow.wall_law`); the law 1 − exp(−(ξ/ξ₀)^n) fitted by weighted least squares (weights
+1/σ² from the profiles' standard errors; ξ taken as exact) with its covariance, inflated by the Birge ratio
+√(χ²/dof) when above 1. The Janssen ratio K = ∫σ_w/∫σ_yy above the bed converts it to the theory's p.
+
+Fed back: the full solution with the measured inputs of ``compare`` (e mapped, α and the constant
+μ_w = ∫τ_w/∫σ_yy measured) and again with μ_w replaced by the law K μ_max [1 − exp(−(ξ/ξ₀)^n)]
+(:func:`surfaceflow.full.solve_with_wall_law`), each compared with the DEM's numbers (holdup, flow rate,
+surface velocity, depths) under the verdict rule of :mod:`analysis.compare`, with bands by central
+differences: α and μ_w for the constant, α, ξ₀ and n for the law.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import curve_fit
+
+from infra.plotting import new_figure, save_figure
+from surfaceflow.full import solve_full, solve_with_wall_law
+from surfaceflow.parameters import TheoryParameters
+from surfaceflow.wall_law import WallFrictionLaw
+
+from .coarse_grain import CoarseGrainResults
+from .compare import (
+    COMPARED,
+    DEFAULT_MAPPING,
+    independent_points,
+    integrated_verdict,
+    series_errors,
+    steady_window,
+    theory_inputs,
+)
+from .observables import measure
+from .records import WallLawComparison, WallLawFit, WallLawRecord
+from .theory_numbers import full_numbers
+
+WALL_LAW_FILE = "wall_law.json"
+
+
+def _mobilised(xi, xi_0, n):
+    return -np.expm1(-((np.maximum(xi, 0.0) / xi_0) ** n))
+
+
+def fit_wall_law(results: CoarseGrainResults) -> WallLawFit:
+    """The law of the module docstring fitted to one set of profiles (``success`` False, with the reason,
+    where the profiles have no walls or too few points)."""
+    scene = results.meta.scene
+    mu_max = scene.wall_friction
+    f, err = results.fields, results.stderr
+    if not mu_max or "wall_friction" not in f:
+        return WallLawFit.failed("no frictional sidewalls with wall forces in these profiles", mu_max)
+    dem = measure(results.y, f, scene.tan_theta, scene["sidewalls.gap"])
+    if dem.get("bed") is None or dem.get("janssen_ratio") is None:
+        return WallLawFit.failed("no free surface or no bed in these profiles", mu_max)
+    u, T = f["velocity_x"], f["granular_temperature"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xi = u / np.sqrt(T)
+        m, sm = f["wall_friction"] / mu_max, err["wall_friction"] / mu_max
+    use = ((results.y > dem["bed"]) & (results.y < dem["surface"]) & independent_points(results.y, results.meta) & (u > 0) & (T > 0)
+           & (f["wall_normal_stress"] > 0) & np.isfinite(xi) & np.isfinite(m) & np.isfinite(sm) & (sm > 0))
+    points = int(use.sum())
+    if points < 4:
+        return WallLawFit.failed(f"{points} usable heights: too few to fit a two-parameter law", mu_max)
+    x, y, s = xi[use], m[use], sm[use]
+    try:
+        (xi_0, n), cov = curve_fit(_mobilised, x, y, p0=(float(np.median(x)), 1.0), sigma=s, absolute_sigma=True,
+                                   bounds=((1e-6, 0.05), (1e4, 20.0)))
+    except (RuntimeError, ValueError) as exc:
+        return WallLawFit.failed(f"the fit did not converge: {exc}", mu_max)
+    dof = points - 2
+    chi2 = float(np.sum(((y - _mobilised(x, xi_0, n)) / s) ** 2)) / dof if dof > 0 else math.nan
+    cov = cov * max(1.0, chi2) if math.isfinite(chi2) else cov
+    errors = series_errors(results)
+    janssen_se = errors["janssen_ratio"].stderr if "janssen_ratio" in errors else 0.0
+    return WallLawFit(
+        success=True, message=f"fitted on {points} independent heights, xi = {x.min():.3g}..{x.max():.3g}",
+        mu_max=float(mu_max), xi_0=float(xi_0), xi_0_stderr=float(math.sqrt(cov[0, 0])), n=float(n),
+        n_stderr=float(math.sqrt(cov[1, 1])), correlation=float(cov[0, 1] / math.sqrt(cov[0, 0] * cov[1, 1])),
+        chi2_per_dof=chi2, points=points, janssen=float(dem["janssen_ratio"]), janssen_stderr=float(janssen_se),
+        xi=x.tolist(), mobilised=y.tolist(), mobilised_stderr=s.tolist())
+
+
+def _solve(params, tan_theta, law: WallFrictionLaw | None, start=None):
+    """The full solution with the constant μ_w of ``params`` (law None) or with ``law`` from ``start``."""
+    if law is None:
+        return solve_full(params, tan_theta, guess=start)
+    return solve_with_wall_law(params, tan_theta, law, start)
+
+
+def _numbers_and_band(params, tan_theta, law, start, shifts: dict):
+    """(numbers, band, message) of one theory; ``shifts``: name → (σ, function(params, law, sign) →
+    (params, law)) of the inputs its band propagates (central differences; a failed side counts as 0)."""
+    sol = _solve(params, tan_theta, law, start)
+    if not sol.success:
+        return None, {}, f"the full solution did not converge (status {sol.status}: {sol.message})", None
+    central = full_numbers(sol)
+    squares = {k: 0.0 for k in central}
+    incomplete = []
+    for name, (sigma, shift) in shifts.items():
+        if not sigma:
+            continue
+        sides = []
+        for sign in (1.0, -1.0):
+            p, lw = shift(params, law, sign * sigma)
+            shifted = _solve(p, tan_theta, lw, sol)
+            sides.append(full_numbers(shifted) if shifted.success else None)
+        if None in sides:
+            incomplete.append(name)
+            continue
+        for k in squares:
+            squares[k] += (0.5 * (sides[0][k] - sides[1][k])) ** 2
+    message = "" if not incomplete else "band without " + ", ".join(incomplete) + " (a shifted solve failed)"
+    return central, {k: math.sqrt(v) for k, v in squares.items()}, message, sol
+
+
+def _comparisons(dem: dict, errors: dict, numbers: dict | None, band: dict) -> list[WallLawComparison]:
+    out = []
+    for name in COMPARED:
+        theory = None if numbers is None else numbers.get(name)
+        verdict, bound = integrated_verdict(dem.get(name), errors.get(name), theory, band.get(name))
+        error = errors.get(name)
+        out.append(WallLawComparison(name=name, dem=dem.get(name), dem_stderr=error.stderr if error else None,
+                                     theory=theory, theory_band=band.get(name), bound=bound, verdict=verdict))
+    return out
+
+
+def wall_law_study(results: CoarseGrainResults, e=None, e_mapping: str = DEFAULT_MAPPING,
+                   collisions=None) -> WallLawRecord:
+    """The law fitted to ``results`` and the theory with the constant μ_w and with the law, against the DEM."""
+    scene = results.meta.scene
+    tan_theta, W = scene.tan_theta, scene["sidewalls.gap"]
+    dem = measure(results.y, results.fields, tan_theta, W)
+    errors = series_errors(results)
+    inputs = theory_inputs(scene, dem, errors, e=e, e_mapping=e_mapping, collisions=collisions)
+    fit = fit_wall_law(results)
+    steady = steady_window(results).verdict
+    missing = [k for k, v in inputs.items() if v.value is None]
+    if missing or not fit.success:
+        why = fit.message if not fit.success else f"no {', '.join(missing)}: {inputs[missing[0]].source}"
+        return WallLawRecord(scene=scene.name, scene_hash=scene.scene_hash(), steady=steady, fit=fit, inputs=inputs,
+                             constant=[], law=[], constant_message=why, law_message=why)
+    params = TheoryParameters(e=inputs["e"].value, alpha=inputs["alpha"].value, c=inputs["c"].value,
+                              mu_w=inputs["mu_w"].value, W=W)
+    law = WallFrictionLaw(fit.mu_max, fit.xi_0, fit.n, fit.janssen)
+
+    def alpha(p, lw, d):
+        return replace(p, alpha=p.alpha + d), lw
+
+    def mu_w(p, lw, d):
+        return replace(p, mu_w=p.mu_w + d), lw
+
+    def xi_0(p, lw, d):
+        return p, replace(lw, xi_0=max(lw.xi_0 + d, 1e-6))
+
+    def n(p, lw, d):
+        return p, replace(lw, n=max(lw.n + d, 0.05))
+
+    constant, c_band, c_message, c_sol = _numbers_and_band(
+        params, tan_theta, None, None, {"alpha": (inputs["alpha"].uncertainty, alpha),
+                                        "mu_w": (inputs["mu_w"].uncertainty, mu_w)})
+    if c_sol is None:
+        return WallLawRecord(scene=scene.name, scene_hash=scene.scene_hash(), steady=steady, fit=fit, inputs=inputs,
+                             constant=_comparisons(dem, errors, None, {}), law=_comparisons(dem, errors, None, {}),
+                             constant_message=c_message, law_message="no constant-friction solution to start from")
+    with_law, l_band, l_message, _ = _numbers_and_band(
+        params, tan_theta, law, c_sol, {"alpha": (inputs["alpha"].uncertainty, alpha),
+                                        "xi_0": (fit.xi_0_stderr, xi_0), "n": (fit.n_stderr, n)})
+    verdicts = (_comparisons(dem, errors, constant, c_band), _comparisons(dem, errors, with_law, l_band))
+    if steady != "steady":  # a drifting window gets no verdict
+        verdicts = tuple([c.replace(verdict="not steady") for c in side] for side in verdicts)
+    return WallLawRecord(scene=scene.name, scene_hash=scene.scene_hash(), steady=steady, fit=fit, inputs=inputs,
+                         constant=verdicts[0], law=verdicts[1], constant_message=c_message, law_message=l_message)
+
+
+def write_wall_law(record: WallLawRecord, directory) -> list[str]:
+    """``wall_law.json`` and ``wall_law.png`` (the mobilised friction against ξ with the fitted law)."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    record.write(directory / WALL_LAW_FILE)
+    fit = record.fit
+    fig, ax = new_figure(figsize=(5.5, 4.0))
+    if fit.success:
+        xi = np.asarray(fit.xi)
+        ax.errorbar(xi, fit.mobilised, yerr=2 * np.asarray(fit.mobilised_stderr), fmt="o", ms=3, label="DEM τ_w/(σ_w μ_max) ± 2σ")
+        line = np.geomspace(max(xi.min(), 1e-3), xi.max(), 200)
+        ax.plot(line, _mobilised(line, fit.xi_0, fit.n), "k-",
+                label=f"1 − exp(−(ξ/{fit.xi_0:.3g})^{fit.n:.2g}), χ²/dof = {fit.chi2_per_dof:.2g}")
+        ax.set_xscale("log")
+    ax.set_xlabel("ξ = u / T^½")
+    ax.set_ylabel("mobilised fraction of the particle–wall friction")
+    ax.set_title(f"scene {record.scene}: sidewall friction law" + ("" if fit.success else f" ({fit.message})"), fontsize=9)
+    ax.legend(fontsize=7)
+    save_figure(fig, directory / "wall_law.png")
+    return [WALL_LAW_FILE, "wall_law.png"]
+
+
+def markdown_lines(record: WallLawRecord) -> list[str]:
+    """The wall-law section of a report."""
+    fit = record.fit
+    lines = ["## The sidewall friction law, measured and fed back into the theory", ""]
+    if not fit.success:
+        return lines + [f"No law: {fit.message}.", ""]
+    lines += [f"τ_w/σ_w = μ_max [1 − exp(−(ξ/ξ₀)^n)], ξ = u/T^½, μ_max = {fit.mu_max:g}: ξ₀ = {fit.xi_0:.3g} ± "
+              f"{fit.xi_0_stderr:.2g}, n = {fit.n:.3g} ± {fit.n_stderr:.2g} (correlation {fit.correlation:.2f}), "
+              f"χ²/dof = {fit.chi2_per_dof:.2g} ({fit.message}); K = ∫σ_w/∫σ_yy = {fit.janssen:.3g} puts it on the "
+              "theory's p (`wall_law.json`, `wall_law.png`).", "",
+              "| quantity | DEM | ± | theory, constant μ_w | ± | verdict | theory, wall law | ± | verdict |",
+              "|---|---|---|---|---|---|---|---|---|"]
+
+    def f(x, digits=4):
+        return "—" if x is None else f"{x:.{digits}g}"
+
+    for c, w in zip(record.constant, record.law):
+        lines.append(f"| {c.name} | {f(c.dem)} | {f(c.dem_stderr, 2)} | {f(c.theory)} | {f(c.theory_band, 2)} | "
+                     f"{c.verdict} | {f(w.theory)} | {f(w.theory_band, 2)} | {w.verdict} |")
+    for label, message in (("constant", record.constant_message), ("law", record.law_message)):
+        if message:
+            lines.append(f"\n{label}: {message}")
+    agree = [sum(c.verdict == "agree" for c in side) for side in (record.constant, record.law)]
+    lines += ["", f"Agreements: {agree[0]} of {len(record.constant)} with the constant μ_w, {agree[1]} of "
+                  f"{len(record.law)} with the law.", ""]
+    return lines

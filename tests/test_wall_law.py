@@ -1,0 +1,118 @@
+"""The sidewall friction law: its limits in the theory (a saturated law is the constant K μ_max; no
+friction at rest), the fit recovering the law a synthetic profile was built with, and the real profiles."""
+import functools
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from synthetic import profiles_meta
+
+from analysis.coarse_grain import CoarseGrainResults, read_profiles
+from analysis.records import WallLawRecord
+from analysis.wall_law import fit_wall_law, wall_law_study, write_wall_law
+from dem_cases import builtin_scene_text, scene_from_mapping
+from infra.errors import InvalidParameter
+from surfaceflow.full import solve_full, solve_with_wall_law
+from surfaceflow.parameters import TheoryParameters
+from surfaceflow.wall_law import WallFrictionLaw
+
+DATA = Path(__file__).parent / "data"
+PARAMS = TheoryParameters(e=0.744, alpha=0.229, mu_w=0.215, W=10.0)
+
+
+@functools.cache
+def constant():
+    sol = solve_full(PARAMS, 0.65)
+    assert sol.success, sol.message
+    return sol
+
+
+def test_the_law_is_zero_at_rest_and_saturates_at_k_mu_max():
+    law = WallFrictionLaw(0.3, 2.0, 0.8, 0.94)
+    assert law(0.0) == 0.0 and law(1e6) == pytest.approx(0.3 * 0.94, rel=1e-12)
+    assert law(2.0) == pytest.approx(0.94 * 0.3 * (1 - math.exp(-1.0)), rel=1e-12)
+    assert np.all(np.diff(law(np.linspace(0, 50, 200))) >= 0)
+    with pytest.raises(InvalidParameter, match="xi_0"):
+        WallFrictionLaw(0.3, 0.0)
+
+
+def test_a_saturated_law_in_the_theory_is_the_constant_friction_k_mu_max():
+    saturated = solve_with_wall_law(PARAMS, 0.65, WallFrictionLaw(0.3, 1e-6, 1.0, 0.94), constant())
+    same = solve_full(TheoryParameters(e=0.744, alpha=0.229, mu_w=0.3 * 0.94, W=10.0), 0.65)
+    assert saturated.success and same.success
+    assert saturated.holdup == pytest.approx(same.holdup, rel=1e-3) and saturated.q == pytest.approx(same.q, rel=1e-3)
+
+
+def test_a_law_that_lets_the_slow_bed_slip_freely_holds_more_than_its_saturated_value():
+    law = WallFrictionLaw(0.3, 2.0, 0.8, 0.94)
+    sol = solve_with_wall_law(PARAMS, 0.65, law, constant())
+    saturated = solve_with_wall_law(PARAMS, 0.65, WallFrictionLaw(0.3, 1e-6, 1.0, 0.94), constant())
+    assert sol.success and sol.holdup > saturated.holdup  # less wall support: a deeper layer at the same angle
+
+
+def synthetic(law: WallFrictionLaw, blocks=20, noise=0.01, seed=3):
+    """Profiles whose wall friction τ_w/σ_w is law.mobilised(u/T^½) μ_max with noise, u and T given."""
+    data = tomllib.loads(builtin_scene_text("default"))
+    data["numerics"].pop("initial_state")
+    scene = scene_from_mapping(data)
+    y = np.arange(0.125, 40.0, 0.25)
+    u = np.where(y > 10, 0.02 * (y - 10) ** 2, 0.001 * np.exp(y - 10))
+    T = 0.01 + 0.01 * np.clip(y - 10, 0, None)
+    nu = np.where(y < 35, 0.58, 0.0)
+    sw = np.clip(35 - y, 0.0, None)
+    mob = law.mobilised(u / np.sqrt(T)) * law.mu_max
+    fields = {"volume_fraction": nu, "velocity_x": u, "granular_temperature": T, "wall_normal_stress": sw,
+              "stress_yy": sw / law.janssen, "wall_shear_stress": mob * sw, "wall_friction": mob,
+              "shear_stress": 0.4 * sw, "stress_ratio": np.full(y.shape, 0.4), "wall_shear_stress_y": 0.0 * sw,
+              "stress_zz_with_walls": sw, "wall_slip_velocity": u, "wall_contact_slip_velocity": u}
+    rng = np.random.default_rng(seed)
+    per_block = {k: v[None, :] * (1 + noise * rng.standard_normal((blocks, y.size))) for k, v in fields.items()}
+    mean = {k: v.mean(axis=0) for k, v in per_block.items()}
+    stderr = {k: v.std(axis=0, ddof=1) / math.sqrt(blocks) for k, v in per_block.items()}
+    meta = profiles_meta(scene, blocks=blocks, kernel="heaviside", width=0.125, grid_spacing=0.25)
+    return CoarseGrainResults(y, mean, stderr, per_block, meta, {}, {})
+
+
+def test_the_fit_recovers_the_law_the_profiles_were_built_with():
+    law = WallFrictionLaw(0.3, 2.0, 0.8, 0.94)
+    fit = fit_wall_law(synthetic(law))
+    assert fit.success, fit.message
+    assert fit.xi_0 == pytest.approx(2.0, abs=3 * fit.xi_0_stderr + 0.02)
+    assert fit.n == pytest.approx(0.8, abs=3 * fit.n_stderr + 0.02)
+    assert fit.mu_max == 0.3 and fit.janssen == pytest.approx(0.94, rel=0.01)
+    assert 0.3 < fit.chi2_per_dof < 3.0
+
+
+@functools.cache
+def real():
+    return wall_law_study(read_profiles(DATA / "default_profiles.h5"), e=0.744)
+
+
+def test_real_profiles_give_a_law_and_both_theories_against_the_dem(tmp_path):
+    record = real()
+    assert record.fit.success and 0 < record.fit.xi_0 < 20 and record.fit.points >= 10
+    names = {c.name for c in record.constant}
+    assert {"holdup", "flow_rate", "depth_paper"} <= names
+    assert {c.name for c in record.law} == names
+    for c in record.constant + record.law:
+        assert c.verdict in ("agree", "disagree", "not comparable")
+    written = write_wall_law(record, tmp_path)
+    assert WallLawRecord.read(tmp_path / "wall_law.json") == record
+    assert (tmp_path / written[1]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_command_writes_the_study_and_refuses_bad_input_in_one_line(tmp_path):
+    import json
+    import subprocess
+    import sys
+    profiles = str(DATA / "default_profiles.h5")
+    out = subprocess.run([sys.executable, "-m", "app", "wall-law", profiles, "-o", str(tmp_path / "w"), "--e", "0.744",
+                          "--json"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["fit"]["points"] == real().fit.points
+    bad = subprocess.run([sys.executable, "-m", "app", "wall-law", profiles, "-o", str(tmp_path / "b"), "--e", "1"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--e=" in bad.stderr
+    assert not (tmp_path / "b").exists()
