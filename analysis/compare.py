@@ -40,6 +40,7 @@ from .criteria import (
     CREEP_FRACTION,
     MOMENTUM_TOLERANCE,
     PROFILE_FRACTION,
+    SHEAR_BED_FRACTION,
     SURFACE_NU,
     THEORY_Z,
 )
@@ -129,15 +130,16 @@ def mapped_restitution(scene, mapping: str, collisions: CollisionRecord | None) 
 
 def _alpha(dem: dict, errors: dict) -> Parameter:
     """α measured at the bed, its uncertainty the standard error and half its spread over the bed
-    definitions (``BED_FRACTIONS``), combined."""
+    definitions (``BED_FRACTIONS`` and the shear-rate bed), combined."""
     if dem.get("alpha") is None:
         return Parameter(None, "measured: the DEM profile has no bed (no creep below the flow)")
-    at = [dem[k] for k in (f"alpha_bed_{f:g}" for f in BED_FRACTIONS) if dem.get(k) is not None]
+    at = [dem[k] for k in (*(f"alpha_bed_{f:g}" for f in BED_FRACTIONS), "alpha_bed_shear") if dem.get(k) is not None]
     spread = 0.5 * (max(at) - min(at)) if len(at) > 1 else 0.0
     se = errors["alpha"].stderr if "alpha" in errors else 0.0
     return Parameter(dem["alpha"], f"measured: s/p at the bed y_0 (u = {CREEP_FRACTION:g} u_surface); uncertainty: "
                                    f"its standard error {se:.2g} and half its spread {spread:.2g} over beds at u = "
-                                   + ", ".join(f"{f:g}" for f in BED_FRACTIONS) + " u_surface",
+                                   + ", ".join(f"{f:g}" for f in BED_FRACTIONS) + " u_surface and where du/dy = "
+                                   f"{SHEAR_BED_FRACTION:g} of its largest value",
                      math.hypot(se, spread))
 
 

@@ -5,7 +5,9 @@ Conventions (the levels are :mod:`analysis.criteria`'s and the theory's ``DEPTH_
 
 * the free surface y_s is the highest y where ν = ``SURFACE_NU`` (0.1); the surface velocity is u(y_s);
 * the bed y_0 (the theory's y = 0, where rate-independent rigidity sets in) is the highest y below y_s
-  where u falls to ``CREEP_FRACTION`` (1 %) of the surface velocity; α is measured as s/p there;
+  where u falls to ``CREEP_FRACTION`` (1 %) of the surface velocity; α is measured as s/p there (and,
+  for its uncertainty, at the beds of ``BED_FRACTIONS`` and where du/dy falls to ``SHEAR_BED_FRACTION`` of
+  its largest value, :func:`shear_rate_bed`);
 * depths are measured from y_0 to where ν falls to 0.5, 0.1 and 0.01 ("depth_nu=0.5", ...), and
   "depth_paper" is y_0 to the free surface ν → 0 (the theory's h; in the DEM, where ν = 0.01);
 * the holdup is ∫ ν dy above y_0 (the theory's p_0 / cos θ); q = ∫ ν u dy over the whole profile.
@@ -18,7 +20,7 @@ import numpy as np
 
 from surfaceflow import DEPTH_LEVELS, depth_key
 
-from .criteria import BED_FRACTIONS, CREEP_FRACTION, SURFACE_NU
+from .criteria import BED_FRACTIONS, CREEP_FRACTION, SHEAR_BED_FRACTION, SURFACE_NU
 
 
 def depth_name(level) -> str:
@@ -55,6 +57,25 @@ def _bed(y, nu, u, fraction=CREEP_FRACTION):
     return float(y[k] + (y[k + 1] - y[k]) * (level - u0) / (u1 - u0)), y_s, u_s
 
 
+def shear_rate_bed(y, u, y_s, fraction=SHEAR_BED_FRACTION):
+    """The highest y below the height of the largest shear rate du/dy (below the free surface ``y_s``)
+    where du/dy falls to ``fraction`` of that largest value (linear interpolation), or None."""
+    rate = np.gradient(u, y)
+    below = y < y_s
+    if not below.any():
+        return None
+    top = int(np.argmax(np.where(below, rate, -np.inf)))
+    level = fraction * rate[top]
+    if level <= 0:
+        return None
+    slow = np.flatnonzero(rate[:top] <= level)
+    if not slow.size:
+        return None
+    k = int(slow[-1])
+    r0, r1 = rate[k], rate[k + 1]
+    return float(y[k] + (y[k + 1] - y[k]) * (level - r0) / (r1 - r0))
+
+
 def _integral_above(y, f, y0):
     fine = np.linspace(y0, y[-1], 4001)
     return float(np.trapezoid(np.nan_to_num(np.interp(fine, y, f)), fine))
@@ -74,6 +95,8 @@ def measure(y, fields, tan_theta, W):
     for fraction in BED_FRACTIONS:
         bed = _bed(y, nu, u, fraction)[0]
         out[f"alpha_bed_{fraction:g}"] = None if bed is None else float(np.interp(bed, y, ratio))
+    bed = shear_rate_bed(y, u, y_s)
+    out["alpha_bed_shear"] = None if bed is None else float(np.interp(bed, y, ratio))
     out["holdup"] = _integral_above(y, nu, y0)
     for level in DEPTH_LEVELS:
         top = _crossing_from_top(y, nu, level)

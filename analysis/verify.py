@@ -148,6 +148,15 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
         progress(f"[{len(STAGES)}/{len(STAGES)}] compare: no closures ({exc})")
     law = wall_law_study(results, e=report.parameters["e"].value)
     written += write_wall_law(law, out)
+    if table_one is not None:
+        agree = [name for name, test in table_one.relations.items() if test.verdict == "agree"]
+        progress(f"[{len(STAGES)}/{len(STAGES)}] compare: Table I height by height: {len(agree)} of "
+                 f"{len(table_one.relations)} relations agree" + (f" ({', '.join(agree)})" if agree else ""))
+    q = {c.name: c for c in law.law}.get("flow_rate")
+    progress(f"[{len(STAGES)}/{len(STAGES)}] compare: wall law: "
+             + (f"xi_0 = {law.fit.xi_0:.3g}, n = {law.fit.n:.3g}; flow rate with it {q.theory:.4g} "
+                f"({q.verdict})" if law.fit.success and q is not None and q.theory is not None else law.law_message
+                or law.fit.message))
     written = write_report(report, out, table_one, law) + written
     with ParticleStore(store_path) as store:
         written += flow_figures(results, store, out)

@@ -173,3 +173,19 @@ def test_profile_verdicts_count_one_point_per_kernel_support():
     assert 0 < u.points <= flowing
     lucy = replace(res, meta=res.meta.replace(kernel="lucy", width=1.0, grid_spacing=0.25))
     assert compare(lucy, e=0.6, c=0.5).profile("velocity").points <= (flowing + 7) // 8 + 1
+
+
+def test_the_shear_rate_bed_is_where_an_exponential_creep_has_slowed_its_shear_to_one_percent():
+    from analysis.observables import shear_rate_bed
+    # u' = a above y1 and a exp((y - y1)/lam) below: du/dy = 1 % of its largest value at y1 + lam ln 0.01
+    y = np.arange(0.0, 40.0, 0.02)
+    a, lam, y1 = 0.5, 2.0, 25.0
+    u = np.where(y < y1, a * lam * np.exp((y - y1) / lam), a * lam + a * (y - y1))
+    assert shear_rate_bed(y, u, 35.0) == pytest.approx(y1 + lam * math.log(0.01), abs=2e-3)
+    assert shear_rate_bed(y, np.zeros_like(y), 35.0) is None  # no shear, no bed
+
+
+def test_alpha_uncertainty_covers_the_shear_rate_bed():
+    report, _ = real()
+    assert "du/dy = 0.01 of its largest value" in report.parameters["alpha"].source
+    assert report.measured["alpha_bed_shear"].value is not None
