@@ -97,7 +97,7 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
         record = run_scene(scene, run_dir, np_ranks=np_ranks)
         if not record.completed:
             raise InputError(f"the LIGGGHTS run failed: {record.reason} (see {run_dir}/{RUN_FILE})")
-        return f"{record.stages['flow'].atoms} particles, {record.steady.message}"
+        return f"{record.stages['flow'].atoms} particles, {record.stop_reason or record.steady.message}"
 
     run_json = run_dir / RUN_FILE
 

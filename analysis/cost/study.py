@@ -99,8 +99,16 @@ class CostStudy:
         self.results: dict | None = None
 
     # -- DEM numerics ---------------------------------------------------------------------------
-    def _variant(self, youngs: float, fraction: float) -> Scene:
+    def _fixed_length(self) -> dict:
+        """The scene as data, its flow one stage of flow_time: a cost is priced on runs of known length,
+        never on chunks that stop when the flow happens to be steady (numerics.max_flow_time dropped)."""
         data = self.scene.as_dict()
+        for key in ("max_flow_time", "target_stderr"):
+            data["numerics"].pop(key, None)
+        return data
+
+    def _variant(self, youngs: float, fraction: float) -> Scene:
+        data = self._fixed_length()
         data["material"]["youngs_modulus"] = youngs
         data["numerics"]["timestep_fraction"] = fraction
         return scene_from_mapping(data)
@@ -139,7 +147,7 @@ class CostStudy:
         """The scene as given, flowing ``averaging_run_factor`` times longer (same snapshots): the
         particle store of ``DIR/dem/averaging``. Its own wall time is not used (the cost of a t-average
         is priced at the base run's rate), so it may share the machine."""
-        data = self.scene.as_dict()
+        data = self._fixed_length()
         data["numerics"]["flow_time"] = self.scene["numerics.flow_time"] * self.settings.averaging_run_factor
         directory = self.out / "dem" / "averaging"
         verify(scene_from_mapping(data), directory, np_ranks=self.np_ranks,
