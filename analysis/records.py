@@ -277,7 +277,7 @@ class ClosuresRecord(Record):
 class WallLawFit(Record):
     """The sidewall friction law τ_w/σ_w = μ_max [1 − exp(−(ξ/ξ₀)^n)], ξ = u/T^½, fitted to one set of
     profiles (:mod:`analysis.wall_law`): the parameters with standard errors and their correlation,
-    χ²/dof, the heights used, the Janssen ratio K = ∫σ_w/∫σ_yy, and the points (ξ, mobilised fraction, σ)."""
+    χ²/dof (and ``slip_chi2_per_dof`` of the same law against the contact points' slip over T^½), the heights used, the Janssen ratio K = ∫σ_w/∫σ_yy, and the points (ξ, mobilised fraction, σ)."""
 
     success: bool
     message: str
@@ -288,6 +288,7 @@ class WallLawFit(Record):
     n_stderr: float | None = None
     correlation: float | None = None
     chi2_per_dof: float | None = None
+    slip_chi2_per_dof: float | None = None
     points: int = 0
     janssen: float | None = None
     janssen_stderr: float | None = None

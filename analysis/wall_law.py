@@ -6,7 +6,8 @@ not a function of the flow), where the walls carry a normal stress, the mobilise
 particle–wall coefficient μ_max against ξ = u/T^½, the theory's own variables
 (:mod:`surfaceflow.wall_law`); the law 1 − exp(−(ξ/ξ₀)^n) fitted by weighted least squares (weights
 1/σ² from the profiles' standard errors; ξ taken as exact) with its covariance, inflated by the Birge ratio
-√(χ²/dof) when above 1. The Janssen ratio K = ∫σ_w/∫σ_yy above the bed converts it to the theory's p.
+√(χ²/dof) when above 1; the same law is fitted against the contact points' slip over T^½ (Artoni &
+Richard's variable) for its χ²/dof only, to say which of the two orders the data better. The Janssen ratio K = ∫σ_w/∫σ_yy above the bed converts it to the theory's p.
 
 Fed back: the full solution with the measured inputs of ``compare`` (e mapped, α and the constant
 μ_w = ∫τ_w/∫σ_yy measured) and again with μ_w replaced by the law K μ_max [1 − exp(−(ξ/ξ₀)^n)]
@@ -49,6 +50,15 @@ def _mobilised(xi, xi_0, n):
     return -np.expm1(-((np.maximum(xi, 0.0) / xi_0) ** n))
 
 
+def _fit(x, y, s):
+    """((ξ₀, n), covariance inflated by the Birge ratio, χ²/dof) of the mobilised fraction y ± s against x."""
+    (xi_0, n), cov = curve_fit(_mobilised, x, y, p0=(float(np.median(x)), 1.0), sigma=s, absolute_sigma=True,
+                               bounds=((1e-6, 0.05), (1e4, 20.0)))
+    dof = x.size - 2
+    chi2 = float(np.sum(((y - _mobilised(x, xi_0, n)) / s) ** 2)) / dof if dof > 0 else math.nan
+    return (xi_0, n), (cov * max(1.0, chi2) if math.isfinite(chi2) else cov), chi2
+
+
 def fit_wall_law(results: CoarseGrainResults) -> WallLawFit:
     """The law of the module docstring fitted to one set of profiles (``success`` False, with the reason,
     where the profiles have no walls or too few points)."""
@@ -64,27 +74,33 @@ def fit_wall_law(results: CoarseGrainResults) -> WallLawFit:
     with np.errstate(divide="ignore", invalid="ignore"):
         xi = u / np.sqrt(T)
         m, sm = f["wall_friction"] / mu_max, err["wall_friction"] / mu_max
-    use = ((results.y > dem["bed"]) & (results.y < dem["surface"]) & independent_points(results.y, results.meta) & (u > 0) & (T > 0)
-           & (f["wall_normal_stress"] > 0) & np.isfinite(xi) & np.isfinite(m) & np.isfinite(sm) & (sm > 0))
+    use = ((results.y > dem["bed"]) & (results.y < dem["surface"]) & independent_points(results.y, results.meta)
+           & (u > 0) & (T > 0) & (f["wall_normal_stress"] > 0) & np.isfinite(xi) & np.isfinite(m) & np.isfinite(sm)
+           & (sm > 0))
     points = int(use.sum())
     if points < 4:
         return WallLawFit.failed(f"{points} usable heights: too few to fit a two-parameter law", mu_max)
     x, y, s = xi[use], m[use], sm[use]
     try:
-        (xi_0, n), cov = curve_fit(_mobilised, x, y, p0=(float(np.median(x)), 1.0), sigma=s, absolute_sigma=True,
-                                   bounds=((1e-6, 0.05), (1e4, 20.0)))
+        (xi_0, n), cov, chi2 = _fit(x, y, s)
     except (RuntimeError, ValueError) as exc:
         return WallLawFit.failed(f"the fit did not converge: {exc}", mu_max)
-    dof = points - 2
-    chi2 = float(np.sum(((y - _mobilised(x, xi_0, n)) / s) ** 2)) / dof if dof > 0 else math.nan
-    cov = cov * max(1.0, chi2) if math.isfinite(chi2) else cov
+    # the same law against the contact points' sliding velocity (Artoni & Richard's variable), for comparison
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xi_slip = f["wall_contact_slip_velocity"] / np.sqrt(T)
+    both = use & np.isfinite(xi_slip) & (xi_slip > 0)
+    try:
+        slip_chi2 = _fit(xi_slip[both], m[both], sm[both])[2] if both.sum() > 3 else None
+    except (RuntimeError, ValueError):
+        slip_chi2 = None
     errors = series_errors(results)
     janssen_se = errors["janssen_ratio"].stderr if "janssen_ratio" in errors else 0.0
     return WallLawFit(
         success=True, message=f"fitted on {points} independent heights, xi = {x.min():.3g}..{x.max():.3g}",
         mu_max=float(mu_max), xi_0=float(xi_0), xi_0_stderr=float(math.sqrt(cov[0, 0])), n=float(n),
         n_stderr=float(math.sqrt(cov[1, 1])), correlation=float(cov[0, 1] / math.sqrt(cov[0, 0] * cov[1, 1])),
-        chi2_per_dof=chi2, points=points, janssen=float(dem["janssen_ratio"]), janssen_stderr=float(janssen_se),
+        chi2_per_dof=chi2, slip_chi2_per_dof=slip_chi2, points=points, janssen=float(dem["janssen_ratio"]),
+        janssen_stderr=float(janssen_se),
         xi=x.tolist(), mobilised=y.tolist(), mobilised_stderr=s.tolist())
 
 
@@ -202,6 +218,10 @@ def write_wall_law(record: WallLawRecord, directory) -> list[str]:
     return [WALL_LAW_FILE, "wall_law.png"]
 
 
+def _fmt_opt(x) -> str:
+    return "—" if x is None else f"{x:.2g}"
+
+
 def markdown_lines(record: WallLawRecord) -> list[str]:
     """The wall-law section of a report."""
     fit = record.fit
@@ -210,7 +230,8 @@ def markdown_lines(record: WallLawRecord) -> list[str]:
         return lines + [f"No law: {fit.message}.", ""]
     lines += [f"τ_w/σ_w = μ_max [1 − exp(−(ξ/ξ₀)^n)], ξ = u/T^½, μ_max = {fit.mu_max:g}: ξ₀ = {fit.xi_0:.3g} ± "
               f"{fit.xi_0_stderr:.2g}, n = {fit.n:.3g} ± {fit.n_stderr:.2g} (correlation {fit.correlation:.2f}), "
-              f"χ²/dof = {fit.chi2_per_dof:.2g} ({fit.message}); K = ∫σ_w/∫σ_yy = {fit.janssen:.3g} puts it on the "
+              f"χ²/dof = {fit.chi2_per_dof:.2g} ({fit.message}; against the contact points' slip over T^½ "
+              f"instead, χ²/dof = {_fmt_opt(fit.slip_chi2_per_dof)}); K = ∫σ_w/∫σ_yy = {fit.janssen:.3g} puts it on the "
               "theory's p (`wall_law.json`, `wall_law.png`).", "",
               "| quantity | DEM | ± | theory, constant μ_w | ± | verdict | theory, wall law | ± | verdict |",
               "|---|---|---|---|---|---|---|---|---|"]

@@ -69,6 +69,7 @@ def synthetic(law: WallFrictionLaw, blocks=20, noise=0.01, seed=3):
               "stress_zz_with_walls": sw, "wall_slip_velocity": u, "wall_contact_slip_velocity": u}
     rng = np.random.default_rng(seed)
     per_block = {k: v[None, :] * (1 + noise * rng.standard_normal((blocks, y.size))) for k, v in fields.items()}
+    per_block["wall_contact_slip_velocity"] = per_block["velocity_x"]  # contact points sliding with the mean flow
     mean = {k: v.mean(axis=0) for k, v in per_block.items()}
     stderr = {k: v.std(axis=0, ddof=1) / math.sqrt(blocks) for k, v in per_block.items()}
     meta = profiles_meta(scene, blocks=blocks, kernel="heaviside", width=0.125, grid_spacing=0.25)
@@ -82,7 +83,8 @@ def test_the_fit_recovers_the_law_the_profiles_were_built_with():
     assert fit.xi_0 == pytest.approx(2.0, abs=3 * fit.xi_0_stderr + 0.02)
     assert fit.n == pytest.approx(0.8, abs=3 * fit.n_stderr + 0.02)
     assert fit.mu_max == 0.3 and fit.janssen == pytest.approx(0.94, rel=0.01)
-    assert 0.3 < fit.chi2_per_dof < 3.0
+    assert 0.3 < fit.chi2_per_dof < 3.0 and fit.slip_chi2_per_dof is not None  # slip = u here: the same fit
+    assert fit.slip_chi2_per_dof == pytest.approx(fit.chi2_per_dof, rel=1e-6)
 
 
 @functools.cache
