@@ -245,7 +245,7 @@ def _continue_in_chunks(rendered: RenderedRun, scene: Scene, out_dir: Path, np_r
         result = _run_stage(liggghts_command(np_ranks, name, log), out_dir, log, f"screen.flow.{chunk}",
                             _Progress(f"flow {chunk}", done + steps, per_unit, progress))
         table = result["thermo"]
-        reason = result["reason"] or _check_chunk(table, plan, done + steps)
+        reason = result["reason"] or _check_thermo(table, plan, done + steps)
         chunks.append(_stage_record(result, "failed" if reason else "completed", None))
         if reason:
             stages["flow"] = _sum_chunks(chunks)
@@ -262,17 +262,6 @@ def _sum_chunks(chunks: list[StageRecord]) -> StageRecord:
     status = "failed" if any(c.status == "failed" for c in chunks) else "completed"
     return chunks[0].replace(wall_time_s=wall, steps=steps, status=status,
                              atom_steps_per_s=(atoms or 0) * steps / wall if wall > 0 else None)
-
-
-def _check_chunk(table: dict, plan, last_step: int) -> str | None:
-    if not table:
-        return "no thermo output in the log"
-    atoms = int(table["Atoms"][-1])
-    if atoms != plan.pile.particles:
-        return f"{atoms} particles in the box, {plan.pile.particles} expected"
-    if int(table["Step"][-1]) != last_step:
-        return f"stopped at step {int(table['Step'][-1])} of {last_step}"
-    return None
 
 
 def _stored_state(out_dir: Path, plan) -> StageRecord:
@@ -300,15 +289,18 @@ def _stage_record(result: dict, status: str, input_sha256: str | None) -> StageR
 
 def _check_stage(result: dict, plan, stage: str) -> str | None:
     """Failures LIGGGHTS does not report itself: missing particles, an unfinished stage."""
-    table = result["thermo"]
+    return _check_thermo(result["thermo"], plan, plan.settle_steps + 1 if stage == "prepare" else plan.flow_steps)
+
+
+def _check_thermo(table: dict, plan, last_step: int) -> str | None:
+    """No thermo, particles missing, or a last step other than ``last_step``: the reason, else None."""
     if not table:
         return "no thermo output in the log"
     atoms = int(table["Atoms"][-1])
     if atoms != plan.pile.particles:
         return f"{atoms} particles in the box, {plan.pile.particles} expected"
-    expected = plan.settle_steps + 1 if stage == "prepare" else plan.flow_steps
-    if int(table["Step"][-1]) != expected:
-        return f"stopped at step {int(table['Step'][-1])} of {expected}"
+    if int(table["Step"][-1]) != last_step:
+        return f"stopped at step {int(table['Step'][-1])} of {last_step}"
     return None
 
 
