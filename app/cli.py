@@ -6,6 +6,7 @@ Bad input (a parameter out of range, a malformed option) prints one line on stde
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import errno
 import json
 import math
@@ -69,6 +70,9 @@ def _build_parser() -> argparse.ArgumentParser:
     predict.add_argument("--density-gradient-flux", action="store_true",
                          help="with --method full: add the Garzó–Dufty -lambda dnu/dy to the energy flux "
                               "(off, as in the paper)")
+    predict.add_argument("--wall-law", type=float, nargs=4, default=None, metavar=("MU_MAX", "XI_0", "N", "K"),
+                         help="with --method full: the sidewall friction K MU_MAX [1 - exp(-(xi/XI_0)^N)], "
+                              "xi = u/T^1/2, instead of the constant --mu-w (surfaceflow wall-law measures it)")
     predict.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     predict.set_defaults(func=_cmd_predict)
 
@@ -292,17 +296,21 @@ def _format_table(result: dict) -> str:
     return "\n".join(lines)
 
 
-def _full_prediction(params: TheoryParameters, tan_theta, density_gradient_flux: bool = False) -> dict:
+def _full_prediction(params: TheoryParameters, tan_theta, density_gradient_flux: bool = False, wall_law=None) -> dict:
     """The JSON of ``predict --method full``: the analytical keys from the full solution (H: top of the
     dense algebraic layer, where L reaches 1; h: the paper's depth applied to it), with status and
     message per angle and the profiles; no_flow below the analytical stopping angle (Eq. 24);
-    ``"effects"`` records the optional Garzó–Dufty flux."""
-    from surfaceflow.full import sweep_full
+    ``"effects"`` records the optional Garzó–Dufty flux and wall-friction law (each angle's law solution
+    continued from its constant-μ_w one)."""
+    from surfaceflow.full import solve_with_wall_law, sweep_full
 
     result = _prediction(params, tan_theta)
     flowing = [i for i, row in enumerate(result["solutions"]) if row["regime"] != "no_flow"]
-    sols = sweep_full(params, [result["solutions"][i]["tan_theta"] for i in flowing],
-                      density_gradient_flux=density_gradient_flux)
+    angles = [result["solutions"][i]["tan_theta"] for i in flowing]
+    sols = sweep_full(params, angles, density_gradient_flux=density_gradient_flux)
+    if wall_law is not None:
+        sols = [solve_with_wall_law(params, t, wall_law, sol, density_gradient_flux=density_gradient_flux)
+                if sol.success else sol for t, sol in zip(angles, sols)]
     for row in result["solutions"]:
         row.update({k: 0.0 for k in ("H", "h", "p_0", "p_H", "u_H", "q_H", "q")}, G_bar=None, status=0,
                    message="below the stopping angle", profiles=None)
@@ -318,16 +326,22 @@ def _full_prediction(params: TheoryParameters, tan_theta, density_gradient_flux:
                    depths={k: v for k, v in sol.depths.items()}, holdup=sol.holdup,
                    profiles={k: pr[k].tolist() for k in ("y", "p", "u", "nu", "T", "stress_ratio", "L")})
     result["method"] = "full"
-    result["effects"] = {"density_gradient_flux": density_gradient_flux}
+    result["effects"] = {"density_gradient_flux": density_gradient_flux,
+                         "wall_friction_law": None if wall_law is None else dataclasses.asdict(wall_law)}
     return result
 
 
 def _cmd_predict(args) -> int:
     params = _theory_parameters(args)
     tan_theta = np.asarray(args.tan_theta)
-    if args.density_gradient_flux and args.method != "full":
-        raise InputError("--density-gradient-flux is out of range: allowed only with --method full")
-    result = (_full_prediction(params, tan_theta, args.density_gradient_flux) if args.method == "full"
+    for flag, given in (("--density-gradient-flux", args.density_gradient_flux), ("--wall-law", args.wall_law)):
+        if given and args.method != "full":
+            raise InputError(f"{flag} is out of range: allowed only with --method full")
+    law = None
+    if args.wall_law is not None:
+        from surfaceflow.wall_law import WallFrictionLaw
+        law = WallFrictionLaw(*args.wall_law)
+    result = (_full_prediction(params, tan_theta, args.density_gradient_flux, law) if args.method == "full"
               else _prediction(params, tan_theta))
     if args.json:
         print(json.dumps(result, allow_nan=False))
@@ -438,7 +452,7 @@ def _cmd_run(args) -> int:
         print(f"surfaceflow: run failed: {record.reason} (see {args.output}/run.json)", file=sys.stderr)
         return 1
     print(f"run completed in {record.wall_time_s:.1f} s ({record.atom_steps_per_s:.3g} atom-steps/s); "
-          f"{record.steady.message}; wrote {args.output}/run.json")
+          f"{record.stop_reason or record.steady.message}; wrote {args.output}/run.json")
     return 0
 
 

@@ -1,8 +1,10 @@
 """Does a long run stay steady? The trend test of every window of a completed run's snapshots.
 
-Run: .venv/bin/python bench/steady_windows.py RUN_DIR --window 100 [--out DIR]
+Run: .venv/bin/python bench/steady_windows.py RUN_DIR --window 100 [--out DIR] [--thermo]
 
-The run is ingested and coarse-grained once from its first snapshot (the DEM numbers as time series,
+With ``--thermo`` (a run without snapshots) the windows are judged on the run's thermo series instead
+(the kinetic energy and the mean downslope velocity of the flowing particles, every chunk's log).
+Otherwise the run is ingested and coarse-grained once from its first snapshot (the DEM numbers as time series,
 ``analysis.observables``); then each consecutive window of ``--window`` (d/g)^½ is judged by the
 steady-state test of the averaging window (``liggghts_inputs.steady.window_state`` on holdup, q,
 surface velocity, bed height, the wall friction and the kinetic energy), and its means are printed
@@ -20,7 +22,24 @@ import numpy as np
 from analysis.coarse_grain import CoarseGrainer
 from analysis.compare import STEADY_OBSERVABLES
 from analysis.store import ParticleStore, ingest_run
+from dem_cases.units import DemUnits
+from liggghts_inputs.records import RunRecord
+from liggghts_inputs.render import chunk_file
+from liggghts_inputs.run import RUN_FILE, THERMO_OBSERVABLES
 from liggghts_inputs.steady import window_state
+from liggghts_inputs.thermo import thermo_table
+
+
+def thermo_series(run_dir: Path) -> dict:
+    """The thermo series of a run's flow (every chunk, each step once) against time in (d/g)^½, in the
+    theory's units (kinetic energy in ρ_p g d⁴, velocity in (g d)^½)."""
+    record = RunRecord.read(run_dir / RUN_FILE)
+    units = DemUnits(record.plan["diameter"], record.plan["density"], record.plan["gravity"])
+    per_unit = record.plan["flow_steps"] / record.scene["numerics"]["flow_time"]
+    logs = [run_dir / chunk_file(record.plan["files"]["flow_log"], k) for k in range(1, record.flow_chunks + 1)]
+    table = thermo_table("\n".join(path.read_text() for path in logs))
+    return {"time": table["Step"] / per_unit, "kinetic_energy": units.from_si("energy", table["KinEng"]),
+            "mean_velocity": units.from_si("velocity", table["vx"])}
 
 
 def main() -> None:
@@ -28,29 +47,34 @@ def main() -> None:
     parser.add_argument("run_dir")
     parser.add_argument("--window", type=float, default=100.0, help="window length, (d/g)^1/2")
     parser.add_argument("--out", default=None, help="where the particle store goes (default: a temporary directory)")
+    parser.add_argument("--thermo", action="store_true", help="judge the thermo series (a run without snapshots)")
     args = parser.parse_args()
     out = Path(args.out or tempfile.mkdtemp(prefix="steady-windows-"))
-    store_path = out / "particles.h5"
-    if not store_path.exists():
-        ingest_run(args.run_dir, store_path)
-    with ParticleStore(store_path) as store:
-        results = CoarseGrainer(store, t_start=0.0).run().results
-    series = results.series
+    out.mkdir(parents=True, exist_ok=True)
+    if args.thermo:
+        series, observables = thermo_series(Path(args.run_dir)), tuple(THERMO_OBSERVABLES)
+    else:
+        store_path = out / "particles.h5"
+        if not store_path.exists():
+            ingest_run(args.run_dir, store_path)
+        with ParticleStore(store_path) as store:
+            series = CoarseGrainer(store, t_start=0.0).run().results.series
+        observables = STEADY_OBSERVABLES
     t = series["time"]
     rows = []
     start = t[0]
     while start + args.window <= t[-1] + 1e-9:
         sel = (t >= start - 1e-9) & (t <= start + args.window + 1e-9)
-        tested = {k: series[k][sel] for k in STEADY_OBSERVABLES if k in series and np.all(np.isfinite(series[k][sel]))}
+        tested = {k: series[k][sel] for k in observables if k in series and np.all(np.isfinite(series[k][sel]))}
         state = window_state(t[sel], tested)
         rows.append({"window": [float(t[sel][0]), float(t[sel][-1])], "verdict": state.verdict,
                      "mean": {k: float(np.mean(v)) for k, v in tested.items()},
                      "drift": {k: [d.relative, d.stderr] for k, d in state.drift.items()}})
         start += args.window
-    print(f"{'window':>14} {'verdict':>9} " + " ".join(f"{k:>24}" for k in STEADY_OBSERVABLES))
+    print(f"{'window':>14} {'verdict':>9} " + " ".join(f"{k:>24}" for k in observables))
     for r in rows:
         cells = [f"{r['mean'][k]:9.4g} {100 * r['drift'][k][0]:+6.2f}±{100 * r['drift'][k][1]:4.2f}%"
-                 if k in r["mean"] else f"{'—':>24}" for k in STEADY_OBSERVABLES]
+                 if k in r["mean"] else f"{'—':>24}" for k in observables]
         print(f"{r['window'][0]:6.0f}-{r['window'][1]:<6.0f} {r['verdict']:>9} " + " ".join(cells))
     (out / "steady_windows.json").write_text(json.dumps(rows, indent=1))
     print(f"wrote {out}/steady_windows.json")

@@ -114,11 +114,24 @@ def test_bad_scene_files_are_one_line_exit_2(tmp_path, text, message):
 def test_predict_full_switches_the_garzo_dufty_flux_explicitly():
     args = ("predict", "--tan-theta", "0.25", "0.38", "--e", "0.9", "--alpha", "0.2", "--method", "full", "--json")
     plain, flux = (json.loads(run(*args, *extra).stdout) for extra in ((), ("--density-gradient-flux",)))
-    assert plain["effects"] == {"density_gradient_flux": False} and flux["effects"] == {"density_gradient_flux": True}
+    assert plain["effects"] == {"density_gradient_flux": False, "wall_friction_law": None}
+    assert flux["effects"] == {"density_gradient_flux": True, "wall_friction_law": None}
     for a, b in zip(plain["solutions"], flux["solutions"]):
         assert b["status"] == 0 and "Cutoff check" in b["message"] and b["q"] != a["q"]
     out = run("predict", "--tan-theta", "0.5", "--density-gradient-flux")
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "--method full" in out.stderr
+
+
+def test_predict_full_switches_the_wall_friction_law_explicitly():
+    args = ("predict", "--tan-theta", "0.65", "--e", "0.744", "--alpha", "0.229", "--mu-w", "0.215", "--W", "10",
+            "--method", "full", "--json")
+    plain, law = (json.loads(run(*args, *extra).stdout) for extra in ((), ("--wall-law", "0.3", "3.7", "0.94", "0.94")))
+    assert law["effects"]["wall_friction_law"] == {"mu_max": 0.3, "xi_0": 3.7, "n": 0.94, "janssen": 0.94}
+    assert law["solutions"][0]["status"] == 0 and law["solutions"][0]["holdup"] > plain["solutions"][0]["holdup"]
+    for bad, text in ((("--wall-law", "0.3", "0", "1", "1"), "xi_0=0"), (("--wall-law", "0.3", "1", "1", "1"), "")):
+        out = run("predict", "--tan-theta", "0.65", *bad, *(("--method", "full") if text else ()))
+        assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
+        assert (text or "--method full") in out.stderr
 
 
 def test_unknown_builtin_scene():
