@@ -105,7 +105,7 @@ def chunk_decision(time, series: dict, tolerance: float, target: float | None, f
     ``cap``: then a flow that is not steady fails, and a steady one stops, short of its target."""
     steady = steady_state(time, series, tolerance)
     worst, relative = relative_precision(time, series, steady.since) if steady.steady else (None, math.inf)
-    flow = f"after {flown:.6g} (d/g)^1/2 of flow in {chunks} chunk(s)"
+    flow = f"after {flown:.4g} (d/g)^1/2 of flow in {chunks} chunk(s)"
     at_cap = cap - flown < min_chunk
     if steady.steady and (target is None or relative <= target):
         precision = "" if target is None else f"; {worst} known to {100 * relative:.2g} % (target {100 * target:g} %)"
@@ -114,7 +114,7 @@ def chunk_decision(time, series: dict, tolerance: float, target: float | None, f
         why = steady.message if not steady.steady else f"{worst} known to {100 * relative:.2g} % only"
         return ChunkDecision("continue", steady, f"continuing {flow}: {why}")
     if not steady.steady:
-        return ChunkDecision("fail", steady, f"not steady within numerics.max_flow_time={cap:.6g}, {flow}: "
+        return ChunkDecision("fail", steady, f"not steady within numerics.max_flow_time={cap:.4g}, {flow}: "
                                              f"{steady.message}")
-    return ChunkDecision("stop", steady, f"numerics.max_flow_time={cap:.6g} reached {flow}: steady, but {worst} is "
+    return ChunkDecision("stop", steady, f"numerics.max_flow_time={cap:.4g} reached {flow}: steady, but {worst} is "
                                          f"known to {100 * relative:.2g} %, above numerics.target_stderr={target:g}")
