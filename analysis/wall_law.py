@@ -27,7 +27,7 @@ from scipy.optimize import curve_fit
 from infra.plotting import new_figure, save_figure
 from surfaceflow.full import solve_full, solve_with_wall_law
 from surfaceflow.parameters import TheoryParameters
-from surfaceflow.wall_law import WallFrictionLaw
+from surfaceflow.wall_law import WallFrictionLaw, mobilised_fraction
 
 from .coarse_grain import CoarseGrainResults
 from .compare import (
@@ -46,16 +46,12 @@ from .theory_numbers import full_numbers
 WALL_LAW_FILE = "wall_law.json"
 
 
-def _mobilised(xi, xi_0, n):
-    return -np.expm1(-((np.maximum(xi, 0.0) / xi_0) ** n))
-
-
 def _fit(x, y, s):
     """((ξ₀, n), covariance inflated by the Birge ratio, χ²/dof) of the mobilised fraction y ± s against x."""
-    (xi_0, n), cov = curve_fit(_mobilised, x, y, p0=(float(np.median(x)), 1.0), sigma=s, absolute_sigma=True,
+    (xi_0, n), cov = curve_fit(mobilised_fraction, x, y, p0=(float(np.median(x)), 1.0), sigma=s, absolute_sigma=True,
                                bounds=((1e-6, 0.05), (1e4, 20.0)))
     dof = x.size - 2
-    chi2 = float(np.sum(((y - _mobilised(x, xi_0, n)) / s) ** 2)) / dof if dof > 0 else math.nan
+    chi2 = float(np.sum(((y - mobilised_fraction(x, xi_0, n)) / s) ** 2)) / dof if dof > 0 else math.nan
     return (xi_0, n), (cov * max(1.0, chi2) if math.isfinite(chi2) else cov), chi2
 
 
@@ -207,7 +203,7 @@ def write_wall_law(record: WallLawRecord, directory) -> list[str]:
         xi = np.asarray(fit.xi)
         ax.errorbar(xi, fit.mobilised, yerr=2 * np.asarray(fit.mobilised_stderr), fmt="o", ms=3, label="DEM τ_w/(σ_w μ_max) ± 2σ")
         line = np.geomspace(max(xi.min(), 1e-3), xi.max(), 200)
-        ax.plot(line, _mobilised(line, fit.xi_0, fit.n), "k-",
+        ax.plot(line, mobilised_fraction(line, fit.xi_0, fit.n), "k-",
                 label=f"1 − exp(−(ξ/{fit.xi_0:.3g})^{fit.n:.2g}), χ²/dof = {fit.chi2_per_dof:.2g}")
         ax.set_xscale("log")
     ax.set_xlabel("ξ = u / T^½")

@@ -20,6 +20,12 @@ import numpy as np
 from infra.errors import check_real
 
 
+def mobilised_fraction(xi, xi_0, n):
+    """1 − exp(−(ξ/ξ₀)^n), the mobilised fraction of μ_max, for ξ ≥ 0 (array; negative ξ counts as 0)."""
+    xi = np.maximum(np.asarray(xi, dtype=float), 0.0)
+    return -np.expm1(-((xi / xi_0) ** n))
+
+
 @dataclass(frozen=True)
 class WallFrictionLaw:
     """μ(ξ) = janssen · mu_max · [1 − exp(−(ξ/xi_0)^n)] (module docstring); every field > 0."""
@@ -34,9 +40,8 @@ class WallFrictionLaw:
             object.__setattr__(self, name, check_real(name, getattr(self, name), 0.0, None))
 
     def mobilised(self, xi):
-        """[1 − exp(−(ξ/ξ₀)^n)], the mobilised fraction of μ_max, for ξ ≥ 0 (array)."""
-        xi = np.maximum(np.asarray(xi, dtype=float), 0.0)
-        return -np.expm1(-((xi / self.xi_0) ** self.n))
+        """The mobilised fraction of μ_max at ξ (:func:`mobilised_fraction`)."""
+        return mobilised_fraction(xi, self.xi_0, self.n)
 
     def __call__(self, xi):
         """μ(ξ), the friction on the theory's p."""
