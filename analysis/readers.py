@@ -23,6 +23,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
+from liggghts_inputs.thermo import join_on_step
+
 READ_CHUNK = 1 << 22  # bytes read at a time (the read buffer is the reader's only memory besides one snapshot)
 _MARKER = b"ITEM: TIMESTEP"
 
@@ -269,12 +271,7 @@ class ChainedReader:
 
 def read_chained_wall_forces(paths) -> dict[str, np.ndarray]:
     """:func:`read_wall_forces` of each chunk's file, joined, each step once."""
-    tables = [read_wall_forces(path) for path in paths]
-    out = tables[0]
-    for table in tables[1:]:
-        later = table["step"] > (out["step"][-1] if out["step"].size else -np.inf)
-        out = {k: np.concatenate([out[k], table[k][later]]) for k in out}
-    return out
+    return join_on_step((read_wall_forces(path) for path in paths), key="step")
 
 
 def read_wall_forces(path) -> dict[str, np.ndarray]:

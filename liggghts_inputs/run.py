@@ -30,7 +30,7 @@ from infra.files import atomic_path, directory_lock, refuse_links, write_text_at
 from .records import RunRecord, StageRecord, SteadyState
 from .render import RenderedRun, chunk_file, render, render_flow
 from .steady import chunk_decision, steady_state
-from .thermo import failure_reason, liggghts_version, thermo_table
+from .thermo import failure_reason, join_on_step, liggghts_version, thermo_table
 
 INSTALL_HINT = "install it with: apt-get update && apt-get install -y liggghts"
 RUN_FILE = "run.json"
@@ -205,9 +205,11 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
                 record = record.replace(status="failed", reason=f"{stage} stage: {reason}")
                 break
         else:
-            steady = _steady_state(result["thermo"], per_unit, scene["numerics.steady_tolerance"])
-            record = record.replace(status="completed", steady=steady)
-            if plan.max_flow_steps is not None:
+            record = record.replace(status="completed")
+            if plan.max_flow_steps is None:
+                record = record.replace(steady=_steady_state(result["thermo"], per_unit,
+                                                             scene["numerics.steady_tolerance"]))
+            else:  # the chunks' decision carries the steady state
                 record = _continue_in_chunks(rendered, scene, out_dir, np_ranks, record, stages, result["thermo"],
                                              progress)
     except BaseException as exc:  # interrupted (Ctrl-C, SIGTERM): never leave "running" behind
@@ -229,8 +231,8 @@ def _continue_in_chunks(rendered: RenderedRun, scene: Scene, out_dir: Path, np_r
     per_unit = plan.time_unit_steps
     chunks, done = [stages["flow"]], plan.flow_steps
     while True:
-        decision = chunk_decision(thermo["Step"] / per_unit, {n: thermo[c] for n, c in THERMO_OBSERVABLES.items()},
-                                  scene["numerics.steady_tolerance"], plan.target_stderr, done / per_unit,
+        decision = chunk_decision(*_thermo_series(thermo, per_unit), scene["numerics.steady_tolerance"],
+                                  plan.target_stderr, done / per_unit,
                                   plan.max_flow_steps / per_unit, plan.thermo_every / per_unit, len(chunks))
         stages["flow"] = _sum_chunks(chunks)
         record = record.replace(steady=decision.steady, chunks=list(chunks), stop_reason=decision.reason)
@@ -251,8 +253,7 @@ def _continue_in_chunks(rendered: RenderedRun, scene: Scene, out_dir: Path, np_r
             stages["flow"] = _sum_chunks(chunks)
             return record.replace(status="failed", reason=f"flow chunk {chunk}: {reason}", chunks=list(chunks))
         done += steps
-        later = table["Step"] > thermo["Step"][-1]  # a continuation repeats the last step of the chunk before
-        thermo = {k: np.concatenate([thermo[k], table[k][later]]) for k in thermo}
+        thermo = join_on_step([thermo, table])
 
 
 def _sum_chunks(chunks: list[StageRecord]) -> StageRecord:
@@ -308,11 +309,15 @@ def _check_thermo(table: dict, plan, last_step: int) -> str | None:
 THERMO_OBSERVABLES = {"kinetic_energy": "KinEng", "mean_velocity": "vx"}
 
 
+def _thermo_series(table: dict, steps_per_unit: float) -> tuple[np.ndarray, dict]:
+    """(time in (d/g)^½, {observable: series}) of the steady-state test from a thermo table."""
+    return table["Step"] / steps_per_unit, {name: table[column] for name, column in THERMO_OBSERVABLES.items()}
+
+
 def _steady_state(table: dict, steps_per_unit: float, tolerance: float) -> SteadyState:
     """The trend test of the flow stage's thermo: total kinetic energy and the mean downslope velocity
     of the flowing particles."""
-    return steady_state(table["Step"] / steps_per_unit,
-                        {name: table[column] for name, column in THERMO_OBSERVABLES.items()}, tolerance=tolerance)
+    return steady_state(*_thermo_series(table, steps_per_unit), tolerance=tolerance)
 
 
 def save_final_state(run_dir, name: str, directory) -> list[str]:

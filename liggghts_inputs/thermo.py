@@ -62,3 +62,15 @@ def thermo_table(text: str) -> dict[str, np.ndarray]:
     data = np.array(rows, dtype=float).reshape(-1, len(columns))
     return {name: data[:, i] for i, name in enumerate(columns)}
 
+
+
+def join_on_step(tables, key: str = "Step") -> dict[str, np.ndarray]:
+    """Column tables (name → (n,)) of consecutive runs joined in order, each ``key`` once: the rows of a
+    later table whose ``key`` is not past the last one kept are dropped (a continuation from a restart
+    repeats the last step of the run before it)."""
+    tables = list(tables)
+    out = tables[0]
+    for table in tables[1:]:
+        later = table[key] > (out[key][-1] if out[key].size else -np.inf)
+        out = {name: np.concatenate([out[name], table[name][later]]) for name in out}
+    return out

@@ -119,3 +119,14 @@ def test_a_chunked_run_stops_when_steady_and_precise_continues_otherwise_and_fai
     assert chunk_decision(t, rising, STEADY_TOLERANCE, None, 100.0, 400.0, 0.5, 1).action == "continue"
     fail = chunk_decision(t, rising, STEADY_TOLERANCE, None, 400.0, 400.0, 0.5, 4)
     assert fail.action == "fail" and fail.reason.startswith("not steady within numerics.max_flow_time=400")
+
+
+def test_tables_of_consecutive_runs_join_with_each_step_once():
+    from liggghts_inputs.thermo import join_on_step
+    first = {"Step": np.array([0.0, 10.0, 20.0]), "KinEng": np.array([1.0, 2.0, 3.0])}
+    second = {"Step": np.array([20.0, 30.0]), "KinEng": np.array([3.5, 4.0])}  # a continuation repeats step 20
+    joined = join_on_step([first, second])
+    np.testing.assert_array_equal(joined["Step"], [0, 10, 20, 30])
+    np.testing.assert_array_equal(joined["KinEng"], [1.0, 2.0, 3.0, 4.0])
+    empty = {"step": np.array([]), "x": np.array([])}
+    assert join_on_step([empty, {"step": np.array([5.0]), "x": np.array([1.0])}], key="step")["x"].tolist() == [1.0]
