@@ -87,14 +87,15 @@ def _table_one(f: dict, y, e: float, c: float) -> dict:
     with np.errstate(divide="ignore", invalid="ignore"):
         G = np.where(nu < NU_SINGULAR, radial_distribution(np.clip(nu, 0.0, None)), np.nan)
         root_T = np.sqrt(T)
-        L = correlation_length(G, du, T, c)
-        return {"equation_of_state": (p / (nu * T), pressure(nu, G, e, T) / (nu * T)),
+        p_over_nu_T, production = p / (nu * T), s * du
+        L_dem = dissipation_rate(nu, G, e, T, 1.0) / production  # Γ(L = 1) / Γ_DEM
+        return {"equation_of_state": (p_over_nu_T, pressure(nu, G, e, T) / (nu * T)),
                 "viscosity": (s / du, shear_viscosity(nu, G, e, T)),
                 "shear_rate": (du / root_T, energy_balance_shear_rate(G, e, c)),
-                "dissipation": (s * du, dissipation_rate(nu, G, e, T, L)),
-                "singular_nu": (nu * (1.0 + G_DENSE_COEFFICIENT * 2.0 * (1.0 + e) / (p / (nu * T) - 1.0)), None),
-                "c": (2.0 * dissipation_rate(nu, G, e, T, 1.0) / (s * du) * root_T / (np.cbrt(G) * du), None),
-                "L": (dissipation_rate(nu, G, e, T, 1.0) / (s * du), None)}
+                "dissipation": (production, dissipation_rate(nu, G, e, T, correlation_length(G, du, T, c))),
+                "singular_nu": (nu * (1.0 + G_DENSE_COEFFICIENT * 2.0 * (1.0 + e) / (p_over_nu_T - 1.0)), None),
+                "c": (2.0 * L_dem * root_T / (np.cbrt(G) * du), None),
+                "L": (L_dem, None)}
 
 
 def _jackknife(blocks: dict, y, e, c) -> list[dict]:

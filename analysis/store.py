@@ -146,10 +146,9 @@ def ingest_run(run_dir, output) -> IngestReport:
     dt = plan["timestep"]["timestep"]
     columns = plan["particle_columns"]
     chunks = range(1, record.flow_chunks + 1)
-    path = run_dir / files["particles"]
-    reader = ChainedReader(BinaryDumpReader(run_dir / chunk_file(files["particles"], k), columns)
-                           if path.suffix == ".bin" else TextDumpReader(run_dir / chunk_file(files["particles"], k))
-                           for k in chunks)
+    paths = [run_dir / chunk_file(files["particles"], k) for k in chunks]
+    reader = ChainedReader(BinaryDumpReader(path, columns) if path.suffix == ".bin" else TextDumpReader(path)
+                           for path in paths)
     contact_reader = (ChainedReader(TextDumpReader(run_dir / chunk_file(files["contacts"], k)) for k in chunks)
                       if "contacts" in files else None)
     report = IngestReport()
@@ -196,7 +195,7 @@ def ingest_run(run_dir, output) -> IngestReport:
             report.frames += 1
         report.problems += reader.problems + (contact_reader.problems if contact_reader else [])
         if report.frames == 0:
-            raise InputError(f"{path}: no readable snapshot ({'; '.join(report.problems) or 'empty file'})")
+            raise InputError(f"{paths[0]}: no readable snapshot ({'; '.join(report.problems) or 'empty file'})")
         if contacts is not None:
             report.contacts = contacts.total
         if "wall_forces" in files:
