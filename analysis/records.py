@@ -318,10 +318,11 @@ class WallLawComparison(Record):
 @dataclass(frozen=True)
 class WallLawRecord(Record):
     """``wall_law.json``: the law fitted on a case and the full solution with the constant μ_w and with
-    the law, each against the DEM (``*_message``: why a theory or its band is missing or partial)."""
+    the law, each against the DEM (``*_message``: why a theory or its band is missing or partial;
+    ``law_source``: the law the theory used, the case's own fit or one fitted to a whole campaign)."""
 
     LAYOUT = "surfaceflow.wall_law"
-    LAYOUT_VERSION = 1
+    LAYOUT_VERSION = 2
 
     scene: str
     scene_hash: str
@@ -332,3 +333,111 @@ class WallLawRecord(Record):
     law: list[WallLawComparison]
     constant_message: str
     law_message: str
+    law_source: str = "fitted on this case"
+
+
+@dataclass(frozen=True)
+class CampaignWallLawRecord(Record):
+    """``campaign_wall_law.json``: one wall law for every steady case of a campaign (:mod:`analysis.wall_law`):
+    ``pooled`` fitted on every case's points at once (its ``janssen`` None: each case keeps its own K),
+    ``chi2_per_dof`` of each case's points under it (against the case's own fit's), and each case's theory
+    with the constant μ_w and with the pooled law against its DEM."""
+
+    LAYOUT = "surfaceflow.campaign_wall_law"
+    LAYOUT_VERSION = 1
+
+    campaign: str
+    pooled: WallLawFit
+    cases: dict[str, WallLawRecord]
+    chi2_per_dof: dict[str, float | None]
+    excluded: dict[str, str]
+
+
+@dataclass(frozen=True)
+class FittedParameter(Record):
+    """One input fitted to a campaign (:mod:`analysis.calibration`): its value, its standard error from the
+    covariance (the errors as stated) and scaled by √(χ²/dof) when above 1, where the fit started, and
+    whether it ended on its bound."""
+
+    value: float
+    stderr: float
+    stderr_scaled: float
+    start: float
+    at_bound: bool
+
+
+@dataclass(frozen=True)
+class CalibratedNumber(Record):
+    """One DEM number of one case against the calibrated theory (band from the parameters' covariance and
+    the case's measured inputs; pull = (DEM − theory)/√(σ_DEM² + band²)) and against its leave-one-case-out
+    prediction (``loo_*``: the theory refitted without this case)."""
+
+    dem: float
+    dem_stderr: float
+    theory: float | None
+    theory_band: float | None
+    pull: float | None
+    loo_theory: float | None
+    loo_band: float | None
+    loo_pull: float | None
+
+
+@dataclass(frozen=True)
+class CalibratedCase(Record):
+    """A case of a calibration: its inputs at the fit (fitted ones marked in their source), the solution
+    that gave its numbers ('full', or 'analytical' where the full solution failed), and its numbers."""
+
+    label: str
+    directory: str
+    tan_theta: float
+    W: float
+    inputs: dict[str, Parameter]
+    solution: str
+    numbers: dict[str, CalibratedNumber]
+
+
+@dataclass(frozen=True)
+class Trend(Record):
+    """The ratio DEM / calibrated theory of ``observable`` against ``variable`` over the cases: the weighted
+    slope and its standard error, ``change`` the slope times the variable's range, ``significant`` when the
+    slope's interval at CONFIDENCE excludes zero."""
+
+    observable: str
+    variable: str
+    slope: float | None
+    stderr: float | None
+    change: float | None
+    significant: bool
+
+
+@dataclass(frozen=True)
+class CalibrationRecord(Record):
+    """``calibration.json``: one set of the theory's inputs for every steady case of a campaign
+    (:mod:`analysis.calibration`). status: 0 converged; 1 not converged; 2 the full solution failed at the
+    fit for some case; 3 a parameter on its bound."""
+
+    LAYOUT = "surfaceflow.calibration"
+    LAYOUT_VERSION = 1
+
+    campaign: str
+    success: bool
+    status: int
+    message: str
+    fitted: list[str]
+    measured: list[str]
+    observables: list[str]
+    parameters: dict[str, FittedParameter]
+    covariance: list[list[float]]
+    correlation: list[list[float]]
+    chi2: float
+    dof: int
+    chi2_per_dof: float
+    p_value: float
+    meaning: str
+    cases: list[CalibratedCase]
+    excluded: dict[str, str]
+    trends: list[Trend]
+    iterations: int
+    solves: int
+    workers: int
+    wall_time_s: float

@@ -24,12 +24,14 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import curve_fit
 
+from infra.errors import InputError
+from infra.files import write_text_atomic
 from infra.plotting import new_figure, save_figure
 from surfaceflow.full import solve_full, solve_with_wall_law
 from surfaceflow.parameters import TheoryParameters
 from surfaceflow.wall_law import WallFrictionLaw, mobilised_fraction
 
-from .coarse_grain import CoarseGrainResults
+from .coarse_grain import CoarseGrainResults, read_profiles
 from .compare import (
     COMPARED,
     DEFAULT_MAPPING,
@@ -40,7 +42,7 @@ from .compare import (
     theory_inputs,
 )
 from .observables import measure
-from .records import WallLawComparison, WallLawFit, WallLawRecord
+from .records import CampaignWallLawRecord, WallLawComparison, WallLawFit, WallLawRecord
 from .theory_numbers import full_numbers
 
 WALL_LAW_FILE = "wall_law.json"
@@ -145,8 +147,10 @@ def _comparisons(dem: dict, errors: dict, numbers: dict | None, band: dict) -> l
 
 
 def wall_law_study(results: CoarseGrainResults, e=None, e_mapping: str = DEFAULT_MAPPING,
-                   collisions=None) -> WallLawRecord:
-    """The law fitted to ``results`` and the theory with the constant μ_w and with the law, against the DEM."""
+                   collisions=None, law_fit: WallLawFit | None = None, law_source: str = "") -> WallLawRecord:
+    """The law fitted to ``results`` and the theory with the constant μ_w and with the law, against the DEM.
+    ``law_fit`` (e.g. :func:`pooled_fit` of a campaign) gives the law's ξ₀ and n and their errors instead of
+    the case's own fit, named by ``law_source``; μ_max and K stay the case's own."""
     scene = results.meta.scene
     tan_theta, W = scene.tan_theta, scene["sidewalls.gap"]
     dem = measure(results.y, results.fields, tan_theta, W)
@@ -161,7 +165,9 @@ def wall_law_study(results: CoarseGrainResults, e=None, e_mapping: str = DEFAULT
                              constant=[], law=[], constant_message=why, law_message=why)
     params = TheoryParameters(e=inputs["e"].value, alpha=inputs["alpha"].value, c=inputs["c"].value,
                               mu_w=inputs["mu_w"].value, W=W)
-    law = WallFrictionLaw(fit.mu_max, fit.xi_0, fit.n, fit.janssen)
+    shape = law_fit if law_fit is not None else fit
+    law = WallFrictionLaw(fit.mu_max, shape.xi_0, shape.n, fit.janssen)
+    source = law_source if law_fit is not None else "fitted on this case"
 
     def alpha(p, lw, d):
         return replace(p, alpha=p.alpha + d), lw
@@ -184,12 +190,125 @@ def wall_law_study(results: CoarseGrainResults, e=None, e_mapping: str = DEFAULT
                              constant_message=c_message, law_message="no constant-friction solution to start from")
     with_law, l_band, l_message, _ = _numbers_and_band(
         params, tan_theta, law, c_sol, {"alpha": (inputs["alpha"].uncertainty, alpha),
-                                        "xi_0": (fit.xi_0_stderr, xi_0), "n": (fit.n_stderr, n)})
+                                        "xi_0": (shape.xi_0_stderr, xi_0), "n": (shape.n_stderr, n)})
     verdicts = (_comparisons(dem, errors, constant, c_band), _comparisons(dem, errors, with_law, l_band))
     if steady != "steady":  # a drifting window gets no verdict
         verdicts = tuple([c.replace(verdict="not steady") for c in side] for side in verdicts)
     return WallLawRecord(scene=scene.name, scene_hash=scene.scene_hash(), steady=steady, fit=fit, inputs=inputs,
-                         constant=verdicts[0], law=verdicts[1], constant_message=c_message, law_message=l_message)
+                         constant=verdicts[0], law=verdicts[1], constant_message=c_message, law_message=l_message,
+                         law_source=source)
+
+
+def pooled_fit(fits: list[WallLawFit]) -> WallLawFit:
+    """One law for several cases: the points (ξ, mobilised fraction ± σ) of every successful fit in
+    ``fits`` fitted at once (:func:`_fit`). ``mu_max`` is the cases' common one (None if they differ; the
+    fractions are each case's own), ``janssen`` None (each case keeps its K)."""
+    good = [f for f in fits if f.success]
+    if not good:
+        return WallLawFit.failed("no case with a fitted wall law", None)
+    x, y, s = (np.concatenate([np.asarray(getattr(f, k), float) for f in good])
+               for k in ("xi", "mobilised", "mobilised_stderr"))
+    mu = {f.mu_max for f in good}
+    try:
+        (xi_0, n), cov, chi2 = _fit(x, y, s)
+    except (RuntimeError, ValueError) as exc:
+        return WallLawFit.failed(f"the pooled fit did not converge: {exc}", None)
+    return WallLawFit(
+        success=True, message=f"fitted on {x.size} heights of {len(good)} case(s), xi = {x.min():.3g}..{x.max():.3g}",
+        mu_max=mu.pop() if len(mu) == 1 else None, xi_0=float(xi_0), xi_0_stderr=float(math.sqrt(cov[0, 0])),
+        n=float(n), n_stderr=float(math.sqrt(cov[1, 1])),
+        correlation=float(cov[0, 1] / math.sqrt(cov[0, 0] * cov[1, 1])), chi2_per_dof=chi2, points=int(x.size),
+        xi=x.tolist(), mobilised=y.tolist(), mobilised_stderr=s.tolist())
+
+
+def chi2_per_point(fit: WallLawFit, xi_0: float, n: float) -> float | None:
+    """χ²/N of a case's points under the law (ξ₀, n) fitted elsewhere (no parameter of its own)."""
+    if not fit.success:
+        return None
+    y, s = np.asarray(fit.mobilised), np.asarray(fit.mobilised_stderr)
+    return float(np.mean(((y - mobilised_fraction(np.asarray(fit.xi), xi_0, n)) / s) ** 2))
+
+
+def campaign_wall_law(campaign, root) -> CampaignWallLawRecord:
+    """One law for every done, steady case of a campaign directory (``profiles.h5`` and ``report.json`` of
+    each), then each case's theory with it (its own μ_max, K and measured inputs, e from its report)."""
+    from .calibration import steady_cases
+
+    root = Path(root)
+    chosen, excluded = steady_cases(campaign, root)
+    studied = {}
+    for case, report in chosen:
+        path = root / case.directory / "profiles.h5"
+        if not path.exists():
+            excluded[case.label] = "no profiles.h5"
+            continue
+        results = read_profiles(path)
+        fit = fit_wall_law(results)
+        if not fit.success:
+            excluded[case.label] = f"no wall law: {fit.message}"
+            continue
+        studied[case.label] = (results, fit, report.parameters["e"].value)
+    pooled = pooled_fit([fit for _, fit, _ in studied.values()])
+    if not pooled.success:
+        raise InputError(f"campaign {campaign.name!r}: {pooled.message}"
+                         + (f" ({'; '.join(f'{k}: {v}' for k, v in excluded.items())})" if excluded else ""),
+                         field="cases")
+    source = f"fitted to campaign {campaign.name} ({pooled.message})"
+    cases = {label: wall_law_study(results, e=e, law_fit=pooled, law_source=source)
+             for label, (results, _, e) in studied.items()}
+    chi2 = {label: chi2_per_point(fit, pooled.xi_0, pooled.n) for label, (_, fit, _) in studied.items()}
+    return CampaignWallLawRecord(campaign=campaign.name, pooled=pooled, cases=cases, chi2_per_dof=chi2,
+                                 excluded=excluded)
+
+
+def write_campaign_wall_law(record: CampaignWallLawRecord, directory) -> list[str]:
+    """campaign_wall_law.json, campaign_wall_law.md and campaign_wall_law.png (every case's points and the
+    pooled law) in ``directory``, atomically."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    record.write(directory / "campaign_wall_law.json")
+    write_text_atomic(directory / "campaign_wall_law.md", "\n".join(campaign_markdown_lines(record)) + "\n")
+    fig, ax = new_figure(figsize=(6.0, 4.2))
+    for label, case in record.cases.items():
+        f = case.fit
+        ax.errorbar(f.xi, f.mobilised, yerr=2 * np.asarray(f.mobilised_stderr), fmt="o", ms=3, label=label)
+    p = record.pooled
+    line = np.geomspace(max(min(p.xi), 1e-3), max(p.xi), 200)
+    ax.plot(line, mobilised_fraction(line, p.xi_0, p.n), "k-",
+            label=f"pooled: ξ₀ = {p.xi_0:.3g}, n = {p.n:.2g}, χ²/dof = {p.chi2_per_dof:.2g}")
+    ax.set_xscale("log")
+    ax.set_xlabel("ξ = u / T^½")
+    ax.set_ylabel("mobilised fraction of the particle–wall friction")
+    ax.set_title(f"campaign {record.campaign}: one sidewall friction law", fontsize=9)
+    ax.legend(fontsize=6)
+    save_figure(fig, directory / "campaign_wall_law.png")
+    return ["campaign_wall_law.json", "campaign_wall_law.md", "campaign_wall_law.png"]
+
+
+def campaign_markdown_lines(record: CampaignWallLawRecord) -> list[str]:
+    """campaign_wall_law.md: the pooled law, each case's own law and χ² under the pooled one, and each case's
+    verdicts with the constant μ_w and with the pooled law."""
+    p = record.pooled
+    lines = [f"# One sidewall friction law for campaign {record.campaign}", "",
+             f"τ_w/σ_w = μ_max [1 − exp(−(ξ/ξ₀)^n)], ξ = u/T^½, {p.message}: ξ₀ = {p.xi_0:.3g} ± {p.xi_0_stderr:.2g}, "
+             f"n = {p.n:.3g} ± {p.n_stderr:.2g} (correlation {p.correlation:.2f}), χ²/dof = {p.chi2_per_dof:.3g}.", "",
+             "| case | own ξ₀ | own n | own χ²/dof | χ²/N under the pooled law | q DEM | constant μ_w | verdict | "
+             "pooled law | verdict | agreements (constant, law) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    totals = [0, 0, 0]
+    for label, case in record.cases.items():
+        f = case.fit
+        q = {c.name: c for c in case.constant}.get("flow_rate"), {c.name: c for c in case.law}.get("flow_rate")
+        agree = [sum(c.verdict == "agree" for c in side) for side in (case.constant, case.law)]
+        totals = [totals[0] + agree[0], totals[1] + agree[1], totals[2] + len(case.constant)]
+        lines.append(f"| {label} | {f.xi_0:.3g} ± {f.xi_0_stderr:.2g} | {f.n:.3g} ± {f.n_stderr:.2g} | "
+                     f"{f.chi2_per_dof:.3g} | {_fmt_opt(record.chi2_per_dof[label])} | {_fmt_opt(q[0] and q[0].dem)} | "
+                     f"{_fmt_opt(q[0] and q[0].theory)} | {q[0].verdict if q[0] else '—'} | {_fmt_opt(q[1] and q[1].theory)} | "
+                     f"{q[1].verdict if q[1] else '—'} | {agree[0]}, {agree[1]} of {len(case.constant)} |")
+    lines += ["", f"In all: {totals[0]} of {totals[2]} numbers agree with the constant μ_w, {totals[1]} with the pooled "
+                  "law (holdup, q, surface velocity and depths of every case)."]
+    if record.excluded:
+        lines += ["", "Excluded cases:", ""] + [f"- {k}: {v}" for k, v in record.excluded.items()]
+    return lines
 
 
 def write_wall_law(record: WallLawRecord, directory) -> list[str]:

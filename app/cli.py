@@ -201,6 +201,20 @@ def _build_parser() -> argparse.ArgumentParser:
     cstatus = csub.add_parser("status", help="done / running / failed / pending cases of a campaign directory")
     cstatus.add_argument("directory")
     cstatus.set_defaults(func=_cmd_campaign_status)
+    ccal = csub.add_parser("calibrate", help="one set of the theory's inputs fitted to every steady case "
+                                             "(calibration.json, calibration.md, figures)")
+    ccal.add_argument("directory")
+    ccal.add_argument("--fit", default="e,c",
+                      help="inputs fitted as one value for all cases, of e, c, alpha, mu_w (default e,c; the others "
+                           "keep each case's measured value)")
+    ccal.add_argument("--workers", type=int, default=None, help="processes solving cases (default: the cores)")
+    ccal.add_argument("-o", "--output", default=None, help="directory for the results (default: the campaign's)")
+    ccal.set_defaults(func=_cmd_campaign_calibrate)
+    cwall = csub.add_parser("wall-law", help="one sidewall friction law fitted to every steady case, and each case's "
+                                             "theory with it (campaign_wall_law.{json,md,png})")
+    cwall.add_argument("directory")
+    cwall.add_argument("-o", "--output", default=None, help="directory for the results (default: the campaign's)")
+    cwall.set_defaults(func=_cmd_campaign_wall_law)
     return parser
 
 
@@ -646,6 +660,48 @@ def _cmd_campaign_summary(args) -> int:
               f"{num(r, 'flow_rate'):9.3f} {num(r, 'analytical_q'):9.3f} {num(r, 'full_q'):9.3f} "
               f"{num(r, 'effective_wall_friction'):8.3f}")
     print(f"wrote {args.directory}/{{{','.join(written)}}}")
+    return 0
+
+
+def _cmd_campaign_calibrate(args) -> int:
+    from analysis.calibration import calibrate, campaign_cases, check_fit, write_calibration
+    from infra.errors import check_positive_int
+
+    fit = check_fit([name.strip() for name in args.fit.split(",")])
+    if args.workers is not None:
+        check_positive_int("workers", args.workers)
+    campaign = _campaign_of(args.directory)
+    cases, excluded = campaign_cases(campaign, Path(args.directory))
+    record = calibrate(cases, fit, args.workers, campaign.name, excluded)
+    output = args.output or args.directory
+    written = write_calibration(record, output)
+    for name, p in record.parameters.items():
+        print(f"{name} = {p.value:.3f} ± {p.stderr:.2g} (scaled ± {p.stderr_scaled:.2g})"
+              + (" on its bound" if p.at_bound else ""))
+    print(f"{record.meaning}; {len(record.cases)} case(s), {len(record.excluded)} excluded; {record.message}; "
+          f"{record.solves} full solutions in {record.wall_time_s:.1f} s")
+    for t in record.trends:
+        if t.significant:
+            print(f"trend left over: DEM/theory {t.observable} changes by {t.change:+.3g} across the campaign's "
+                  f"{t.variable}")
+    print(f"wrote {output}/{{{','.join(written)}}}")
+    return 0
+
+
+def _cmd_campaign_wall_law(args) -> int:
+    from analysis.wall_law import campaign_wall_law, write_campaign_wall_law
+
+    record = campaign_wall_law(_campaign_of(args.directory), Path(args.directory))
+    output = args.output or args.directory
+    written = write_campaign_wall_law(record, output)
+    p = record.pooled
+    print(f"one law for {len(record.cases)} case(s) ({len(record.excluded)} excluded): xi_0 = {p.xi_0:.3g} ± "
+          f"{p.xi_0_stderr:.2g}, n = {p.n:.3g} ± {p.n_stderr:.2g}, chi2/dof = {p.chi2_per_dof:.3g}")
+    for label, case in record.cases.items():
+        agree = [sum(c.verdict == "agree" for c in side) for side in (case.constant, case.law)]
+        print(f"  {label}: chi2/N under the pooled law {record.chi2_per_dof[label]:.3g}; agreements: constant mu_w "
+              f"{agree[0]}, pooled law {agree[1]} of {len(case.constant)}")
+    print(f"wrote {output}/{{{','.join(written)}}}")
     return 0
 
 

@@ -58,10 +58,12 @@ def write_inputs(rendered: RenderedRun, scene: Scene, out_dir: Path) -> None:
 
 
 class _Progress:
-    """A progress line on stderr: simulated time of a stage and the ETA from the thermo output."""
+    """A progress line on stderr: simulated time of a stage and the ETA from the thermo output (a chunk
+    that continues a run at ``first_step`` counts its own steps' rate)."""
 
-    def __init__(self, stage: str, total_steps: int, steps_per_unit: float, enabled: bool):
+    def __init__(self, stage: str, total_steps: int, steps_per_unit: float, enabled: bool, first_step: int = 0):
         self.stage, self.total, self.per_unit, self.enabled = stage, total_steps, steps_per_unit, enabled
+        self.first = first_step
         self.start = time.monotonic()
         self.tty = sys.stderr.isatty()
         self.last_print = -1.0
@@ -77,7 +79,8 @@ class _Progress:
             return  # without a terminal, one line per tenth of the stage
         self.last_print = done
         # no ETA before the first step is done (shown as "-", not nan)
-        eta = f"{elapsed * (1 - done) / done:6.1f} s" if done > 0 else "     - s"
+        ran = max(step, 0) - self.first
+        eta = f"{elapsed * max(self.total - step, 0) / ran:6.1f} s" if ran > 0 else "     - s"
         bar = "#" * int(24 * done) + "." * (24 - int(24 * done))
         text = (f"{self.stage:>8} [{bar}] {100 * done:5.1f}%  t = {step / self.per_unit:8.1f} / "
                 f"{self.total / self.per_unit:.1f} (d/g)^1/2  elapsed {elapsed:6.1f} s  ETA {eta}")
@@ -245,7 +248,7 @@ def _continue_in_chunks(rendered: RenderedRun, scene: Scene, out_dir: Path, np_r
         name, log = chunk_file(plan.files["flow_input"], chunk), chunk_file(plan.files["flow_log"], chunk)
         write_text_atomic(out_dir / name, render_flow(scene, plan, chunk, steps))
         result = _run_stage(liggghts_command(np_ranks, name, log), out_dir, log, f"screen.flow.{chunk}",
-                            _Progress(f"flow {chunk}", done + steps, per_unit, progress))
+                            _Progress(f"flow {chunk}", done + steps, per_unit, progress, done))
         table = result["thermo"]
         reason = result["reason"] or _check_thermo(table, plan, done + steps)
         chunks.append(_stage_record(result, "failed" if reason else "completed", None))

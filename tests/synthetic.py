@@ -85,3 +85,40 @@ def profiles_meta(scene, **changes):
                         snapshot_interval=0.1, area=1.0, length=1.0, width_z=1.0, source="synthetic",
                         scene_hash=scene.scene_hash(), scene_toml=scene.to_toml(), run_json=record.to_json(indent=None))
     return meta.replace(**changes)
+
+
+def campaign_directory(root, campaign_text: str, cases=None, drifting_label=None):
+    """A campaign directory whose cases are done, each with a real ``report.json`` (the comparison of the
+    stored `default` profiles) whose tan θ, measured inputs and DEM holdup, q and depth are replaced by
+    those of ``cases`` (:class:`analysis.calibration.CaseData`, in the campaign's case order; None keeps
+    the template's); the case labelled ``drifting_label`` gets a drifting window. Returns ``root``."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from analysis.coarse_grain import read_profiles
+    from analysis.compare import compare
+    from dem_cases.campaign import campaign_from_mapping
+    from liggghts_inputs.collisions import CollisionRecord
+
+    data_dir = Path(__file__).parent / "data"
+    template = compare(read_profiles(data_dir / "default_profiles.h5"),
+                       collisions=CollisionRecord.read(data_dir / "default_collisions.json"))
+    campaign = campaign_from_mapping(tomllib.loads(campaign_text))
+    root = Path(root)
+    root.mkdir(parents=True)
+    (root / "campaign.toml").write_text(campaign_text)
+    for i, case in enumerate(campaign.cases):
+        steady = template.steady_state
+        if case.label == drifting_label:
+            steady = replace(steady, steady=False, verdict="drifting", message="drifting: planted")
+        report = replace(template, scene_hash=case.scene.scene_hash(), tan_theta=case.scene.tan_theta,
+                         steady_state=steady)
+        if cases is not None:
+            data = cases[i]
+            assert (case.scene["sidewalls.gap"], case.scene.tan_theta) == (data.W, data.tan_theta)
+            report = replace(report, parameters=data.inputs,
+                             comparisons=[replace(c, dem=data.dem[c.name][0], dem_stderr=data.dem[c.name][1])
+                                          if c.name in data.dem else c for c in template.comparisons])
+        (root / case.directory).mkdir()
+        report.write(root / case.directory / "report.json")
+    return root

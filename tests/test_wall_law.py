@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from synthetic import profiles_meta
+from synthetic import campaign_directory, profiles_meta
 
 from analysis.coarse_grain import CoarseGrainResults, read_profiles
-from analysis.records import WallLawRecord
-from analysis.wall_law import fit_wall_law, wall_law_study, write_wall_law
+from analysis.records import CampaignWallLawRecord, WallLawFit, WallLawRecord
+from analysis.wall_law import chi2_per_point, fit_wall_law, pooled_fit, wall_law_study, write_wall_law
 from dem_cases import builtin_scene_text, scene_from_mapping
 from infra.errors import InvalidParameter
 from surfaceflow.full import solve_full, solve_with_wall_law
@@ -118,3 +118,53 @@ def test_the_command_writes_the_study_and_refuses_bad_input_in_one_line(tmp_path
                          capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--e=" in bad.stderr
     assert not (tmp_path / "b").exists()
+
+
+def points_on(xi_0, n, xi, noise=0.0, seed=0):
+    """A fit's points exactly on the law (ξ₀, n), with relative σ = 1 %, shifted by ``noise`` σ at random."""
+    xi = np.asarray(xi, float)
+    y = 1 - np.exp(-((xi / xi_0) ** n))
+    s = 0.01 * y
+    y = y + noise * s * np.random.default_rng(seed).standard_normal(xi.size)
+    return WallLawFit(success=True, message="synthetic", mu_max=0.3, xi_0=xi_0, xi_0_stderr=0.1, n=n, n_stderr=0.1,
+                      correlation=0.0, chi2_per_dof=1.0, points=int(xi.size), janssen=0.94, xi=xi.tolist(),
+                      mobilised=y.tolist(), mobilised_stderr=s.tolist())
+
+
+def test_one_law_pooled_from_cases_on_it_is_that_law_and_a_case_on_another_stands_out():
+    a, b = points_on(3.0, 0.9, np.geomspace(0.5, 20, 9)), points_on(3.0, 0.9, np.geomspace(1, 40, 7))
+    pooled = pooled_fit([a, b, WallLawFit.failed("no walls", 0.3)])
+    assert pooled.success and pooled.points == 16 and pooled.janssen is None and pooled.mu_max == 0.3
+    assert pooled.xi_0 == pytest.approx(3.0, rel=1e-6) and pooled.n == pytest.approx(0.9, rel=1e-6)
+    assert chi2_per_point(a, pooled.xi_0, pooled.n) < 1e-9
+    other = points_on(9.0, 0.9, np.geomspace(1, 40, 7))
+    mixed = pooled_fit([a, other])
+    assert mixed.chi2_per_dof > 100  # two laws do not pool into one
+    assert chi2_per_point(other, mixed.xi_0, mixed.n) > 100 and chi2_per_point(other, 9.0, 0.9) < 1e-9
+    assert not pooled_fit([WallLawFit.failed("no walls", 0.3)]).success
+
+
+def test_the_campaign_command_pools_its_cases_and_feeds_the_one_law_to_each_case(tmp_path):
+    import shutil
+    import subprocess
+    import sys
+    text = 'name = "pool"\nbase = "default"\ndrop = ["numerics.initial_state"]\n' \
+           '[[axes]]\nfield = "sidewalls.gap"\nvalues = [9.0, 10.0, 11.0]\n'
+    root = campaign_directory(tmp_path / "c", text, drifting_label="gap-11")
+    from dem_cases.campaign import campaign_from_mapping
+    for case in campaign_from_mapping(tomllib.loads(text)).cases[:2]:  # gap-11: no profiles, a drifting window
+        shutil.copy(DATA / "default_profiles.h5", root / case.directory / "profiles.h5")
+    out = subprocess.run([sys.executable, "-m", "app", "campaign", "wall-law", str(root)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    record = CampaignWallLawRecord.read(root / "campaign_wall_law.json")
+    own = real().fit
+    # the same profiles twice: the pooled law is each case's own
+    assert record.pooled.points == 2 * own.points
+    assert record.pooled.xi_0 == pytest.approx(own.xi_0, rel=1e-4) and record.pooled.n == pytest.approx(own.n, rel=1e-4)
+    assert set(record.cases) == {"gap-9", "gap-10"} and "not steady" in record.excluded["gap-11"]
+    for case in record.cases.values():
+        assert case.law_source.startswith("fitted to campaign pool")
+        assert {c.name for c in case.law} == {c.name for c in real().law}
+        assert [c.theory for c in case.law] == pytest.approx([c.theory for c in real().law], rel=1e-3)
+    assert (root / "campaign_wall_law.md").read_text().count("| gap-") == 2
+    assert "one law for 2 case(s)" in out.stdout

@@ -1,0 +1,551 @@
+"""`surfaceflow campaign calibrate DIR`: one set of the theory's inputs for every case of a campaign.
+
+Data: every done case of the campaign whose averaging window is steady (a drifting case is excluded,
+with its reason), each giving its DEM holdup, flow rate q and depth (the paper's convention) with their
+standard errors, and its measured inputs (``report.json``: e mapped from the collisions, α at the bed,
+μ_w = ∫τ_w/∫σ_yy, c the paper's), each with its standard uncertainty.
+
+Fitted and measured: the names in ``fit`` (default e and c: the material's restitution and the
+correlation length's coefficient, which no case measures directly) are one value for the whole campaign;
+every other input keeps each case's own measured value. A fitted input's measured values are not used.
+
+The fit: weighted least squares of the full solution (:func:`analysis.prediction._numbers`, warm-started
+from the case's last solution, the analytical solution standing in, marked, where it fails),
+
+    χ²(θ) = Σ_cases Σ_obs (DEM − f(θ))² / (σ_DEM² + σ_in²),
+
+where σ_in² = Σ_m (∂f/∂x_m σ_m)² carries the uncertainty of each case's measured inputs x_m into the
+theory (forward differences of one σ_m), evaluated at the start and again at the fit (two passes). The
+minimiser is Levenberg–Marquardt with forward-difference Jacobians, inside ``BOUNDS``. The covariance is
+(JᵀJ)⁻¹ of the weighted residuals; ``stderr`` is its diagonal (the errors as stated),
+``stderr_scaled`` that times √(χ²/dof) when above 1 (as if the misfit were noise: read it as how
+loosely the data pin the parameters, not as an error of a model that fits).
+
+Leave-one-case-out: the parameters refitted without case k, linearised (one Gauss–Newton step from the
+fit with case k's rows removed; exact for a linear model), and case k solved there, its band from that
+refit's covariance and case k's own σ_in: a real prediction of each case by the others.
+
+Trends: the ratio DEM / calibrated theory of each observable against W and against tan θ (weighted linear
+fit over the cases): a slope whose interval at ``CONFIDENCE`` excludes zero is a trend the set does not
+explain. Cases are solved in parallel worker processes (``workers``, default the machine's cores).
+"""
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import chi2 as chi2_distribution
+
+from dem_cases.campaign import Campaign
+from infra.errors import InputError, InvalidParameter
+from infra.plotting import new_figure, save_figure
+from surfaceflow.parameters import TheoryParameters
+
+from .campaign import case_state, machine_cores
+from .compare import student_factor
+from .criteria import CONFIDENCE
+from .prediction import _numbers
+from .records import (
+    CalibratedCase,
+    CalibratedNumber,
+    CalibrationRecord,
+    ComparisonReport,
+    FittedParameter,
+    Parameter,
+    Trend,
+)
+
+CALIBRATION_FILE = "calibration.json"
+#: the inputs that may be fitted, in TheoryParameters' names
+INPUTS = ("e", "c", "alpha", "mu_w")
+DEFAULT_FIT = ("e", "c")
+#: the DEM numbers the fit uses
+OBSERVABLES = ("holdup", "flow_rate", "depth_paper")
+#: the box the fit stays in: the theory's range of each input, with a margin from its singular ends
+BOUNDS = {"e": (0.05, 0.98), "c": (0.05, 5.0), "alpha": (0.02, 1.5), "mu_w": (0.01, 2.0)}
+#: forward-difference steps of the Jacobian: large against the solver's relative tolerance (1e-4)
+STEPS = {"e": 2e-3, "c": 5e-3, "alpha": 2e-3, "mu_w": 2e-3}
+MAX_ITERATIONS = 30
+#: the fit has converged when no parameter moves by more than this fraction of its step ...
+STEP_TOLERANCE = 0.05
+#: ... or χ² falls by less than this fraction
+CHI2_TOLERANCE = 1e-6
+TREND_VARIABLES = ("W", "tan_theta")
+
+
+@dataclass(frozen=True)
+class CaseData:
+    """One case as the fit sees it: ``dem`` maps each observable to (value, stderr); ``inputs`` the
+    case's measured :class:`Parameter`s (e, alpha, c, mu_w)."""
+
+    label: str
+    directory: str
+    tan_theta: float
+    W: float
+    dem: dict
+    inputs: dict
+
+
+def steady_cases(campaign: Campaign, root) -> tuple[list, dict[str, str]]:
+    """([(case, its ComparisonReport)] of the done cases with a steady window, {label: why excluded})."""
+    root = Path(root)
+    chosen, excluded = [], {}
+    for case in campaign.cases:
+        state = case_state(case, root)
+        if state["state"] != "done":
+            excluded[case.label] = f"not done ({state['state']}{': ' + state['reason'] if state['reason'] else ''})"
+            continue
+        report = ComparisonReport.read(root / case.directory / "report.json")
+        if not report.steady_state.steady:
+            excluded[case.label] = f"not steady ({report.steady_state.message})"
+            continue
+        chosen.append((case, report))
+    return chosen, excluded
+
+
+def campaign_cases(campaign: Campaign, root) -> tuple[list[CaseData], dict[str, str]]:
+    """(the done, steady cases of a campaign directory as the fit sees them, {label: why excluded})."""
+    chosen, excluded = steady_cases(campaign, root)
+    cases = []
+    for case, report in chosen:
+        dem = {c.name: (c.dem, c.dem_stderr) for c in report.comparisons if c.name in OBSERVABLES}
+        missing = [k for k in OBSERVABLES if k not in dem or dem[k][0] is None or not dem[k][1]]
+        if missing:
+            excluded[case.label] = f"no DEM {', '.join(missing)} with a standard error"
+            continue
+        unmeasured = [k for k in INPUTS if report.parameters.get(k) is None or report.parameters[k].value is None]
+        if unmeasured:
+            excluded[case.label] = f"no measured {', '.join(unmeasured)}"
+            continue
+        cases.append(CaseData(case.label, case.directory, float(report.tan_theta), float(case.scene["sidewalls.gap"]),
+                              dem, {k: report.parameters[k] for k in INPUTS}))
+    return cases, excluded
+
+
+def theory_cases(grid, inputs_of, truth: dict, relative_error: float = 0.01, factor=None) -> list[CaseData]:
+    """The calibration's control: cases whose DEM numbers are the full solution's own at the inputs
+    ``truth`` (e.g. {"e": 0.7, "c": 0.6}) over each case's measured ``inputs_of(W, tan θ)`` (a dict of
+    :class:`Parameter`), with standard errors ``relative_error`` of each number; ``factor(W, tan θ,
+    name)`` multiplies a number (a planted disagreement). ``grid``: (W, tan θ) pairs."""
+    cases = []
+    for W, tan_theta in grid:
+        inputs = inputs_of(W, tan_theta)
+        values = {**{k: p.value for k, p in inputs.items()}, **truth}
+        numbers, solution, _, message, *_ = _numbers(TheoryParameters(W=W, **values), tan_theta, True)
+        if solution != "full":
+            raise InputError(f"W={W:g}, tan_theta={tan_theta:g}: no full solution at {truth} ({message})",
+                             field="truth")
+        dem = {k: numbers[k] * (factor(W, tan_theta, k) if factor else 1.0) for k in OBSERVABLES}
+        cases.append(CaseData(f"W{W:g}_tan{tan_theta:g}", f"W{W:g}_tan{tan_theta:g}", float(tan_theta), float(W),
+                              {k: (v, relative_error * abs(v)) for k, v in dem.items()}, inputs))
+    return cases
+
+
+def check_fit(fit) -> tuple[str, ...]:
+    """The names to fit, validated: a non-empty subset of ``INPUTS``."""
+    names = tuple(dict.fromkeys(fit))
+    unknown = [n for n in names if n not in INPUTS]
+    if not names or unknown:
+        raise InvalidParameter("fit", ",".join(fit), f"one or more of {', '.join(INPUTS)}")
+    return names
+
+
+def _solve_points(task):
+    """Worker: the observables of one case at several input sets, each warm-started from ``guess``;
+    returns (numbers or None per set, 'full' | 'analytical' per set, the first set's full solution)."""
+    W, tan_theta, points, guess = task
+    out, solutions, first = [], [], None
+    for i, values in enumerate(points):
+        try:
+            numbers, solution, _, _, _, fs = _numbers(TheoryParameters(W=W, **values), tan_theta, True, guess)
+        except InvalidParameter:
+            out.append(None)
+            solutions.append("none")
+            continue
+        out.append([numbers[k] for k in OBSERVABLES])
+        solutions.append(solution)
+        if i == 0:
+            first = fs
+    return out, solutions, first
+
+
+class _Model:
+    """The cases' theory numbers at parameter vectors, solved in parallel and warm-started per case."""
+
+    def __init__(self, cases: list[CaseData], fit: tuple[str, ...], executor):
+        self.cases, self.fit, self.executor = cases, fit, executor
+        self.guesses = [None] * len(cases)
+        self.solves = 0
+
+    def values(self, case: CaseData, theta) -> dict:
+        v = {k: case.inputs[k].value for k in INPUTS}
+        v.update(zip(self.fit, (float(x) for x in theta)))
+        return v
+
+    def evaluate(self, point_sets: list[list[dict]], keep_guess: bool = True):
+        """Per case, the numbers at each of its input sets ([[numbers, ...] per case], [[solution, ...]])."""
+        tasks = [(c.W, c.tan_theta, pts, g) for c, pts, g in zip(self.cases, point_sets, self.guesses)]
+        self.solves += sum(len(p) for p in point_sets)
+        results = list(self.executor.map(_solve_points, tasks)) if self.executor else [_solve_points(t) for t in tasks]
+        if keep_guess:
+            self.guesses = [first if first is not None else g for (_, _, first), g in zip(results, self.guesses)]
+        return [r[0] for r in results], [r[1] for r in results]
+
+    def at(self, theta):
+        """(f, solution names): f has shape (cases, observables); NaN where the theory does not apply."""
+        numbers, solutions = self.evaluate([[self.values(c, theta)] for c in self.cases])
+        return _as_array([n[0] for n in numbers]), [s[0] for s in solutions]
+
+    def jacobian(self, theta, f0):
+        """∂f/∂θ, shape (cases, observables, fitted), by forward differences from f0 = f(θ)."""
+        sets = []
+        for c in self.cases:
+            base = self.values(c, theta)
+            sets.append([{**base, name: base[name] + _step(name, base[name])} for name in self.fit])
+        numbers, _ = self.evaluate(sets, keep_guess=False)
+        J = np.empty((len(self.cases), len(OBSERVABLES), len(self.fit)))
+        for i, (c, per_case) in enumerate(zip(self.cases, numbers)):
+            base = self.values(c, theta)
+            for j, name in enumerate(self.fit):
+                J[i, :, j] = (_as_array([per_case[j]])[0] - f0[i]) / _step(name, base[name])
+        return J
+
+    def input_variance(self, theta, f0):
+        """σ_in², shape (cases, observables): the measured inputs' uncertainties carried into f."""
+        sets, which = [], []
+        for c in self.cases:
+            base = self.values(c, theta)
+            names = [k for k in INPUTS if k not in self.fit and c.inputs[k].uncertainty]
+            which.append(names)
+            sets.append([{**base, k: base[k] + c.inputs[k].uncertainty} for k in names])
+        numbers, _ = self.evaluate(sets, keep_guess=False)
+        var = np.zeros((len(self.cases), len(OBSERVABLES)))
+        for i, per_case in enumerate(numbers):
+            for values in per_case:
+                shifted = _as_array([values])[0]
+                var[i] += np.nan_to_num(shifted - f0[i]) ** 2
+        return var
+
+
+def _step(name: str, value: float) -> float:
+    """The forward-difference step of ``name`` at ``value``, stepping inward at the upper bound."""
+    h = STEPS[name] * max(1.0, abs(value))
+    return -h if value + h > BOUNDS[name][1] else h
+
+
+def _as_array(rows) -> np.ndarray:
+    return np.array([[np.nan] * len(OBSERVABLES) if r is None else r for r in rows], dtype=float)
+
+
+def _clip(theta, fit):
+    return np.array([min(max(x, BOUNDS[n][0]), BOUNDS[n][1]) for x, n in zip(theta, fit)])
+
+
+def _residuals(f, dem, dem_err, var_in):
+    """Weighted residuals (cases × observables) and χ²; a NaN theory counts as a failed point."""
+    sigma = np.sqrt(dem_err ** 2 + var_in)
+    r = (dem - f) / sigma
+    return r, float(np.sum(np.where(np.isfinite(r), r, 0.0) ** 2)), sigma
+
+
+def _levenberg_marquardt(model: _Model, theta, dem, dem_err, var_in):
+    """Minimise χ² from ``theta``; returns (θ, f, J, χ², iterations, converged, solution names)."""
+    f, solutions = model.at(theta)
+    r, chi2, sigma = _residuals(f, dem, dem_err, var_in)
+    J = model.jacobian(theta, f)
+    lam, iterations = 1e-3, 0
+    for iterations in range(1, MAX_ITERATIONS + 1):
+        A = (J / sigma[..., None]).reshape(-1, len(model.fit))
+        b = r.reshape(-1)
+        ok = np.isfinite(b) & np.all(np.isfinite(A), axis=1)
+        A, b = A[ok], b[ok]
+        H, g = A.T @ A, A.T @ b
+        while True:
+            try:
+                delta = np.linalg.solve(H + lam * np.diag(np.diag(H) + 1e-12), g)
+            except np.linalg.LinAlgError:
+                delta = np.zeros_like(theta)
+            trial = _clip(theta + delta, model.fit)
+            if np.all(np.abs(trial - theta) <= STEP_TOLERANCE * np.abs([_step(n, x) for n, x in zip(model.fit, theta)])):
+                return theta, f, J, chi2, iterations, True, solutions
+            f_trial, s_trial = model.at(trial)
+            r_trial, chi2_trial, _ = _residuals(f_trial, dem, dem_err, var_in)
+            if chi2_trial < chi2 and not np.isnan(f_trial).any():
+                break
+            lam *= 4.0
+            if lam > 1e8:
+                return theta, f, J, chi2, iterations, True, solutions
+        small = chi2 - chi2_trial <= CHI2_TOLERANCE * max(chi2, 1e-12)
+        theta, f, r, chi2, solutions = trial, f_trial, r_trial, chi2_trial, s_trial
+        lam = max(lam / 3.0, 1e-7)
+        J = model.jacobian(theta, f)
+        if small:
+            return theta, f, J, chi2, iterations, True, solutions
+    return theta, f, J, chi2, iterations, False, solutions
+
+
+def _weighted_slope(x, y, s):
+    """(slope, its standard error) of the 1/s²-weighted straight line through (x, y ± s)."""
+    w = 1.0 / s ** 2
+    xm = np.sum(w * x) / np.sum(w)
+    sxx = np.sum(w * (x - xm) ** 2)
+    if sxx <= 0:
+        return None, None
+    slope = float(np.sum(w * (x - xm) * y) / sxx)
+    intercept = float(np.sum(w * y) / np.sum(w) - slope * xm)
+    dof = x.size - 2
+    stderr = 1.0 / math.sqrt(sxx)
+    if dof > 0:  # the scatter about the line, when larger than the errors say
+        birge = math.sqrt(float(np.sum(w * (y - intercept - slope * x) ** 2)) / dof)
+        stderr *= max(1.0, birge)
+    return slope, stderr
+
+
+def trends(cases: list[CaseData], ratio: np.ndarray, ratio_err: np.ndarray) -> list[Trend]:
+    """The ratio DEM / theory of each observable against W and tan θ (module docstring)."""
+    out = []
+    for variable in TREND_VARIABLES:
+        x = np.array([getattr(c, variable) for c in cases], dtype=float)
+        for j, name in enumerate(OBSERVABLES):
+            y, s = ratio[:, j], ratio_err[:, j]
+            ok = np.isfinite(y) & np.isfinite(s) & (s > 0)
+            if ok.sum() < 3 or np.ptp(x[ok]) == 0:
+                out.append(Trend(name, variable, None, None, None, False))
+                continue
+            slope, stderr = _weighted_slope(x[ok], y[ok], s[ok])
+            significant = bool(abs(slope) > student_factor(int(ok.sum()) - 2) * stderr)
+            out.append(Trend(name, variable, slope, stderr, slope * float(np.ptp(x[ok])), significant))
+    return out
+
+
+def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None, campaign: str = "",
+              excluded: dict | None = None) -> CalibrationRecord:
+    """One parameter set for ``cases`` (module docstring)."""
+    fit = check_fit(fit)
+    if not cases:
+        raise InputError(f"campaign {campaign!r}: no case to calibrate on"
+                         + (f" ({'; '.join(f'{k}: {v}' for k, v in (excluded or {}).items())})" if excluded else ""),
+                         field="cases")
+    n_obs = len(cases) * len(OBSERVABLES)
+    if n_obs <= len(fit):
+        raise InputError(f"fit={','.join(fit)}: {len(fit)} parameters from {n_obs} numbers of {len(cases)} case(s); "
+                         "fit fewer or add cases", field="fit")
+    start_time = time.monotonic()
+    workers = workers or min(machine_cores(), len(cases))
+    dem = np.array([[c.dem[k][0] for k in OBSERVABLES] for c in cases], dtype=float)
+    dem_err = np.array([[c.dem[k][1] for k in OBSERVABLES] for c in cases], dtype=float)
+    start = _clip(np.array([float(np.mean([c.inputs[n].value for c in cases])) for n in fit]), fit)
+    with ProcessPoolExecutor(workers) if workers > 1 else _NoPool() as executor:
+        model = _Model(cases, fit, executor if workers > 1 else None)
+        theta = start
+        f0, _ = model.at(theta)
+        var_in = model.input_variance(theta, f0)
+        theta, f, J, chi2, iterations, converged, solutions = _levenberg_marquardt(model, theta, dem, dem_err, var_in)
+        var_in = model.input_variance(theta, f)  # the second pass: σ_in at the fit
+        theta, f, J, chi2, more, converged, solutions = _levenberg_marquardt(model, theta, dem, dem_err, var_in)
+        iterations += more
+        r, chi2, sigma = _residuals(f, dem, dem_err, var_in)
+        A = J / sigma[..., None]
+        cov = _covariance(A.reshape(-1, len(fit)))
+        loo = _leave_one_out(model, theta, r, A, J, var_in)
+    dof = n_obs - len(fit)
+    chi2_per_dof = chi2 / dof
+    p_value = float(chi2_distribution.sf(chi2, dof))
+    scale = math.sqrt(max(1.0, chi2_per_dof))
+    stderr = np.sqrt(np.diag(cov))
+    parameters = {n: FittedParameter(float(theta[i]), float(stderr[i]), float(stderr[i] * scale), float(start[i]),
+                                     bool(theta[i] <= BOUNDS[n][0] or theta[i] >= BOUNDS[n][1]))
+                  for i, n in enumerate(fit)}
+    band = np.sqrt(np.einsum("cof,fg,cog->co", J, cov, J) + var_in)
+    ratio = dem / f
+    ratio_err = np.abs(ratio) * np.sqrt((dem_err / dem) ** 2 + (band / f) ** 2)
+    fallback = [c.label for c, s in zip(cases, solutions) if s != "full"]
+    status, message = _status(converged, fallback, parameters, iterations)
+    record_cases = []
+    for i, c in enumerate(cases):
+        numbers = {}
+        for j, name in enumerate(OBSERVABLES):
+            lo_f, lo_band = loo[0][i, j], loo[1][i, j]
+            numbers[name] = CalibratedNumber(
+                float(dem[i, j]), float(dem_err[i, j]), _finite(f[i, j]), _finite(band[i, j]),
+                _finite((dem[i, j] - f[i, j]) / math.hypot(dem_err[i, j], band[i, j])),
+                _finite(lo_f), _finite(lo_band), _finite((dem[i, j] - lo_f) / math.hypot(dem_err[i, j], lo_band)))
+        inputs = {k: (Parameter(float(theta[fit.index(k)]), "fitted to the campaign", float(stderr[fit.index(k)]))
+                      if k in fit else c.inputs[k]) for k in INPUTS}
+        record_cases.append(CalibratedCase(c.label, c.directory, c.tan_theta, c.W, inputs, solutions[i], numbers))
+    corr = cov / np.outer(stderr, stderr) if np.all(stderr > 0) else cov
+    return CalibrationRecord(
+        campaign=campaign, success=status == 0, status=status, message=message, fitted=list(fit),
+        measured=[k for k in INPUTS if k not in fit], observables=list(OBSERVABLES), parameters=parameters,
+        covariance=cov.tolist(), correlation=corr.tolist(), chi2=chi2, dof=dof, chi2_per_dof=chi2_per_dof,
+        p_value=p_value, meaning=_meaning(chi2_per_dof, p_value, dof), cases=record_cases,
+        excluded=dict(excluded or {}), trends=trends(cases, ratio, ratio_err), iterations=iterations,
+        solves=model.solves, workers=workers, wall_time_s=time.monotonic() - start_time)
+
+
+class _NoPool:
+    def __enter__(self):
+        return None
+
+    def __exit__(self, *exc):
+        return False
+
+
+def _finite(x) -> float | None:
+    return float(x) if x is not None and np.isfinite(x) else None
+
+
+def _covariance(A: np.ndarray) -> np.ndarray:
+    A = A[np.all(np.isfinite(A), axis=1)]
+    return np.linalg.pinv(A.T @ A)
+
+
+def _leave_one_out(model: _Model, theta, r, A, J, var_in):
+    """(theory, band) of each case from the fit to the others (module docstring): arrays (cases × obs).
+    ``r`` and ``A`` are the weighted residuals and Jacobian at the fit, ``J`` the raw Jacobian."""
+    n_fit = len(model.fit)
+    refits = []
+    for k in range(len(model.cases)):
+        keep = np.arange(len(model.cases)) != k
+        Ak, rk = A[keep].reshape(-1, n_fit), r[keep].reshape(-1)
+        ok = np.isfinite(rk) & np.all(np.isfinite(Ak), axis=1)
+        cov_k = _covariance(Ak[ok])
+        refits.append((_clip(theta + cov_k @ (Ak[ok].T @ rk[ok]), model.fit), cov_k))
+    numbers, _ = model.evaluate([[model.values(c, t)] for c, (t, _) in zip(model.cases, refits)], keep_guess=False)
+    f = _as_array([n[0] for n in numbers])
+    band = np.array([np.sqrt(np.einsum("of,fg,og->o", J[k], cov_k, J[k]) + var_in[k])
+                     for k, (_, cov_k) in enumerate(refits)])
+    return f, band
+
+
+def _status(converged: bool, fallback: list[str], parameters: dict, iterations: int) -> tuple[int, str]:
+    at_bound = [n for n, p in parameters.items() if p.at_bound]
+    if fallback:
+        return 2, (f"the full solution failed at the fit for {', '.join(fallback)}: the analytical solution stands in "
+                   "there, so the fit is not the full solution's")
+    if not converged:
+        return 1, f"not converged in {iterations} iterations"
+    if at_bound:
+        return 3, f"converged on the bound of {', '.join(at_bound)}: its error is not defined"
+    return 0, f"converged in {iterations} iterations"
+
+
+def _meaning(chi2_per_dof: float, p_value: float, dof: int) -> str:
+    if p_value >= 1 - CONFIDENCE:
+        return (f"chi2/dof = {chi2_per_dof:.3g} on {dof} degrees of freedom (p = {p_value:.2g}): one parameter set "
+                "explains every case within the stated errors")
+    return (f"chi2/dof = {chi2_per_dof:.3g} on {dof} degrees of freedom (p = {p_value:.2g}): one parameter set does "
+            "not explain every case within the stated errors; the pulls and trends say where")
+
+
+LABELS = {"holdup": "holdup", "flow_rate": "q", "depth_paper": "depth"}
+
+
+def _fmt(x, digits: int = 4) -> str:
+    return "" if x is None else f"{x:.{digits}g}"
+
+
+def markdown_lines(record: CalibrationRecord) -> list[str]:
+    """calibration.md: the fit, its χ², each case against it and against its leave-one-out prediction."""
+    lines = [f"# Calibration of campaign {record.campaign}", "",
+             f"{record.message}. Fitted to every case at once: {', '.join(record.fitted)}; measured per case: "
+             f"{', '.join(record.measured)}; {len(record.cases)} case(s), numbers {', '.join(record.observables)} "
+             f"({record.solves} full solutions on {record.workers} worker(s) in {record.wall_time_s:.1f} s).", "",
+             f"**{record.meaning}.**", "",
+             "| parameter | value | ± (errors as stated) | ± (scaled by √(χ²/dof)) | start |", "|---|---|---|---|---|"]
+    for name, p in record.parameters.items():
+        lines.append(f"| {name} | {p.value:.4g}{' (on its bound)' if p.at_bound else ''} | {p.stderr:.2g} | "
+                     f"{p.stderr_scaled:.2g} | {p.start:.4g} |")
+    if len(record.fitted) > 1:
+        lines += ["", "Correlation of the fitted parameters: " + "; ".join(
+            f"{a}–{b} {record.correlation[i][j]:+.2f}" for i, a in enumerate(record.fitted)
+            for j, b in enumerate(record.fitted) if j > i) + "."]
+    lines += ["", "Each case: DEM ± σ, the calibrated theory ± band (pull), and the case predicted by the fit to "
+              "the others (pull).", "",
+              "| case | W | tan θ | " + " | ".join(f"{LABELS[k]} DEM | theory | pull | left out | pull"
+                                                   for k in record.observables) + " |",
+              "|---|---|---|" + "---|" * (5 * len(record.observables))]
+    for c in record.cases:
+        cells = []
+        for k in record.observables:
+            n = c.numbers[k]
+            cells += [f"{n.dem:.4g} ± {n.dem_stderr:.2g}", f"{_fmt(n.theory)} ± {_fmt(n.theory_band, 2)}",
+                      _fmt(n.pull, 2), f"{_fmt(n.loo_theory)} ± {_fmt(n.loo_band, 2)}", _fmt(n.loo_pull, 2)]
+        mark = "" if c.solution == "full" else f" ({c.solution})"
+        lines.append(f"| {c.label}{mark} | {c.W:g} | {c.tan_theta:g} | " + " | ".join(cells) + " |")
+    lines += ["", "Trends left over (DEM / theory against each variable; significant at the 95 % level):", ""]
+    for t in record.trends:
+        if t.slope is None:
+            lines.append(f"- {LABELS[t.observable]} against {t.variable}: too few cases")
+        else:
+            lines.append(f"- {LABELS[t.observable]} against {t.variable}: the ratio changes by {t.change:+.3g} across "
+                         f"the range (slope {t.slope:.3g} ± {t.stderr:.2g}){': **significant**' if t.significant else ''}")
+    if record.excluded:
+        lines += ["", "Excluded cases:", ""] + [f"- {k}: {v}" for k, v in record.excluded.items()]
+    return lines
+
+
+def write_calibration(record: CalibrationRecord, directory) -> list[str]:
+    """calibration.json, calibration.md and the figures in ``directory`` (atomically); the names written."""
+    from infra.files import write_text_atomic
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    record.write(directory / CALIBRATION_FILE)
+    write_text_atomic(directory / "calibration.md", "\n".join(markdown_lines(record)) + "\n")
+    return [CALIBRATION_FILE, "calibration.md", _cases_figure(record, directory), _correlation_figure(record, directory)]
+
+
+def _cases_figure(record: CalibrationRecord, directory: Path) -> str:
+    """Every case's DEM number against the calibrated theory (band) and its leave-one-out prediction."""
+    fig, axes = new_figure(1, len(record.observables), figsize=(4.2 * len(record.observables), 4.2), squeeze=False)
+    for ax, k in zip(axes[0], record.observables):
+        dem = np.array([c.numbers[k].dem for c in record.cases])
+        err = np.array([c.numbers[k].dem_stderr for c in record.cases])
+        for attr, band, style, label in (("theory", "theory_band", "o", "calibrated"),
+                                         ("loo_theory", "loo_band", "s", "left out")):
+            th = np.array([np.nan if getattr(c.numbers[k], attr) is None else getattr(c.numbers[k], attr)
+                           for c in record.cases])
+            bd = np.array([np.nan if getattr(c.numbers[k], band) is None else getattr(c.numbers[k], band)
+                           for c in record.cases])
+            ax.errorbar(th, dem, xerr=bd, yerr=err, fmt=style, ms=4, capsize=2, label=label,
+                        mfc="none" if attr == "loo_theory" else None)
+        finite = np.concatenate([dem[np.isfinite(dem)], [0.0]])
+        top = 1.1 * float(np.max(finite)) if finite.size else 1.0
+        ax.plot([0, top], [0, top], "k:", lw=1)
+        ax.set_xlabel(f"theory {LABELS[k]}")
+        ax.set_ylabel(f"DEM {LABELS[k]}")
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{record.campaign}: fitted {', '.join(record.fitted)}; chi2/dof = {record.chi2_per_dof:.3g}")
+    return save_figure(fig, directory / "calibration_cases.png")
+
+
+def _correlation_figure(record: CalibrationRecord, directory: Path) -> str:
+    """The fitted parameters' 1σ and 2σ covariance ellipses, pairwise (one panel per pair; one parameter:
+    its value and interval)."""
+    names = record.fitted
+    pairs = [(i, j) for i in range(len(names)) for j in range(i + 1, len(names))] or [(0, 0)]
+    fig, axes = new_figure(1, len(pairs), figsize=(4.2 * len(pairs), 4.0), squeeze=False)
+    cov = np.array(record.covariance)
+    for ax, (i, j) in zip(axes[0], pairs):
+        pi, pj = record.parameters[names[i]], record.parameters[names[j]]
+        if i == j:
+            ax.errorbar([0], [pi.value], yerr=[pi.stderr], fmt="o", capsize=3)
+            ax.set_ylabel(names[i])
+            continue
+        sub = cov[np.ix_([i, j], [i, j])]
+        vals, vecs = np.linalg.eigh(sub)
+        angle = np.linspace(0, 2 * np.pi, 200)
+        for k in (1, 2):
+            circle = np.stack([np.cos(angle), np.sin(angle)]) * (k * np.sqrt(np.maximum(vals, 0)))[:, None]
+            x, y = vecs @ circle
+            ax.plot(pi.value + x, pj.value + y, "-", lw=1, label=f"{k} sigma")
+        ax.plot([pi.value], [pj.value], "k+")
+        ax.set_xlabel(names[i])
+        ax.set_ylabel(names[j])
+        ax.legend(fontsize=7)
+    return save_figure(fig, directory / "calibration_correlation.png")

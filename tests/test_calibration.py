@@ -1,0 +1,87 @@
+"""Campaign calibration: one parameter set recovered exactly from cases the theory itself made, a planted
+trend caught, bad requests refused; the CLI on a campaign directory of such cases."""
+import functools
+import json
+import subprocess
+import sys
+
+import pytest
+from synthetic import campaign_directory
+
+from analysis.calibration import calibrate, check_fit, theory_cases
+from analysis.records import CalibrationRecord, Parameter
+from infra.errors import InputError, InvalidParameter
+
+TRUTH = {"e": 0.70, "c": 0.6}
+GRID = [(6.0, 0.6), (6.0, 0.7), (10.0, 0.6), (10.0, 0.7)]
+#: the campaign of GRID's cases (the cases' order is GRID's)
+CAMPAIGN = """
+name = "synthetic"
+base = "default"
+combine = "grid"
+drop = ["numerics.initial_state"]
+[[axes]]
+field = "sidewalls.gap"
+values = [6.0, 10.0]
+[[axes]]
+field = "inclination.tan_theta"
+values = [0.6, 0.7]
+"""
+
+
+def measured_inputs(W, tan_theta=None):
+    """Each case's measured inputs: e mapped (not the truth), α and μ_w measured, c the paper's."""
+    return {"e": Parameter(0.744, "mapped", 0.005), "alpha": Parameter(0.23, "measured", 0.01),
+            "c": Parameter(0.5, "the paper's", 0.0), "mu_w": Parameter(0.2 + 0.002 * W, "measured", 0.003)}
+
+
+@functools.cache
+def synthetic_cases(q_slope=0.0):
+    """Cases whose DEM numbers are the theory's at TRUTH (1 % errors), q times 1 + q_slope (W − 6)."""
+    return theory_cases(GRID, measured_inputs, TRUTH, 0.01,
+                        lambda W, t, name: 1.0 + q_slope * (W - 6.0) if name == "flow_rate" else 1.0)
+
+
+def test_a_flow_rate_that_grows_with_the_gap_beyond_the_theory_is_caught_as_a_trend_in_W():
+    record = calibrate(synthetic_cases(0.05), workers=2, campaign="planted")
+    assert record.p_value < 0.05 and "does not explain" in record.meaning
+    by = {(t.observable, t.variable): t for t in record.trends}
+    assert by["flow_rate", "W"].significant and by["flow_rate", "W"].change > 0
+    assert not by["flow_rate", "tan_theta"].significant
+    # the widest cases, predicted by the others, fall short of their DEM q
+    assert all(c.numbers["flow_rate"].loo_pull > 0 for c in record.cases if c.W == 10.0)
+
+
+def test_bad_requests_are_one_line():
+    with pytest.raises(InvalidParameter, match="fit='e,gamma'.*one or more of e, c, alpha, mu_w"):
+        check_fit(["e", "gamma"])
+    with pytest.raises(InputError, match="4 parameters from 3 numbers of 1 case"):
+        calibrate(synthetic_cases()[:1], fit=("e", "c", "alpha", "mu_w"), workers=1)
+    with pytest.raises(InputError, match="no case to calibrate on"):
+        calibrate([], workers=1)
+
+
+def test_a_campaign_made_by_the_theory_gives_back_its_parameters_through_the_cli_without_its_drifting_case(tmp_path):
+    campaign = campaign_directory(tmp_path / "c", CAMPAIGN, synthetic_cases(), drifting_label="gap-10_tan_theta-0p7")
+    out = subprocess.run([sys.executable, "-m", "app", "campaign", "calibrate", str(campaign), "--fit", "e,c"],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    record = CalibrationRecord.read(campaign / "calibration.json")
+    assert list(record.excluded) == ["gap-10_tan_theta-0p7"] and "not steady" in record.excluded["gap-10_tan_theta-0p7"]
+    assert record.success and record.status == 0, record.message
+    for name, value in TRUTH.items():
+        assert record.parameters[name].value == pytest.approx(value, abs=0.1 * record.parameters[name].stderr)
+    assert record.fitted == ["e", "c"] and record.measured == ["alpha", "mu_w"] and record.dof == 3 * 3 - 2
+    assert record.chi2_per_dof < 1e-2 and "explains every case" in record.meaning
+    for case in record.cases:
+        assert case.solution == "full" and case.inputs["e"].source == "fitted to the campaign"
+        for number in case.numbers.values():
+            assert abs(number.pull) < 0.05 and abs(number.loo_pull) < 0.05 and number.theory_band > 0
+    assert not any(t.significant for t in record.trends)
+    assert "e = 0.700" in out.stdout and "chi2/dof" in out.stdout
+    for name in ("calibration.md", "calibration_cases.png", "calibration_correlation.png"):
+        assert (campaign / name).stat().st_size > 0
+    bad = subprocess.run([sys.executable, "-m", "app", "campaign", "calibrate", str(campaign), "--fit", "e,gamma"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--fit=" in bad.stderr, bad.stderr
+    assert json.loads((campaign / "calibration.json").read_text())["campaign"] == "synthetic"  # not overwritten
