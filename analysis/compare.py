@@ -314,11 +314,15 @@ def _unless_drifting(report: ComparisonReport) -> ComparisonReport:
         return report
     def hold(item):
         return item.replace(verdict=NOT_STEADY) if item.verdict in ("agree", "disagree") else item
+
+    def hold_both(c):
+        held = hold(c)
+        return held.replace(verdict_scene=NOT_STEADY) if c.verdict_scene in ("agree", "disagree") else held
     walls = report.walls
     if walls is not None:
         walls = walls.replace(**{k: hold(getattr(walls, k)) for k in ("friction_profile", "normal_stress_vs_pressure",
                                                                        "stress_zz_vs_stress_yy", "effective_friction")})
-    return report.replace(comparisons=[hold(c) for c in report.comparisons], profiles=[hold(p) for p in report.profiles],
+    return report.replace(comparisons=[hold_both(c) for c in report.comparisons], profiles=[hold(p) for p in report.profiles],
                           walls=walls, momentum_balance=hold(report.momentum_balance))
 
 

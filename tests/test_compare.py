@@ -144,6 +144,7 @@ def test_a_drifting_window_gets_no_verdict():
     assert not report.steady_state.steady and report.steady_state.verdict == "drifting"
     assert report.steady_state.drift["flow_rate"].relative == pytest.approx(0.08, abs=0.02)
     assert {c.verdict for c in report.comparisons} <= {"not steady", "not comparable"}
+    assert {c.verdict_scene for c in report.comparisons} <= {"not steady", "not comparable"}  # the scene's μ_w too
     assert {q.verdict for q in report.profiles} == {"not steady"}
     assert report.walls.effective_friction.verdict == "not steady"
     steady = built_to_agree()
