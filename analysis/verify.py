@@ -148,7 +148,9 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
         progress(f"[{len(STAGES)}/{len(STAGES)}] compare: no closures ({exc})")
     law = wall_law_study(results, e=report.parameters["e"].value)
     written += write_wall_law(law, out)
-    if table_one is not None:
+    if table_one is not None and table_one.steady != "steady":
+        progress(f"[{len(STAGES)}/{len(STAGES)}] compare: Table I height by height: not steady, no verdict")
+    elif table_one is not None:
         agree = [name for name, test in table_one.relations.items() if test.verdict == "agree"]
         progress(f"[{len(STAGES)}/{len(STAGES)}] compare: Table I height by height: {len(agree)} of "
                  f"{len(table_one.relations)} relations agree" + (f" ({', '.join(agree)})" if agree else ""))
