@@ -107,8 +107,10 @@ def steady_cases(campaign: Campaign, root) -> tuple[list, dict[str, str]]:
     return chosen, excluded
 
 
-def campaign_cases(campaign: Campaign, root) -> tuple[list[CaseData], dict[str, str]]:
-    """(the done, steady cases of a campaign directory as the fit sees them, {label: why excluded})."""
+def campaign_cases(campaign: Campaign, root, fit=DEFAULT_FIT) -> tuple[list[CaseData], dict[str, str]]:
+    """(the done, steady cases of a campaign directory as the fit sees them, {label: why excluded}). An
+    input the fit does not fit must be measured; a fitted one that is not starts from the theory's
+    reference value."""
     chosen, excluded = steady_cases(campaign, root)
     cases = []
     for case, report in chosen:
@@ -117,12 +119,16 @@ def campaign_cases(campaign: Campaign, root) -> tuple[list[CaseData], dict[str, 
         if missing:
             excluded[case.label] = f"no DEM {', '.join(missing)} with a standard error"
             continue
-        unmeasured = [k for k in INPUTS if report.parameters.get(k) is None or report.parameters[k].value is None]
-        if unmeasured:
-            excluded[case.label] = f"no measured {', '.join(unmeasured)}"
+        inputs = {k: report.parameters.get(k) for k in INPUTS}
+        unmeasured = [k for k, p in inputs.items() if p is None or p.value is None]
+        if [k for k in unmeasured if k not in fit]:
+            excluded[case.label] = f"no measured {', '.join(k for k in unmeasured if k not in fit)}"
             continue
+        reference = TheoryParameters()
+        inputs.update({k: Parameter(getattr(reference, k), "not measured: the theory's reference value, to start from")
+                       for k in unmeasured})
         cases.append(CaseData(case.label, case.directory, float(report.tan_theta), float(case.scene["sidewalls.gap"]),
-                              dem, {k: report.parameters[k] for k in INPUTS}))
+                              dem, inputs))
     return cases, excluded
 
 
@@ -180,54 +186,71 @@ class _Model:
         self.cases, self.fit, self.executor = cases, fit, executor
         self.guesses = [None] * len(cases)
         self.solves = 0
+        self.incomplete: list[str] = []
 
     def values(self, case: CaseData, theta) -> dict:
         v = {k: case.inputs[k].value for k in INPUTS}
         v.update(zip(self.fit, (float(x) for x in theta)))
         return v
 
-    def evaluate(self, point_sets: list[list[dict]], keep_guess: bool = True):
-        """Per case, the numbers at each of its input sets ([[numbers, ...] per case], [[solution, ...]])."""
+    def evaluate(self, point_sets: list[list[dict]]):
+        """Per case, the numbers and solution names at each of its input sets, and the full solution of
+        each case's first set (for :meth:`adopt`)."""
         tasks = [(c.W, c.tan_theta, pts, g) for c, pts, g in zip(self.cases, point_sets, self.guesses)]
         self.solves += sum(len(p) for p in point_sets)
         results = list(self.executor.map(_solve_points, tasks)) if self.executor else [_solve_points(t) for t in tasks]
-        if keep_guess:
-            self.guesses = [first if first is not None else g for (_, _, first), g in zip(results, self.guesses)]
-        return [r[0] for r in results], [r[1] for r in results]
+        return [r[0] for r in results], [r[1] for r in results], [r[2] for r in results]
+
+    def adopt(self, firsts) -> None:
+        """Warm-start every case from now on from its solution at an accepted point."""
+        self.guesses = [first if first is not None else g for first, g in zip(firsts, self.guesses)]
 
     def at(self, theta):
-        """(f, solution names): f has shape (cases, observables); NaN where the theory does not apply."""
-        numbers, solutions = self.evaluate([[self.values(c, theta)] for c in self.cases])
-        return _as_array([n[0] for n in numbers]), [s[0] for s in solutions]
+        """(f, solution names, solutions): f has shape (cases, observables); NaN where the theory does not
+        apply."""
+        numbers, solutions, firsts = self.evaluate([[self.values(c, theta)] for c in self.cases])
+        return _as_array([n[0] for n in numbers]), [s[0] for s in solutions], firsts
 
-    def jacobian(self, theta, f0):
-        """∂f/∂θ, shape (cases, observables, fitted), by forward differences from f0 = f(θ)."""
+    def jacobian(self, theta, f0, solutions):
+        """∂f/∂θ, shape (cases, observables, fitted), by forward differences from f0 = f(θ); NaN where the
+        shifted point was not solved by the same solution as f0 (its rows then leave the fit)."""
         sets = []
         for c in self.cases:
             base = self.values(c, theta)
             sets.append([{**base, name: base[name] + _step(name, base[name])} for name in self.fit])
-        numbers, _ = self.evaluate(sets, keep_guess=False)
+        numbers, shifted, _ = self.evaluate(sets)
         J = np.empty((len(self.cases), len(OBSERVABLES), len(self.fit)))
         for i, (c, per_case) in enumerate(zip(self.cases, numbers)):
             base = self.values(c, theta)
             for j, name in enumerate(self.fit):
-                J[i, :, j] = (_as_array([per_case[j]])[0] - f0[i]) / _step(name, base[name])
+                same = shifted[i][j] == solutions[i]
+                J[i, :, j] = ((_as_array([per_case[j]])[0] - f0[i]) / _step(name, base[name]) if same
+                              else np.nan)
         return J
 
-    def input_variance(self, theta, f0):
-        """σ_in², shape (cases, observables): the measured inputs' uncertainties carried into f."""
-        sets, which = [], []
-        for c in self.cases:
-            base = self.values(c, theta)
-            names = [k for k in INPUTS if k not in self.fit and c.inputs[k].uncertainty]
-            which.append(names)
-            sets.append([{**base, k: base[k] + c.inputs[k].uncertainty} for k in names])
-        numbers, _ = self.evaluate(sets, keep_guess=False)
+    def input_variance(self, theta, f0, solutions):
+        """σ_in², shape (cases, observables): the measured inputs' uncertainties carried into f, each input
+        on its own (the three numbers of a case taken as independent: a diagonal approximation). A shift
+        not solved by the same solution as f0 is tried the other way; a case where neither is leaves that
+        input out and is named in ``self.incomplete``."""
+        for sign in (1.0, -1.0):
+            sets = []
+            for c in self.cases:
+                base = self.values(c, theta)
+                names = [k for k in INPUTS if k not in self.fit and c.inputs[k].uncertainty]
+                sets.append([{**base, k: base[k] + sign * c.inputs[k].uncertainty} for k in names])
+            numbers, shifted, _ = self.evaluate(sets)
+            if sign > 0:
+                plus = (numbers, shifted)
         var = np.zeros((len(self.cases), len(OBSERVABLES)))
-        for i, per_case in enumerate(numbers):
-            for values in per_case:
-                shifted = _as_array([values])[0]
-                var[i] += np.nan_to_num(shifted - f0[i]) ** 2
+        self.incomplete = []
+        for i in range(len(self.cases)):
+            for j, (up, down) in enumerate(zip(plus[0][i], numbers[i])):
+                use = up if plus[1][i][j] == solutions[i] else down if shifted[i][j] == solutions[i] else None
+                if use is None:
+                    self.incomplete.append(self.cases[i].label)
+                    continue
+                var[i] += (_as_array([use])[0] - f0[i]) ** 2
         return var
 
 
@@ -253,39 +276,47 @@ def _residuals(f, dem, dem_err, var_in):
 
 
 def _levenberg_marquardt(model: _Model, theta, dem, dem_err, var_in):
-    """Minimise χ² from ``theta``; returns (θ, f, J, χ², iterations, converged, solution names)."""
-    f, solutions = model.at(theta)
+    """Minimise χ² from ``theta`` (where every case is solved); returns (θ, f, J, χ², iterations, outcome,
+    solution names), outcome 'converged' | 'iterations' (not converged) | 'stalled' (no step lowers χ²) |
+    'unconstrained' (fewer usable numbers than parameters, or a singular normal matrix)."""
+    f, solutions, firsts = model.at(theta)
+    model.adopt(firsts)
     r, chi2, sigma = _residuals(f, dem, dem_err, var_in)
-    J = model.jacobian(theta, f)
-    lam, iterations = 1e-3, 0
+    J = model.jacobian(theta, f, solutions)
+    lam, iterations, n_fit = 1e-3, 0, len(model.fit)
     for iterations in range(1, MAX_ITERATIONS + 1):
-        A = (J / sigma[..., None]).reshape(-1, len(model.fit))
-        b = r.reshape(-1)
-        ok = np.isfinite(b) & np.all(np.isfinite(A), axis=1)
-        A, b = A[ok], b[ok]
+        A, b = _usable(J / sigma[..., None], r)
+        if A.shape[0] < n_fit or np.linalg.matrix_rank(A) < n_fit:
+            return theta, f, J, chi2, iterations, "unconstrained", solutions
         H, g = A.T @ A, A.T @ b
         while True:
-            try:
-                delta = np.linalg.solve(H + lam * np.diag(np.diag(H) + 1e-12), g)
-            except np.linalg.LinAlgError:
-                delta = np.zeros_like(theta)
+            delta = np.linalg.solve(H + lam * np.diag(np.diag(H)), g)
             trial = _clip(theta + delta, model.fit)
             if np.all(np.abs(trial - theta) <= STEP_TOLERANCE * np.abs([_step(n, x) for n, x in zip(model.fit, theta)])):
-                return theta, f, J, chi2, iterations, True, solutions
-            f_trial, s_trial = model.at(trial)
+                return theta, f, J, chi2, iterations, "converged", solutions
+            f_trial, s_trial, firsts = model.at(trial)
             r_trial, chi2_trial, _ = _residuals(f_trial, dem, dem_err, var_in)
             if chi2_trial < chi2 and not np.isnan(f_trial).any():
                 break
             lam *= 4.0
             if lam > 1e8:
-                return theta, f, J, chi2, iterations, True, solutions
+                return theta, f, J, chi2, iterations, "stalled", solutions
+        model.adopt(firsts)
         small = chi2 - chi2_trial <= CHI2_TOLERANCE * max(chi2, 1e-12)
         theta, f, r, chi2, solutions = trial, f_trial, r_trial, chi2_trial, s_trial
         lam = max(lam / 3.0, 1e-7)
-        J = model.jacobian(theta, f)
+        J = model.jacobian(theta, f, solutions)
         if small:
-            return theta, f, J, chi2, iterations, True, solutions
-    return theta, f, J, chi2, iterations, False, solutions
+            return theta, f, J, chi2, iterations, "converged", solutions
+    return theta, f, J, chi2, iterations, "iterations", solutions
+
+
+def _usable(A, r):
+    """The rows (numbers) of the weighted Jacobian ``A`` (cases × obs × fitted) and residuals ``r`` that are
+    finite, flattened."""
+    A, r = A.reshape(-1, A.shape[-1]), r.reshape(-1)
+    ok = np.isfinite(r) & np.all(np.isfinite(A), axis=1)
+    return A[ok], r[ok]
 
 
 def _weighted_slope(x, y, s):
@@ -336,35 +367,47 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
                          "fit fewer or add cases", field="fit")
     start_time = time.monotonic()
     workers = workers or min(machine_cores(), len(cases))
-    dem = np.array([[c.dem[k][0] for k in OBSERVABLES] for c in cases], dtype=float)
-    dem_err = np.array([[c.dem[k][1] for k in OBSERVABLES] for c in cases], dtype=float)
+    excluded = dict(excluded or {})
     start = _clip(np.array([float(np.mean([c.inputs[n].value for c in cases])) for n in fit]), fit)
     with ProcessPoolExecutor(workers) if workers > 1 else _NoPool() as executor:
-        model = _Model(cases, fit, executor if workers > 1 else None)
-        theta = start
-        f0, _ = model.at(theta)
-        var_in = model.input_variance(theta, f0)
-        theta, f, J, chi2, iterations, converged, solutions = _levenberg_marquardt(model, theta, dem, dem_err, var_in)
-        var_in = model.input_variance(theta, f)  # the second pass: σ_in at the fit
-        theta, f, J, chi2, more, converged, solutions = _levenberg_marquardt(model, theta, dem, dem_err, var_in)
+        pool = executor if workers > 1 else None
+        f0, solutions, _ = _Model(cases, fit, pool).at(start)
+        for c, row, solution in zip(cases, f0, solutions):  # a case the full solution cannot start from
+            if solution != "full" or not np.all(np.isfinite(row)):
+                excluded[c.label] = (f"the full solution does not solve it at the start "
+                                     f"({', '.join(f'{n} = {x:.4g}' for n, x in zip(fit, start))}; {solution})")
+        cases = [c for c in cases if c.label not in excluded]
+        if len(cases) * len(OBSERVABLES) <= len(fit):
+            raise InputError(f"campaign {campaign!r}: {len(cases)} case(s) left to fit {len(fit)} parameters ("
+                             + "; ".join(f"{k}: {v}" for k, v in excluded.items()) + ")", field="cases")
+        dem = np.array([[c.dem[k][0] for k in OBSERVABLES] for c in cases], dtype=float)
+        dem_err = np.array([[c.dem[k][1] for k in OBSERVABLES] for c in cases], dtype=float)
+        model = _Model(cases, fit, pool)
+        f0, solutions, firsts = model.at(start)
+        model.adopt(firsts)
+        var_in = model.input_variance(start, f0, solutions)
+        theta, f, J, chi2, iterations, outcome, solutions = _levenberg_marquardt(model, start, dem, dem_err, var_in)
+        var_in = model.input_variance(theta, f, solutions)  # the second pass: σ_in at the fit
+        theta, f, J, chi2, more, outcome, solutions = _levenberg_marquardt(model, theta, dem, dem_err, var_in)
         iterations += more
         r, chi2, sigma = _residuals(f, dem, dem_err, var_in)
         A = J / sigma[..., None]
-        cov = _covariance(A.reshape(-1, len(fit)))
+        cov = _covariance(A)
         loo = _leave_one_out(model, theta, r, A, J, var_in)
-    dof = n_obs - len(fit)
-    chi2_per_dof = chi2 / dof
-    p_value = float(chi2_distribution.sf(chi2, dof))
-    scale = math.sqrt(max(1.0, chi2_per_dof))
+    dof = _usable(A, r)[0].shape[0] - len(fit)
+    chi2_per_dof = chi2 / dof if dof > 0 else None
+    p_value = float(chi2_distribution.sf(chi2, dof)) if dof > 0 else None
+    scale = math.sqrt(max(1.0, chi2_per_dof or 1.0))
     stderr = np.sqrt(np.diag(cov))
-    parameters = {n: FittedParameter(float(theta[i]), float(stderr[i]), float(stderr[i] * scale), float(start[i]),
+    parameters = {n: FittedParameter(float(theta[i]), _finite(stderr[i]), _finite(stderr[i] * scale), float(start[i]),
                                      bool(theta[i] <= BOUNDS[n][0] or theta[i] >= BOUNDS[n][1]))
                   for i, n in enumerate(fit)}
     band = np.sqrt(np.einsum("cof,fg,cog->co", J, cov, J) + var_in)
-    ratio = dem / f
-    ratio_err = np.abs(ratio) * np.sqrt((dem_err / dem) ** 2 + (band / f) ** 2)
-    fallback = [c.label for c, s in zip(cases, solutions) if s != "full"]
-    status, message = _status(converged, fallback, parameters, iterations)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = dem / f
+        ratio_err = np.abs(ratio) * np.sqrt((dem_err / dem) ** 2 + (band / f) ** 2)
+    fallback = [f"{c.label} ({s})" for c, s in zip(cases, solutions) if s != "full"]
+    status, message = _status(outcome, fallback, parameters, iterations, model.incomplete)
     record_cases = []
     for i, c in enumerate(cases):
         numbers = {}
@@ -374,16 +417,17 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
                 float(dem[i, j]), float(dem_err[i, j]), _finite(f[i, j]), _finite(band[i, j]),
                 _finite((dem[i, j] - f[i, j]) / math.hypot(dem_err[i, j], band[i, j])),
                 _finite(lo_f), _finite(lo_band), _finite((dem[i, j] - lo_f) / math.hypot(dem_err[i, j], lo_band)))
-        inputs = {k: (Parameter(float(theta[fit.index(k)]), "fitted to the campaign", float(stderr[fit.index(k)]))
-                      if k in fit else c.inputs[k]) for k in INPUTS}
+        inputs = {k: (Parameter(float(theta[fit.index(k)]), "fitted to the campaign",
+                                parameters[k].stderr or 0.0) if k in fit else c.inputs[k]) for k in INPUTS}
         record_cases.append(CalibratedCase(c.label, c.directory, c.tan_theta, c.W, inputs, solutions[i], numbers))
-    corr = cov / np.outer(stderr, stderr) if np.all(stderr > 0) else cov
+    with np.errstate(divide="ignore", invalid="ignore"):
+        corr = cov / np.outer(stderr, stderr)
     return CalibrationRecord(
         campaign=campaign, success=status == 0, status=status, message=message, fitted=list(fit),
         measured=[k for k in INPUTS if k not in fit], observables=list(OBSERVABLES), parameters=parameters,
         covariance=cov.tolist(), correlation=corr.tolist(), chi2=chi2, dof=dof, chi2_per_dof=chi2_per_dof,
         p_value=p_value, meaning=_meaning(chi2_per_dof, p_value, dof), cases=record_cases,
-        excluded=dict(excluded or {}), trends=trends(cases, ratio, ratio_err), iterations=iterations,
+        excluded=excluded, trends=trends(cases, ratio, ratio_err), iterations=iterations,
         solves=model.solves, workers=workers, wall_time_s=time.monotonic() - start_time)
 
 
@@ -400,41 +444,61 @@ def _finite(x) -> float | None:
 
 
 def _covariance(A: np.ndarray) -> np.ndarray:
-    A = A[np.all(np.isfinite(A), axis=1)]
-    return np.linalg.pinv(A.T @ A)
+    """(AᵀA)⁻¹ of the usable rows of the weighted Jacobian ``A``; NaN where the rows do not constrain every
+    parameter (fewer rows than parameters, or a singular AᵀA)."""
+    rows = A.reshape(-1, A.shape[-1])
+    rows = rows[np.all(np.isfinite(rows), axis=1)]
+    n = A.shape[-1]
+    if rows.shape[0] < n or np.linalg.matrix_rank(rows) < n:
+        return np.full((n, n), np.nan)
+    return np.linalg.inv(rows.T @ rows)
 
 
 def _leave_one_out(model: _Model, theta, r, A, J, var_in):
-    """(theory, band) of each case from the fit to the others (module docstring): arrays (cases × obs).
-    ``r`` and ``A`` are the weighted residuals and Jacobian at the fit, ``J`` the raw Jacobian."""
-    n_fit = len(model.fit)
+    """(theory, band) of each case from the fit to the others (module docstring): arrays (cases × obs),
+    NaN for a case whose others do not constrain every parameter. ``r`` and ``A`` are the weighted
+    residuals and Jacobian at the fit, ``J`` the raw Jacobian."""
     refits = []
     for k in range(len(model.cases)):
         keep = np.arange(len(model.cases)) != k
-        Ak, rk = A[keep].reshape(-1, n_fit), r[keep].reshape(-1)
-        ok = np.isfinite(rk) & np.all(np.isfinite(Ak), axis=1)
-        cov_k = _covariance(Ak[ok])
-        refits.append((_clip(theta + cov_k @ (Ak[ok].T @ rk[ok]), model.fit), cov_k))
-    numbers, _ = model.evaluate([[model.values(c, t)] for c, (t, _) in zip(model.cases, refits)], keep_guess=False)
+        cov_k = _covariance(A[keep])
+        Ak, rk = _usable(A[keep], r[keep])
+        shift = cov_k @ (Ak.T @ rk)
+        refits.append((_clip(theta + shift, model.fit) if np.all(np.isfinite(shift)) else None, cov_k))
+    numbers, _, _ = model.evaluate([[model.values(c, theta if t is None else t)]
+                                    for c, (t, _) in zip(model.cases, refits)])
     f = _as_array([n[0] for n in numbers])
     band = np.array([np.sqrt(np.einsum("of,fg,og->o", J[k], cov_k, J[k]) + var_in[k])
                      for k, (_, cov_k) in enumerate(refits)])
+    for k, (t, _) in enumerate(refits):
+        if t is None:
+            f[k] = band[k] = np.nan
     return f, band
 
 
-def _status(converged: bool, fallback: list[str], parameters: dict, iterations: int) -> tuple[int, str]:
+def _status(outcome: str, fallback: list[str], parameters: dict, iterations: int,
+            incomplete: list[str]) -> tuple[int, str]:
+    """(status, message): 0 converged; 1 not converged; 2 a case not solved by the full solution at the fit;
+    3 a parameter on its bound; 4 the data do not constrain every parameter."""
     at_bound = [n for n, p in parameters.items() if p.at_bound]
+    partial = (f"; the band of {', '.join(sorted(set(incomplete)))} lacks an input whose shifted solve failed"
+               if incomplete else "")
+    if outcome == "unconstrained" or any(p.stderr is None for p in parameters.values()):
+        return 4, f"the cases' numbers do not constrain every fitted parameter (after {iterations} iterations){partial}"
     if fallback:
-        return 2, (f"the full solution failed at the fit for {', '.join(fallback)}: the analytical solution stands in "
-                   "there, so the fit is not the full solution's")
-    if not converged:
-        return 1, f"not converged in {iterations} iterations"
+        return 2, (f"the full solution did not solve {', '.join(fallback)} at the fit, so the fit is not the full "
+                   f"solution's{partial}")
+    if outcome != "converged":
+        return 1, (f"not converged: {'no step lowers chi2' if outcome == 'stalled' else 'iterations spent'} after "
+                   f"{iterations} iterations{partial}")
     if at_bound:
-        return 3, f"converged on the bound of {', '.join(at_bound)}: its error is not defined"
-    return 0, f"converged in {iterations} iterations"
+        return 3, f"converged on the bound of {', '.join(at_bound)}: its error is not defined{partial}"
+    return 0, f"converged in {iterations} iterations{partial}"
 
 
-def _meaning(chi2_per_dof: float, p_value: float, dof: int) -> str:
+def _meaning(chi2_per_dof: float | None, p_value: float | None, dof: int) -> str:
+    if p_value is None:
+        return f"no degrees of freedom left ({dof}): the fit cannot be tested"
     if p_value >= 1 - CONFIDENCE:
         return (f"chi2/dof = {chi2_per_dof:.3g} on {dof} degrees of freedom (p = {p_value:.2g}): one parameter set "
                 "explains every case within the stated errors")
@@ -458,11 +522,11 @@ def markdown_lines(record: CalibrationRecord) -> list[str]:
              f"**{record.meaning}.**", "",
              "| parameter | value | ± (errors as stated) | ± (scaled by √(χ²/dof)) | start |", "|---|---|---|---|---|"]
     for name, p in record.parameters.items():
-        lines.append(f"| {name} | {p.value:.4g}{' (on its bound)' if p.at_bound else ''} | {p.stderr:.2g} | "
-                     f"{p.stderr_scaled:.2g} | {p.start:.4g} |")
+        lines.append(f"| {name} | {p.value:.4g}{' (on its bound)' if p.at_bound else ''} | "
+                     f"{_fmt(p.stderr, 2) or 'not constrained'} | {_fmt(p.stderr_scaled, 2)} | {p.start:.4g} |")
     if len(record.fitted) > 1:
         lines += ["", "Correlation of the fitted parameters: " + "; ".join(
-            f"{a}–{b} {record.correlation[i][j]:+.2f}" for i, a in enumerate(record.fitted)
+            f"{a}–{b} {_fmt(record.correlation[i][j], 2) or 'undefined'}" for i, a in enumerate(record.fitted)
             for j, b in enumerate(record.fitted) if j > i) + "."]
     lines += ["", "Each case: DEM ± σ, the calibrated theory ± band (pull), and the case predicted by the fit to "
               "the others (pull).", "",
@@ -520,7 +584,7 @@ def _cases_figure(record: CalibrationRecord, directory: Path) -> str:
         ax.set_xlabel(f"theory {LABELS[k]}")
         ax.set_ylabel(f"DEM {LABELS[k]}")
         ax.legend(fontsize=7)
-    fig.suptitle(f"{record.campaign}: fitted {', '.join(record.fitted)}; chi2/dof = {record.chi2_per_dof:.3g}")
+    fig.suptitle(f"{record.campaign}: fitted {', '.join(record.fitted)}; chi2/dof = {_fmt(record.chi2_per_dof, 3)}")
     return save_figure(fig, directory / "calibration_cases.png")
 
 
@@ -533,6 +597,9 @@ def _correlation_figure(record: CalibrationRecord, directory: Path) -> str:
     cov = np.array(record.covariance)
     for ax, (i, j) in zip(axes[0], pairs):
         pi, pj = record.parameters[names[i]], record.parameters[names[j]]
+        if pi.stderr is None or pj.stderr is None:
+            ax.set_title("not constrained by the cases", fontsize=8)
+            continue
         if i == j:
             ax.errorbar([0], [pi.value], yerr=[pi.stderr], fmt="o", capsize=3)
             ax.set_ylabel(names[i])

@@ -360,8 +360,8 @@ class FittedParameter(Record):
     whether it ended on its bound."""
 
     value: float
-    stderr: float
-    stderr_scaled: float
+    stderr: float | None
+    stderr_scaled: float | None
     start: float
     at_bound: bool
 
@@ -414,7 +414,8 @@ class Trend(Record):
 class CalibrationRecord(Record):
     """``calibration.json``: one set of the theory's inputs for every steady case of a campaign
     (:mod:`analysis.calibration`). status: 0 converged; 1 not converged; 2 the full solution failed at the
-    fit for some case; 3 a parameter on its bound."""
+    fit for some case; 3 a parameter on its bound; 4 the numbers do not constrain every parameter (its
+    errors null)."""
 
     LAYOUT = "surfaceflow.calibration"
     LAYOUT_VERSION = 1
@@ -427,12 +428,12 @@ class CalibrationRecord(Record):
     measured: list[str]
     observables: list[str]
     parameters: dict[str, FittedParameter]
-    covariance: list[list[float]]
-    correlation: list[list[float]]
+    covariance: list[list[float | None]]
+    correlation: list[list[float | None]]
     chi2: float
     dof: int
-    chi2_per_dof: float
-    p_value: float
+    chi2_per_dof: float | None
+    p_value: float | None
     meaning: str
     cases: list[CalibratedCase]
     excluded: dict[str, str]

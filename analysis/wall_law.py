@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.optimize import curve_fit
+from scipy.stats import chi2 as chi2_distribution
 
 from infra.errors import InputError
 from infra.files import write_text_atomic
@@ -213,8 +214,15 @@ def pooled_fit(fits: list[WallLawFit]) -> WallLawFit:
         (xi_0, n), cov, chi2 = _fit(x, y, s)
     except (RuntimeError, ValueError) as exc:
         return WallLawFit.failed(f"the pooled fit did not converge: {exc}", None)
+    if not np.all(np.isfinite(cov)) or not math.isfinite(chi2):
+        return WallLawFit.failed(f"the pooled points do not determine xi_0 and n ({x.size} heights, xi = "
+                                 f"{x.min():.3g}..{x.max():.3g})", None)
+    p_value = float(chi2_distribution.sf(chi2 * (x.size - 2), x.size - 2))
+    consistent = ("the cases are consistent with one law" if p_value >= 0.05 else
+                  f"one law does not fit every case within the errors (p = {p_value:.2g})")
     return WallLawFit(
-        success=True, message=f"fitted on {x.size} heights of {len(good)} case(s), xi = {x.min():.3g}..{x.max():.3g}",
+        success=True, message=f"fitted on {x.size} heights of {len(good)} case(s), xi = {x.min():.3g}..{x.max():.3g}; "
+                              f"{consistent}",
         mu_max=mu.pop() if len(mu) == 1 else None, xi_0=float(xi_0), xi_0_stderr=float(math.sqrt(cov[0, 0])),
         n=float(n), n_stderr=float(math.sqrt(cov[1, 1])),
         correlation=float(cov[0, 1] / math.sqrt(cov[0, 0] * cov[1, 1])), chi2_per_dof=chi2, points=int(x.size),
@@ -242,12 +250,20 @@ def campaign_wall_law(campaign, root) -> CampaignWallLawRecord:
         if not path.exists():
             excluded[case.label] = "no profiles.h5"
             continue
-        results = read_profiles(path)
+        e = report.parameters["e"].value if "e" in report.parameters else None
+        if e is None:
+            excluded[case.label] = "no effective restitution e in its report"
+            continue
+        try:
+            results = read_profiles(path)
+        except InputError as exc:
+            excluded[case.label] = f"profiles.h5 unreadable: {exc}"
+            continue
         fit = fit_wall_law(results)
         if not fit.success:
             excluded[case.label] = f"no wall law: {fit.message}"
             continue
-        studied[case.label] = (results, fit, report.parameters["e"].value)
+        studied[case.label] = (results, fit, e)
     pooled = pooled_fit([fit for _, fit, _ in studied.values()])
     if not pooled.success:
         raise InputError(f"campaign {campaign.name!r}: {pooled.message}"

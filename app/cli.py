@@ -671,12 +671,13 @@ def _cmd_campaign_calibrate(args) -> int:
     if args.workers is not None:
         check_positive_int("workers", args.workers)
     campaign = _campaign_of(args.directory)
-    cases, excluded = campaign_cases(campaign, Path(args.directory))
+    cases, excluded = campaign_cases(campaign, Path(args.directory), fit)
     record = calibrate(cases, fit, args.workers, campaign.name, excluded)
     output = args.output or args.directory
     written = write_calibration(record, output)
     for name, p in record.parameters.items():
-        print(f"{name} = {p.value:.3f} ± {p.stderr:.2g} (scaled ± {p.stderr_scaled:.2g})"
+        print(f"{name} = {p.value:.3f} " + (f"± {p.stderr:.2g} (scaled ± {p.stderr_scaled:.2g})" if p.stderr is not None
+                                             else "(not constrained by the cases)")
               + (" on its bound" if p.at_bound else ""))
     print(f"{record.meaning}; {len(record.cases)} case(s), {len(record.excluded)} excluded; {record.message}; "
           f"{record.solves} full solutions in {record.wall_time_s:.1f} s")

@@ -4,6 +4,7 @@ import functools
 import json
 import subprocess
 import sys
+from dataclasses import replace
 
 import pytest
 from synthetic import campaign_directory
@@ -43,7 +44,9 @@ def synthetic_cases(q_slope=0.0):
 
 
 def test_a_flow_rate_that_grows_with_the_gap_beyond_the_theory_is_caught_as_a_trend_in_W():
-    record = calibrate(synthetic_cases(0.05), workers=2, campaign="planted")
+    still = replace(synthetic_cases()[0], label="below the stopping angle", tan_theta=0.3)  # the theory: no flow
+    record = calibrate([*synthetic_cases(0.05), still], workers=2, campaign="planted")
+    assert list(record.excluded) == ["below the stopping angle"] and "does not solve it" in record.excluded[still.label]
     assert record.p_value < 0.05 and "does not explain" in record.meaning
     by = {(t.observable, t.variable): t for t in record.trends}
     assert by["flow_rate", "W"].significant and by["flow_rate", "W"].change > 0

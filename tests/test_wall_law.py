@@ -139,7 +139,8 @@ def test_one_law_pooled_from_cases_on_it_is_that_law_and_a_case_on_another_stand
     assert chi2_per_point(a, pooled.xi_0, pooled.n) < 1e-9
     other = points_on(9.0, 0.9, np.geomspace(1, 40, 7))
     mixed = pooled_fit([a, other])
-    assert mixed.chi2_per_dof > 100  # two laws do not pool into one
+    assert mixed.chi2_per_dof > 100 and "does not fit every case" in mixed.message  # two laws do not pool into one
+    assert "consistent with one law" in pooled.message
     assert chi2_per_point(other, mixed.xi_0, mixed.n) > 100 and chi2_per_point(other, 9.0, 0.9) < 1e-9
     assert not pooled_fit([WallLawFit.failed("no walls", 0.3)]).success
 
