@@ -548,9 +548,12 @@ def markdown_lines(record: CalibrationRecord) -> list[str]:
         else:
             lines.append(f"- {LABELS[t.observable]} against {t.variable}: the ratio changes by {t.change:+.3g} across "
                          f"the range (slope {t.slope:.3g} ± {t.stderr:.2g}){': **significant**' if t.significant else ''}")
-    if record.excluded:
-        lines += ["", "Excluded cases:", ""] + [f"- {k}: {v}" for k, v in record.excluded.items()]
-    return lines
+    return lines + excluded_lines(record.excluded)
+
+
+def excluded_lines(excluded: dict[str, str]) -> list[str]:
+    """The markdown list of a campaign study's excluded cases and why (none: no lines)."""
+    return ["", "Excluded cases:", "", *[f"- {k}: {v}" for k, v in excluded.items()]] if excluded else []
 
 
 def write_calibration(record: CalibrationRecord, directory) -> list[str]:

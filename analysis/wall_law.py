@@ -32,6 +32,7 @@ from surfaceflow.full import solve_full, solve_with_wall_law
 from surfaceflow.parameters import TheoryParameters
 from surfaceflow.wall_law import WallFrictionLaw, mobilised_fraction
 
+from .calibration import excluded_lines, steady_cases
 from .coarse_grain import CoarseGrainResults, read_profiles
 from .compare import (
     COMPARED,
@@ -240,7 +241,6 @@ def chi2_per_point(fit: WallLawFit, xi_0: float, n: float) -> float | None:
 def campaign_wall_law(campaign, root) -> CampaignWallLawRecord:
     """One law for every done, steady case of a campaign directory (``profiles.h5`` and ``report.json`` of
     each), then each case's theory with it (its own μ_max, K and measured inputs, e from its report)."""
-    from .calibration import steady_cases
 
     root = Path(root)
     chosen, excluded = steady_cases(campaign, root)
@@ -322,9 +322,7 @@ def campaign_markdown_lines(record: CampaignWallLawRecord) -> list[str]:
                      f"{q[1].verdict if q[1] else '—'} | {agree[0]}, {agree[1]} of {len(case.constant)} |")
     lines += ["", f"In all: {totals[0]} of {totals[2]} numbers agree with the constant μ_w, {totals[1]} with the pooled "
                   "law (holdup, q, surface velocity and depths of every case)."]
-    if record.excluded:
-        lines += ["", "Excluded cases:", ""] + [f"- {k}: {v}" for k, v in record.excluded.items()]
-    return lines
+    return lines + excluded_lines(record.excluded)
 
 
 def write_wall_law(record: WallLawRecord, directory) -> list[str]:
