@@ -9,21 +9,23 @@ Fitted and measured: the names in ``fit`` (default e and c: the material's resti
 correlation length's coefficient, which no case measures directly) are one value for the whole campaign;
 every other input keeps each case's own measured value. A fitted input's measured values are not used.
 
-The fit: weighted least squares of the full solution (:func:`analysis.prediction._numbers`, warm-started
-from the case's last solution, the analytical solution standing in, marked, where it fails),
+The fit: generalised least squares of the full solution (:func:`analysis.prediction._numbers`,
+warm-started from the case's last accepted solution; a case it cannot solve at the start is excluded),
 
-    χ²(θ) = Σ_cases Σ_obs (DEM − f(θ))² / (σ_DEM² + σ_in²),
+    χ²(θ) = Σ_cases (DEM − f(θ))ᵀ C⁻¹ (DEM − f(θ)),   C = diag(σ_DEM²) + G Gᵀ,
 
-where σ_in² = Σ_m (∂f/∂x_m σ_m)² carries the uncertainty of each case's measured inputs x_m into the
-theory (forward differences of one σ_m), evaluated at the start and again at the fit (two passes). The
-minimiser is Levenberg–Marquardt with forward-difference Jacobians, inside ``BOUNDS``. The covariance is
-(JᵀJ)⁻¹ of the weighted residuals; ``stderr`` is its diagonal (the errors as stated),
+per case over its three numbers, where column m of G, ∂f/∂x_m σ_m (a forward difference of one σ_m),
+carries the uncertainty of the case's measured input x_m into the theory — one input moves all three
+numbers together, so C is not diagonal; G is evaluated at the start and again at the fit (two passes).
+The minimiser is Levenberg–Marquardt with forward-difference Jacobians, inside ``BOUNDS``, on the
+residuals whitened by C's Cholesky factor (:func:`whitening`). The covariance is (AᵀA)⁻¹ of the whitened
+Jacobian A; ``stderr`` is its diagonal (the errors as stated),
 ``stderr_scaled`` that times √(χ²/dof) when above 1 (as if the misfit were noise: read it as how
 loosely the data pin the parameters, not as an error of a model that fits).
 
 Leave-one-case-out: the parameters refitted without case k, linearised (one Gauss–Newton step from the
 fit with case k's rows removed; exact for a linear model), and case k solved there, its band from that
-refit's covariance and case k's own σ_in: a real prediction of each case by the others.
+refit's covariance and case k's own G: a real prediction of each case by the others.
 
 Trends: the ratio DEM / calibrated theory of each observable against W and against tan θ (weighted linear
 fit over the cases): a slope whose interval at ``CONFIDENCE`` excludes zero is a trend the set does not
@@ -228,30 +230,35 @@ class _Model:
                               else np.nan)
         return J
 
-    def input_variance(self, theta, f0, solutions):
-        """σ_in², shape (cases, observables): the measured inputs' uncertainties carried into f, each input
-        on its own (the three numbers of a case taken as independent: a diagonal approximation). A shift
-        not solved by the same solution as f0 is tried the other way; a case where neither is leaves that
-        input out and is named in ``self.incomplete``."""
-        for sign in (1.0, -1.0):
-            sets = []
-            for c in self.cases:
-                base = self.values(c, theta)
-                names = [k for k in INPUTS if k not in self.fit and c.inputs[k].uncertainty]
-                sets.append([{**base, k: base[k] + sign * c.inputs[k].uncertainty} for k in names])
-            numbers, shifted, _ = self.evaluate(sets)
-            if sign > 0:
-                plus = (numbers, shifted)
-        var = np.zeros((len(self.cases), len(OBSERVABLES)))
-        self.incomplete = []
-        for i in range(len(self.cases)):
-            for j, (up, down) in enumerate(zip(plus[0][i], numbers[i])):
-                use = up if plus[1][i][j] == solutions[i] else down if shifted[i][j] == solutions[i] else None
-                if use is None:
-                    self.incomplete.append(self.cases[i].label)
-                    continue
-                var[i] += (_as_array([use])[0] - f0[i]) ** 2
-        return var
+    def input_shifts(self, theta, f0, solutions):
+        """G, shape (cases, observables, inputs): column m of a case the change of its numbers when its
+        measured input m moves by its σ_m (``INPUTS`` order; zero for fitted or exact inputs), so that the
+        measured inputs add G Gᵀ to the covariance of the case's numbers. A shift not solved by the same
+        solution as f0 is tried the other way; a case where neither is leaves that input out and is named
+        in ``self.incomplete``."""
+        measured = [[k for k in INPUTS if k not in self.fit and c.inputs[k].uncertainty] for c in self.cases]
+
+        def shifted(sign, wanted):
+            sets = [[{**self.values(c, theta), k: self.values(c, theta)[k] + sign * c.inputs[k].uncertainty}
+                     for k in names if (i, k) in wanted] for i, (c, names) in enumerate(zip(self.cases, measured))]
+            numbers, names_solved, _ = self.evaluate(sets)
+            out = {}
+            for i, names in enumerate(measured):
+                for k, values, solution in zip([k for k in names if (i, k) in wanted], numbers[i], names_solved[i]):
+                    if solution == solutions[i]:
+                        out[i, k] = sign * (_as_array([values])[0] - f0[i])
+            return out
+
+        every = {(i, k) for i, names in enumerate(measured) for k in names}
+        found = shifted(1.0, every)
+        missing = every - set(found)
+        if missing:  # the other way where the shift left the case's solution
+            found.update(shifted(-1.0, missing))
+        G = np.zeros((len(self.cases), len(OBSERVABLES), len(INPUTS)))
+        for (i, k), column in found.items():
+            G[i, :, INPUTS.index(k)] = column
+        self.incomplete = sorted({self.cases[i].label for i, k in every - set(found)})
+        return G
 
 
 def _step(name: str, value: float) -> float:
@@ -268,24 +275,32 @@ def _clip(theta, fit):
     return np.array([min(max(x, BOUNDS[n][0]), BOUNDS[n][1]) for x, n in zip(theta, fit)])
 
 
-def _residuals(f, dem, dem_err, var_in):
-    """Weighted residuals (cases × observables) and χ²; a NaN theory counts as a failed point."""
-    sigma = np.sqrt(dem_err ** 2 + var_in)
-    r = (dem - f) / sigma
-    return r, float(np.sum(np.where(np.isfinite(r), r, 0.0) ** 2)), sigma
+def whitening(dem_err, G):
+    """Per case the inverse Cholesky factor of the covariance of its numbers, C = diag(σ_DEM²) + G Gᵀ
+    (:meth:`_Model.input_shifts`): residuals and Jacobian rows multiplied by it are independent with unit
+    variance. Shape (cases, observables, observables)."""
+    C = np.einsum("co,op->cop", dem_err ** 2, np.eye(dem_err.shape[1])) + np.einsum("com,cpm->cop", G, G)
+    return np.linalg.inv(np.linalg.cholesky(C))
 
 
-def _levenberg_marquardt(model: _Model, theta, dem, dem_err, var_in):
+def _residuals(f, dem, white):
+    """Whitened residuals (cases × observables) and χ²; a NaN theory makes its case's rows NaN (not
+    counted: a trial point with one is never accepted)."""
+    r = np.einsum("cpo,co->cp", white, dem - f)
+    return r, float(np.sum(np.where(np.isfinite(r), r, 0.0) ** 2))
+
+
+def _levenberg_marquardt(model: _Model, theta, dem, white):
     """Minimise χ² from ``theta`` (where every case is solved); returns (θ, f, J, χ², iterations, outcome,
     solution names), outcome 'converged' | 'iterations' (not converged) | 'stalled' (no step lowers χ²) |
     'unconstrained' (fewer usable numbers than parameters, or a singular normal matrix)."""
     f, solutions, firsts = model.at(theta)
     model.adopt(firsts)
-    r, chi2, sigma = _residuals(f, dem, dem_err, var_in)
+    r, chi2 = _residuals(f, dem, white)
     J = model.jacobian(theta, f, solutions)
     lam, iterations, n_fit = 1e-3, 0, len(model.fit)
     for iterations in range(1, MAX_ITERATIONS + 1):
-        A, b = _usable(J / sigma[..., None], r)
+        A, b = _usable(np.einsum("cpo,cof->cpf", white, J), r)
         if A.shape[0] < n_fit or np.linalg.matrix_rank(A) < n_fit:
             return theta, f, J, chi2, iterations, "unconstrained", solutions
         H, g = A.T @ A, A.T @ b
@@ -295,7 +310,7 @@ def _levenberg_marquardt(model: _Model, theta, dem, dem_err, var_in):
             if np.all(np.abs(trial - theta) <= STEP_TOLERANCE * np.abs([_step(n, x) for n, x in zip(model.fit, theta)])):
                 return theta, f, J, chi2, iterations, "converged", solutions
             f_trial, s_trial, firsts = model.at(trial)
-            r_trial, chi2_trial, _ = _residuals(f_trial, dem, dem_err, var_in)
+            r_trial, chi2_trial = _residuals(f_trial, dem, white)
             if chi2_trial < chi2 and not np.isnan(f_trial).any():
                 break
             lam *= 4.0
@@ -385,13 +400,15 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
         model = _Model(cases, fit, pool)
         f0, solutions, firsts = model.at(start)
         model.adopt(firsts)
-        var_in = model.input_variance(start, f0, solutions)
-        theta, f, J, chi2, iterations, outcome, solutions = _levenberg_marquardt(model, start, dem, dem_err, var_in)
-        var_in = model.input_variance(theta, f, solutions)  # the second pass: σ_in at the fit
-        theta, f, J, chi2, more, outcome, solutions = _levenberg_marquardt(model, theta, dem, dem_err, var_in)
+        white = whitening(dem_err, model.input_shifts(start, f0, solutions))
+        theta, f, J, chi2, iterations, outcome, solutions = _levenberg_marquardt(model, start, dem, white)
+        G = model.input_shifts(theta, f, solutions)  # the second pass: the inputs' shifts at the fit
+        white = whitening(dem_err, G)
+        theta, f, J, chi2, more, outcome, solutions = _levenberg_marquardt(model, theta, dem, white)
         iterations += more
-        r, chi2, sigma = _residuals(f, dem, dem_err, var_in)
-        A = J / sigma[..., None]
+        r, chi2 = _residuals(f, dem, white)
+        A = np.einsum("cpo,cof->cpf", white, J)
+        var_in = np.sum(G ** 2, axis=-1)
         cov = _covariance(A)
         loo = _leave_one_out(model, theta, r, A, J, var_in)
     dof = _usable(A, r)[0].shape[0] - len(fit)

@@ -6,10 +6,11 @@ import subprocess
 import sys
 from dataclasses import replace
 
+import numpy as np
 import pytest
 from synthetic import campaign_directory
 
-from analysis.calibration import calibrate, check_fit, theory_cases
+from analysis.calibration import calibrate, check_fit, theory_cases, whitening
 from analysis.records import CalibrationRecord, Parameter
 from infra.errors import InputError, InvalidParameter
 
@@ -53,6 +54,15 @@ def test_a_flow_rate_that_grows_with_the_gap_beyond_the_theory_is_caught_as_a_tr
     assert not by["flow_rate", "tan_theta"].significant
     # the widest cases, predicted by the others, fall short of their DEM q
     assert all(c.numbers["flow_rate"].loo_pull > 0 for c in record.cases if c.W == 10.0)
+
+
+def test_one_input_moving_all_three_numbers_is_one_correlated_error_not_three():
+    # C = I + g gᵀ with g = (1, 1, 0): χ² of d = (1, 1, 0) is dᵀC⁻¹d = 2 − 4/3 = 2/3 (Sherman–Morrison);
+    # the diagonal approximation (variances 2, 2, 1) would give 1
+    white = whitening(np.ones((1, 3)), np.array([[[1.0], [1.0], [0.0]]]))
+    r = white[0] @ np.array([1.0, 1.0, 0.0])
+    assert r @ r == pytest.approx(2 / 3, rel=1e-12)
+    assert np.sum((np.array([1.0, 1.0, 0.0]) / np.sqrt([2.0, 2.0, 1.0])) ** 2) == pytest.approx(1.0)
 
 
 def test_bad_requests_are_one_line():
