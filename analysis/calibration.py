@@ -203,6 +203,12 @@ class _Model:
         results = list(self.executor.map(_solve_points, tasks)) if self.executor else [_solve_points(t) for t in tasks]
         return [r[0] for r in results], [r[1] for r in results], [r[2] for r in results]
 
+    def restricted(self, keep: list[int]) -> "_Model":
+        """The model of the cases ``keep`` only, with their warm starts and the solves counted so far."""
+        sub = _Model([self.cases[i] for i in keep], self.fit, self.executor)
+        sub.guesses, sub.solves = [self.guesses[i] for i in keep], self.solves
+        return sub
+
     def adopt(self, firsts) -> None:
         """Warm-start every case from now on from its solution at an accepted point."""
         self.guesses = [first if first is not None else g for first, g in zip(firsts, self.guesses)]
@@ -238,9 +244,11 @@ class _Model:
         in ``self.incomplete``."""
         measured = [[k for k in INPUTS if k not in self.fit and c.inputs[k].uncertainty] for c in self.cases]
 
+        bases = [self.values(c, theta) for c in self.cases]
+
         def shifted(sign, wanted):
-            sets = [[{**self.values(c, theta), k: self.values(c, theta)[k] + sign * c.inputs[k].uncertainty}
-                     for k in names if (i, k) in wanted] for i, (c, names) in enumerate(zip(self.cases, measured))]
+            sets = [[{**base, k: base[k] + sign * c.inputs[k].uncertainty} for k in names if (i, k) in wanted]
+                    for i, (c, base, names) in enumerate(zip(self.cases, bases, measured))]
             numbers, names_solved, _ = self.evaluate(sets)
             out = {}
             for i, names in enumerate(measured):
@@ -290,14 +298,12 @@ def _residuals(f, dem, white):
     return r, float(np.sum(np.where(np.isfinite(r), r, 0.0) ** 2))
 
 
-def _levenberg_marquardt(model: _Model, theta, dem, white):
-    """Minimise χ² from ``theta`` (where every case is solved); returns (θ, f, J, χ², iterations, outcome,
-    solution names), outcome 'converged' | 'iterations' (not converged) | 'stalled' (no step lowers χ²) |
-    'unconstrained' (fewer usable numbers than parameters, or a singular normal matrix)."""
-    f, solutions, firsts = model.at(theta)
-    model.adopt(firsts)
+def _levenberg_marquardt(model: _Model, theta, f, solutions, J, dem, white):
+    """Minimise χ² from ``theta``, where every case is solved: ``f`` its numbers, ``solutions`` their
+    solutions' names, ``J`` the Jacobian there. Returns (θ, f, J, χ², iterations, outcome, solution names),
+    outcome 'converged' | 'iterations' (not converged) | 'stalled' (no step lowers χ²) | 'unconstrained'
+    (fewer usable numbers than parameters, or a singular normal matrix)."""
     r, chi2 = _residuals(f, dem, white)
-    J = model.jacobian(theta, f, solutions)
     lam, iterations, n_fit = 1e-3, 0, len(model.fit)
     for iterations in range(1, MAX_ITERATIONS + 1):
         A, b = _usable(np.einsum("cpo,cof->cpf", white, J), r)
@@ -373,8 +379,7 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
     """One parameter set for ``cases`` (module docstring)."""
     fit = check_fit(fit)
     if not cases:
-        raise InputError(f"campaign {campaign!r}: no case to calibrate on"
-                         + (f" ({'; '.join(f'{k}: {v}' for k, v in (excluded or {}).items())})" if excluded else ""),
+        raise InputError(f"campaign {campaign!r}: no case to calibrate on{excluded_summary(excluded or {})}",
                          field="cases")
     n_obs = len(cases) * len(OBSERVABLES)
     if n_obs <= len(fit):
@@ -386,25 +391,30 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
     start = _clip(np.array([float(np.mean([c.inputs[n].value for c in cases])) for n in fit]), fit)
     with ProcessPoolExecutor(workers) if workers > 1 else _NoPool() as executor:
         pool = executor if workers > 1 else None
-        f0, solutions, _ = _Model(cases, fit, pool).at(start)
-        for c, row, solution in zip(cases, f0, solutions):  # a case the full solution cannot start from
-            if solution != "full" or not np.all(np.isfinite(row)):
-                excluded[c.label] = (f"the full solution does not solve it at the start "
-                                     f"({', '.join(f'{n} = {x:.4g}' for n, x in zip(fit, start))}; {solution})")
-        cases = [c for c in cases if c.label not in excluded]
-        if len(cases) * len(OBSERVABLES) <= len(fit):
-            raise InputError(f"campaign {campaign!r}: {len(cases)} case(s) left to fit {len(fit)} parameters ("
-                             + "; ".join(f"{k}: {v}" for k, v in excluded.items()) + ")", field="cases")
-        dem = np.array([[c.dem[k][0] for k in OBSERVABLES] for c in cases], dtype=float)
-        dem_err = np.array([[c.dem[k][1] for k in OBSERVABLES] for c in cases], dtype=float)
         model = _Model(cases, fit, pool)
         f0, solutions, firsts = model.at(start)
         model.adopt(firsts)
+        keep = []
+        for i, (c, row, solution) in enumerate(zip(cases, f0, solutions)):  # a case the full solution cannot start from
+            if solution == "full" and np.all(np.isfinite(row)):
+                keep.append(i)
+            else:
+                excluded[c.label] = (f"the full solution does not solve it at the start "
+                                     f"({', '.join(f'{n} = {x:.4g}' for n, x in zip(fit, start))}; {solution})")
+        if len(keep) * len(OBSERVABLES) <= len(fit):
+            raise InputError(f"campaign {campaign!r}: {len(keep)} case(s) left to fit {len(fit)} parameters"
+                             f"{excluded_summary(excluded)}", field="cases")
+        if len(keep) < len(cases):
+            model, f0, solutions = model.restricted(keep), f0[keep], [solutions[i] for i in keep]
+        cases = model.cases
+        dem = np.array([[c.dem[k][0] for k in OBSERVABLES] for c in cases], dtype=float)
+        dem_err = np.array([[c.dem[k][1] for k in OBSERVABLES] for c in cases], dtype=float)
         white = whitening(dem_err, model.input_shifts(start, f0, solutions))
-        theta, f, J, chi2, iterations, outcome, solutions = _levenberg_marquardt(model, start, dem, white)
+        theta, f, J, chi2, iterations, outcome, solutions = _levenberg_marquardt(
+            model, start, f0, solutions, model.jacobian(start, f0, solutions), dem, white)
         G = model.input_shifts(theta, f, solutions)  # the second pass: the inputs' shifts at the fit
         white = whitening(dem_err, G)
-        theta, f, J, chi2, more, outcome, solutions = _levenberg_marquardt(model, theta, dem, white)
+        theta, f, J, chi2, more, outcome, solutions = _levenberg_marquardt(model, theta, f, solutions, J, dem, white)
         iterations += more
         r, chi2 = _residuals(f, dem, white)
         A = np.einsum("cpo,cof->cpf", white, J)
@@ -566,6 +576,11 @@ def markdown_lines(record: CalibrationRecord) -> list[str]:
             lines.append(f"- {LABELS[t.observable]} against {t.variable}: the ratio changes by {t.change:+.3g} across "
                          f"the range (slope {t.slope:.3g} ± {t.stderr:.2g}){': **significant**' if t.significant else ''}")
     return lines + excluded_lines(record.excluded)
+
+
+def excluded_summary(excluded: dict[str, str]) -> str:
+    """The excluded cases and why, in one parenthesis for a one-line error ('' when none)."""
+    return f" ({'; '.join(f'{k}: {v}' for k, v in excluded.items())})" if excluded else ""
 
 
 def excluded_lines(excluded: dict[str, str]) -> list[str]:

@@ -32,7 +32,7 @@ from surfaceflow.full import solve_full, solve_with_wall_law
 from surfaceflow.parameters import TheoryParameters
 from surfaceflow.wall_law import WallFrictionLaw, mobilised_fraction
 
-from .calibration import excluded_lines, steady_cases
+from .calibration import excluded_lines, excluded_summary, steady_cases
 from .coarse_grain import CoarseGrainResults, read_profiles
 from .compare import (
     COMPARED,
@@ -241,7 +241,6 @@ def chi2_per_point(fit: WallLawFit, xi_0: float, n: float) -> float | None:
 def campaign_wall_law(campaign, root) -> CampaignWallLawRecord:
     """One law for every done, steady case of a campaign directory (``profiles.h5`` and ``report.json`` of
     each), then each case's theory with it (its own μ_max, K and measured inputs, e from its report)."""
-
     root = Path(root)
     chosen, excluded = steady_cases(campaign, root)
     studied = {}
@@ -266,9 +265,7 @@ def campaign_wall_law(campaign, root) -> CampaignWallLawRecord:
         studied[case.label] = (results, fit, e)
     pooled = pooled_fit([fit for _, fit, _ in studied.values()])
     if not pooled.success:
-        raise InputError(f"campaign {campaign.name!r}: {pooled.message}"
-                         + (f" ({'; '.join(f'{k}: {v}' for k, v in excluded.items())})" if excluded else ""),
-                         field="cases")
+        raise InputError(f"campaign {campaign.name!r}: {pooled.message}{excluded_summary(excluded)}", field="cases")
     source = f"fitted to campaign {campaign.name} ({pooled.message})"
     cases = {label: wall_law_study(results, e=e, law_fit=pooled, law_source=source)
              for label, (results, _, e) in studied.items()}

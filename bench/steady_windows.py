@@ -27,7 +27,7 @@ from liggghts_inputs.records import RunRecord
 from liggghts_inputs.render import chunk_file
 from liggghts_inputs.run import RUN_FILE, THERMO_OBSERVABLES
 from liggghts_inputs.steady import window_state
-from liggghts_inputs.thermo import thermo_table
+from liggghts_inputs.thermo import join_on_step, thermo_table
 
 
 def thermo_series(run_dir: Path) -> dict:
@@ -37,7 +37,7 @@ def thermo_series(run_dir: Path) -> dict:
     units = DemUnits(record.plan["diameter"], record.plan["density"], record.plan["gravity"])
     per_unit = record.plan["flow_steps"] / record.scene["numerics"]["flow_time"]
     logs = [run_dir / chunk_file(record.plan["files"]["flow_log"], k) for k in range(1, record.flow_chunks + 1)]
-    table = thermo_table("\n".join(path.read_text() for path in logs))
+    table = join_on_step(thermo_table(path.read_text()) for path in logs)
     return {"time": table["Step"] / per_unit, "kinetic_energy": units.from_si("energy", table["KinEng"]),
             "mean_velocity": units.from_si("velocity", table["vx"])}
 
