@@ -16,9 +16,15 @@ Table I's G(ν) (:mod:`surfaceflow.constitutive`):
   rate; fit: c from the points where the measured L_DEM = Γ(L = 1)/Γ_DEM exceeds 1, each giving
   c = 2 L_DEM T^½/(G^{1/3} u').
 
+* ``energy_flux`` — the coarse-grained y-flux of fluctuation energy Q (kinetic + collisional, positive
+  upward; profiles coarse-grained with contacts) against Table I's −κ dT/dy with the measured T; fits: the
+  share (dQ/dy)/(s u') of the production that the flux divergence takes in the dense layer, and the
+  coefficient a of Garzó & Dufty's density-gradient term in Q = −κ dT/dy − a λ dν/dy (0 for Table I's
+  flux, 1 with the term that the full solution's ``density_gradient_flux`` switches on).
+
 The two energy-balance relations are tested where ν > 0.49 (the dense layer, where the theory itself
-neglects the flux divergence); the energy flux Q is not tested: the profiles hold no coarse-grained flux
-of fluctuation energy (``ClosuresRecord.untested`` says so). Where ν ≥ 0.60, Table I's G is undefined: such
+neglects the flux divergence, which the energy flux's fit measures); profiles without contacts hold no
+collisional flux, and the energy flux is then untested (``ClosuresRecord.untested`` says so). Where ν ≥ 0.60, Table I's G is undefined: such
 points are counted (``outside_range``), never compared.
 
 Statistics: the ratio DEM / Table I at a point and its standard error by the delete-one-block jackknife
@@ -41,7 +47,9 @@ from surfaceflow.constitutive import (
     G_DENSE_COEFFICIENT,
     NU_SINGULAR,
     NU_SWITCH,
+    conductivity,
     correlation_length,
+    density_gradient_conductivity,
     dissipation_rate,
     pressure,
     radial_distribution,
@@ -62,11 +70,15 @@ RELATIONS = {
     "viscosity": ("s / u'", "eta = (8 J / 5 pi^1/2) nu G T^1/2"),
     "shear_rate": ("u' / T^1/2", "(u'/T^1/2)^2 L = 15 (1 - e^2) / (2 J), L = max[1, (c/2) G^1/3 u'/T^1/2]"),
     "dissipation": ("s u' (the production)", "Gamma = (12 / pi^1/2) (nu G / L) (1 - e^2) T^3/2, L of the measured u'"),
+    "energy_flux": ("Q (kinetic + collisional flux of fluctuation energy)",
+                    "-kappa dT/dy, kappa = (4 / pi^1/2) nu G M T^1/2"),
 }
 #: relations of the energy balance, tested in the dense layer only
 DENSE_ONLY = ("shear_rate", "dissipation")
 CLOSURES_FILE = "closures.json"
 FIELDS = ("volume_fraction", "velocity_x", "granular_temperature", "pressure", "shear_stress")
+#: the profile of the relation that only profiles with contacts hold (:mod:`analysis.coarse_grain`)
+FLUX_FIELD = "energy_flux"
 
 
 def energy_balance_shear_rate(G, e, c):
@@ -89,7 +101,16 @@ def _table_one(f: dict, y, e: float, c: float) -> dict:
         root_T = np.sqrt(T)
         p_over_nu_T, production = p / (nu * T), s * du
         L_dem = dissipation_rate(nu, G, e, T, 1.0) / production  # Γ(L = 1) / Γ_DEM
-        return {"equation_of_state": (p_over_nu_T, pressure(nu, G, e, T) / (nu * T)),
+        flux = {}
+        if FLUX_FIELD in f:
+            Q = f[FLUX_FIELD]
+            kappa_term = -conductivity(nu, G, e, T) * np.gradient(T, y, axis=-1)
+            # the Garzó–Dufty term −λ dν/dy with the piecewise G of the measured ν (no blend)
+            lam_term = -density_gradient_conductivity(nu, G, e, T) * np.gradient(nu, y, axis=-1)
+            flux = {"energy_flux": (Q, kappa_term),
+                    "divergence_share": (np.gradient(Q, y, axis=-1) / production, None),
+                    "flux_residual": (Q - kappa_term, lam_term)}
+        return {**flux, "equation_of_state": (p_over_nu_T, pressure(nu, G, e, T) / (nu * T)),
                 "viscosity": (s / du, shear_viscosity(nu, G, e, T)),
                 "shear_rate": (du / root_T, energy_balance_shear_rate(G, e, c)),
                 "dissipation": (production, dissipation_rate(nu, G, e, T, correlation_length(G, du, T, c))),
@@ -144,7 +165,8 @@ def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = N
         raise InputError(f"{results.meta.source}: no flowing layer (no bed below the free surface)", field="profiles")
     steady = steady_window(results)
     central = _table_one(results.fields, y, e.value, c)
-    replicates = _jackknife({k: results.blocks[k] for k in FIELDS}, y, e.value, c)
+    used = FIELDS + ((FLUX_FIELD,) if FLUX_FIELD in results.blocks else ())
+    replicates = _jackknife({k: results.blocks[k] for k in used}, y, e.value, c)
     de = e.uncertainty or 0.0
     shifted = ((_table_one(results.fields, y, min(e.value + de, 1.0), c), _table_one(results.fields, y, e.value - de, c))
                if de > 0 else None)
@@ -153,6 +175,8 @@ def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = N
     t = student_factor(results.meta.blocks - 1)
     relations = {}
     for name, (measured_as, formula) in RELATIONS.items():
+        if name not in central:
+            continue
         here = flowing & (nu > NU_SWITCH) if name in DENSE_ONLY else flowing
         measured, theory = central[name]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -184,8 +208,9 @@ def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = N
         c=Parameter(c, "the paper's reference value" if c == TheoryParameters().c else "given"),
         bed=float(dem["bed"]), surface=float(dem["surface"]), blocks=int(results.meta.blocks),
         steady=steady.verdict, relations=relations,
-        untested={"energy_flux": "Q = -kappa dT/dy needs the flux of fluctuation energy (kinetic and collisional), "
-                                 "which the profiles do not coarse-grain"})
+        untested={} if "energy_flux" in relations else {
+            "energy_flux": "Q = -kappa dT/dy needs the collisional flux of fluctuation energy, which profiles "
+                           "coarse-grained without contacts do not hold"})
 
 
 def closures(results: CoarseGrainResults, e: float | None = None, c: float | None = None,
@@ -199,17 +224,43 @@ def closures(results: CoarseGrainResults, e: float | None = None, c: float | Non
 
 def _fit(name: str, central: dict, replicates: list[dict], ok, nu) -> dict:
     """A relation's own constants: ν_c of G from the dense points of the equation of state, c of L from
-    the points of the dissipation where L_DEM > 1."""
+    the points of the dissipation where L_DEM > 1, and with the energy flux the share (dQ/dy)/(s u') of
+    the production that its divergence takes in the dense layer (which Eq. 5 and the dissipation test
+    neglect)."""
     if name == "equation_of_state":
         key, use = "singular_nu", ok & (nu > NU_SWITCH)
     elif name == "dissipation":
         key, use = "c", ok & (central["L"][0] > 1.0)
+    elif name == "energy_flux":
+        key, use = "divergence_share", ok & (nu > NU_SWITCH)
     else:
         return {}
     values = central[key][0]
     errors = _jackknife_stderr(np.array([r[key][0] for r in replicates]))
     mean, error = weighted_mean(values[use], errors[use])
-    return {key: mean, f"{key}_stderr": error, "points": float(use.sum())}
+    fit = {key: mean, f"{key}_stderr": error, "points": float(use.sum())}
+    if name == "energy_flux":
+        fit.update(_garzo_dufty_fit(central, replicates, ok))
+    return fit
+
+
+def _garzo_dufty_fit(central: dict, replicates: list[dict], ok) -> dict:
+    """The coefficient a of Q_DEM = −κ T' − a λ ν' (0: Table I's flux, 1: with Garzó & Dufty's
+    density-gradient term): weighted least squares of the residual Q_DEM + κ T' on −λ ν' over the
+    points ``ok`` (weights 1/σ² of the residual), its standard error by the jackknife of a itself."""
+    residual, term = central["flux_residual"]
+    sigma = _jackknife_stderr(np.array([r["flux_residual"][0] for r in replicates]))
+    use = ok & np.isfinite(residual) & np.isfinite(term) & np.isfinite(sigma) & (sigma > 0)
+    if use.sum() < 2:
+        return {"garzo_dufty": None, "garzo_dufty_stderr": None}
+    w = 1.0 / sigma[use] ** 2
+
+    def slope(r, g):
+        return float(np.sum(w * r[use] * g[use]) / np.sum(w * g[use] ** 2))
+
+    a = slope(residual, term)
+    jack = np.array([slope(*r["flux_residual"]) for r in replicates])
+    return {"garzo_dufty": a, "garzo_dufty_stderr": float(_jackknife_stderr(jack[:, None])[0])}
 
 
 def _note(name: str, points: int, outside: int) -> str:
@@ -235,7 +286,8 @@ def write_closures(record: ClosuresRecord, directory) -> list[str]:
         ax.errorbar(nu, dem, yerr=err, fmt="o", ms=3, label=f"DEM: {test.measured_as}")
         ax.errorbar(nu, theory, yerr=THEORY_Z * band, fmt="s", ms=3, mfc="none", label="Table I")
         ax.set_xlabel("volume fraction ν")
-        ax.set_yscale("log")
+        if np.all(dem > 0) and np.all(theory > 0):
+            ax.set_yscale("log")
         coefficient = "—" if test.coefficient is None else f"{test.coefficient:.3g} ± {test.coefficient_stderr:.2g}"
         ax.set_title(f"{name}: DEM / Table I = {coefficient} ({test.verdict})", fontsize=9)
         ax.legend(fontsize=7)

@@ -16,6 +16,10 @@ Definitions (A = L·W is the area of the x–z cross-section, w_ik the kernel we
   are its components, ``pressure`` = trace/3, ``shear_stress`` s = −P_xy (the theory's s, positive for
   a downslope flow: ds/dy = −ν sin θ + wall term), ``stress_ratio`` = s / P_yy (the theory's s/p, whose p
   obeys dp/dy = −ν cos θ, Eq. 2);
+* the y-flux of fluctuation energy (the theory's Q, positive upward): kinetic Q^k_k = Σ_i V_i φ_ik ½|v'_i|² v'_y,i / A
+  (by the particle centre, ``kinetic_energy_flux``) and, when the run wrote contacts, collisional
+  Q^c_k = Σ_c ½ f·(v'_i + v'_j) r_y ℓ_ck / A (the power of the contact force shared along its branch,
+  ``contact_energy_flux``), ``energy_flux`` = Q^k + Q^c; the fluctuations about u(y), as for the contact stress;
 * sidewalls (when the run wrote wall forces): ``wall_normal_stress`` σ_w = Σ_i |F^w_z| φ_ik / (2L) and
   ``wall_shear_stress`` τ_w = −Σ_i F^w_x φ_ik / (2L), both walls averaged, the force on the particles;
   ``wall_friction`` = τ_w/σ_w; ``wall_slip_velocity`` = the mass-weighted u of the particles touching a
@@ -52,6 +56,8 @@ from .store import ParticleStore
 PASS1 = ("mass", "momentum_x", "momentum_y", "momentum_z")
 PASS2 = ("kinetic_xx", "kinetic_yy", "kinetic_zz", "kinetic_xy",
          "contact_xx", "contact_yy", "contact_zz", "contact_xy")
+#: Per-frame sums of the y-flux of fluctuation energy: kinetic (every run) and collisional (runs with contacts).
+FLUX = ("kinetic_flux", "contact_flux")
 WALL = ("wall_normal", "wall_shear", "slip_mass", "slip_momentum")
 #: Per-frame sums of the particles touching a sidewall, by the kernel's point weights: the wall contacts'
 #: zz stress Σ F_z (z_i − z_wall), the walls' y-force, and the mass and momentum of the contact points.
@@ -76,6 +82,7 @@ FIELD_UNITS = {  # field → quantity of its SI scale (DemUnits)
     "wall_normal_stress": "stress", "wall_shear_stress": "stress", "wall_friction": None,
     "wall_slip_velocity": "velocity", "wall_contact_slip_velocity": "velocity", "wall_shear_stress_y": "stress",
     "wall_contact_stress_zz": "stress", "stress_zz_with_walls": "stress",
+    "kinetic_energy_flux": "energy_flux", "contact_energy_flux": "energy_flux", "energy_flux": "energy_flux",
 }
 
 
@@ -134,6 +141,11 @@ def derive_fields(s: dict, area: float, length: float) -> dict:
             out["wall_shear_stress_y"] = s["wall_force_y"] / (2.0 * length)
             out["wall_contact_stress_zz"] = s["wall_contact_zz"] / area
             out["stress_zz_with_walls"] = out["stress_zz"] + out["wall_contact_stress_zz"]
+        if "kinetic_flux" in s:
+            out["kinetic_energy_flux"] = s["kinetic_flux"] / area
+        if "contact_flux" in s:
+            out["contact_energy_flux"] = s["contact_flux"] / area
+            out["energy_flux"] = out["kinetic_energy_flux"] + out["contact_energy_flux"]
     return out
 
 
@@ -156,7 +168,7 @@ class CoarseGrainResults:
 
 #: quantity of an SI scale → its unit in the theory's units (d, ρ_p, g)
 THEORY_UNITS = {None: "1", "length": "d", "velocity": "(g d)^1/2", "temperature": "g d", "stress": "rho_p g d",
-                "time": "(d/g)^1/2"}
+                "time": "(d/g)^1/2", "energy_flux": "rho_p (g d)^3/2"}
 #: field → what it is (the long_name of its variable)
 LONG_NAMES = {
     "volume_fraction": "solid volume fraction", "velocity_x": "downslope velocity", "velocity_y": "bed-normal velocity",
@@ -170,7 +182,9 @@ LONG_NAMES = {
     "wall_contact_slip_velocity": "sliding velocity of the wall contact points, v_x -+ R omega_y",
     "wall_shear_stress_y": "sidewall y-force on the particles per wall area (both walls averaged)",
     "wall_contact_stress_zz": "zz stress of the particle-wall contacts (branch from the centre to the wall)",
-    "stress_zz_with_walls": "stress zz with the particle-wall contacts"}
+    "stress_zz_with_walls": "stress zz with the particle-wall contacts",
+    "kinetic_energy_flux": "kinetic y-flux of fluctuation energy", "contact_energy_flux":
+        "collisional y-flux of fluctuation energy", "energy_flux": "y-flux of fluctuation energy Q (positive upward)"}
 
 
 def _cf(quantity, long_name: str, units: DemUnits) -> dict:
@@ -228,6 +242,21 @@ def check_settings(kernel: str, width: float | None, t_start: float | None) -> f
     return width
 
 
+def _partner_velocities(ids, fluctuation, contacts) -> dict:
+    """'v_i', 'v_j' (M, 3): the fluctuation velocities (F, N, 3) of each contact's particles, found by
+    their ids in their frame (ids (F, N), ascending in every frame, as the store keeps them)."""
+    frame = contacts["frame"]
+    out = {}
+    for side in ("i", "j"):
+        wanted = contacts[f"id_{side}"]
+        k = np.empty(wanted.size, dtype=np.int64)
+        for f in np.unique(frame):
+            rows = frame == f
+            k[rows] = np.searchsorted(ids[f], wanted[rows])
+        out[f"v_{side}"] = fluctuation[frame, k]
+    return out
+
+
 class CoarseGrainer:
     """Profiles against y from a :class:`ParticleStore` (MDAnalysis style: configure, ``run()``,
     then ``results``).
@@ -261,6 +290,8 @@ class CoarseGrainer:
                 frames[name] = d.from_si(quantity, raw[name])
         if "angular_velocity" in raw:  # s⁻¹ → (g/d)^½
             frames["angular_velocity"] = raw["angular_velocity"] * d.scale("time")
+        if "id" in raw:
+            frames["id"] = raw["id"]
         return frames
 
     @staticmethod
@@ -359,6 +390,26 @@ class CoarseGrainer:
         return out
 
     @staticmethod
+    def accumulate_energy_flux(kernel: Kernel, position, radius, fluctuation, contacts=None) -> dict:
+        """Sums of ``FLUX``, (F, n_points) each: Σ_i V_i φ_ik ½|v'_i|² v'_y,i by the particle centres
+        (fluctuation (F, N, 3) = v − u(y_i)) and, with contacts (rows with 'v_i', 'v_j' (M, 3), their
+        fluctuation velocities), Σ_c ½ f·(v'_i + v'_j) r_y ℓ_ck."""
+        n, F = kernel.y.size, radius.shape[0]
+        index, weight = CoarseGrainer.point_weights(kernel, position[..., 1])
+        volume = (4.0 * np.pi / 3.0) * radius ** 3
+        kinetic = 0.5 * volume * np.sum(fluctuation * fluctuation, axis=-1) * fluctuation[..., 1]
+        out = {"kinetic_flux": accumulate(index, weight, kinetic[None], n)[0]}
+        if contacts is not None:
+            if len(contacts["frame"]):
+                cindex, cweight = kernel.line_weights(contacts["y_i"], contacts["y_j"])
+                power = 0.5 * np.sum(contacts["force"] * (contacts["v_i"] + contacts["v_j"]), axis=-1)
+                out["contact_flux"] = accumulate(cindex, cweight, (power * contacts["branch"][:, 1])[None], n,
+                                                 contacts["frame"], F)[0]
+            else:
+                out["contact_flux"] = np.zeros((F, n))
+        return out
+
+    @staticmethod
     def _contact_sums(kernel: Kernel, contacts, n_frames: int) -> dict:
         """Σ_c f_a r_b ℓ_ck for ab = xx, yy, zz, xy, (F, n_points) each (zeros without contacts)."""
         n = kernel.y.size
@@ -391,7 +442,7 @@ class CoarseGrainer:
         if z_periodic:
             branch[:, 2] -= width * np.round(branch[:, 2] / width)
         return {"frame": frame, "branch": branch, "force": d.from_si("force", raw["force"]),
-                "y_i": pi[:, 1], "y_j": pj[:, 1]}
+                "y_i": pi[:, 1], "y_j": pj[:, 1], "id_i": raw["id_i"], "id_j": raw["id_j"]}
 
     # -- the run: prepare, one pass per batch (twice), conclude --------------------------------------
     def _batches(self, frames: np.ndarray):
@@ -457,15 +508,20 @@ class CoarseGrainer:
 
     def _second_pass(self, mean_velocity: np.ndarray) -> dict:
         """Kinetic, contact and wall sums per frame, (frames, n), about ``mean_velocity``."""
-        names = PASS2 + (WALL + WALL_CONTACT if self._has_walls else ())
+        has_contacts = self.store.contacts(int(self._selected[0])) is not None
+        names = PASS2 + FLUX[:1 + has_contacts] + (WALL + WALL_CONTACT if self._has_walls else ())
         walls = ["wall_force_lo", "wall_force_hi", "angular_velocity"] if self._has_walls else []
         second = {name: [] for name in names}
         for start, stop in self._batches(self._selected):
-            fr = self._frames(start, stop, BASE_ELEMENTS + walls)
+            fr = self._frames(start, stop, BASE_ELEMENTS + walls + (["id"] if has_contacts else []))
+            contacts = self._contacts(start, stop, self._length, self._width_z, self._z_periodic)
             sums = self.accumulate_second_pass(
-                self._kernel, fr["position"], fr["radius"], fr["velocity"], mean_velocity,
-                contacts=self._contacts(start, stop, self._length, self._width_z, self._z_periodic),
+                self._kernel, fr["position"], fr["radius"], fr["velocity"], mean_velocity, contacts=contacts,
                 walls=(fr["wall_force_lo"], fr["wall_force_hi"]) if self._has_walls else None)
+            fluctuation = fr["velocity"] - interpolate(self._kernel, mean_velocity, fr["position"][..., 1])
+            if contacts is not None:
+                contacts.update(_partner_velocities(fr["id"], fluctuation, contacts))
+            sums.update(self.accumulate_energy_flux(self._kernel, fr["position"], fr["radius"], fluctuation, contacts))
             if self._has_walls:
                 sums.update(self.accumulate_wall_contacts(self._kernel, fr["position"], fr["radius"], fr["velocity"],
                                                           fr["angular_velocity"], fr["wall_force_lo"],
@@ -584,4 +640,5 @@ def read_profiles(path) -> CoarseGrainResults:
                                   {k: g["series"][k][()] for k in g["series"]}, {k: g["yz"][k][()] for k in g["yz"]})
 
 
-SI_UNITS = {"length": "m", "velocity": "m s-1", "stress": "Pa", "temperature": "m2 s-2", "time": "s"}
+SI_UNITS = {"length": "m", "velocity": "m s-1", "stress": "Pa", "temperature": "m2 s-2", "time": "s",
+            "energy_flux": "W m-2"}

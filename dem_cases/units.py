@@ -1,7 +1,7 @@
 """The one place where SI (LIGGGHTS) and the theory's dimensionless units meet.
 
 Scales: length d, time (d/g)^½, velocity (g d)^½, mass ρ_p d³, force ρ_p g d³, stress ρ_p g d,
-energy ρ_p g d⁴. A dimensionless value times its scale is the SI value.
+energy ρ_p g d⁴, energy flux ρ_p (g d)^{3/2}. A dimensionless value times its scale is the SI value.
 """
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ _DIMENSIONS = {  # quantity -> (powers of d, ρ_p, g) of its scale
     "force": (3, 1, 1), "stress": (1, 1, 1), "energy": (4, 1, 1), "angular_velocity": (-0.5, 0, 0.5),
     "flow_rate": (1.5, 0, 0.5),  # volume flow rate per unit width, d^{3/2} g^{1/2}
     "temperature": (1, 0, 1),  # granular temperature, g d
+    "energy_flux": (1.5, 1, 1.5),  # flux of fluctuation energy, ρ_p (g d)^{3/2}
 }
 
 

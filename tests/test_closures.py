@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.ndimage import gaussian_filter1d
 from synthetic import profiles_meta
 
 from analysis.closures import RELATIONS, closure_tests, energy_balance_shear_rate, write_closures
@@ -21,7 +22,9 @@ from dem_cases import builtin_scene_text, scene_from_mapping
 from liggghts_inputs.collisions import CollisionRecord
 from surfaceflow.constitutive import (
     NU_SINGULAR,
+    conductivity,
     correlation_length,
+    density_gradient_conductivity,
     dissipation_rate,
     radial_distribution,
     shear_viscosity,
@@ -31,11 +34,13 @@ DATA = Path(__file__).parent / "data"
 E, C, BED, SPACING = 0.7, 0.5, 5.0, 0.05
 
 
-def table_one(y, e=E, c=C, singular=NU_SINGULAR, c_balance=None, viscosity_factor=1.0, pressure_factor=1.0):
+def table_one(y, e=E, c=C, singular=NU_SINGULAR, c_balance=None, viscosity_factor=1.0, pressure_factor=1.0,
+              flux_factor=1.0, garzo_dufty=0.0):
     """Steady profiles that obey Table I exactly above a bed at y = BED: ν falls linearly from 0.585 to
     0 over 40 d, u' = 0.2 + 0.05 (y − BED) (so u is quadratic and its central differences exact), T from the
     energy balance at each ν (with ``c_balance`` for c there), p = ν T f₁ (with G diverging at
-    ``singular``) and s = η u'. Below the bed nothing moves."""
+    ``singular``), s = η u' and the energy flux Q = −κ dT/dy (times ``flux_factor``; dT/dy by the central
+    differences the closures take) − ``garzo_dufty`` λ dν/dy. Below the bed nothing moves."""
     above = np.clip(y - BED, 0.0, None)
     nu = np.clip(0.585 * (1 - above / 40.0), 0.0, None)
     du = np.where(y > BED, 0.2 + 0.05 * above, 0.0)
@@ -46,8 +51,10 @@ def table_one(y, e=E, c=C, singular=NU_SINGULAR, c_balance=None, viscosity_facto
     G_p = np.where(nu > 0.49, 0.63 * nu / (singular - nu), G)
     p = pressure_factor * nu * T * (1 + 2 * (1 + e) * G_p) + 0.6 * np.clip(BED - y, 0.0, None)
     s = viscosity_factor * shear_viscosity(nu, G, e, T) * du
+    Q = np.where(y > BED, -flux_factor * conductivity(nu, G, e, T) * np.gradient(T, y)
+                 - garzo_dufty * density_gradient_conductivity(nu, G, e, T) * np.gradient(nu, y), 0.0)
     return {"volume_fraction": nu, "velocity_x": u, "granular_temperature": T, "pressure": p, "stress_yy": p,
-            "shear_stress": s, "stress_ratio": np.where(p > 0, s / np.where(p > 0, p, 1), 0.0)}
+            "shear_stress": s, "stress_ratio": np.where(p > 0, s / np.where(p > 0, p, 1), 0.0), "energy_flux": Q}
 
 
 def results(noise=0.005, blocks=24, seed=1, **law):
@@ -58,9 +65,15 @@ def results(noise=0.005, blocks=24, seed=1, **law):
     y = np.arange(0.025, 44.0, SPACING)
     fields = table_one(y, **law)
     rng = np.random.default_rng(seed)
+    flux = fields.pop("energy_flux")
     per_block = {k: v[None, :] * (1 + noise * rng.standard_normal((blocks, y.size))) for k, v in fields.items()}
     # noise on u as a smooth factor per block, so that each block's u' stays a derivative of its u
     per_block["velocity_x"] = fields["velocity_x"][None, :] * (1 + noise * rng.standard_normal((blocks, 1)))
+    # the energy flux needs T': the T of each block gets, instead of an independent error per point, one
+    # correlated over the kernel's support (0.25 d), as coarse-grained profiles have
+    per_block["energy_flux"] = flux[None, :] * (1 + noise * rng.standard_normal((blocks, y.size)))
+    smooth = gaussian_filter1d(rng.standard_normal((blocks, y.size)), 0.25 / SPACING, axis=1)
+    per_block["granular_temperature"] = fields["granular_temperature"][None, :] * (1 + noise * smooth / smooth.std())
     mean = {k: v.mean(axis=0) for k, v in per_block.items()}
     stderr = {k: v.std(axis=0, ddof=1) / math.sqrt(blocks) for k, v in per_block.items()}
     meta = profiles_meta(scene, blocks=blocks, kernel="heaviside", width=0.25, grid_spacing=SPACING)
@@ -84,7 +97,7 @@ def test_relations_built_from_table_one_agree_with_coefficient_one():
     low, high = record.relations["equation_of_state"].nu_range
     assert low < SURFACE_NU + 0.05 and high > 0.55  # from the free surface to the bed (u = 1 % of u_s)
     assert record.relations["shear_rate"].nu_range[0] > 0.49
-    assert "energy_flux" in record.untested
+    assert record.untested == {}
 
 
 def test_the_fits_recover_the_singularity_and_c_they_were_built_with():
@@ -104,6 +117,39 @@ def test_a_perturbed_viscosity_and_pressure_are_caught_with_their_factors():
     assert visc.verdict == "disagree" and visc.coefficient == pytest.approx(1.3, rel=0.01)
     assert eos.verdict == "disagree" and eos.coefficient == pytest.approx(0.8, rel=0.01)
     assert record.relations["shear_rate"].verdict == "agree"  # u' and T still obey the energy balance
+
+
+def test_a_perturbed_conductivity_is_caught_and_the_flux_divergence_measured():
+    record = closure_tests(results(flux_factor=1.5), Parameter(E, "given"), c=C)
+    flux = record.relations["energy_flux"]
+    assert flux.verdict == "disagree" and flux.coefficient == pytest.approx(1.5, rel=0.02)
+    assert record.relations["viscosity"].verdict == "agree"
+    # the divergence of Q against the production s u' in the dense layer, from the same profiles by hand
+    res = results()
+    y, f = res.y, res.fields
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = np.gradient(f["energy_flux"], y) / (f["shear_stress"] * np.gradient(f["velocity_x"], y))
+    dense = (y > BED + 0.5) & (f["volume_fraction"] > 0.49)
+    fit = exact().relations["energy_flux"].fit
+    # a weighted mean of the points' shares lies within their range
+    slack = 3 * fit["divergence_share_stderr"]
+    assert share[dense].min() - slack <= fit["divergence_share"] <= share[dense].max() + slack
+
+
+def test_the_garzo_dufty_coefficient_is_zero_for_table_one_and_one_with_the_density_gradient_flux():
+    plain = exact().relations["energy_flux"].fit
+    assert plain["garzo_dufty"] == pytest.approx(0.0, abs=3 * plain["garzo_dufty_stderr"] + 0.02)
+    record = closure_tests(results(garzo_dufty=1.0), Parameter(E, "given"), c=C)
+    fit = record.relations["energy_flux"].fit
+    assert fit["garzo_dufty"] == pytest.approx(1.0, abs=3 * fit["garzo_dufty_stderr"] + 0.02)
+    assert fit["garzo_dufty_stderr"] < 0.2
+
+
+def test_profiles_without_the_energy_flux_leave_it_untested():
+    res = results()
+    res.fields.pop("energy_flux"), res.blocks.pop("energy_flux"), res.stderr.pop("energy_flux")
+    record = closure_tests(res, Parameter(E, "given"), c=C)
+    assert "energy_flux" not in record.relations and "energy_flux" in record.untested
 
 
 def test_a_wrong_restitution_is_caught_by_the_energy_balance():
@@ -137,10 +183,11 @@ def test_real_profiles_give_finite_sourced_closures_and_count_what_table_one_can
     for test in record.relations.values():
         assert test.verdict in ("agree", "disagree")
         assert math.isfinite(test.coefficient) and test.coefficient_stderr > 0
+    assert "energy_flux" in record.relations and record.untested == {}  # the profiles hold the collisional flux
     # frictional spheres flow denser than Table I's G allows (it diverges at 0.60)
     assert record.relations["equation_of_state"].outside_range > 0
     written = write_closures(record, tmp_path)
-    assert (tmp_path / "closures.json").exists() and len(written) == 1 + len(RELATIONS)
+    assert (tmp_path / "closures.json").exists() and len(written) == 1 + len(record.relations)
     assert ClosuresRecord.read(tmp_path / "closures.json") == record
     for name in written[1:]:
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

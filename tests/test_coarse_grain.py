@@ -130,6 +130,41 @@ def test_contact_stress_line_integral_splits_a_vertical_branch(tmp_path):
         assert np.trapezoid(res.fields["contact_stress_yy"], res.y) == pytest.approx(3.0 / 24, rel=1e-4)
 
 
+def test_kinetic_energy_flux_is_the_third_moment_of_the_fluctuations(tmp_path):
+    # a simple cubic lattice moving up at 2 in one frame of three and down at 1 in the others: the mean
+    # velocity is 0 and the mean of ½|v|² v_y is (½·4·2 − 2·½·1)/3 = 1 per unit mass, so Q_k = ν
+    pos = lattice()
+    frames = [{"position": pos, "velocity": np.tile([0.0, v, 0.0], (len(pos), 1))} for v in (2.0, -1.0, -1.0) * 2]
+    for kernel in ("heaviside", "lucy"):
+        res = profiles(tmp_path / kernel, frames, (4, 12, 4), kernel=kernel, width=None if kernel == "heaviside" else 1.0)
+        inside = (res.y > 2.0) & (res.y < 8.0)
+        np.testing.assert_allclose(res.fields["velocity_y"][inside], 0.0, atol=1e-8)  # the dump's 10 digits
+        # the smooth kernels weigh the centres as they weigh ν; the lattice fills 1 d bins with exactly π/6
+        np.testing.assert_allclose(res.fields["kinetic_energy_flux"][inside], res.fields["volume_fraction"][inside],
+                                   rtol=1e-8)
+        if kernel == "heaviside":
+            np.testing.assert_allclose(res.fields["kinetic_energy_flux"][inside], np.pi / 6, rtol=1e-8)
+        assert "energy_flux" not in res.fields  # without contacts the collisional part is unknown
+
+
+def test_contact_energy_flux_is_half_the_power_of_the_contact_force_along_its_branch(tmp_path):
+    # i above j (branch r = (0, 1, 0)); the force on i from j (F, G, 0) and the velocities flip sign
+    # together from frame to frame, so the mean velocity is 0 and ½ f·(v_i + v_j) r_y = ½ (F a + G b) each frame
+    F, G, a, b = 2.0, 3.0, 0.4, -0.1
+    pos = np.array([[3.0, 5.5, 2.0], [3.0, 4.5, 2.0]])
+    frames, contacts = [], []
+    for sign in (1.0, -1.0) * 2:
+        frames.append({"position": pos, "velocity": sign * np.array([[a, b, 0.0], [a, b, 0.0]])})
+        contacts.append({"i": [0], "j": [1], "force": np.array([[sign * F, sign * G, 0.0]]), "periodic": [0]})
+    expected = 0.5 * (F * 2 * a + G * 2 * b) * 1.0 / 24  # per unit area of the 6 × 4 cross-section
+    for kernel, width in (("heaviside", None), ("lucy", 0.8)):
+        res = profiles(tmp_path / kernel, frames, (6, 10, 4), kernel=kernel, width=width, contacts=contacts)
+        q = res.fields["contact_energy_flux"]
+        integral = q.sum() * (res.y[1] - res.y[0]) if kernel == "heaviside" else np.trapezoid(q, res.y)
+        assert integral == pytest.approx(expected, rel=1e-4)
+        np.testing.assert_allclose(res.fields["energy_flux"], q + res.fields["kinetic_energy_flux"], rtol=1e-12)
+
+
 def test_kernel_cumulative_is_the_integral_of_the_point_value():
     for name, width in (("gauss", 0.7), ("lucy", 1.3)):
         k = Kernel(name, width, 0.0, 5.0)
