@@ -101,7 +101,11 @@ def steady_cases(campaign: Campaign, root) -> tuple[list, dict[str, str]]:
         if state["state"] != "done":
             excluded[case.label] = f"not done ({state['state']}{': ' + state['reason'] if state['reason'] else ''})"
             continue
-        report = ComparisonReport.read(root / case.directory / "report.json")
+        try:
+            report = ComparisonReport.read(root / case.directory / "report.json")
+        except InputError as exc:
+            excluded[case.label] = f"report.json unreadable ({exc})"
+            continue
         if not report.steady_state.steady:
             excluded[case.label] = f"not steady ({report.steady_state.message})"
             continue

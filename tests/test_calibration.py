@@ -4,14 +4,16 @@ import functools
 import json
 import subprocess
 import sys
+import tomllib
 from dataclasses import replace
 
 import numpy as np
 import pytest
 from synthetic import campaign_directory
 
-from analysis.calibration import calibrate, check_fit, theory_cases, whitening
+from analysis.calibration import calibrate, check_fit, steady_cases, theory_cases, whitening
 from analysis.records import CalibrationRecord, Parameter
+from dem_cases.campaign import campaign_from_mapping
 from infra.errors import InputError, InvalidParameter
 
 TRUTH = {"e": 0.70, "c": 0.6}
@@ -98,3 +100,16 @@ def test_a_campaign_made_by_the_theory_gives_back_its_parameters_through_the_cli
                          capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--fit=" in bad.stderr, bad.stderr
     assert json.loads((campaign / "calibration.json").read_text())["campaign"] == "synthetic"  # not overwritten
+
+
+def test_a_damaged_report_excludes_its_case_by_name(tmp_path):
+    root = campaign_directory(tmp_path / "c", CAMPAIGN)
+    campaign = campaign_from_mapping(tomllib.loads(CAMPAIGN))
+    damaged = campaign.cases[1]
+    path = root / damaged.directory / "report.json"
+    data = json.loads(path.read_text())
+    del data["comparisons"]  # still this case's scene hash, so the case counts as done
+    path.write_text(json.dumps(data))
+    chosen, excluded = steady_cases(campaign, root)
+    assert [case.label for case, _ in chosen] == [c.label for c in campaign.cases if c is not damaged]
+    assert excluded[damaged.label].startswith("report.json unreadable")
