@@ -437,6 +437,7 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = dem / f
         ratio_err = np.abs(ratio) * np.sqrt((dem_err / dem) ** 2 + (band / f) ** 2)
+    pulls = residual_pulls(dem, f, dem_err, var_in, J, cov)
     fallback = [f"{c.label} ({s})" for c, s in zip(cases, solutions) if s != "full"]
     status, message = _status(outcome, fallback, parameters, iterations, model.incomplete)
     record_cases = []
@@ -446,7 +447,7 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
             lo_f, lo_band = loo[0][i, j], loo[1][i, j]
             numbers[name] = CalibratedNumber(
                 float(dem[i, j]), float(dem_err[i, j]), _finite(f[i, j]), _finite(band[i, j]),
-                _finite((dem[i, j] - f[i, j]) / math.hypot(dem_err[i, j], band[i, j])),
+                _finite(pulls[i, j]),
                 _finite(lo_f), _finite(lo_band), _finite((dem[i, j] - lo_f) / math.hypot(dem_err[i, j], lo_band)))
         inputs = {k: (Parameter(float(theta[fit.index(k)]), "fitted to the campaign",
                                 parameters[k].stderr or 0.0) if k in fit else c.inputs[k]) for k in INPUTS}
@@ -460,6 +461,18 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
         p_value=p_value, meaning=_meaning(chi2_per_dof, p_value, dof), cases=record_cases,
         excluded=excluded, trends=trends(cases, ratio, ratio_err), iterations=iterations,
         solves=model.solves, workers=workers, wall_time_s=time.monotonic() - start_time)
+
+
+def residual_pulls(dem, theory, dem_err, var_in, J, cov) -> np.ndarray:
+    """In-sample pulls (DEM − theory)/σ_r, (cases, observables), with σ_r² = σ_DEM² + σ_in² − (J C Jᵀ)_jj
+    the residual's own variance: the fit pulls the theory towards the data it was fitted to, by the
+    leverage (J C Jᵀ)_jj of that number (for a linear fit with errors σ alone, σ² h_ii with h the hat
+    matrix), so a residual scatters less than σ_DEM² + σ_in²; NaN where that variance is not positive.
+    J (cases, observables, fitted), C the fitted parameters' covariance, σ_in² the measured inputs' share."""
+    leverage = np.einsum("cof,fg,cog->co", J, cov, J)
+    variance = dem_err ** 2 + var_in - leverage
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(variance > 0, (dem - theory) / np.sqrt(np.where(variance > 0, variance, 1.0)), np.nan)
 
 
 class _NoPool:

@@ -113,3 +113,19 @@ def test_a_damaged_report_excludes_its_case_by_name(tmp_path):
     chosen, excluded = steady_cases(campaign, root)
     assert [case.label for case, _ in chosen] == [c.label for c in campaign.cases if c is not damaged]
     assert excluded[damaged.label].startswith("report.json unreadable")
+
+
+def test_in_sample_pulls_divide_by_the_residuals_own_variance_the_hat_matrix():
+    # a linear fit d = X θ + noise with errors σ: Var(r_i) = σ_i² (1 − h_ii), h = X (XᵀWX)⁻¹ XᵀW
+    rng = np.random.default_rng(4)
+    X = np.column_stack([np.ones(7), np.linspace(0.0, 1.0, 7)])
+    sigma = rng.uniform(0.5, 1.5, 7)
+    d = X @ [1.0, 2.0] + sigma * rng.standard_normal(7)
+    Wt = np.diag(1.0 / sigma ** 2)
+    cov = np.linalg.inv(X.T @ Wt @ X)
+    fit = X @ cov @ X.T @ Wt @ d
+    h = np.diag(X @ cov @ X.T @ Wt)
+    from analysis.calibration import residual_pulls
+    pulls = residual_pulls(d[:, None], fit[:, None], sigma[:, None], np.zeros((7, 1)), X[:, None, :], cov)
+    np.testing.assert_allclose(pulls[:, 0], (d - fit) / (sigma * np.sqrt(1.0 - h)), rtol=1e-12)
+    assert np.sum(h) == pytest.approx(2.0)  # the leverages add up to the parameters fitted
