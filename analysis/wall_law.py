@@ -111,6 +111,16 @@ def _solve(params, tan_theta, law: WallFrictionLaw | None, start=None):
     return solve_with_wall_law(params, tan_theta, law, start)
 
 
+def law_shape_axes(xi_0_stderr: float, n_stderr: float, correlation: float) -> list[tuple[float, np.ndarray]]:
+    """The principal axes of the covariance C of the law's ξ₀ and n, [(σ_k, unit vector v_k)] with
+    C = Σ_k σ_k² v_k v_kᵀ: shifting along each axis by ±σ_k and adding the squared central differences gives
+    a band gᵀ C g for a response g to first order, the correlation of ξ₀ and n included (shifting each
+    alone would count their shared error twice when they are correlated)."""
+    c = correlation * xi_0_stderr * n_stderr
+    values, vectors = np.linalg.eigh(np.array([[xi_0_stderr ** 2, c], [c, n_stderr ** 2]]))
+    return [(float(math.sqrt(max(v, 0.0))), vectors[:, k]) for k, v in enumerate(values)]
+
+
 def _numbers_and_band(params, tan_theta, law, start, shifts: dict):
     """(numbers, band, message) of one theory; ``shifts``: name → (σ, function(params, law, sign) →
     (params, law)) of the inputs its band propagates (central differences; a failed side counts as 0)."""
@@ -177,12 +187,14 @@ def wall_law_study(results: CoarseGrainResults, e=None, e_mapping: str = DEFAULT
     def mu_w(p, lw, d):
         return replace(p, mu_w=p.mu_w + d), lw
 
-    def xi_0(p, lw, d):
-        return p, replace(lw, xi_0=max(lw.xi_0 + d, 1e-6))
+    def along(direction):
+        def shift(p, lw, d):
+            return p, replace(lw, xi_0=max(lw.xi_0 + d * direction[0], 1e-6), n=max(lw.n + d * direction[1], 0.05))
+        return shift
 
-    def n(p, lw, d):
-        return p, replace(lw, n=max(lw.n + d, 0.05))
-
+    law_axes = {f"xi_0 and n (axis {k + 1})": (sigma, along(direction))
+                for k, (sigma, direction) in enumerate(law_shape_axes(shape.xi_0_stderr, shape.n_stderr,
+                                                                       shape.correlation))}
     constant, c_band, c_message, c_sol = _numbers_and_band(
         params, tan_theta, None, None, {"alpha": (inputs["alpha"].uncertainty, alpha),
                                         "mu_w": (inputs["mu_w"].uncertainty, mu_w)})
@@ -191,8 +203,7 @@ def wall_law_study(results: CoarseGrainResults, e=None, e_mapping: str = DEFAULT
                              constant=_comparisons(dem, errors, None, {}), law=_comparisons(dem, errors, None, {}),
                              constant_message=c_message, law_message="no constant-friction solution to start from")
     with_law, l_band, l_message, _ = _numbers_and_band(
-        params, tan_theta, law, c_sol, {"alpha": (inputs["alpha"].uncertainty, alpha),
-                                        "xi_0": (shape.xi_0_stderr, xi_0), "n": (shape.n_stderr, n)})
+        params, tan_theta, law, c_sol, {"alpha": (inputs["alpha"].uncertainty, alpha), **law_axes})
     verdicts = (_comparisons(dem, errors, constant, c_band), _comparisons(dem, errors, with_law, l_band))
     if steady != "steady":  # a drifting window gets no verdict
         verdicts = tuple([c.replace(verdict="not steady") for c in side] for side in verdicts)

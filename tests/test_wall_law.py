@@ -169,3 +169,16 @@ def test_the_campaign_command_pools_its_cases_and_feeds_the_one_law_to_each_case
         assert [c.theory for c in case.law] == pytest.approx([c.theory for c in real().law], rel=1e-3)
     assert (root / "campaign_wall_law.md").read_text().count("| gap-") == 2
     assert "one law for 2 case(s)" in out.stdout
+
+
+def test_the_law_band_shifts_along_the_principal_axes_of_xi_0_and_n():
+    from analysis.wall_law import law_shape_axes
+    s0, sn, rho = 0.7, 0.12, 0.9
+    C = np.array([[s0 ** 2, rho * s0 * sn], [rho * s0 * sn, sn ** 2]])
+    axes = law_shape_axes(s0, sn, rho)
+    np.testing.assert_allclose(sum(sig ** 2 * np.outer(v, v) for sig, v in axes), C, rtol=1e-12, atol=1e-15)
+    # a linear response g·(ξ₀, n): the central differences along the axes add up to gᵀ C g exactly
+    g = np.array([3.0, -20.0])
+    band2 = sum((0.5 * ((g @ (sig * v)) - (g @ (-sig * v)))) ** 2 for sig, v in axes)
+    assert band2 == pytest.approx(g @ C @ g, rel=1e-12)
+    assert band2 < (g[0] * s0) ** 2 + (g[1] * sn) ** 2  # shifted one at a time the shared error counts twice
