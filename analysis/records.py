@@ -28,7 +28,7 @@ class ProfilesMeta(Record):
     snapshots per point of the observables' time series."""
 
     LAYOUT = "surfaceflow.profiles"
-    LAYOUT_VERSION = 2
+    LAYOUT_VERSION = 3  # 3: the energy flux; verify coarse-grains again a store profiled by an older layout
 
     kernel: str
     width: float

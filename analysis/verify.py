@@ -30,7 +30,7 @@ from .closures import RELATIONS, closure_tests, write_closures
 from .coarse_grain import CoarseGrainer, check_settings, read_profiles, write_profiles
 from .compare import check_inputs, compare
 from .kernels import DEFAULT_KERNEL
-from .records import ComparisonReport
+from .records import ComparisonReport, ProfilesMeta
 from .report import flow_figures, write_report
 from .store import ParticleStore, ingest_run
 from .wall_law import wall_law_study, write_wall_law
@@ -127,7 +127,8 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
             write_profiles(results, store, profile_path)
         return f"{results.y.size} points, {results.meta.snapshots} snapshots in {results.meta.blocks} blocks"
 
-    stage("coarse-grain", f"{_file_key(store_path)}:{kernel}:{width}:{t_start}", profile_path, do_cg)
+    stage("coarse-grain", f"{_file_key(store_path)}:{kernel}:{width}:{t_start}:profiles-v{ProfilesMeta.LAYOUT_VERSION}",
+          profile_path, do_cg)
 
     start = time.monotonic()
     progress(f"[{len(STAGES)}/{len(STAGES)}] compare ...")

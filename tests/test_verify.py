@@ -61,6 +61,22 @@ def test_stages_done_with_the_same_inputs_are_reused(quick):
     assert report["stages"]["run"]["status"] == "reused"
 
 
+def test_profiles_of_an_older_layout_are_coarse_grained_again(quick, tmp_path):
+    import shutil
+
+    from analysis.records import ProfilesMeta
+    out = tmp_path / "v"
+    shutil.copytree(quick[0], out)
+    stages = json.loads((out / "stages.json").read_text())
+    key = stages["coarse-grain"]["key"]
+    assert key.endswith(f":profiles-v{ProfilesMeta.LAYOUT_VERSION}")
+    stages["coarse-grain"]["key"] = key.replace(f"v{ProfilesMeta.LAYOUT_VERSION}", f"v{ProfilesMeta.LAYOUT_VERSION - 1}")
+    (out / "stages.json").write_text(json.dumps(stages))
+    again = run("verify", "--quick", "-o", str(out))
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert "ingest: reused" in again.stderr and "coarse-grain: reused" not in again.stderr
+
+
 @pytest.mark.parametrize("args, field", [(["--mu-w", "-1"], "--mu-w=-1"), (["--e", "2"], "--e=2"), (["--np", "0"], "--np=0"),
                                          (["--width", "-1"], "--width=-1"), (["--kernel", "box"], "--kernel='box'"),
                                          (["--t-start", "-5"], "--t-start=-5"),
