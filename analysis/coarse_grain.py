@@ -390,39 +390,33 @@ class CoarseGrainer:
         return out
 
     @staticmethod
-    def accumulate_energy_flux(kernel: Kernel, position, radius, fluctuation, contacts=None) -> dict:
-        """Sums of ``FLUX``, (F, n_points) each: Σ_i V_i φ_ik ½|v'_i|² v'_y,i by the particle centres
-        (fluctuation (F, N, 3) = v − u(y_i)) and, with contacts (rows with 'v_i', 'v_j' (M, 3), their
-        fluctuation velocities), Σ_c ½ f·(v'_i + v'_j) r_y ℓ_ck."""
-        n, F = kernel.y.size, radius.shape[0]
+    def accumulate_kinetic_flux(kernel: Kernel, position, radius, fluctuation) -> dict:
+        """{'kinetic_flux': Σ_i V_i φ_ik ½|v'_i|² v'_y,i}, (F, n_points), by the particle centres, for
+        fluctuation (F, N, 3) = v − u(y_i)."""
         index, weight = CoarseGrainer.point_weights(kernel, position[..., 1])
         volume = (4.0 * np.pi / 3.0) * radius ** 3
         kinetic = 0.5 * volume * np.sum(fluctuation * fluctuation, axis=-1) * fluctuation[..., 1]
-        out = {"kinetic_flux": accumulate(index, weight, kinetic[None], n)[0]}
-        if contacts is not None:
-            if len(contacts["frame"]):
-                cindex, cweight = kernel.line_weights(contacts["y_i"], contacts["y_j"])
-                power = 0.5 * np.sum(contacts["force"] * (contacts["v_i"] + contacts["v_j"]), axis=-1)
-                out["contact_flux"] = accumulate(cindex, cweight, (power * contacts["branch"][:, 1])[None], n,
-                                                 contacts["frame"], F)[0]
-            else:
-                out["contact_flux"] = np.zeros((F, n))
-        return out
+        return {"kinetic_flux": accumulate(index, weight, kinetic[None], kernel.y.size)[0]}
 
     @staticmethod
     def _contact_sums(kernel: Kernel, contacts, n_frames: int) -> dict:
-        """Σ_c f_a r_b ℓ_ck for ab = xx, yy, zz, xy, (F, n_points) each (zeros without contacts)."""
+        """Σ_c f_a r_b ℓ_ck for ab = xx, yy, zz, xy, (F, n_points) each (zeros without contacts), and when
+        the rows carry their particles' fluctuation velocities 'v_i', 'v_j' (M, 3) the collisional energy
+        flux 'contact_flux' Σ_c ½ f·(v'_i + v'_j) r_y ℓ_ck on the same line weights."""
         n = kernel.y.size
+        names = PASS2[4:] + (("contact_flux",) if contacts is not None and "v_i" in contacts else ())
         if contacts is None or not len(contacts["frame"]):
-            return {name: np.zeros((n_frames, n)) for name in PASS2[4:]}
+            return {name: np.zeros((n_frames, n)) for name in names}
         cindex, cweight = kernel.line_weights(contacts["y_i"], contacts["y_j"])
         f, r = contacts["force"], contacts["branch"]
-        values = np.stack([f[:, 0] * r[:, 0], f[:, 1] * r[:, 1], f[:, 2] * r[:, 2], f[:, 0] * r[:, 1]])
-        return dict(zip(PASS2[4:], accumulate(cindex, cweight, values, n, contacts["frame"], n_frames)))
+        rows = [f[:, 0] * r[:, 0], f[:, 1] * r[:, 1], f[:, 2] * r[:, 2], f[:, 0] * r[:, 1]]
+        if "v_i" in contacts:
+            rows.append(0.5 * np.sum(f * (contacts["v_i"] + contacts["v_j"]), axis=-1) * r[:, 1])
+        return dict(zip(names, accumulate(cindex, cweight, np.stack(rows), n, contacts["frame"], n_frames)))
 
     def _contacts(self, start: int, stop: int, length: float, width: float, z_periodic: bool):
         """The contacts of frames start..stop−1 as rows with their frame (0-based in the batch)."""
-        if self.store.contacts(start) is None:
+        if not self.store.has_contacts:
             return None
         rows = [self.store.contacts(k) for k in range(start, stop)]
         raw = {name: np.concatenate([r[name] for r in rows]) for name in rows[0]}
@@ -508,20 +502,20 @@ class CoarseGrainer:
 
     def _second_pass(self, mean_velocity: np.ndarray) -> dict:
         """Kinetic, contact and wall sums per frame, (frames, n), about ``mean_velocity``."""
-        has_contacts = self.store.contacts(int(self._selected[0])) is not None
+        has_contacts = self.store.has_contacts
         names = PASS2 + FLUX[:1 + has_contacts] + (WALL + WALL_CONTACT if self._has_walls else ())
         walls = ["wall_force_lo", "wall_force_hi", "angular_velocity"] if self._has_walls else []
         second = {name: [] for name in names}
         for start, stop in self._batches(self._selected):
             fr = self._frames(start, stop, BASE_ELEMENTS + walls + (["id"] if has_contacts else []))
             contacts = self._contacts(start, stop, self._length, self._width_z, self._z_periodic)
-            sums = self.accumulate_second_pass(
-                self._kernel, fr["position"], fr["radius"], fr["velocity"], mean_velocity, contacts=contacts,
-                walls=(fr["wall_force_lo"], fr["wall_force_hi"]) if self._has_walls else None)
             fluctuation = fr["velocity"] - interpolate(self._kernel, mean_velocity, fr["position"][..., 1])
             if contacts is not None:
                 contacts.update(_partner_velocities(fr["id"], fluctuation, contacts))
-            sums.update(self.accumulate_energy_flux(self._kernel, fr["position"], fr["radius"], fluctuation, contacts))
+            sums = self.accumulate_second_pass(
+                self._kernel, fr["position"], fr["radius"], fr["velocity"], mean_velocity, contacts=contacts,
+                walls=(fr["wall_force_lo"], fr["wall_force_hi"]) if self._has_walls else None)
+            sums.update(self.accumulate_kinetic_flux(self._kernel, fr["position"], fr["radius"], fluctuation))
             if self._has_walls:
                 sums.update(self.accumulate_wall_contacts(self._kernel, fr["position"], fr["radius"], fr["velocity"],
                                                           fr["angular_velocity"], fr["wall_force_lo"],

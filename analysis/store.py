@@ -297,9 +297,14 @@ class ParticleStore:
         out["edges"] = self.particles["box/edges/value"][start:stop]
         return out
 
+    @property
+    def has_contacts(self) -> bool:
+        """Whether the run wrote particle–particle contacts."""
+        return "contacts/all" in self.file
+
     def contacts(self, k: int) -> dict[str, np.ndarray] | None:
         """The contacts of frame k (SI), or None when the run wrote none."""
-        if "contacts/all" not in self.file:
+        if not self.has_contacts:
             return None
         g = self.file["contacts/all"]
         lo, hi = g["offset"][k], g["offset"][k + 1]
