@@ -111,12 +111,18 @@ def mapped_restitution(scene, mapping: str, collisions: CollisionRecord | None) 
     uncertainty is half the range of the mappings that apply (0 if only one does). A mapping outside
     its range gives the value None and the reason as the source."""
     e_n, mu = scene["material.restitution"], scene["material.friction"]
-    beta0 = collisions.beta0("pair") if collisions is not None else None
+    measured = collisions.beta0("pair") if collisions is not None else None
+    # Without friction the contact has no tangential force, so beta0 = -1 exactly; what collide measures
+    # then (-1.01 to -1.03) is its own error, the line of centres turning during the contact.
+    beta0 = -1.0 if mu == 0.0 else measured
     try:
         value = effective_restitution(mapping, e_n, mu, beta0)
     except InvalidParameter as exc:
         return Parameter(None, f"mapping '{mapping}' does not apply: {exc}")
-    if mapping == "seed":
+    if mapping == "seed" and mu == 0.0:
+        how = ("beta0 = -1 for frictionless contacts" + (f" (surfaceflow collide measured {measured:.3f})"
+                                                         if measured is not None else ""))
+    elif mapping == "seed":
         how = f"beta0 = {beta0:.3f} measured in LIGGGHTS binary collisions (surfaceflow collide)"
     elif mapping == "chialvo-sundaresan":
         how = f"material.friction = {mu:g}"

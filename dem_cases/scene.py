@@ -98,6 +98,11 @@ SIDEWALL_KINDS = ("frictional", "frictionless", "none")
 #: can ever report a steady state: four whole windows.
 MIN_STEADY_FLOW_TIME = 40.0
 SNAPSHOT_FORMATS = ("text", "binary")
+#: polydispersity: the diameters are SIZE_CLASSES equally numerous classes (a discrete distribution
+#: LIGGGHTS inserts from templates), their number mean the scene's d; a spread below MAX_SIZE_SPREAD
+#: keeps the smallest class above half the mean diameter (1 − √2 · 0.3 = 0.58)
+SIZE_CLASSES = 5
+MAX_SIZE_SPREAD = 0.3
 
 #: Every section and key of a scene. Lengths in d and times in (d/g)^½ unless the unit says SI.
 SCHEMA: dict[str, dict[str, Field]] = {
@@ -111,6 +116,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "restitution": _f(0.6, 0.0, 1.0, lo_open=True, doc="normal coefficient of restitution e_n"),
         "friction": _f(0.5, 0.0, 10.0, doc="particle-particle Coulomb friction coefficient"),
         "rolling_friction": _f(None, 0.0, 10.0, doc="rolling friction coefficient (model cdt); absent: none"),
+        "size_spread": _f(None, 0.0, MAX_SIZE_SPREAD, hi_open=True,
+                          doc="relative standard deviation of the diameter (polydispersity), realised as "
+                              f"{SIZE_CLASSES} equally numerous sizes about the mean d; absent: monodisperse"),
     },
     "sidewalls": {
         "kind": Field("choice", "frictional", choices=SIDEWALL_KINDS,
@@ -118,6 +126,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "gap": _f(REQUIRED, 2.0, 1000.0, unit="d", doc="W, the distance between the sidewalls (or the z period)"),
         "friction": _f(None, 0.0, 10.0, lo_open=True, doc="particle-wall friction; required for frictional walls only"),
         "restitution": _f(None, 0.0, 1.0, lo_open=True, doc="particle-wall restitution; default: the material's"),
+        "rolling_friction": _f(None, 0.0, 10.0, doc="particle-wall rolling friction (model cdt), on wall contacts "
+                                                      "only unless the material has its own; absent: none"),
     },
     "geometry": {
         "length": _f(20.0, 3.0, 1000.0, unit="d", doc="period of the box along the flow direction x"),
@@ -196,6 +206,37 @@ class Scene:
         return walls["friction"] if walls["kind"] == "frictional" else 0.0
 
     @property
+    def size_classes(self) -> tuple[float, ...]:
+        """The particles' diameters in units of d: SIZE_CLASSES equally numerous classes
+        d (1 + a (k − 2)), k = 0..4, with a = size_spread/√2 so that their number mean is d and their
+        relative standard deviation size_spread; (1.0,) for a monodisperse material."""
+        spread = self.values["material"]["size_spread"]
+        if not spread:
+            return (1.0,)
+        a = spread / math.sqrt(2.0)
+        half = (SIZE_CLASSES - 1) // 2
+        return tuple(1.0 + a * (k - half) for k in range(SIZE_CLASSES))
+
+    @property
+    def mean_particle_volume(self) -> float:
+        """The number mean of (diameter / d)³ over :attr:`size_classes`: the mean volume in π d³/6."""
+        return sum(x ** 3 for x in self.size_classes) / len(self.size_classes)
+
+    @property
+    def has_rolling_friction(self) -> bool:
+        """Whether any contact (particle pairs or particle-wall) resists rolling."""
+        return self["material.rolling_friction"] is not None or (
+            self["sidewalls.kind"] != "none" and self["sidewalls.rolling_friction"] is not None)
+
+    @property
+    def wall_rolling_friction(self) -> float:
+        """Particle-wall rolling friction: the sidewalls' own, else the material's, else 0."""
+        own = self["sidewalls.rolling_friction"]
+        if own is not None:
+            return own
+        return self["material.rolling_friction"] or 0.0
+
+    @property
     def wall_restitution(self) -> float:
         walls = self.values["sidewalls"]
         return walls["restitution"] if walls["restitution"] is not None else self.values["material"]["restitution"]
@@ -263,6 +304,9 @@ def _check_consistency(v: dict) -> None:
                          '(use kind="frictional")')
     if walls["kind"] == "none" and walls["restitution"] is not None:
         raise InputError('sidewalls.restitution is not allowed for sidewalls.kind="none" (no walls)')
+    if walls["kind"] != "frictional" and walls["rolling_friction"] is not None:
+        raise InputError(f'sidewalls.rolling_friction is not allowed for sidewalls.kind="{walls["kind"]}" '
+                         '(use kind="frictional": a wall without friction exerts no rolling torque)')
     geo = v["geometry"]
     if geo["depth"] is not None and geo["particles"] is not None:
         raise InputError("geometry: give at most one of geometry.depth and geometry.particles")

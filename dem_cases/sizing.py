@@ -40,7 +40,7 @@ def sizing_theory(scene) -> TheoryParameters:
 def size_pile(scene) -> PileSize:
     geo = scene.values["geometry"]
     area = geo["length"] * scene["sidewalls.gap"]  # in d²
-    per_depth = PILE_PACKING * area / (math.pi / 6.0)  # particles per d of depth
+    per_depth = PILE_PACKING * area / (math.pi / 6.0 * scene.mean_particle_volume)  # particles per d of depth
     if geo["particles"] is not None:
         return PileSize(geo["particles"] / per_depth, geo["particles"], "given", None)
     if geo["depth"] is not None:

@@ -35,7 +35,7 @@ from infra.files import directory_lock, write_text_atomic
 from infra.plotting import new_figure, save_figure
 from infra.records import Record
 
-from .render import CONTACT_MODEL, _materials, _num, soft_particles
+from .render import _materials, _num, contact_model, soft_particles
 from .run import liggghts_command
 from .thermo import failure_reason, liggghts_version
 from .timestep import hertz_time, stable_timestep
@@ -115,12 +115,11 @@ def render_collisions(scene: Scene) -> tuple[str, dict]:
              "communicate single vel yes", "units si",
              f"region box block {_num(-2 * d)} {_num(2 * d)} 0.0 {_num(length_y)} 0.0 {_num(6 * d)} units box",
              f"create_box {2 if has_walls else 1} box", f"neighbor {_num(0.25 * d)} bin", "neigh_modify delay 0",
-             *_materials(scene), f"pair_style gran {CONTACT_MODEL}"
-             + (" rolling_friction cdt" if mat["rolling_friction"] is not None else ""), "pair_coeff * *",
+             *_materials(scene), f"pair_style gran {contact_model(scene)}", "pair_coeff * *",
              f"timestep {_num(dt)}"]
     if has_walls:
         lines += ["# a sidewall (type 2) at z = 0 for the wall impacts",
-                  f"fix wall all wall/gran {CONTACT_MODEL} primitive type 2 zplane 0.0"]
+                  f"fix wall all wall/gran {contact_model(scene)} primitive type 2 zplane 0.0"]
     atoms, velocities, ids = [], [], []
     for k, (kind, speed, angle) in enumerate(impacts):
         y = SPACING * d * (k + 1)

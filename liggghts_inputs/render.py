@@ -50,7 +50,8 @@ def _num(x: float) -> str:
 
 def _prime_seed(seed: int, offset: int) -> int:
     """LIGGGHTS wants distinct seeds that are primes > 10000: the first prime above
-    10000 + 1000·seed + 100·offset (offsets 1, 2, 3 give three distinct primes per seed)."""
+    10000 + 1000·seed + 100·offset (offsets 1 to 9 give distinct primes per seed: 1–3 the insertion,
+    4–8 the size classes' templates)."""
     n = 10_000 + 1_000 * seed + 100 * offset
     while True:
         n += 1
@@ -115,13 +116,15 @@ def plan_run(scene: Scene) -> RunPlan:
     L, W = geo["length"] * d, walls["gap"] * d
     # Walls cut the usable width by a diameter (all_in keeps particles inside the region).
     usable_width = W - d if walls["kind"] != "none" else W
-    insert_height = pile.particles * units.particle_volume / (INSERTION_PACKING * L * usable_width)
+    insert_height = pile.particles * units.particle_volume * scene.mean_particle_volume / (
+        INSERTION_PACKING * L * usable_width)
     box_height = insert_height + 2.0 * d
     # The fastest contacts are the first impacts after falling through the insertion region.
     impact = math.sqrt(2.0 * STANDARD_GRAVITY * box_height)
     mat = scene.values["material"]
-    dt = stable_timestep(d, mat["density"], mat["youngs_modulus"], mat["poisson_ratio"], impact,
-                         num["timestep_fraction"])
+    # the smallest particles have the shortest collisions
+    dt = stable_timestep(d * min(scene.size_classes), mat["density"], mat["youngs_modulus"], mat["poisson_ratio"],
+                         impact, num["timestep_fraction"])
     steps_per_unit = units.scale("time") / dt["timestep"]
 
     def steps(t):
@@ -217,15 +220,19 @@ def _materials(scene: Scene) -> list[str]:
         f"fix m4 all property/global coefficientFriction peratomtypepair {n} "
         + pair_matrix(mat["friction"], scene.wall_friction),
     ]
-    if mat["rolling_friction"] is not None:
-        lines += ["# material.rolling_friction",
+    if scene.has_rolling_friction:
+        sources = [name for name in ("material.rolling_friction", "sidewalls.rolling_friction")
+                   if scene[name] is not None]
+        lines += ["# " + ", ".join(sources) + (" (0 where not given)" if len(sources) == 1 and has_walls else ""),
                   f"fix m5 all property/global coefficientRollingFriction peratomtypepair {n} "
-                  + pair_matrix(mat["rolling_friction"], mat["rolling_friction"])]
+                  + pair_matrix(mat["rolling_friction"] or 0.0, scene.wall_rolling_friction)]
     return lines
 
 
-def _contact_model(scene: Scene) -> str:
-    return CONTACT_MODEL + (" rolling_friction cdt" if scene["material.rolling_friction"] is not None else "")
+def contact_model(scene: Scene) -> str:
+    """The pair and wall contact model of ``scene``: Hertz–Mindlin, with CDT rolling friction when any
+    contact resists rolling."""
+    return CONTACT_MODEL + (" rolling_friction cdt" if scene.has_rolling_friction else "")
 
 
 def _pair_and_neighbours(scene: Scene, plan: RunPlan, exclude_base: bool) -> list[str]:
@@ -236,8 +243,8 @@ def _pair_and_neighbours(scene: Scene, plan: RunPlan, exclude_base: bool) -> lis
         "neigh_modify delay 0" + (" exclude group base base" if exclude_base else ""),
         *_materials(scene),
         "# the contact model (Hertz-Mindlin with tangential history)"
-        + (" with material.rolling_friction" if scene["material.rolling_friction"] is not None else ""),
-        f"pair_style gran {_contact_model(scene)}",
+        + (" with rolling friction" if scene.has_rolling_friction else ""),
+        f"pair_style gran {contact_model(scene)}",
         "pair_coeff * *",
         f"# numerics.timestep_fraction={_num(scene['numerics.timestep_fraction'])} of "
         f"min(Rayleigh {plan.timestep['rayleigh_time']:.4g} s, Hertz {plan.timestep['hertz_time']:.4g} s)",
@@ -253,8 +260,8 @@ def _sidewalls(scene: Scene, plan: RunPlan, store_force: bool) -> list[str]:
     suffix = " store_force yes" if store_force else ""
     return [
         f"# sidewalls.kind={scene['sidewalls.kind']}, sidewalls.gap" + (" (outputs.wall_forces: store the force)" if store_force else ""),
-        f"fix wall_lo all wall/gran {_contact_model(scene)} primitive type 2 zplane 0.0{suffix}",
-        f"fix wall_hi all wall/gran {_contact_model(scene)} primitive type 2 zplane {_num(W)}{suffix}",
+        f"fix wall_lo all wall/gran {contact_model(scene)} primitive type 2 zplane 0.0{suffix}",
+        f"fix wall_hi all wall/gran {contact_model(scene)} primitive type 2 zplane {_num(W)}{suffix}",
     ]
 
 
@@ -278,11 +285,32 @@ def _thermo(scene: Scene, plan: RunPlan, group: str, mean_velocity: bool) -> lis
     return lines
 
 
+def _particle_templates(scene: Scene, d: float, seed: int) -> list[str]:
+    """One particle template per size class of the scene, inserted in equal numbers."""
+    classes = scene.size_classes
+    density = _num(scene["material.density"])
+    if len(classes) == 1:
+        return ["# material.diameter, material.density, numerics.seed",
+                f"fix template all particletemplate/sphere {_prime_seed(seed, 1)} atom_type 1 density constant "
+                f"{density} radius constant {_num(0.5 * d)}",
+                f"fix distribution all particledistribution/discrete {_prime_seed(seed, 2)} 1 template 1.0"]
+    lines = [f"# material.diameter, material.size_spread={_num(scene['material.size_spread'])} ({len(classes)} equally "
+             "numerous sizes), material.density, numerics.seed"]
+    for k, x in enumerate(classes):
+        lines.append(f"fix template{k + 1} all particletemplate/sphere {_prime_seed(seed, 4 + k)} atom_type 1 "
+                     f"density constant {density} radius constant {_num(0.5 * d * x)}")
+    weights = " ".join(f"template{k + 1} {_num(1.0 / len(classes))}" for k in range(len(classes)))
+    lines.append(f"fix distribution all particledistribution/discrete/numberbased {_prime_seed(seed, 2)} "
+                 f"{len(classes)} {weights}")
+    return lines
+
+
 def render_prepare(scene: Scene, plan: RunPlan) -> str:
     d = plan.units.diameter
     L, H, W = plan.box
     has_walls = scene["sidewalls.kind"] != "none"
-    margin = 0.5 * d if has_walls else 0.0  # all_in: keep inserted spheres clear of the sidewalls
+    # all_in: keep inserted spheres clear of the sidewalls
+    margin = 0.5 * d * max(scene.size_classes) if has_walls else 0.0
     seed = scene["numerics.seed"]
     lines = _header(scene, plan, "preparation") + [
         f"region box block 0.0 {_num(L)} 0.0 {_num(H)} 0.0 {_num(W)} units box",
@@ -291,12 +319,9 @@ def render_prepare(scene: Scene, plan: RunPlan) -> str:
         "# settling under normal gravity",
         f"fix gravity all gravity {_num(STANDARD_GRAVITY)} vector 0.0 -1.0 0.0",
         "# the flat floor that holds the pile while it settles (the base is frozen on it)",
-        f"fix floor all wall/gran {_contact_model(scene)} primitive type 1 yplane 0.0",
+        f"fix floor all wall/gran {contact_model(scene)} primitive type 1 yplane 0.0",
         *_sidewalls(scene, plan, store_force=False),
-        "# material.diameter, material.density, numerics.seed",
-        f"fix template all particletemplate/sphere {_prime_seed(seed, 1)} atom_type 1 density constant "
-        f"{_num(scene['material.density'])} radius constant {_num(0.5 * d)}",
-        f"fix distribution all particledistribution/discrete {_prime_seed(seed, 2)} 1 template 1.0",
+        *_particle_templates(scene, d, seed),
         f"# geometry: {plan.pile.particles} particles ({plan.pile.source} depth {plan.pile.depth:.4g} d), "
         f"inserted at solid fraction {INSERTION_PACKING}",
         f"region insertion block 0.0 {_num(L)} {_num(0.5 * d)} {_num(H - 0.5 * d)} {_num(margin)} {_num(W - margin)} units box",

@@ -129,3 +129,36 @@ def test_collision_times_against_closed_forms():
     assert hertz_time(1e-3, 2500, 5e6, 0.45, 1.0) / hertz_time(1e-3, 2500, 5e6 * 32, 0.45, 1.0) == pytest.approx(4.0)
     with pytest.raises(ValueError, match="unstable"):
         stable_timestep(1e-3, 2500, 5e6, 0.45, 1.0, MAX_STABLE_FRACTION * 1.01)
+
+
+def test_rolling_friction_on_the_wall_contacts_only():
+    r = render(scene(sidewalls__rolling_friction=0.5))
+    for text in (r.prepare, r.flow):
+        # particle pairs 0, particle-wall 0.5
+        assert "coefficientRollingFriction peratomtypepair 2 0.0 0.5 0.5 0.0" in text
+        assert "wall/gran model hertz tangential history rolling_friction cdt primitive type 2" in text
+    both = render(scene(material__rolling_friction=0.1, sidewalls__rolling_friction=0.5))
+    assert "coefficientRollingFriction peratomtypepair 2 0.1 0.5 0.5 0.1" in both.flow
+    assert "coefficientRollingFriction peratomtypepair 2 0.1 0.1 0.1 0.1" in render(scene(material__rolling_friction=0.1)).flow
+
+
+def test_a_size_spread_inserts_five_equally_numerous_sizes_and_steps_for_the_smallest():
+    mono, poly = render(scene()), render(scene(material__size_spread=0.1))
+    radii = [float(x) for x in re.findall(r"particletemplate/sphere \d+ atom_type 1 density constant \S+ radius constant (\S+)",
+                                         poly.prepare)]
+    d = 1e-3
+    a = 0.1 / 2 ** 0.5
+    assert radii == pytest.approx([0.5 * d * (1 + a * k) for k in (-2, -1, 0, 1, 2)], rel=1e-12)
+    assert re.search(r"particledistribution/discrete/numberbased \d+ 5 template1 0.2 template2 0.2 template3 0.2 "
+                     r"template4 0.2 template5 0.2", poly.prepare)
+    # the Rayleigh and Hertz times scale with the diameter: the smallest class sets the timestep
+    assert poly.plan.timestep["timestep"] / mono.plan.timestep["timestep"] == pytest.approx(1 - 2 * a, rel=1e-9)
+    assert len(re.findall("particletemplate/sphere", mono.prepare)) == 1
+
+
+def test_timestep_fraction_is_honoured_for_the_smallest_class():
+    poly = render(scene(material__size_spread=0.2))
+    a = 0.2 / 2 ** 0.5
+    mat = poly.plan
+    smallest = rayleigh_time(1e-3 * (1 - 2 * a), 2500.0, 5e6, 0.45)
+    assert mat.timestep["timestep"] <= 0.15 * smallest * (1 + 1e-12)

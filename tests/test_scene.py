@@ -2,6 +2,7 @@
 import math
 import tomllib
 
+import numpy as np
 import pytest
 
 from dem_cases import builtin_scene_names, builtin_scene_text, get_scene, scene_from_mapping
@@ -74,6 +75,9 @@ def test_hash_changes_with_any_field():
     ({"geometry__depth": 20.0}, "give at most one of geometry.depth and geometry.particles"),
     ({"outputs__snapshots": False}, "outputs.contacts=true needs outputs.snapshots=true"),
     ({"material__density": float("nan")}, "material.density=nan is out of range"),
+    ({"material__size_spread": 0.3}, "material.size_spread=0.3 is out of range: allowed a number in [0, 0.3)"),
+    ({"sidewalls__kind": "frictionless", "sidewalls__friction": None, "sidewalls__rolling_friction": 0.5},
+     'sidewalls.rolling_friction is not allowed for sidewalls.kind="frictionless"'),
 ])
 def test_bad_scenes_give_one_line_naming_the_field(changes, message):
     with pytest.raises(InputError) as info:
@@ -138,3 +142,21 @@ def test_a_flow_stage_too_short_for_a_steady_state_is_refused():
         scene_from_mapping(data)
     data["numerics"]["steady_state"] = False
     assert scene_from_mapping(data)["numerics.flow_time"] == 30.0
+
+
+@pytest.mark.parametrize("spread", [0.05, 0.1, 0.25])
+def test_size_classes_have_mean_d_and_the_given_relative_spread(spread):
+    s = scene_from_mapping(with_(material__size_spread=spread))
+    x = np.array(s.size_classes)
+    assert x.size == 5 and x.mean() == pytest.approx(1.0, abs=1e-15)
+    assert x.std() == pytest.approx(spread, rel=1e-12)  # number-weighted, the classes equally numerous
+    assert s.mean_particle_volume == pytest.approx(np.mean(x ** 3), rel=1e-15)
+    assert scene_from_mapping(base()).size_classes == (1.0,) and scene_from_mapping(base()).mean_particle_volume == 1.0
+
+
+def test_a_polydisperse_pile_of_the_same_depth_has_fewer_particles_in_proportion_to_its_mean_volume():
+    mono = scene_from_mapping(with_(geometry__particles=None, geometry__depth=20.0))
+    poly = scene_from_mapping(with_(geometry__particles=None, geometry__depth=20.0,
+                                     material__size_spread=0.2))
+    ratio = size_pile(mono).particles / size_pile(poly).particles
+    assert ratio == pytest.approx(poly.mean_particle_volume, rel=2e-3)
