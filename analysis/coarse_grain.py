@@ -354,12 +354,13 @@ class CoarseGrainer:
 
     @staticmethod
     def accumulate_second_pass(kernel: Kernel, position, radius, velocity, mean_velocity,
-                               contacts=None, walls=None) -> dict:
+                               contacts=None, walls=None, fluctuation=None) -> dict:
         """Kinetic, contact (and wall) sums, (F, n_points) each, for F frames.
 
         mean_velocity (n_points, 3): the time-averaged u on the grid; contacts: dict of rows of all
         F frames, 'frame' (M,), 'y_i', 'y_j' (M,), 'branch' and 'force' (M, 3); walls: the forces
-        (F, N, 3) of the z = 0 and z = W walls on the particles."""
+        (F, N, 3) of the z = 0 and z = W walls on the particles; fluctuation (F, N, 3): v − u(y_i), when
+        the caller has it already (used by the smooth kernels; the compiled heaviside loop interpolates u itself)."""
         n, F = kernel.y.size, radius.shape[0]
         y = position[..., 1]
         out = CoarseGrainer._contact_sums(kernel, contacts, F)
@@ -374,7 +375,7 @@ class CoarseGrainer:
                 out.update(zip(WALL, sums[[6, 7, 4, 5]]))
             return out
         index, weight = kernel.volume_weights(y, radius)
-        v = velocity - interpolate(kernel, mean_velocity, y)
+        v = velocity - interpolate(kernel, mean_velocity, y) if fluctuation is None else fluctuation
         volume_weighted = [v[..., 0] * v[..., 0], v[..., 1] * v[..., 1], v[..., 2] * v[..., 2], v[..., 0] * v[..., 1]]
         names = list(PASS2[:4])
         if walls is not None:
@@ -514,7 +515,7 @@ class CoarseGrainer:
                 contacts.update(_partner_velocities(fr["id"], fluctuation, contacts))
             sums = self.accumulate_second_pass(
                 self._kernel, fr["position"], fr["radius"], fr["velocity"], mean_velocity, contacts=contacts,
-                walls=(fr["wall_force_lo"], fr["wall_force_hi"]) if self._has_walls else None)
+                walls=(fr["wall_force_lo"], fr["wall_force_hi"]) if self._has_walls else None, fluctuation=fluctuation)
             sums.update(self.accumulate_kinetic_flux(self._kernel, fr["position"], fr["radius"], fluctuation))
             if self._has_walls:
                 sums.update(self.accumulate_wall_contacts(self._kernel, fr["position"], fr["radius"], fr["velocity"],

@@ -159,16 +159,18 @@ def _comparisons(dem: dict, errors: dict, numbers: dict | None, band: dict) -> l
 
 
 def wall_law_study(results: CoarseGrainResults, e=None, e_mapping: str = DEFAULT_MAPPING,
-                   collisions=None, law_fit: WallLawFit | None = None, law_source: str = "") -> WallLawRecord:
+                   collisions=None, law_fit: WallLawFit | None = None, law_source: str = "",
+                   own_fit: WallLawFit | None = None) -> WallLawRecord:
     """The law fitted to ``results`` and the theory with the constant μ_w and with the law, against the DEM.
     ``law_fit`` (e.g. :func:`pooled_fit` of a campaign) gives the law's ξ₀ and n and their errors instead of
-    the case's own fit, named by ``law_source``; μ_max and K stay the case's own."""
+    the case's own fit, named by ``law_source``; μ_max and K stay the case's own. ``own_fit`` is
+    :func:`fit_wall_law` of ``results`` when the caller has made it already."""
     scene = results.meta.scene
     tan_theta, W = scene.tan_theta, scene["sidewalls.gap"]
     dem = measure(results.y, results.fields, tan_theta, W)
     errors = series_errors(results)
     inputs = theory_inputs(scene, dem, errors, e=e, e_mapping=e_mapping, collisions=collisions)
-    fit = fit_wall_law(results)
+    fit = own_fit if own_fit is not None else fit_wall_law(results)
     steady = steady_window(results).verdict
     missing = [k for k, v in inputs.items() if v.value is None]
     if missing or not fit.success:
@@ -278,8 +280,8 @@ def campaign_wall_law(campaign, root) -> CampaignWallLawRecord:
     if not pooled.success:
         raise InputError(f"campaign {campaign.name!r}: {pooled.message}{excluded_summary(excluded)}", field="cases")
     source = f"fitted to campaign {campaign.name} ({pooled.message})"
-    cases = {label: wall_law_study(results, e=e, law_fit=pooled, law_source=source)
-             for label, (results, _, e) in studied.items()}
+    cases = {label: wall_law_study(results, e=e, law_fit=pooled, law_source=source, own_fit=fit)
+             for label, (results, fit, e) in studied.items()}
     chi2 = {label: chi2_per_point(fit, pooled.xi_0, pooled.n) for label, (_, fit, _) in studied.items()}
     return CampaignWallLawRecord(campaign=campaign.name, pooled=pooled, cases=cases, chi2_per_dof=chi2,
                                  excluded=excluded)
