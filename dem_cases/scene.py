@@ -159,6 +159,10 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "target_stderr": _f(None, 0.0, 0.5, lo_open=True,
                             doc="with max_flow_time: continue until the relative standard error of the mean of the "
                                 "kinetic energy and of the mean velocity over the steady window is at most this"),
+        "min_steady_window": _f(None, MIN_STEADY_FLOW_TIME, 1e6, unit="(d/g)^1/2",
+                                doc="with max_flow_time: continue until the steady window is at least this long, so "
+                                    "that the slow observables (the bed, the wall friction) are averaged over it "
+                                    f"(absent: {MIN_STEADY_FLOW_TIME:g})"),
         "initial_state": Field("name", None,
                                doc="start the flow from this stored flowing pile (dem_cases/builtin/states) "
                                    "instead of a freshly settled one"),
@@ -337,6 +341,10 @@ def _check_consistency(v: dict) -> None:
         if not num["steady_state"]:
             raise InputError("numerics.max_flow_time needs numerics.steady_state=true: the flow continues until the "
                              "steady-state test passes")
+    if num["min_steady_window"] is not None and (num["max_flow_time"] is None
+                                                 or num["min_steady_window"] > num["max_flow_time"]):
+        raise InputError(f"numerics.min_steady_window={num['min_steady_window']!r} needs numerics.max_flow_time at "
+                         "least as long (the run continues in chunks until its steady window is this long)")
     if num["initial_state"] is not None:
         check_compatible(v, load_state(num["initial_state"]))
 

@@ -28,7 +28,8 @@ STATES_DIR = Path(__file__).parent / "builtin" / "states"
 MAY_DIFFER = {("name", "*"), ("outputs", "*"), ("material", "youngs_modulus"), ("numerics", "timestep_fraction"),
               ("numerics", "skin"), ("numerics", "seed"), ("numerics", "settle_time"), ("numerics", "flow_time"),
               ("numerics", "steady_state"), ("numerics", "steady_tolerance"), ("numerics", "thermo_interval"),
-              ("numerics", "initial_state"), ("numerics", "max_flow_time"), ("numerics", "target_stderr")}
+              ("numerics", "initial_state"), ("numerics", "max_flow_time"), ("numerics", "target_stderr"),
+              ("numerics", "min_steady_window")}
 
 
 @dataclass(frozen=True)

@@ -98,12 +98,13 @@ def relative_precision(time, series: dict, since: float) -> tuple[str, float]:
 
 
 def chunk_decision(time, series: dict, tolerance: float, target: float | None, flown: float, cap: float,
-                   min_chunk: float, chunks: int) -> ChunkDecision:
+                   min_chunk: float, chunks: int, min_window: float = MIN_WINDOW) -> ChunkDecision:
     """numerics.max_flow_time: after ``flown`` (d/g)^½ of flow in ``chunks`` chunks, stop when the flow is
-    steady (:func:`steady_state`) and, with a ``target``, the relative standard error of every series
-    over the steady window is at most it; else continue, unless less than ``min_chunk`` is left of the
-    ``cap``: then a flow that is not steady fails, and a steady one stops, short of its target."""
-    steady = steady_state(time, series, tolerance)
+    steady over a window of at least ``min_window`` (:func:`steady_state`; numerics.min_steady_window) and,
+    with a ``target``, the relative standard error of every series over the steady window is at most it;
+    else continue, unless less than ``min_chunk`` is left of the ``cap``: then a flow that is not steady
+    fails, and a steady one stops, short of its target."""
+    steady = steady_state(time, series, tolerance, min_window=min_window)
     worst, relative = relative_precision(time, series, steady.since) if steady.steady else (None, math.inf)
     flow = f"after {flown:.4g} (d/g)^1/2 of flow in {chunks} chunk(s)"
     at_cap = cap - flown < min_chunk

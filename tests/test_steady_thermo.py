@@ -139,3 +139,26 @@ def test_tables_of_consecutive_runs_join_with_each_step_once():
     np.testing.assert_array_equal(joined["KinEng"], [1.0, 2.0, 3.0, 4.0])
     empty = {"step": np.array([]), "x": np.array([])}
     assert join_on_step([empty, {"step": np.array([5.0]), "x": np.array([1.0])}], key="step")["x"].tolist() == [1.0]
+
+
+def test_a_chunked_run_continues_until_its_steady_window_is_as_long_as_the_scene_asks():
+    t = np.arange(0, 100, 0.5)
+    flat = {"kinetic_energy": noisy(t, np.ones(t.size), 6), "mean_velocity": noisy(t, np.full(t.size, 2.0), 7)}
+    assert chunk_decision(t, flat, STEADY_TOLERANCE, None, 100.0, 400.0, 0.5, 1, min_window=90.0).action == "stop"
+    longer = chunk_decision(t, flat, STEADY_TOLERANCE, None, 100.0, 400.0, 0.5, 1, min_window=150.0)
+    assert longer.action == "continue" and "shorter than the 150 (d/g)^1/2" in longer.reason
+    t2 = np.arange(0, 200, 0.5)
+    flat2 = {"kinetic_energy": noisy(t2, np.ones(t2.size), 6), "mean_velocity": noisy(t2, np.full(t2.size, 2.0), 7)}
+    done = chunk_decision(t2, flat2, STEADY_TOLERANCE, None, 200.0, 400.0, 0.5, 2, min_window=150.0)
+    assert done.action == "stop" and done.steady.since <= 50.0  # a window of at least 150 of the 200
+
+
+def test_a_steady_window_longer_than_the_cap_is_refused():
+    import tomllib
+
+    from dem_cases import builtin_scene_text, scene_from_mapping
+    from infra.errors import InputError
+    data = tomllib.loads(builtin_scene_text("default"))
+    data["numerics"]["min_steady_window"] = 500.0  # above max_flow_time = 400
+    with pytest.raises(InputError, match=r"^numerics.min_steady_window=500.0 needs numerics.max_flow_time"):
+        scene_from_mapping(data)
