@@ -10,7 +10,8 @@ standard error and its spread over bed definitions, μ_w from the standard error
 effective friction, e from the spread of the mappings that apply) by central differences: the
 prediction is solved again at x ± σ for each such input, and the band of a number f is
 √Σ_i ((f(x_i + σ_i) − f(x_i − σ_i))/2)², a linearisation. An input whose ± solves fail is named in
-``band_incomplete``.
+``band_incomplete``; where one side fails (e.g. α − σ below the stopping angle's α, where the theory has
+no full solution but no flow), the one-sided difference f(x_i ± σ_i) − f(x_i) stands in for it.
 """
 from __future__ import annotations
 
@@ -114,15 +115,18 @@ def _band(params: TheoryParameters, inputs: dict[str, Parameter], tan_theta: flo
                 numbers, solution = None, None
             ok = numbers is not None and solution == ("full" if full else "analytical")
             sides.append((numbers, _on(y, profiles) if y is not None and profiles else None) if ok else None)
+        # one side failed: the one-sided difference from the centre stands for σ f′ (both failed: nothing)
+        weight = 0.5
         if None in sides:
             incomplete.append(name)
             here = (central, _on(y, central_profiles) if y is not None else None)
+            weight = 1.0 if sides.count(None) == 1 else 0.0
             sides = [s if s is not None else here for s in sides]
         (plus, plus_p), (minus, minus_p) = sides
         for k in squares:
-            squares[k] += (0.5 * (plus[k] - minus[k])) ** 2
+            squares[k] += (weight * (plus[k] - minus[k])) ** 2
         if plus_p is not None and minus_p is not None:
             for k in profile_squares:
-                profile_squares[k] += np.nan_to_num(0.5 * (plus_p[k] - minus_p[k])) ** 2
+                profile_squares[k] += np.nan_to_num(weight * (plus_p[k] - minus_p[k])) ** 2
     return ({k: math.sqrt(v) for k, v in squares.items()}, {k: np.sqrt(v) for k, v in profile_squares.items()},
             incomplete)

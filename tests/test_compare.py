@@ -190,3 +190,15 @@ def test_alpha_uncertainty_covers_the_shear_rate_bed():
     report, _ = real()
     assert "du/dy = 0.01 of its largest value" in report.parameters["alpha"].source
     assert report.measured["alpha_bed_shear"].value is not None
+
+
+def test_a_band_whose_one_side_leaves_the_flowing_regime_takes_the_one_sided_difference():
+    from analysis.prediction import predict
+    # e = 0.9 at tan θ = 0.5, W = 10: alpha − 0.1 puts the stopping angle above tan θ (no flow), alpha + 0.1 flows
+    inputs = {"e": Parameter(0.9, "given"), "alpha": Parameter(0.1672, "given", 0.1), "c": Parameter(0.5, "given"),
+              "mu_w": Parameter(0.2233, "given")}
+    pred = predict(inputs, 0.5, 10.0)
+    assert pred.solution == "full" and pred.band_incomplete == ["alpha"]
+    shifted = predict({**inputs, "alpha": Parameter(0.2672, "given")}, 0.5, 10.0)
+    for k in ("holdup", "flow_rate"):  # the same solve from another guess: equal to the collocation's tolerance
+        assert pred.band[k] == pytest.approx(abs(shifted.numbers[k] - pred.numbers[k]), rel=2e-3)
