@@ -37,7 +37,7 @@ from liggghts_inputs.run import run_scene
 def make_runs(work: Path, flow_time: float, interval: float) -> dict:
     runs = {}
     for fmt in ("text", "binary"):
-        data = tomllib.loads(builtin_scene_text("default"))
+        data = tomllib.loads(builtin_scene_text("frictional"))
         data["numerics"].update(flow_time=flow_time, steady_state=False)
         data["outputs"].update(snapshot_start=0.0, snapshot_interval=interval, snapshot_format=fmt)
         record = run_scene(scene_from_mapping(data), work / "run", np_ranks=2, progress=False)

@@ -24,7 +24,7 @@ from liggghts_inputs.run import run_rendered
 
 
 def scene_with(flow_time: float, **outputs):
-    data = tomllib.loads(builtin_scene_text("default"))
+    data = tomllib.loads(builtin_scene_text("frictional"))
     data["numerics"].update(flow_time=flow_time, steady_state=False)
     data["outputs"].update(snapshot_start=0.0, **outputs)
     return scene_from_mapping(data)

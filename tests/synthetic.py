@@ -101,8 +101,8 @@ def campaign_directory(root, campaign_text: str, cases=None, drifting_label=None
     from liggghts_inputs.collisions import CollisionRecord
 
     data_dir = Path(__file__).parent / "data"
-    template = compare(read_profiles(data_dir / "default_profiles.h5"),
-                       collisions=CollisionRecord.read(data_dir / "default_collisions.json"))
+    template = compare(read_profiles(data_dir / "frictional_profiles.h5"),
+                       collisions=CollisionRecord.read(data_dir / "frictional_collisions.json"))
     campaign = campaign_from_mapping(tomllib.loads(campaign_text))
     root = Path(root)
     root.mkdir(parents=True)

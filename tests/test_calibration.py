@@ -21,7 +21,7 @@ GRID = [(6.0, 0.6), (6.0, 0.7), (10.0, 0.6), (10.0, 0.7)]
 #: the campaign of GRID's cases (the cases' order is GRID's)
 CAMPAIGN = """
 name = "synthetic"
-base = "default"
+base = "frictional"
 combine = "grid"
 drop = ["numerics.initial_state"]
 [[axes]]

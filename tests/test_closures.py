@@ -59,7 +59,7 @@ def table_one(y, e=E, c=C, singular=NU_SINGULAR, c_balance=None, viscosity_facto
 
 def results(noise=0.005, blocks=24, seed=1, **law):
     """Per-block copies of :func:`table_one` with relative Gaussian noise ``noise``."""
-    data = tomllib.loads(builtin_scene_text("default"))
+    data = tomllib.loads(builtin_scene_text("frictional"))
     data["numerics"].pop("initial_state")
     scene = scene_from_mapping(data)
     y = np.arange(0.025, 44.0, SPACING)
@@ -171,8 +171,8 @@ def test_the_energy_balance_shear_rate_closes_the_balance_with_its_correlation_l
 
 @functools.cache
 def real():
-    res = read_profiles(DATA / "default_profiles.h5")
-    collisions = CollisionRecord.read(DATA / "default_collisions.json")
+    res = read_profiles(DATA / "frictional_profiles.h5")
+    collisions = CollisionRecord.read(DATA / "frictional_collisions.json")
     from analysis.compare import mapped_restitution
     return closure_tests(res, mapped_restitution(res.meta.scene, "seed", collisions))
 
@@ -198,7 +198,7 @@ def run_cli(*args):
 
 
 def test_the_command_writes_the_closures_of_real_profiles_and_refuses_bad_input_in_one_line(tmp_path):
-    profiles, collisions = str(DATA / "default_profiles.h5"), str(DATA / "default_collisions.json")
+    profiles, collisions = str(DATA / "frictional_profiles.h5"), str(DATA / "frictional_collisions.json")
     out = run_cli("closures", profiles, "-o", str(tmp_path / "c"), "--collisions", collisions, "--json")
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout)["relations"]["viscosity"]["points"] == real().relations["viscosity"].points

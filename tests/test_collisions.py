@@ -58,8 +58,8 @@ def test_the_command_prints_the_summary(tmp_path):
 
 
 @pytest.mark.parametrize("name, e, spread", [
-    # frictionless: no tangential force, so beta0 = -1 and every mapping gives e = e_n exactly
-    ("frictionless", 0.9, 0.0),
+    # default, frictionless: no tangential force, so beta0 = -1 and every mapping gives e = e_n exactly
+    ("default", 0.9, 0.0),
     # glass: chosen so that the seed's mapping with the measured beta0 gives the paper's e = 0.6, and
     # Chialvo-Sundaresan's within 0.01 of it
     ("glass", 0.61, 0.005),
@@ -73,5 +73,5 @@ def test_the_built_in_materials_map_to_the_effective_restitution_their_scenes_st
     mapped = mapped_restitution(scene, "seed", record)
     assert mapped.value == pytest.approx(e, abs=0.005), mapped.source
     assert mapped.uncertainty <= spread, mapped.source
-    if name == "frictionless":
+    if name == "default":
         assert "beta0 = -1 for frictionless contacts" in mapped.source

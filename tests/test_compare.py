@@ -40,7 +40,7 @@ def built_to_agree():
 def theory_results(noise=0.01, blocks=40, seed=0, drift=0.0):
     """Profiles that are the full solution's (reference set, W = 57) above a static bed at y = BED, with
     Gaussian noise of relative size ``noise`` per block."""
-    data = tomllib.loads(builtin_scene_text("default"))
+    data = tomllib.loads(builtin_scene_text("frictional"))
     data["numerics"].pop("initial_state", None)  # another gap: not the stored pile's scene
     data["sidewalls"].update(gap=W, friction=MU_W)
     data["inclination"]["tan_theta"] = TAN
@@ -113,8 +113,8 @@ def test_a_wrong_restitution_disagrees_on_the_case_built_to_agree():
 @functools.cache
 def real(mu_w=None):
     """The comparison of the profiles of a real LIGGGHTS run of `default` (its stored verify output)."""
-    collisions = CollisionRecord.read(DATA / "default_collisions.json")
-    return compare(read_profiles(DATA / "default_profiles.h5"), mu_w=mu_w, collisions=collisions), collisions
+    collisions = CollisionRecord.read(DATA / "frictional_collisions.json")
+    return compare(read_profiles(DATA / "frictional_profiles.h5"), mu_w=mu_w, collisions=collisions), collisions
 
 
 def test_real_profiles_a_steady_window_inputs_from_their_sources_and_closed_balances():
@@ -202,3 +202,34 @@ def test_a_band_whose_one_side_leaves_the_flowing_regime_takes_the_one_sided_dif
     shifted = predict({**inputs, "alpha": Parameter(0.2672, "given")}, 0.5, 10.0)
     for k in ("holdup", "flow_rate"):  # the same solve from another guess: equal to the collocation's tolerance
         assert pred.band[k] == pytest.approx(abs(shifted.numbers[k] - pred.numbers[k]), rel=2e-3)
+
+
+@functools.cache
+def control(**given):
+    """The comparison of the real LIGGGHTS profiles of the `default` scene, the positive control
+    (frictionless spheres, its main job's verify output: tests/data/default_profiles.h5)."""
+    collisions = CollisionRecord.read(DATA / "default_collisions.json")
+    return compare(read_profiles(DATA / "default_profiles.h5"), collisions=collisions, **given)
+
+
+def test_the_positive_control_is_steady_and_agrees_on_holdup_flow_rate_and_depth_with_its_measured_inputs():
+    report = control()
+    assert report.steady_state.steady and all(abs(d.relative) <= 0.02 for d in report.steady_state.drift.values())
+    e = report.parameters["e"]
+    assert e.value == 0.9 and e.uncertainty == 0.0 and "beta0 = -1 for frictionless contacts" in e.source
+    assert report.theory.solution == "full"
+    for name in ("holdup", "flow_rate", "depth_paper", "depth_nu=0.1"):
+        assert report.comparison(name).verdict == "agree", name
+    assert abs(report.comparison("flow_rate").dem / report.comparison("flow_rate").theory - 1) < 0.05
+    assert {report.profile(name).verdict for name in ("velocity", "volume_fraction", "granular_temperature")} == {"agree"}
+    assert report.momentum_balance.verdict == "agree"
+
+
+def test_the_positive_control_disagrees_with_fully_mobilised_walls_and_with_a_wrong_restitution():
+    report = control()
+    # the theory's own assumption, μ_w = the particle-wall friction 0.3: the walls mobilise 0.22 of it
+    assert report.walls.effective_friction.verdict == "disagree"
+    assert report.comparison("flow_rate").verdict_scene == "disagree"
+    assert control(mu_w=0.3).comparison("flow_rate").verdict == "disagree"
+    wrong_e = control(e=0.6)
+    assert wrong_e.comparison("flow_rate").verdict == "disagree" and wrong_e.comparison("depth_paper").verdict == "disagree"

@@ -67,7 +67,7 @@ def tiny_disk(tmp_path):
 
 
 def test_a_full_disk_is_a_clear_error_and_leaves_nothing_half_written(tiny_disk):
-    result = cli("compare", str(DATA / "default_profiles.h5"), "-o", str(tiny_disk / "report"))
+    result = cli("compare", str(DATA / "frictional_profiles.h5"), "-o", str(tiny_disk / "report"))
     assert result.returncode == 1
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "no space left" in lines[0] and "Traceback" not in result.stderr
@@ -225,7 +225,7 @@ def test_a_kill_during_coarse_graining_or_report_writing_keeps_the_previous_resu
     assert cli("ingest", str(run), "-o", str(store)).returncode == 0
     target = tmp_path / ("profiles.h5" if stage == "coarse-grain" else "report")
     args = ([str(store), "-o", str(target)] if stage == "coarse-grain"
-            else [str(DATA / "default_profiles.h5"), "-o", str(target)])
+            else [str(DATA / "frictional_profiles.h5"), "-o", str(target)])
     assert cli(stage, *args).returncode == 0
     before = {p.name: p.read_bytes() for p in ([target] if target.is_file() else sorted(target.iterdir()))}
     for delay in (0.2, 0.6, 1.0):  # kill at several moments: whatever was being written, nothing old is damaged

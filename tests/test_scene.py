@@ -37,13 +37,13 @@ def test_builtin_scenes_include_smoke_and_default_and_all_load():
 
 def test_builtin_sizes():
     assert 100 <= size_pile(get_scene("smoke")).particles <= 200
-    default = get_scene("default")
+    default = get_scene("frictional")
     assert 8000 <= size_pile(default).particles <= 9000
     assert default["sidewalls.gap"] == 10.0
 
 
 def test_toml_round_trip_keeps_the_scene_and_its_hash():
-    scene = get_scene("default")
+    scene = get_scene("frictional")
     again = scene_from_mapping(tomllib.loads(scene.to_toml()))
     assert again == scene and again.scene_hash() == scene.scene_hash()
 
@@ -95,7 +95,7 @@ def test_scene_names_that_could_reach_liggghts_are_rejected(name):
 
 
 def test_depth_is_sized_from_the_theory_when_not_given():
-    scene = get_scene("default")
+    scene = get_scene("frictional")
     size = size_pile(scene)
     theory = sizing_theory(scene)
     assert theory.mu_w == pytest.approx(0.5 * 0.3)

@@ -54,7 +54,7 @@ def test_a_law_that_lets_the_slow_bed_slip_freely_holds_more_than_its_saturated_
 
 def synthetic(law: WallFrictionLaw, blocks=20, noise=0.01, seed=3):
     """Profiles whose wall friction τ_w/σ_w is law.mobilised(u/T^½) μ_max with noise, u and T given."""
-    data = tomllib.loads(builtin_scene_text("default"))
+    data = tomllib.loads(builtin_scene_text("frictional"))
     data["numerics"].pop("initial_state")
     scene = scene_from_mapping(data)
     y = np.arange(0.125, 40.0, 0.25)
@@ -89,7 +89,7 @@ def test_the_fit_recovers_the_law_the_profiles_were_built_with():
 
 @functools.cache
 def real():
-    return wall_law_study(read_profiles(DATA / "default_profiles.h5"), e=0.744)
+    return wall_law_study(read_profiles(DATA / "frictional_profiles.h5"), e=0.744)
 
 
 def test_real_profiles_give_a_law_and_both_theories_against_the_dem(tmp_path):
@@ -109,7 +109,7 @@ def test_the_command_writes_the_study_and_refuses_bad_input_in_one_line(tmp_path
     import json
     import subprocess
     import sys
-    profiles = str(DATA / "default_profiles.h5")
+    profiles = str(DATA / "frictional_profiles.h5")
     out = subprocess.run([sys.executable, "-m", "app", "wall-law", profiles, "-o", str(tmp_path / "w"), "--e", "0.744",
                           "--json"], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
@@ -149,12 +149,12 @@ def test_the_campaign_command_pools_its_cases_and_feeds_the_one_law_to_each_case
     import shutil
     import subprocess
     import sys
-    text = 'name = "pool"\nbase = "default"\ndrop = ["numerics.initial_state"]\n' \
+    text = 'name = "pool"\nbase = "frictional"\ndrop = ["numerics.initial_state"]\n' \
            '[[axes]]\nfield = "sidewalls.gap"\nvalues = [9.0, 10.0, 11.0]\n'
     root = campaign_directory(tmp_path / "c", text, drifting_label="gap-11")
     from dem_cases.campaign import campaign_from_mapping
     for case in campaign_from_mapping(tomllib.loads(text)).cases[:2]:  # gap-11: no profiles, a drifting window
-        shutil.copy(DATA / "default_profiles.h5", root / case.directory / "profiles.h5")
+        shutil.copy(DATA / "frictional_profiles.h5", root / case.directory / "profiles.h5")
     out = subprocess.run([sys.executable, "-m", "app", "campaign", "wall-law", str(root)], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     record = CampaignWallLawRecord.read(root / "campaign_wall_law.json")
