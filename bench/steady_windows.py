@@ -1,6 +1,6 @@
 """Does a long run stay steady? The trend test of every window of a completed run's snapshots.
 
-Run: .venv/bin/python bench/steady_windows.py RUN_DIR --window 100 [--out DIR] [--thermo]
+Run: .venv/bin/python bench/steady_windows.py RUN_DIR --window 100 [--start T] [--out DIR] [--thermo]
 
 With ``--thermo`` (a run without snapshots) the windows are judged on the run's thermo series instead
 (the kinetic energy and the mean downslope velocity of the flowing particles, every chunk's log).
@@ -46,6 +46,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir")
     parser.add_argument("--window", type=float, default=100.0, help="window length, (d/g)^1/2")
+    parser.add_argument("--start", type=float, default=0.0,
+                        help="start of the first window, (d/g)^1/2 (e.g. where the run's steady window began)")
     parser.add_argument("--out", default=None, help="where the particle store goes (default: a temporary directory)")
     parser.add_argument("--thermo", action="store_true", help="judge the thermo series (a run without snapshots)")
     args = parser.parse_args()
@@ -58,11 +60,11 @@ def main() -> None:
         if not store_path.exists():
             ingest_run(args.run_dir, store_path)
         with ParticleStore(store_path) as store:
-            series = CoarseGrainer(store, t_start=0.0).run().results.series
+            series = CoarseGrainer(store, t_start=args.start).run().results.series
         observables = STEADY_OBSERVABLES
     t = series["time"]
     rows = []
-    start = t[0]
+    start = max(float(t[0]), args.start)
     while start + args.window <= t[-1] + 1e-9:
         sel = (t >= start - 1e-9) & (t <= start + args.window + 1e-9)
         tested = {k: series[k][sel] for k in observables if k in series and np.all(np.isfinite(series[k][sel]))}
