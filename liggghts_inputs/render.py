@@ -221,9 +221,11 @@ def _materials(scene: Scene) -> list[str]:
         + pair_matrix(mat["friction"], scene.wall_friction),
     ]
     if scene.has_rolling_friction:
-        sources = [name for name in ("material.rolling_friction", "sidewalls.rolling_friction")
-                   if scene[name] is not None]
-        lines += ["# " + ", ".join(sources) + (" (0 where not given)" if len(sources) == 1 and has_walls else ""),
+        own, wall = mat["rolling_friction"] is not None, scene["sidewalls.rolling_friction"] is not None
+        note = ("material.rolling_friction, sidewalls.rolling_friction" if own and wall
+                else "sidewalls.rolling_friction (the wall contacts only; particle pairs 0)" if wall
+                else "material.rolling_friction" + (" (the walls too)" if has_walls else ""))
+        lines += ["# " + note,
                   f"fix m5 all property/global coefficientRollingFriction peratomtypepair {n} "
                   + pair_matrix(mat["rolling_friction"] or 0.0, scene.wall_rolling_friction)]
     return lines
