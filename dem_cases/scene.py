@@ -228,9 +228,9 @@ class Scene:
 
     @property
     def has_rolling_friction(self) -> bool:
-        """Whether any contact (particle pairs or particle-wall) resists rolling."""
-        return self["material.rolling_friction"] is not None or (
-            self["sidewalls.kind"] != "none" and self["sidewalls.rolling_friction"] is not None)
+        """Whether any contact (particle pairs or particle-wall) resists rolling (sidewalls.rolling_friction
+        is refused for walls without friction, so its presence means frictional walls)."""
+        return self["material.rolling_friction"] is not None or self["sidewalls.rolling_friction"] is not None
 
     @property
     def wall_rolling_friction(self) -> float:
