@@ -7,6 +7,7 @@ import numpy as np
 
 from infra.files import write_text_atomic
 from infra.plotting import new_figure, save_figure
+from liggghts_inputs.steady import GROSS_DRIFT
 
 from .closures import markdown_lines as closure_lines
 from .records import ClosuresRecord, ComparisonReport, WallLawRecord
@@ -25,8 +26,12 @@ def _steady_lines(steady) -> list[str]:
     """The report's first lines: is the averaging window steady, and how much did each observable drift."""
     head = ("**Steady**: " if steady.steady else "**Not steady: no verdict.** ") + steady.message + "."
     drifts = ", ".join(f"{name} {100 * d.relative:+.2f} ± {_fmt(None if d.stderr is None else 100 * d.stderr, 2)} %"
+                       + ("" if d.detectable is None else f" (detectable {_fmt(100 * d.detectable, 2)} %)")
                        for name, d in steady.drift.items())
-    return [head, "", f"Drift across the window (tolerance {100 * steady.criterion['tolerance']:g} %): {drifts}."]
+    return [head, "", f"Drift across the window (tolerance {100 * steady.criterion['tolerance']:g} %; a drift is "
+                      f"called real beyond the tolerance and t·σ at {100 * steady.criterion['confidence']:g} % "
+                      f"family-wise, or beyond {GROSS_DRIFT:g}× the tolerance; detectable: the smallest drift this "
+                      f"window would have caught): {drifts}."]
 
 
 def _headlines(report: ComparisonReport) -> list[str]:

@@ -127,11 +127,17 @@ class Drift:
     dof: int
     block_size: int
 
+    def threshold(self, confidence: float) -> float:
+        """t·σ: the smallest |drift| that differs from zero at ``confidence`` (two-sided Student t)."""
+        if self.stderr == 0.0 or not math.isfinite(self.stderr):
+            return self.stderr
+        return float(student_t.ppf(0.5 + confidence / 2, max(self.dof, 1)) * self.stderr)
+
     def significant(self, confidence: float) -> bool:
-        """Whether the drift differs from zero at ``confidence`` (two-sided Student t)."""
+        """Whether the drift differs from zero at ``confidence``."""
         if self.stderr == 0.0:
             return self.relative != 0.0
-        return abs(self.relative) > student_t.ppf(0.5 + confidence / 2, max(self.dof, 1)) * self.stderr
+        return abs(self.relative) > self.threshold(confidence)
 
 
 def relative_drift(time, series, min_blocks: int = MIN_BLOCKS) -> Drift:

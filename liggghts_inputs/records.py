@@ -31,11 +31,14 @@ class StageRecord(Record):
 @dataclass(frozen=True)
 class DriftRecord(Record):
     """The relative drift of one observable across a window, its standard error and degrees of freedom
-    (:class:`infra.timeseries.Drift`)."""
+    (:class:`infra.timeseries.Drift`), and ``detectable``, the smallest |drift| the trend test would have
+    called drifting in this window (the tolerance, or t·σ where the noise is larger, at most the gross
+    limit: :mod:`liggghts_inputs.steady`)."""
 
     relative: float
     stderr: float | None
     dof: int
+    detectable: float | None = None
 
 
 @dataclass(frozen=True)

@@ -1,13 +1,30 @@
 """Is the flow steady? Trend tests on the observables a verdict uses.
 
-A window is steady when, for every observable, the relative drift across it (least-squares slope ×
-window length / |mean|, :func:`infra.timeseries.relative_drift`) is within ``tolerance`` (the scene's
-``numerics.steady_tolerance``, 2 % by default) *and* not significant: |drift| ≤ t·σ at the family-wise
-``CONFIDENCE`` (95 %, Bonferroni over the observables, so that a steady flow tested on six observables is
-still called drifting only 5 % of the time). The run stage tests the thermo series (kinetic energy,
-mean downslope velocity of the flowing particles) on windows [t₀, end] with t₀ on a grid of ``WINDOW``
-and at least ``MIN_WINDOW`` long, and reports the earliest t₀ that passes; the analysis tests the
-averaging window itself on the observables of the verdict (:mod:`analysis.compare`).
+For every observable the relative drift across the window (least-squares slope × window length / |mean|,
+:func:`infra.timeseries.relative_drift`) is tested. A window is *drifting* when some observable's drift
+is both beyond ``tolerance`` (the scene's ``numerics.steady_tolerance``, 2 % by default: the drift that
+matters) and beyond its noise (|drift| > t·σ at the family-wise ``CONFIDENCE``, Bonferroni over the
+observables: a drift that is real), or when a drift is beyond ``GROSS_DRIFT`` tolerances whatever its noise
+(a window across which an observable changes by more than 8 % does not stand for a steady state, and a
+transient that ends inside the window — a ramp, then a plateau — inflates its own error); it is *steady*
+otherwise, and each drift carries ``detectable``, min(max(tolerance, t·σ), GROSS_DRIFT·tolerance), the
+smallest drift this window would have caught, which the message reports where the noise makes it larger
+than the tolerance. A window without an error for some drift (fewer than 3 blocks)
+cannot be judged and is drifting.
+
+Why both, and why 99 %: the false-alarm rate of a stationary flow must be known. With the tolerance alone
+a window whose drift error is comparable to the tolerance (the positive control's 290-windows: σ of 1–2 %)
+fails by chance most of the time (99 % of stationary AR(1) windows like the main job's, six observables);
+with significance at a nominal 95 % it still fails 12 % of them, because a drift error read from 10–30
+blocks is too often low. At a nominal 99 %, with the gross limit, the rate measured on such windows is
+0–5 % where the drift errors are at most the tolerance and 9 % where they reach twice it
+(``tests/test_steady_thermo.py``), so a stationary flow is called drifting about 5 % of the time, while a
+drift of 4× the tolerance that its noise resolves is always caught.
+
+The run stage tests the thermo series (kinetic energy, mean downslope velocity of the flowing particles)
+on windows [t₀, end] with t₀ on a grid of ``WINDOW`` and at least ``MIN_WINDOW`` long, and reports the
+earliest t₀ that passes; the analysis tests the averaging window itself on the observables of the verdict
+(:mod:`analysis.compare`).
 """
 from __future__ import annotations
 
@@ -22,7 +39,12 @@ from infra.timeseries import blocked_stderr, relative_drift
 from .records import DriftRecord, SteadyState
 
 STEADY_TOLERANCE = SCHEMA["numerics"]["steady_tolerance"].default
-CONFIDENCE = 0.95
+#: family-wise confidence of the trend test: a stationary flow is called drifting ≲ 5 % of the time (above)
+CONFIDENCE = 0.99
+#: the false-alarm rate that CONFIDENCE and GROSS_DRIFT give a stationary flow (measured in the tests)
+FALSE_ALARM_RATE = 0.05
+#: a drift beyond this many tolerances is drifting whatever its noise (above)
+GROSS_DRIFT = 4.0
 #: candidate starts of the steady window, every WINDOW (d/g)^½ of the flow stage
 WINDOW = 10.0
 #: the shortest window a steady state is judged on, (d/g)^½ (the scene's shortest steady flow stage)
@@ -35,19 +57,30 @@ def window_state(time, series: dict, tolerance: float = STEADY_TOLERANCE,
     time = np.asarray(time, dtype=float)
     drifts = {name: relative_drift(time, np.asarray(x, dtype=float)) for name, x in series.items()}
     per_test = 1.0 - (1.0 - confidence) / max(len(drifts), 1)
-    failing = [name for name, d in drifts.items() if abs(d.relative) > tolerance or d.significant(per_test)]
+    detectable = {name: min(max(tolerance, d.threshold(per_test)), GROSS_DRIFT * tolerance) for name, d in drifts.items()}
+    failing = [name for name, d in drifts.items()
+               if not math.isfinite(d.stderr) or abs(d.relative) > GROSS_DRIFT * tolerance
+               or (abs(d.relative) > tolerance and d.significant(per_test))]
     criterion = {"tolerance": tolerance, "confidence": confidence, "per_observable_confidence": per_test,
                  "window": [float(time[0]), float(time[-1])], "unit": "(d/g)^1/2"}
-    record = {name: DriftRecord(relative=d.relative, stderr=d.stderr, dof=d.dof) for name, d in drifts.items()}
+    record = {name: DriftRecord(relative=d.relative, stderr=d.stderr, dof=d.dof, detectable=detectable[name])
+              for name, d in drifts.items()}
+    span = f"t = {time[0]:g}..{time[-1]:g} (d/g)^1/2"
     if failing:
         worst = max(failing, key=lambda n: abs(drifts[n].relative))
         d = drifts[worst]
+        if not math.isfinite(d.stderr):
+            why = f"{worst} has too few blocks across {span} for its drift to have an error"
+        else:
+            why = f"{worst} changes by {100 * d.relative:+.1f} ± {100 * d.stderr:.1f} % across {span}"
         return SteadyState(steady=False, since=None, verdict="drifting", drift=record, criterion=criterion,
-                           message=f"drifting: {worst} changes by {100 * d.relative:+.1f} ± {100 * d.stderr:.1f} % "
-                                   f"across t = {time[0]:g}..{time[-1]:g} (d/g)^1/2 (allowed {100 * tolerance:g} %)")
+                           message=f"drifting: {why} (allowed {100 * tolerance:g} %, or within its noise)")
+    coarsest = max(detectable, key=detectable.get)
+    resolution = "" if detectable[coarsest] <= tolerance else \
+        f"; {coarsest}'s noise hides drifts up to {100 * detectable[coarsest]:.1f} %"
     return SteadyState(steady=True, since=float(time[0]), verdict="steady", drift=record, criterion=criterion,
-                       message=f"steady from t = {time[0]:g} (d/g)^1/2 (every drift within {100 * tolerance:g} % "
-                               "and within its noise)")
+                       message=f"steady from t = {time[0]:g} (d/g)^1/2 (no drift beyond {100 * tolerance:g} % "
+                               f"and its noise{resolution})")
 
 
 def steady_state(time, series: dict, tolerance: float = STEADY_TOLERANCE, confidence: float = CONFIDENCE,

@@ -4,8 +4,18 @@ import re
 
 import numpy as np
 import pytest
+from scipy.stats import t as student_t
 
-from liggghts_inputs.steady import STEADY_TOLERANCE, chunk_decision, relative_precision, steady_state, window_state
+from liggghts_inputs.steady import (
+    CONFIDENCE,
+    FALSE_ALARM_RATE,
+    GROSS_DRIFT,
+    STEADY_TOLERANCE,
+    chunk_decision,
+    relative_precision,
+    steady_state,
+    window_state,
+)
 from liggghts_inputs.thermo import failure_reason, liggghts_version, thermo_table
 
 
@@ -16,14 +26,16 @@ def noisy(t, level, seed, relative=0.01, phi=0.8):
     return level * (1 + relative * e)
 
 
-def test_ramp_then_plateau_is_steady_from_the_end_of_the_ramp():
+def test_ramp_then_plateau_is_steady_from_near_the_end_of_the_ramp_with_a_mean_that_is_the_plateaus():
     t = np.arange(0, 300, 0.5)
     ke = noisy(t, np.where(t < 60, 0.2 + t / 75, 1.0), 1)
     vx = noisy(t, np.where(t < 60, 0.02 * t + 0.1, 1.3), 2)
     state = steady_state(t, {"kinetic_energy": ke, "mean_velocity": vx})
-    assert state.steady and state.verdict == "steady" and 60.0 <= state.since <= 80.0
+    # the ramp's last 20 inside the window bias its mean by 1 %, less than the 2 % a drift may have
+    assert state.steady and state.verdict == "steady" and 40.0 <= state.since <= 80.0
+    assert np.mean(np.where(t < 60, 0.2 + t / 75, 1.0)[t >= state.since]) == pytest.approx(1.0, abs=0.011)
     assert set(state.drift) == {"kinetic_energy", "mean_velocity"}
-    assert all(abs(d.relative) <= STEADY_TOLERANCE for d in state.drift.values())
+    assert all(abs(d.relative) <= d.detectable for d in state.drift.values())
 
 
 def test_a_flow_that_keeps_accelerating_is_drifting():
@@ -45,11 +57,51 @@ def test_a_planted_slow_drift_within_the_window_is_caught():
     assert flat.steady and abs(flat.drift["flow_rate"].relative) < STEADY_TOLERANCE
 
 
-def test_a_small_but_resolved_drift_is_drifting_and_a_tighter_tolerance_is_respected():
+def test_a_resolved_drift_is_drifting_only_beyond_the_tolerance():
     t = np.arange(0, 2000, 0.5)
-    x = noisy(t, 1 + 0.015 * t / t[-1], 5, relative=0.002)  # 1.5 %: below 2 %, but far beyond its noise
-    assert not window_state(t, {"x": x}).steady
-    assert window_state(t, {"x": noisy(t, np.ones(t.size), 5, relative=0.002)}, tolerance=0.001).steady
+    small = noisy(t, 1 + 0.015 * t / t[-1], 5, relative=0.002)  # 1.5 %: far beyond its noise, within 2 %
+    state = window_state(t, {"x": small})
+    assert state.steady and state.drift["x"].relative == pytest.approx(0.015, abs=0.003)
+    assert not window_state(t, {"x": small}, tolerance=0.01).steady  # a tighter tolerance is respected
+    large = noisy(t, 1 + 0.03 * t / t[-1], 5, relative=0.002)
+    assert not window_state(t, {"x": large}).steady
+
+
+def test_a_large_but_unresolved_drift_is_not_called_drifting_and_says_how_large_a_drift_would_have_been():
+    # 5 % planted across the window against AR(1) noise of 10 %: beyond the tolerance, not beyond the noise
+    t = np.arange(0, 300, 0.5)
+    state = window_state(t, {"x": noisy(t, 1 + 0.05 * t / t[-1], 12, relative=0.1)})
+    d = state.drift["x"]
+    assert state.steady and abs(d.relative) > STEADY_TOLERANCE
+    t_sigma = student_t.ppf(1 - (1 - CONFIDENCE) / 2, d.dof) * d.stderr
+    assert d.detectable == pytest.approx(min(max(STEADY_TOLERANCE, t_sigma), GROSS_DRIFT * STEADY_TOLERANCE))
+    assert d.detectable > abs(d.relative) and f"{100 * d.detectable:.1f} %" in state.message
+
+
+def _family(seed, n, phi, relative, drift=0.0, observables=6):
+    t = np.arange(n) * 0.5
+    rng = np.random.default_rng(seed)
+    return t, {f"x{k}": noisy(t, 1 + drift * t / t[-1], int(rng.integers(2 ** 31)), relative, phi)
+               for k in range(observables)}
+
+
+@pytest.mark.parametrize("n, phi, relative", [(580, 0.9, 0.03), (580, 0.9, 0.01), (2000, 0.9, 0.05), (200, 0.8, 0.02)])
+def test_a_stationary_flow_is_called_drifting_at_most_at_the_stated_rate(n, phi, relative):
+    # six stationary AR(1) observables, windows shaped like the main job's (580 snapshots, correlation time
+    # about 10 of them, drift errors of 0.4-2.4 % at the first): the family-wise false-alarm rate over 200
+    # windows is within 3 binomial standard errors of FALSE_ALARM_RATE (with the tolerance alone it is 99 %
+    # at 5 % noise)
+    windows = 200
+    alarms = sum(not window_state(*_family(seed, n, phi, relative)).steady for seed in range(windows))
+    bound = FALSE_ALARM_RATE
+    assert alarms / windows <= bound + 3 * math.sqrt(bound * (1 - bound) / windows)
+
+
+def test_a_drift_of_four_times_the_tolerance_is_caught_in_nearly_every_window():
+    # the same windows with +8 % planted in every observable, noise 1 %: the drift's error is about 0.4 %
+    windows = 50
+    caught = sum(not window_state(*_family(seed, 580, 0.9, 0.01, drift=0.08)).steady for seed in range(windows))
+    assert caught == windows
 
 
 def test_too_short_a_run_is_not_called_steady():
