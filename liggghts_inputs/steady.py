@@ -22,8 +22,9 @@ blocks is too often low. At a nominal 99 %, with the gross limit, the rate measu
 drift of 4× the tolerance that its noise resolves is always caught.
 
 The run stage tests the thermo series (kinetic energy, mean downslope velocity of the flowing particles)
-on windows [t₀, end] with t₀ on a grid of ``WINDOW`` and at least ``MIN_WINDOW`` long, and reports the
-earliest t₀ that passes; the analysis tests the averaging window itself on the observables of the verdict
+on windows [t₀, end] with t₀ on a grid of ``WINDOW`` and at least ``MIN_WINDOW`` long, and reports the t₀
+whose window holds the most effectively independent values among those that pass (:func:`steady_state`:
+the earliest passing t₀ would keep the end of a transient that the lenient test lets through); the analysis tests the averaging window itself on the observables of the verdict
 (:mod:`analysis.compare`).
 """
 from __future__ import annotations
@@ -83,11 +84,27 @@ def window_state(time, series: dict, tolerance: float = STEADY_TOLERANCE,
                                f"and its noise{resolution})")
 
 
+def effective_samples(series: dict) -> float:
+    """The number of effectively independent values in the least informative of ``series`` (name → (n,)):
+    var(x) / SE², SE the blocked standard error of the mean (Chodera, J. Chem. Theory Comput. 12, 1799,
+    2016: N_eff = n / g, g the statistical inefficiency)."""
+    counts = []
+    for x in series.values():
+        error = blocked_stderr(x)
+        variance = float(np.var(x, ddof=1)) if x.size > 1 else 0.0
+        counts.append(float(x.size) if error.stderr == 0.0 or variance == 0.0 else
+                      0.0 if not math.isfinite(error.stderr) else variance / error.stderr ** 2)
+    return min(counts) if counts else 0.0
+
+
 def steady_state(time, series: dict, tolerance: float = STEADY_TOLERANCE, confidence: float = CONFIDENCE,
                  window: float = WINDOW, min_window: float = MIN_WINDOW) -> SteadyState:
-    """The earliest t₀ (on a grid of ``window``) from which [t₀, end] passes :func:`window_state`;
-    if none does, the drifting state of the last window tried (or of the whole series when it is shorter
-    than ``min_window``)."""
+    """The steady window [t₀, end]: among the starts t₀ on a grid of ``window`` that leave at least
+    ``min_window``, the one whose window holds the most effectively independent values
+    (:func:`effective_samples`: a transient kept in the window inflates the statistical inefficiency more than
+    its length adds, so it is cut where it ends, and the mean is then the most precise the run allows) that
+    passes :func:`window_state`, trying the starts in order of that number; if none passes, the drifting
+    state of the most informative window (or of the whole series when it is shorter than ``min_window``)."""
     time = np.asarray(time, dtype=float)
     series = {name: np.asarray(x, dtype=float) for name, x in series.items()}
     if time.size < 4 or time[-1] - time[0] < min_window:
@@ -97,15 +114,20 @@ def steady_state(time, series: dict, tolerance: float = STEADY_TOLERANCE, confid
         return SteadyState(steady=False, since=None, verdict="drifting", drift=state.drift if state else {},
                            criterion={"tolerance": tolerance, "confidence": confidence, "min_window": min_window},
                            message=message)
-    state = None
-    start = time[0]
-    while time[-1] - start >= min_window - 1e-9:
-        keep = time >= start - 1e-9
+    starts = time[0] + window * np.arange(int((time[-1] - time[0] - min_window + 1e-9) // window) + 1)
+    windows = [time >= start - 1e-9 for start in starts]
+    information = [effective_samples({n: x[keep] for n, x in series.items()}) for keep in windows]
+    first = None
+    for k in sorted(range(len(starts)), key=lambda k: (-information[k], k)):
+        keep = windows[k]
         state = window_state(time[keep], {n: x[keep] for n, x in series.items()}, tolerance, confidence)
+        first = first or state
         if state.steady:
             break
-        start += window
-    criterion = {**state.criterion, "window_grid": window, "min_window": min_window}
+    else:
+        state = first
+    criterion = {**state.criterion, "window_grid": window, "min_window": min_window,
+                 "start": "most effectively independent values"}
     return state.replace(criterion=criterion)
 
 

@@ -12,6 +12,7 @@ from liggghts_inputs.steady import (
     GROSS_DRIFT,
     STEADY_TOLERANCE,
     chunk_decision,
+    effective_samples,
     relative_precision,
     steady_state,
     window_state,
@@ -26,14 +27,14 @@ def noisy(t, level, seed, relative=0.01, phi=0.8):
     return level * (1 + relative * e)
 
 
-def test_ramp_then_plateau_is_steady_from_near_the_end_of_the_ramp_with_a_mean_that_is_the_plateaus():
+def test_ramp_then_plateau_is_steady_from_the_end_of_the_ramp():
     t = np.arange(0, 300, 0.5)
     ke = noisy(t, np.where(t < 60, 0.2 + t / 75, 1.0), 1)
     vx = noisy(t, np.where(t < 60, 0.02 * t + 0.1, 1.3), 2)
     state = steady_state(t, {"kinetic_energy": ke, "mean_velocity": vx})
-    # the ramp's last 20 inside the window bias its mean by 1 %, less than the 2 % a drift may have
-    assert state.steady and state.verdict == "steady" and 40.0 <= state.since <= 80.0
-    assert np.mean(np.where(t < 60, 0.2 + t / 75, 1.0)[t >= state.since]) == pytest.approx(1.0, abs=0.011)
+    # the window with the most effectively independent values starts where the ramp ends
+    assert state.steady and state.verdict == "steady" and 60.0 <= state.since <= 80.0
+    assert np.mean(np.where(t < 60, 0.2 + t / 75, 1.0)[t >= state.since]) == 1.0
     assert set(state.drift) == {"kinetic_energy", "mean_velocity"}
     assert all(abs(d.relative) <= d.detectable for d in state.drift.values())
 
@@ -214,3 +215,15 @@ def test_a_steady_window_longer_than_the_cap_is_refused():
     data["numerics"]["min_steady_window"] = 500.0  # above max_flow_time = 400
     with pytest.raises(InputError, match=r"^numerics.min_steady_window=500.0 needs numerics.max_flow_time"):
         scene_from_mapping(data)
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.8])
+def test_effective_samples_of_ar1_noise_are_its_length_over_its_statistical_inefficiency(phi):
+    # on average over 20 series (one blocked error read on about 10 blocks is itself uncertain by ~25 %), within
+    # 20 %: the plateau is read a little early, so the blocked error is low by ~7 % and N_eff high by ~15 %
+    t = np.arange(0, 2000, 0.5)
+    counts = [effective_samples({"x": (x := noisy(t, np.ones(t.size), seed, phi=phi)), "wider": 1 + 2 * (x - 1)})
+              for seed in range(20)]
+    expected = t.size * (1 - phi) / (1 + phi)  # g = (1 + φ)/(1 − φ) for AR(1)
+    assert np.mean(counts) == pytest.approx(expected, rel=0.2)
+    assert effective_samples({"x": x, "constant": np.ones(t.size)}) == effective_samples({"x": x})
