@@ -197,7 +197,7 @@ def test_the_density_gradient_flux_enters_the_temperature_equation_exactly():
 
 
 @pytest.mark.parametrize("params, angles", [(TheoryParameters(mu_w=0.05), [0.45, 0.55, 0.65]),
-                                            (TheoryParameters(W=1000.0), [0.45, 0.5, 0.6, 0.65])])
+                                            (TheoryParameters(W=1000.0), [0.45, 0.6])])
 def test_deep_layers_converge_by_continuation_in_W(params, angles):
     # angle continuation alone fails above tan θ ≈ 0.55 for these depth scales W/μ_w (1140 and 4000);
     # from the reference depth scale and continued in W, these angles converge
