@@ -7,7 +7,6 @@ import numpy as np
 
 from infra.files import write_text_atomic
 from infra.plotting import new_figure, save_figure
-from liggghts_inputs.steady import GROSS_DRIFT
 
 from .closures import markdown_lines as closure_lines
 from .records import ClosuresRecord, ComparisonReport, WallLawRecord
@@ -30,7 +29,7 @@ def _steady_lines(steady) -> list[str]:
                        for name, d in steady.drift.items())
     return [head, "", f"Drift across the window (tolerance {100 * steady.criterion['tolerance']:g} %; a drift is "
                       f"called real beyond the tolerance and t·σ at {100 * steady.criterion['confidence']:g} % "
-                      f"family-wise, or beyond {GROSS_DRIFT:g}× the tolerance; detectable: the smallest drift this "
+                      f"family-wise, or beyond {steady.criterion['gross_drift']:g}× the tolerance; detectable: the smallest drift this "
                       f"window would have caught): {drifts}."]
 
 

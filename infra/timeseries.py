@@ -133,12 +133,6 @@ class Drift:
             return self.stderr
         return float(student_t.ppf(0.5 + confidence / 2, max(self.dof, 1)) * self.stderr)
 
-    def significant(self, confidence: float) -> bool:
-        """Whether the drift differs from zero at ``confidence``."""
-        if self.stderr == 0.0:
-            return self.relative != 0.0
-        return abs(self.relative) > self.threshold(confidence)
-
 
 def relative_drift(time, series, min_blocks: int = MIN_BLOCKS) -> Drift:
     """The drift of ``series`` (n,) sampled at ``time`` (n,) across the window time[0]..time[-1].

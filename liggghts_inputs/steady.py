@@ -9,8 +9,8 @@ observables: a drift that is real), or when a drift is beyond ``GROSS_DRIFT`` to
 transient that ends inside the window — a ramp, then a plateau — inflates its own error); it is *steady*
 otherwise, and each drift carries ``detectable``, min(max(tolerance, t·σ), GROSS_DRIFT·tolerance), the
 smallest drift this window would have caught, which the message reports where the noise makes it larger
-than the tolerance. A window without an error for some drift (fewer than 3 blocks)
-cannot be judged and is drifting.
+than the tolerance: a window drifts exactly when some |drift| exceeds its ``detectable``. A window without an
+error for some drift (fewer than 3 blocks) cannot be judged and is drifting.
 
 Why both, and why 99 %: the false-alarm rate of a stationary flow must be known. With the tolerance alone
 a window whose drift error is comparable to the tolerance (the positive control's 290-windows: σ of 1–2 %)
@@ -24,8 +24,8 @@ drift of 4× the tolerance that its noise resolves is always caught.
 The run stage tests the thermo series (kinetic energy, mean downslope velocity of the flowing particles)
 on windows [t₀, end] with t₀ on a grid of ``WINDOW`` and at least ``MIN_WINDOW`` long, and reports the t₀
 whose window holds the most effectively independent values among those that pass (:func:`steady_state`:
-the earliest passing t₀ would keep the end of a transient that the lenient test lets through); the analysis tests the averaging window itself on the observables of the verdict
-(:mod:`analysis.compare`).
+the earliest passing t₀ would keep the end of a transient that the lenient test lets through); the
+analysis tests the averaging window itself on the observables of the verdict (:mod:`analysis.compare`).
 """
 from __future__ import annotations
 
@@ -58,12 +58,11 @@ def window_state(time, series: dict, tolerance: float = STEADY_TOLERANCE,
     time = np.asarray(time, dtype=float)
     drifts = {name: relative_drift(time, np.asarray(x, dtype=float)) for name, x in series.items()}
     per_test = 1.0 - (1.0 - confidence) / max(len(drifts), 1)
+    # beyond the tolerance and beyond t·σ, or beyond the gross limit: beyond what the window can detect
     detectable = {name: min(max(tolerance, d.threshold(per_test)), GROSS_DRIFT * tolerance) for name, d in drifts.items()}
-    failing = [name for name, d in drifts.items()
-               if not math.isfinite(d.stderr) or abs(d.relative) > GROSS_DRIFT * tolerance
-               or (abs(d.relative) > tolerance and d.significant(per_test))]
+    failing = [name for name, d in drifts.items() if not math.isfinite(d.stderr) or abs(d.relative) > detectable[name]]
     criterion = {"tolerance": tolerance, "confidence": confidence, "per_observable_confidence": per_test,
-                 "window": [float(time[0]), float(time[-1])], "unit": "(d/g)^1/2"}
+                 "gross_drift": GROSS_DRIFT, "window": [float(time[0]), float(time[-1])], "unit": "(d/g)^1/2"}
     record = {name: DriftRecord(relative=d.relative, stderr=d.stderr, dof=d.dof, detectable=detectable[name])
               for name, d in drifts.items()}
     span = f"t = {time[0]:g}..{time[-1]:g} (d/g)^1/2"
@@ -116,16 +115,15 @@ def steady_state(time, series: dict, tolerance: float = STEADY_TOLERANCE, confid
                            message=message)
     starts = time[0] + window * np.arange(int((time[-1] - time[0] - min_window + 1e-9) // window) + 1)
     windows = [time >= start - 1e-9 for start in starts]
-    information = [effective_samples({n: x[keep] for n, x in series.items()}) for keep in windows]
-    first = None
-    for k in sorted(range(len(starts)), key=lambda k: (-information[k], k)):
-        keep = windows[k]
-        state = window_state(time[keep], {n: x[keep] for n, x in series.items()}, tolerance, confidence)
-        first = first or state
-        if state.steady:
+    sliced = [{n: x[keep] for n, x in series.items()} for keep in windows]
+    information = [effective_samples(w) for w in sliced]
+    order = sorted(range(len(starts)), key=lambda k: (-information[k], k))
+    tried = []
+    for k in order:
+        tried.append(window_state(time[windows[k]], sliced[k], tolerance, confidence))
+        if tried[-1].steady:
             break
-    else:
-        state = first
+    state = tried[-1] if tried[-1].steady else tried[0]
     criterion = {**state.criterion, "window_grid": window, "min_window": min_window,
                  "start": "most effectively independent values"}
     return state.replace(criterion=criterion)

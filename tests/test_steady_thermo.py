@@ -98,7 +98,7 @@ def test_a_stationary_flow_is_called_drifting_at_most_at_the_stated_rate(n, phi,
     assert alarms / windows <= bound + 3 * math.sqrt(bound * (1 - bound) / windows)
 
 
-def test_a_drift_of_four_times_the_tolerance_is_caught_in_nearly_every_window():
+def test_a_drift_of_four_times_the_tolerance_is_caught_in_every_window():
     # the same windows with +8 % planted in every observable, noise 1 %: the drift's error is about 0.4 %
     windows = 50
     caught = sum(not window_state(*_family(seed, 580, 0.9, 0.01, drift=0.08)).steady for seed in range(windows))
