@@ -28,8 +28,13 @@ fit with case k's rows removed; exact for a linear model), and case k solved the
 refit's covariance and case k's own G: a real prediction of each case by the others.
 
 Trends: the ratio DEM / calibrated theory of each observable against W and against tan θ (weighted linear
-fit over the cases): a slope whose interval at ``CONFIDENCE`` excludes zero is a trend the set does not
-explain. Cases are solved in parallel worker processes (``workers``, default the machine's cores).
+fit over the cases, each ratio's error the DEM's and its measured inputs'): a slope whose interval at
+``CONFIDENCE`` excludes zero is a trend the set does not explain (:func:`trends` on the six tests' joint
+false-alarm rate).
+
+What χ² means (``meaning``): only a successful fit is tested; p below 1 − ``CONFIDENCE`` rejects one set
+for every case, p above 1 − ``LOW_TAIL`` says the errors are overstated (or correlated), otherwise the
+cases are consistent with one set — not proof that it explains them. Cases are solved in parallel worker processes (``workers``, default the machine's cores).
 """
 from __future__ import annotations
 
@@ -72,9 +77,13 @@ BOUNDS = {"e": (0.05, 0.98), "c": (0.05, 5.0), "alpha": (0.02, 1.5), "mu_w": (0.
 #: forward-difference steps of the Jacobian: large against the solver's relative tolerance (1e-4)
 STEPS = {"e": 2e-3, "c": 5e-3, "alpha": 2e-3, "mu_w": 2e-3}
 MAX_ITERATIONS = 30
-#: the fit has converged when no parameter moves by more than this fraction of its step ...
+#: the fit has converged when the Gauss–Newton step moves no parameter by more than this fraction of its
+#: difference step, ...
 STEP_TOLERANCE = 0.05
-#: ... or χ² falls by less than this fraction
+#: ... or the linearised χ² can fall by less than this (the parameters within √0.01 = 0.1 σ of its
+#: minimum), ...
+CHI2_RESOLUTION = 0.01
+#: ... or an accepted step lowers χ² by less than this fraction
 CHI2_TOLERANCE = 1e-6
 TREND_VARIABLES = ("W", "tan_theta")
 
@@ -305,8 +314,10 @@ def _residuals(f, dem, white):
 def _levenberg_marquardt(model: _Model, theta, f, solutions, J, dem, white):
     """Minimise χ² from ``theta``, where every case is solved: ``f`` its numbers, ``solutions`` their
     solutions' names, ``J`` the Jacobian there. Returns (θ, f, J, χ², iterations, outcome, solution names),
-    outcome 'converged' | 'iterations' (not converged) | 'stalled' (no step lowers χ²) | 'unconstrained'
-    (fewer usable numbers than parameters, or a singular normal matrix)."""
+    outcome 'converged' | 'iterations' (not converged) | 'stalled' (no step longer than ``STEP_TOLERANCE``
+    of the difference steps lowers χ² although the linearised χ² could fall by more than ``CHI2_RESOLUTION``)
+    | 'unconstrained' (fewer usable numbers than parameters, or a singular normal matrix). A trial point is
+    accepted only where every case is solved by the full solution."""
     r, chi2 = _residuals(f, dem, white)
     lam, iterations, n_fit = 1e-3, 0, len(model.fit)
     for iterations in range(1, MAX_ITERATIONS + 1):
@@ -314,14 +325,19 @@ def _levenberg_marquardt(model: _Model, theta, f, solutions, J, dem, white):
         if A.shape[0] < n_fit or np.linalg.matrix_rank(A) < n_fit:
             return theta, f, J, chi2, iterations, "unconstrained", solutions
         H, g = A.T @ A, A.T @ b
+        tolerance = STEP_TOLERANCE * np.abs([_step(n, x) for n, x in zip(model.fit, theta)])
+        gauss_newton = _clip(theta + np.linalg.solve(H, g), model.fit) - theta
+        # a misfit (χ²/dof > 1) scales the resolution as it scales the errors (``stderr_scaled``)
+        resolution = CHI2_RESOLUTION * max(1.0, chi2 / max(b.size - n_fit, 1))
+        if np.all(np.abs(gauss_newton) <= tolerance) or float(g @ np.linalg.solve(H, g)) < resolution:
+            return theta, f, J, chi2, iterations, "converged", solutions
         while True:
-            delta = np.linalg.solve(H + lam * np.diag(np.diag(H)), g)
-            trial = _clip(theta + delta, model.fit)
-            if np.all(np.abs(trial - theta) <= STEP_TOLERANCE * np.abs([_step(n, x) for n, x in zip(model.fit, theta)])):
-                return theta, f, J, chi2, iterations, "converged", solutions
+            trial = _clip(theta + np.linalg.solve(H + lam * np.diag(np.diag(H)), g), model.fit)
+            if np.all(np.abs(trial - theta) <= tolerance):  # damped below the resolution: no step found
+                return theta, f, J, chi2, iterations, "stalled", solutions
             f_trial, s_trial, firsts = model.at(trial)
             r_trial, chi2_trial = _residuals(f_trial, dem, white)
-            if chi2_trial < chi2 and not np.isnan(f_trial).any():
+            if chi2_trial < chi2 and not np.isnan(f_trial).any() and all(s == "full" for s in s_trial):
                 break
             lam *= 4.0
             if lam > 1e8:
@@ -362,19 +378,23 @@ def _weighted_slope(x, y, s):
 
 
 def trends(cases: list[CaseData], ratio: np.ndarray, ratio_err: np.ndarray) -> list[Trend]:
-    """The ratio DEM / theory of each observable against W and tan θ (module docstring)."""
+    """The ratio DEM / theory of each observable against W and tan θ (module docstring), each slope tested
+    at ``CONFIDENCE`` on its own: with six slopes a set that explains every case shows at least one
+    significant in up to 1 − 0.95⁶ = 26 % of campaigns (fewer, as the three ratios are correlated), so one
+    marginal trend alone is weak evidence. A family-wise test (Bonferroni, 99.2 % each) was rejected: on a
+    campaign of four cases (two degrees of freedom per slope) it misses a planted 20 % trend in q."""
     out = []
     for variable in TREND_VARIABLES:
         x = np.array([getattr(c, variable) for c in cases], dtype=float)
         for j, name in enumerate(OBSERVABLES):
             y, s = ratio[:, j], ratio_err[:, j]
             ok = np.isfinite(y) & np.isfinite(s) & (s > 0)
-            if ok.sum() < 3 or np.ptp(x[ok]) == 0:
+            slope, stderr = _weighted_slope(x[ok], y[ok], s[ok]) if ok.sum() >= 3 else (None, None)
+            if slope is None:
                 out.append(Trend(name, variable, None, None, None, False))
                 continue
-            slope, stderr = _weighted_slope(x[ok], y[ok], s[ok])
-            significant = bool(abs(slope) > student_factor(int(ok.sum()) - 2) * stderr)
-            out.append(Trend(name, variable, slope, stderr, slope * float(np.ptp(x[ok])), significant))
+            factor = student_factor(int(ok.sum()) - 2)
+            out.append(Trend(name, variable, slope, stderr, slope * float(np.ptp(x[ok])), bool(abs(slope) > factor * stderr)))
     return out
 
 
@@ -425,7 +445,7 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
         var_in = np.sum(G ** 2, axis=-1)
         cov = _covariance(A)
         loo = _leave_one_out(model, theta, r, A, J, var_in)
-    dof = _usable(A, r)[0].shape[0] - len(fit)
+    dof = int(np.isfinite(r).sum()) - len(fit)  # the numbers χ² counts
     chi2_per_dof = chi2 / dof if dof > 0 else None
     p_value = float(chi2_distribution.sf(chi2, dof)) if dof > 0 else None
     scale = math.sqrt(max(1.0, chi2_per_dof or 1.0))
@@ -436,7 +456,9 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
     band = np.sqrt(np.einsum("cof,fg,cog->co", J, cov, J) + var_in)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = dem / f
-        ratio_err = np.abs(ratio) * np.sqrt((dem_err / dem) ** 2 + (band / f) ** 2)
+        # the fitted parameters' share of the band is common to every case: it moves all ratios together and
+        # would hide a trend, so a ratio carries the DEM's and its measured inputs' errors only
+        ratio_err = np.abs(ratio) * np.sqrt((dem_err / dem) ** 2 + var_in / f ** 2)
     pulls = residual_pulls(dem, f, dem_err, var_in, J, cov)
     fallback = [f"{c.label} ({s})" for c, s in zip(cases, solutions) if s != "full"]
     status, message = _status(outcome, fallback, parameters, iterations, model.incomplete)
@@ -451,14 +473,15 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
                 _finite(lo_f), _finite(lo_band), _finite((dem[i, j] - lo_f) / math.hypot(dem_err[i, j], lo_band)))
         inputs = {k: (Parameter(float(theta[fit.index(k)]), "fitted to the campaign",
                                 parameters[k].stderr or 0.0) if k in fit else c.inputs[k]) for k in INPUTS}
-        record_cases.append(CalibratedCase(c.label, c.directory, c.tan_theta, c.W, inputs, solutions[i], numbers))
+        record_cases.append(CalibratedCase(c.label, c.directory, c.tan_theta, c.W, inputs, solutions[i], numbers,
+                                           loo[2][i]))
     with np.errstate(divide="ignore", invalid="ignore"):
         corr = cov / np.outer(stderr, stderr)
     return CalibrationRecord(
         campaign=campaign, success=status == 0, status=status, message=message, fitted=list(fit),
         measured=[k for k in INPUTS if k not in fit], observables=list(OBSERVABLES), parameters=parameters,
         covariance=cov.tolist(), correlation=corr.tolist(), chi2=chi2, dof=dof, chi2_per_dof=chi2_per_dof,
-        p_value=p_value, meaning=_meaning(chi2_per_dof, p_value, dof), cases=record_cases,
+        p_value=p_value, meaning=_meaning(chi2_per_dof, p_value, dof, status), cases=record_cases,
         excluded=excluded, trends=trends(cases, ratio, ratio_err), iterations=iterations,
         solves=model.solves, workers=workers, wall_time_s=time.monotonic() - start_time)
 
@@ -499,9 +522,10 @@ def _covariance(A: np.ndarray) -> np.ndarray:
 
 
 def _leave_one_out(model: _Model, theta, r, A, J, var_in):
-    """(theory, band) of each case from the fit to the others (module docstring): arrays (cases × obs),
-    NaN for a case whose others do not constrain every parameter. ``r`` and ``A`` are the weighted
-    residuals and Jacobian at the fit, ``J`` the raw Jacobian."""
+    """(theory, band, solution) of each case from the fit to the others (module docstring): arrays (cases ×
+    obs) and per case the solution that gave them ('full'; 'unconstrained' where the others do not
+    constrain every parameter, 'analytical' or 'none' where the full solution failed there: NaN numbers).
+    ``r`` and ``A`` are the weighted residuals and Jacobian at the fit, ``J`` the raw Jacobian."""
     refits = []
     for k in range(len(model.cases)):
         keep = np.arange(len(model.cases)) != k
@@ -509,15 +533,16 @@ def _leave_one_out(model: _Model, theta, r, A, J, var_in):
         Ak, rk = _usable(A[keep], r[keep])
         shift = cov_k @ (Ak.T @ rk)
         refits.append((_clip(theta + shift, model.fit) if np.all(np.isfinite(shift)) else None, cov_k))
-    numbers, _, _ = model.evaluate([[model.values(c, theta if t is None else t)]
-                                    for c, (t, _) in zip(model.cases, refits)])
+    numbers, names, _ = model.evaluate([[model.values(c, theta if t is None else t)]
+                                        for c, (t, _) in zip(model.cases, refits)])
     f = _as_array([n[0] for n in numbers])
     band = np.array([np.sqrt(np.einsum("of,fg,og->o", J[k], cov_k, J[k]) + var_in[k])
                      for k, (_, cov_k) in enumerate(refits)])
-    for k, (t, _) in enumerate(refits):
-        if t is None:
+    solutions = ["unconstrained" if t is None else n[0] for (t, _), n in zip(refits, names)]
+    for k, solution in enumerate(solutions):
+        if solution != "full":
             f[k] = band[k] = np.nan
-    return f, band
+    return f, band, solutions
 
 
 def _status(outcome: str, fallback: list[str], parameters: dict, iterations: int,
@@ -540,21 +565,31 @@ def _status(outcome: str, fallback: list[str], parameters: dict, iterations: int
     return 0, f"converged in {iterations} iterations{partial}"
 
 
-def _meaning(chi2_per_dof: float | None, p_value: float | None, dof: int) -> str:
+#: χ² this far in the lower tail (p above 1 − this) says the stated errors are too large or correlated
+LOW_TAIL = 0.01
+
+
+def _meaning(chi2_per_dof: float | None, p_value: float | None, dof: int, status: int = 0) -> str:
+    """What χ²/dof and its p-value say, for a fit of ``status`` (only a converged fit, 0, is tested)."""
+    if status not in (0, 3):
+        return f"not tested: the fit did not succeed (status {status})"
     if p_value is None:
         return f"no degrees of freedom left ({dof}): the fit cannot be tested"
-    if p_value >= 1 - CONFIDENCE:
-        return (f"chi2/dof = {chi2_per_dof:.3g} on {dof} degrees of freedom (p = {p_value:.2g}): one parameter set "
-                "explains every case within the stated errors")
-    return (f"chi2/dof = {chi2_per_dof:.3g} on {dof} degrees of freedom (p = {p_value:.2g}): one parameter set does "
-            "not explain every case within the stated errors; the pulls and trends say where")
+    stated = f"chi2/dof = {chi2_per_dof:.3g} on {dof} degrees of freedom (p = {p_value:.2g})"
+    if p_value < 1 - CONFIDENCE:
+        return (f"{stated}: one parameter set does not explain every case within the stated errors; the pulls "
+                "and trends say where")
+    if p_value > 1 - LOW_TAIL:
+        return (f"{stated}: the cases scatter less about one parameter set than their stated errors allow: the "
+                "errors are overstated or correlated, and the test is weak")
+    return f"{stated}: the cases are consistent with one parameter set within the stated errors"
 
 
 LABELS = {"holdup": "holdup", "flow_rate": "q", "depth_paper": "depth"}
 
 
 def _fmt(x, digits: int = 4) -> str:
-    return "" if x is None else f"{x:.{digits}g}"
+    return "" if x is None or not math.isfinite(x) else f"{x:.{digits}g}"
 
 
 def markdown_lines(record: CalibrationRecord) -> list[str]:
@@ -564,16 +599,21 @@ def markdown_lines(record: CalibrationRecord) -> list[str]:
              f"{', '.join(record.measured)}; {len(record.cases)} case(s), numbers {', '.join(record.observables)} "
              f"({record.solves} full solutions on {record.workers} worker(s) in {record.wall_time_s:.1f} s).", "",
              f"**{record.meaning}.**", "",
-             "| parameter | value | ± (errors as stated) | ± (scaled by √(χ²/dof)) | start |", "|---|---|---|---|---|"]
+             "| parameter | value | ± (errors as stated) | ± (scaled by √(χ²/dof) where above 1) | start |",
+             "|---|---|---|---|---|"]
     for name, p in record.parameters.items():
-        lines.append(f"| {name} | {p.value:.4g}{' (on its bound)' if p.at_bound else ''} | "
-                     f"{_fmt(p.stderr, 2) or 'not constrained'} | {_fmt(p.stderr_scaled, 2)} | {p.start:.4g} |")
+        if p.at_bound:
+            errors = "not defined (on its bound) | not defined"
+        else:
+            errors = f"{_fmt(p.stderr, 2) or 'not constrained'} | {_fmt(p.stderr_scaled, 2)}"
+        lines.append(f"| {name} | {p.value:.4g}{' (on its bound)' if p.at_bound else ''} | {errors} | {p.start:.4g} |")
     if len(record.fitted) > 1:
         lines += ["", "Correlation of the fitted parameters: " + "; ".join(
             f"{a}–{b} {_fmt(record.correlation[i][j], 2) or 'undefined'}" for i, a in enumerate(record.fitted)
             for j, b in enumerate(record.fitted) if j > i) + "."]
     lines += ["", "Each case: DEM ± σ, the calibrated theory ± band (pull), and the case predicted by the fit to "
-              "the others (pull).", "",
+              "the others (pull; that fit linearised: one Gauss–Newton step from the fit to all, exact for a "
+              "linear model).", "",
               "| case | W | tan θ | " + " | ".join(f"{LABELS[k]} DEM | theory | pull | left out | pull"
                                                    for k in record.observables) + " |",
               "|---|---|---|" + "---|" * (5 * len(record.observables))]
@@ -584,11 +624,17 @@ def markdown_lines(record: CalibrationRecord) -> list[str]:
             cells += [f"{n.dem:.4g} ± {n.dem_stderr:.2g}", f"{_fmt(n.theory)} ± {_fmt(n.theory_band, 2)}",
                       _fmt(n.pull, 2), f"{_fmt(n.loo_theory)} ± {_fmt(n.loo_band, 2)}", _fmt(n.loo_pull, 2)]
         mark = "" if c.solution == "full" else f" ({c.solution})"
+        if c.loo_solution != "full":
+            mark += f" (left out: {c.loo_solution})"
         lines.append(f"| {c.label}{mark} | {c.W:g} | {c.tan_theta:g} | " + " | ".join(cells) + " |")
-    lines += ["", "Trends left over (DEM / theory against each variable; significant at the 95 % level):", ""]
+    lines += ["", f"Trends left over (DEM / theory against each variable, its error the DEM's and the measured "
+              f"inputs'; each slope significant at the {100 * CONFIDENCE:.0f} % level, so one of the "
+              f"{len(record.trends)} is by chance in up to a quarter of campaigns):", ""]
     for t in record.trends:
         if t.slope is None:
-            lines.append(f"- {LABELS[t.observable]} against {t.variable}: too few cases")
+            values = {getattr(c, t.variable) for c in record.cases}
+            why = f"one value of {t.variable} only" if len(values) < 2 else "fewer than three cases with a ratio"
+            lines.append(f"- {LABELS[t.observable]} against {t.variable}: not tested ({why})")
         else:
             lines.append(f"- {LABELS[t.observable]} against {t.variable}: the ratio changes by {t.change:+.3g} across "
                          f"the range (slope {t.slope:.3g} ± {t.stderr:.2g}){': **significant**' if t.significant else ''}")
@@ -641,8 +687,8 @@ def _cases_figure(record: CalibrationRecord, directory: Path) -> str:
 
 
 def _correlation_figure(record: CalibrationRecord, directory: Path) -> str:
-    """The fitted parameters' 1σ and 2σ covariance ellipses, pairwise (one panel per pair; one parameter:
-    its value and interval)."""
+    """The fitted parameters' joint 68.3 % and 95.4 % covariance ellipses (Δχ² = 2.30 and 6.18 for two
+    parameters), pairwise (one panel per pair; one parameter: its value and 1σ interval)."""
     names = record.fitted
     pairs = [(i, j) for i in range(len(names)) for j in range(i + 1, len(names))] or [(0, 0)]
     fig, axes = new_figure(1, len(pairs), figsize=(4.2 * len(pairs), 4.0), squeeze=False)
@@ -659,10 +705,10 @@ def _correlation_figure(record: CalibrationRecord, directory: Path) -> str:
         sub = cov[np.ix_([i, j], [i, j])]
         vals, vecs = np.linalg.eigh(sub)
         angle = np.linspace(0, 2 * np.pi, 200)
-        for k in (1, 2):
-            circle = np.stack([np.cos(angle), np.sin(angle)]) * (k * np.sqrt(np.maximum(vals, 0)))[:, None]
+        for level, delta_chi2 in (("68.3 %", 2.30), ("95.4 %", 6.18)):
+            circle = np.stack([np.cos(angle), np.sin(angle)]) * np.sqrt(delta_chi2 * np.maximum(vals, 0))[:, None]
             x, y = vecs @ circle
-            ax.plot(pi.value + x, pj.value + y, "-", lw=1, label=f"{k} sigma")
+            ax.plot(pi.value + x, pj.value + y, "-", lw=1, label=level)
         ax.plot([pi.value], [pj.value], "k+")
         ax.set_xlabel(names[i])
         ax.set_ylabel(names[j])

@@ -386,7 +386,9 @@ class CalibratedNumber(Record):
 @dataclass(frozen=True)
 class CalibratedCase(Record):
     """A case of a calibration: its inputs at the fit (fitted ones marked in their source), the solution
-    that gave its numbers ('full', or 'analytical' where the full solution failed), and its numbers."""
+    that gave its numbers ('full', or 'analytical' where the full solution failed), its numbers, and the
+    solution of its leave-one-out prediction ('full'; 'unconstrained', 'analytical' or 'none': no
+    prediction)."""
 
     label: str
     directory: str
@@ -395,6 +397,7 @@ class CalibratedCase(Record):
     inputs: dict[str, Parameter]
     solution: str
     numbers: dict[str, CalibratedNumber]
+    loo_solution: str
 
 
 @dataclass(frozen=True)
@@ -419,7 +422,7 @@ class CalibrationRecord(Record):
     errors null)."""
 
     LAYOUT = "surfaceflow.calibration"
-    LAYOUT_VERSION = 1
+    LAYOUT_VERSION = 2  # 2: each case's loo_solution
 
     campaign: str
     success: bool

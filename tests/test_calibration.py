@@ -2,6 +2,7 @@
 trend caught, bad requests refused; the CLI on a campaign directory of such cases."""
 import functools
 import json
+import math
 import subprocess
 import sys
 import tomllib
@@ -87,9 +88,9 @@ def test_a_campaign_made_by_the_theory_gives_back_its_parameters_through_the_cli
     for name, value in TRUTH.items():
         assert record.parameters[name].value == pytest.approx(value, abs=0.1 * record.parameters[name].stderr)
     assert record.fitted == ["e", "c"] and record.measured == ["alpha", "mu_w"] and record.dof == 3 * 3 - 2
-    assert record.chi2_per_dof < 1e-2 and "explains every case" in record.meaning
+    assert record.chi2_per_dof < 1e-2 and "errors are overstated" in record.meaning  # noise-free cases
     for case in record.cases:
-        assert case.solution == "full" and case.inputs["e"].source == "fitted to the campaign"
+        assert case.solution == case.loo_solution == "full" and case.inputs["e"].source == "fitted to the campaign"
         for number in case.numbers.values():
             assert abs(number.pull) < 0.05 and abs(number.loo_pull) < 0.05 and number.theory_band > 0
     assert not any(t.significant for t in record.trends)
@@ -129,3 +130,101 @@ def test_in_sample_pulls_divide_by_the_residuals_own_variance_the_hat_matrix():
     pulls = residual_pulls(d[:, None], fit[:, None], sigma[:, None], np.zeros((7, 1)), X[:, None, :], cov)
     np.testing.assert_allclose(pulls[:, 0], (d - fit) / (sigma * np.sqrt(1.0 - h)), rtol=1e-12)
     assert np.sum(h) == pytest.approx(2.0)  # the leverages add up to the parameters fitted
+
+
+class LinearTheory:
+    """A theory linear in the fitted inputs, f_c(θ) = X_c θ (cases × 3 numbers): the fit, its stall and the
+    leave-one-out have exact answers. ``jacobian_sign`` −1 hands the fit a Jacobian of the wrong sign."""
+
+    def __init__(self, X, jacobian_sign=1.0):
+        self.X, self.sign = np.asarray(X, dtype=float), jacobian_sign
+        self.cases = list(range(len(self.X)))
+        self.fit = ("e", "c")
+
+    def values(self, case, theta):
+        return {"case": case, "theta": np.array(theta, dtype=float)}
+
+    def evaluate(self, point_sets):
+        numbers = [[list(self.X[v["case"]] @ v["theta"]) for v in pts] for pts in point_sets]
+        return numbers, [["full"] * len(pts) for pts in point_sets], [None] * len(point_sets)
+
+    def at(self, theta):
+        return self.X @ np.asarray(theta), ["full"] * len(self.X), [None] * len(self.X)
+
+    def adopt(self, firsts):
+        pass
+
+    def jacobian(self, theta, f0, solutions):
+        return self.sign * self.X
+
+
+def linear_campaign(outlier=0.0):
+    """Six cases of a linear theory, data X θ* (θ* = (0.7, 0.6)) with unit errors, the last case's q
+    moved by ``outlier``."""
+    rng = np.random.default_rng(7)
+    X = rng.uniform(0.5, 2.0, (6, 3, 2))
+    dem = X @ np.array([0.7, 0.6])
+    dem[-1, 1] += outlier
+    return X, dem, np.ones_like(dem)
+
+
+def test_the_fit_of_a_linear_theory_is_its_least_squares_solution_and_a_wrong_jacobian_stalls():
+    from analysis.calibration import CHI2_RESOLUTION, _levenberg_marquardt
+    X, dem, err = linear_campaign(outlier=3.0)
+    white = whitening(err, np.zeros((6, 3, 1)))
+    exact = np.linalg.lstsq(X.reshape(-1, 2), dem.reshape(-1), rcond=None)[0]
+    start = np.array([0.5, 0.5])
+    model = LinearTheory(X)
+    f0, names, _ = model.at(start)
+    theta, *_, outcome, _ = _levenberg_marquardt(model, start, f0, names, model.jacobian(start, f0, names), dem, white)
+    assert outcome == "converged"
+    # converged means the linearised χ² cannot fall by CHI2_RESOLUTION more: exact for a linear theory
+    H = X.reshape(-1, 2).T @ X.reshape(-1, 2)
+    assert (theta - exact) @ H @ (theta - exact) < CHI2_RESOLUTION
+    # every step the wrong Jacobian proposes raises χ²: no step is found, and that is not convergence
+    wrong = LinearTheory(X, jacobian_sign=-1.0)
+    *_, outcome, _ = _levenberg_marquardt(wrong, start, f0, names, wrong.jacobian(start, f0, names), dem, white)
+    assert outcome == "stalled"
+
+
+def test_leave_one_out_of_a_linear_theory_is_the_exact_refit_without_the_case_and_exposes_an_outlier():
+    from analysis.calibration import _leave_one_out
+    X, dem, err = linear_campaign(outlier=4.0)
+    theta = np.linalg.lstsq(X.reshape(-1, 2), dem.reshape(-1), rcond=None)[0]
+    model = LinearTheory(X)
+    r = dem - X @ theta  # unit errors: whitening is the identity
+    f, band, solutions = _leave_one_out(model, theta, r, X, X, np.zeros((6, 3)))
+    assert solutions == ["full"] * 6
+    for k in range(6):
+        keep = np.arange(6) != k
+        refit = np.linalg.lstsq(X[keep].reshape(-1, 2), dem[keep].reshape(-1), rcond=None)[0]
+        np.testing.assert_allclose(f[k], X[k] @ refit, rtol=1e-10)
+        cov_k = np.linalg.inv(X[keep].reshape(-1, 2).T @ X[keep].reshape(-1, 2))
+        np.testing.assert_allclose(band[k], np.sqrt(np.einsum("of,fg,og->o", X[k], cov_k, X[k])), rtol=1e-10)
+    # the fit to all is pulled towards the outlier, the others' prediction is not
+    loo = (dem[-1, 1] - f[-1, 1]) / np.hypot(1.0, band[-1, 1])
+    assert loo > 3.0 and dem[-1, 1] - f[-1, 1] > dem[-1, 1] - (X @ theta)[-1, 1]
+
+
+def test_what_chi2_means_is_said_only_of_a_fit_that_succeeded_and_a_too_small_chi2_is_named():
+    from analysis.calibration import _meaning
+    assert "consistent with one parameter set" in _meaning(1.0, 0.4, 7)
+    assert "does not explain" in _meaning(3.0, 1e-4, 7)
+    assert "errors are overstated" in _meaning(1e-4, 1.0 - 1e-9, 7)
+    assert _meaning(1.0, 0.4, 7, status=1).startswith("not tested")
+
+
+def test_a_trend_is_significant_exactly_when_its_slope_exceeds_students_factor_times_its_error():
+    from analysis.calibration import CaseData, trends
+    # nine cases, ratios exactly on a line in W (no scatter): slope/stderr = z; t(7) at 97.5 % is 2.365
+    cases = [CaseData(str(i), str(i), 0.45 + 0.05 * (i % 3), W, {}, {}) for i, W in enumerate([6.0] * 3 + [10.0] * 3 + [14.0] * 3)]
+    W = np.array([c.W for c in cases])
+    err = np.full((9, 3), 0.01)
+    stderr = 0.01 / math.sqrt(np.sum((W - W.mean()) ** 2))
+    for z, significant in ((2.3, False), (2.4, True)):
+        ratio = np.ones((9, 3)) + z * stderr * (W - W.mean())[:, None]
+        by = {(t.observable, t.variable): t for t in trends(cases, ratio, err)}
+        assert by["flow_rate", "W"].slope == pytest.approx(z * stderr, rel=1e-9)
+        assert by["flow_rate", "W"].stderr == pytest.approx(stderr, rel=1e-9)
+        assert by["flow_rate", "W"].significant is significant
+        assert not by["flow_rate", "tan_theta"].significant
