@@ -12,9 +12,11 @@ every other input keeps each case's own measured value. A fitted input's measure
 The fit: generalised least squares of the full solution (:func:`analysis.prediction._numbers`,
 warm-started from the case's last accepted solution; a case it cannot solve at the start is excluded),
 
-    χ²(θ) = Σ_cases (DEM − f(θ))ᵀ C⁻¹ (DEM − f(θ)),   C = diag(σ_DEM²) + G Gᵀ,
+    χ²(θ) = Σ_cases (DEM − f(θ))ᵀ C⁻¹ (DEM − f(θ)),   C = D R D + G Gᵀ,   D = diag(σ_DEM),
 
-per case over its three numbers, where column m of G, ∂f/∂x_m σ_m (a forward difference of one σ_m),
+per case over its three numbers, where R is the correlation of the case's three DEM numbers (one run
+gives all three: the block means of their series in ``profiles.h5`` at the slowest one's block size,
+:func:`infra.timeseries.blocked_correlation`; holdup and depth move together), column m of G, ∂f/∂x_m σ_m (a forward difference of one σ_m),
 carries the uncertainty of the case's measured input x_m into the theory — one input moves all three
 numbers together, so C is not diagonal; G is evaluated at the start and again at the fit (two passes).
 The minimiser is Levenberg–Marquardt with forward-difference Jacobians, inside ``BOUNDS``, on the
@@ -50,9 +52,11 @@ from scipy.stats import chi2 as chi2_distribution
 from dem_cases.campaign import Campaign
 from infra.errors import InputError, InvalidParameter
 from infra.plotting import new_figure, save_figure
+from infra.timeseries import blocked_correlation
 from surfaceflow.parameters import TheoryParameters
 
 from .campaign import case_state, machine_cores
+from .coarse_grain import read_profiles
 from .compare import student_factor
 from .criteria import CONFIDENCE
 from .prediction import _numbers
@@ -91,7 +95,8 @@ TREND_VARIABLES = ("W", "tan_theta")
 @dataclass(frozen=True)
 class CaseData:
     """One case as the fit sees it: ``dem`` maps each observable to (value, stderr); ``inputs`` the
-    case's measured :class:`Parameter`s (e, alpha, c, mu_w)."""
+    case's measured :class:`Parameter`s (e, alpha, c, mu_w); ``dem_correlation`` (3, 3) the correlation
+    of its DEM numbers, in ``OBSERVABLES`` order (one run gives all three; None: independent)."""
 
     label: str
     directory: str
@@ -99,6 +104,7 @@ class CaseData:
     W: float
     dem: dict
     inputs: dict
+    dem_correlation: np.ndarray | None = None
 
 
 def steady_cases(campaign: Campaign, root) -> tuple[list, dict[str, str]]:
@@ -142,8 +148,14 @@ def campaign_cases(campaign: Campaign, root, fit=DEFAULT_FIT) -> tuple[list[Case
         reference = TheoryParameters()
         inputs.update({k: Parameter(getattr(reference, k), "not measured: the theory's reference value, to start from")
                        for k in unmeasured})
+        try:
+            series = read_profiles(root / case.directory / "profiles.h5").series
+            correlation = blocked_correlation([series[k] for k in OBSERVABLES])
+        except (InputError, KeyError) as exc:
+            excluded[case.label] = f"no DEM series to correlate its numbers ({exc})"
+            continue
         cases.append(CaseData(case.label, case.directory, float(report.tan_theta), float(case.scene["sidewalls.gap"]),
-                              dem, inputs))
+                              dem, inputs, correlation))
     return cases, excluded
 
 
@@ -296,11 +308,14 @@ def _clip(theta, fit):
     return np.array([min(max(x, BOUNDS[n][0]), BOUNDS[n][1]) for x, n in zip(theta, fit)])
 
 
-def whitening(dem_err, G):
-    """Per case the inverse Cholesky factor of the covariance of its numbers, C = diag(σ_DEM²) + G Gᵀ
-    (:meth:`_Model.input_shifts`): residuals and Jacobian rows multiplied by it are independent with unit
-    variance. Shape (cases, observables, observables)."""
-    C = np.einsum("co,op->cop", dem_err ** 2, np.eye(dem_err.shape[1])) + np.einsum("com,cpm->cop", G, G)
+def whitening(dem_err, G, correlation=None):
+    """Per case the inverse Cholesky factor of the covariance of its numbers, C = D R D + G Gᵀ with
+    D = diag(σ_DEM), R the DEM numbers' correlation (cases, observables, observables; None: the identity)
+    and G the measured inputs' shifts (:meth:`_Model.input_shifts`): residuals and Jacobian rows
+    multiplied by it are independent with unit variance. Shape (cases, observables, observables)."""
+    cases, n = dem_err.shape
+    R = np.broadcast_to(np.eye(n), (cases, n, n)) if correlation is None else np.asarray(correlation, dtype=float)
+    C = np.einsum("co,cop,cp->cop", dem_err, R, dem_err) + np.einsum("com,cpm->cop", G, G)
     return np.linalg.inv(np.linalg.cholesky(C))
 
 
@@ -433,11 +448,12 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
         cases = model.cases
         dem = np.array([[c.dem[k][0] for k in OBSERVABLES] for c in cases], dtype=float)
         dem_err = np.array([[c.dem[k][1] for k in OBSERVABLES] for c in cases], dtype=float)
-        white = whitening(dem_err, model.input_shifts(start, f0, solutions))
+        R = np.array([np.eye(len(OBSERVABLES)) if c.dem_correlation is None else c.dem_correlation for c in cases])
+        white = whitening(dem_err, model.input_shifts(start, f0, solutions), R)
         theta, f, J, chi2, iterations, outcome, solutions = _levenberg_marquardt(
             model, start, f0, solutions, model.jacobian(start, f0, solutions), dem, white)
         G = model.input_shifts(theta, f, solutions)  # the second pass: the inputs' shifts at the fit
-        white = whitening(dem_err, G)
+        white = whitening(dem_err, G, R)
         theta, f, J, chi2, more, outcome, solutions = _levenberg_marquardt(model, theta, f, solutions, J, dem, white)
         iterations += more
         r, chi2 = _residuals(f, dem, white)
@@ -474,7 +490,7 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
         inputs = {k: (Parameter(float(theta[fit.index(k)]), "fitted to the campaign",
                                 parameters[k].stderr or 0.0) if k in fit else c.inputs[k]) for k in INPUTS}
         record_cases.append(CalibratedCase(c.label, c.directory, c.tan_theta, c.W, inputs, solutions[i], numbers,
-                                           loo[2][i]))
+                                           loo[2][i], R[i].tolist()))
     with np.errstate(divide="ignore", invalid="ignore"):
         corr = cov / np.outer(stderr, stderr)
     return CalibrationRecord(
@@ -611,6 +627,12 @@ def markdown_lines(record: CalibrationRecord) -> list[str]:
         lines += ["", "Correlation of the fitted parameters: " + "; ".join(
             f"{a}–{b} {_fmt(record.correlation[i][j], 2) or 'undefined'}" for i, a in enumerate(record.fitted)
             for j, b in enumerate(record.fitted) if j > i) + "."]
+    R = np.array([c.dem_correlation for c in record.cases], dtype=float)
+    pairs = [(i, j) for i in range(len(record.observables)) for j in range(i + 1, len(record.observables))]
+    lines += ["", "Correlation of each case's DEM numbers (one run gives all three; in the fit's covariance), mean "
+              "over the cases (range): " + "; ".join(
+                  f"{LABELS[record.observables[i]]}–{LABELS[record.observables[j]]} {R[:, i, j].mean():.2f} "
+                  f"({R[:, i, j].min():.2f} to {R[:, i, j].max():.2f})" for i, j in pairs) + "."]
     lines += ["", "Each case: DEM ± σ, the calibrated theory ± band (pull), and the case predicted by the fit to "
               "the others (pull; that fit linearised: one Gauss–Newton step from the fit to all, exact for a "
               "linear model).", "",

@@ -388,7 +388,7 @@ class CalibratedCase(Record):
     """A case of a calibration: its inputs at the fit (fitted ones marked in their source), the solution
     that gave its numbers ('full', or 'analytical' where the full solution failed), its numbers, and the
     solution of its leave-one-out prediction ('full'; 'unconstrained', 'analytical' or 'none': no
-    prediction)."""
+    prediction), and the correlation of its DEM numbers (observables' order) that the fit used."""
 
     label: str
     directory: str
@@ -398,6 +398,7 @@ class CalibratedCase(Record):
     solution: str
     numbers: dict[str, CalibratedNumber]
     loo_solution: str
+    dem_correlation: list[list[float]]
 
 
 @dataclass(frozen=True)
@@ -422,7 +423,7 @@ class CalibrationRecord(Record):
     errors null)."""
 
     LAYOUT = "surfaceflow.calibration"
-    LAYOUT_VERSION = 2  # 2: each case's loo_solution
+    LAYOUT_VERSION = 2  # 2: each case's loo_solution and dem_correlation
 
     campaign: str
     success: bool

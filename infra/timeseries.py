@@ -7,6 +7,7 @@ stage (is the flow steady?) and the analysis (standard errors, drifts, the avera
   level; the naive standard error of the block means rises with the block size until blocks are longer
   than the correlation, then stays on a plateau, read at the first level whose rise is within its own
   uncertainty, SE/√(2(B−1)), with at least ``MIN_BLOCKS`` blocks; intervals use Student's t with the blocks' degrees of freedom.
+* :func:`blocked_correlation` — the correlation of several series' means, from their block means.
 * :func:`relative_drift` — the least-squares drift across a window, slope × window length / |mean|,
   with its standard error from the block means at the plateau's block size.
 * :func:`averaging_time_errors` — the standard error of an average against the averaging time.
@@ -132,6 +133,23 @@ class Drift:
         if self.stderr == 0.0 or not math.isfinite(self.stderr):
             return self.stderr
         return float(student_t.ppf(0.5 + confidence / 2, max(self.dof, 1)) * self.stderr)
+
+
+def blocked_correlation(series, min_blocks: int = MIN_BLOCKS) -> np.ndarray:
+    """The correlation matrix (k, k) of the means of k series of one window (k arrays of n values): the
+    correlation of their block means, at the largest of the series' own plateau block sizes
+    (:func:`blocked_stderr`) so that every series' blocks are independent, and at most n/``min_blocks``.
+    A series without variation correlates with none (0 off the diagonal)."""
+    x = np.array([np.asarray(s, dtype=float) for s in series])
+    size = max(1, min(max(blocked_stderr(s, min_blocks).block_size for s in x), x.shape[1] // min_blocks))
+    means = x[:, : x.shape[1] // size * size].reshape(x.shape[0], -1, size).mean(axis=2)
+    centred = means - means.mean(axis=1, keepdims=True)
+    norm = np.sqrt(np.sum(centred ** 2, axis=1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        R = (centred @ centred.T) / np.outer(norm, norm)
+    R = np.where(np.isfinite(R), R, 0.0)
+    np.fill_diagonal(R, 1.0)
+    return R
 
 
 def relative_drift(time, series, min_blocks: int = MIN_BLOCKS) -> Drift:

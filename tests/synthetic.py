@@ -91,7 +91,9 @@ def campaign_directory(root, campaign_text: str, cases=None, drifting_label=None
     """A campaign directory whose cases are done, each with a real ``report.json`` (the comparison of the
     stored `default` profiles) whose tan θ, measured inputs and DEM holdup, q and depth are replaced by
     those of ``cases`` (:class:`analysis.calibration.CaseData`, in the campaign's case order; None keeps
-    the template's); the case labelled ``drifting_label`` gets a drifting window. Returns ``root``."""
+    the template's), with the template's profiles.h5; the case labelled ``drifting_label`` gets a drifting
+    window. Returns ``root``."""
+    import shutil
     from dataclasses import replace
     from pathlib import Path
 
@@ -121,4 +123,5 @@ def campaign_directory(root, campaign_text: str, cases=None, drifting_label=None
                                           if c.name in data.dem else c for c in template.comparisons])
         (root / case.directory).mkdir()
         report.write(root / case.directory / "report.json")
+        shutil.copyfile(data_dir / "frictional_profiles.h5", root / case.directory / "profiles.h5")
     return root

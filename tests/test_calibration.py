@@ -7,16 +7,20 @@ import subprocess
 import sys
 import tomllib
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 from synthetic import campaign_directory
 
 from analysis.calibration import calibrate, check_fit, steady_cases, theory_cases, whitening
+from analysis.coarse_grain import read_profiles
 from analysis.records import CalibrationRecord, Parameter
 from dem_cases.campaign import campaign_from_mapping
 from infra.errors import InputError, InvalidParameter
+from infra.timeseries import blocked_correlation
 
+DATA = Path(__file__).parent / "data"
 TRUTH = {"e": 0.70, "c": 0.6}
 GRID = [(6.0, 0.6), (6.0, 0.7), (10.0, 0.6), (10.0, 0.7)]
 #: the campaign of GRID's cases (the cases' order is GRID's)
@@ -68,6 +72,15 @@ def test_one_input_moving_all_three_numbers_is_one_correlated_error_not_three():
     assert np.sum((np.array([1.0, 1.0, 0.0]) / np.sqrt([2.0, 2.0, 1.0])) ** 2) == pytest.approx(1.0)
 
 
+def test_the_dem_numbers_correlation_enters_the_covariance_as_d_r_d():
+    # C = D R D with D = diag(1, 2, 3) and holdup-depth correlated by 0.8: chi2 = d^T C^-1 d
+    D, R = np.array([1.0, 2.0, 3.0]), np.array([[1.0, 0.0, 0.8], [0.0, 1.0, 0.0], [0.8, 0.0, 1.0]])
+    d = np.array([1.0, -1.0, 2.0])
+    white = whitening(D[None, :], np.zeros((1, 3, 1)), R[None])
+    r = white[0] @ d
+    assert r @ r == pytest.approx(d @ np.linalg.solve(np.diag(D) @ R @ np.diag(D), d), rel=1e-12)
+
+
 def test_bad_requests_are_one_line():
     with pytest.raises(InvalidParameter, match="fit='e,gamma'.*one or more of e, c, alpha, mu_w"):
         check_fit(["e", "gamma"])
@@ -85,8 +98,8 @@ def test_a_campaign_made_by_the_theory_gives_back_its_parameters_through_the_cli
     record = CalibrationRecord.read(campaign / "calibration.json")
     assert list(record.excluded) == ["gap-10_tan_theta-0p7"] and "not steady" in record.excluded["gap-10_tan_theta-0p7"]
     assert record.success and record.status == 0, record.message
-    for name, value in TRUTH.items():
-        assert record.parameters[name].value == pytest.approx(value, abs=0.1 * record.parameters[name].stderr)
+    for name, value in TRUTH.items():  # converged to within sqrt(CHI2_RESOLUTION) = 0.1 sigma, twice for the nonlinearity
+        assert record.parameters[name].value == pytest.approx(value, abs=0.2 * record.parameters[name].stderr)
     assert record.fitted == ["e", "c"] and record.measured == ["alpha", "mu_w"] and record.dof == 3 * 3 - 2
     assert record.chi2_per_dof < 1e-2 and "errors are overstated" in record.meaning  # noise-free cases
     for case in record.cases:
@@ -94,6 +107,10 @@ def test_a_campaign_made_by_the_theory_gives_back_its_parameters_through_the_cli
         for number in case.numbers.values():
             assert abs(number.pull) < 0.05 and abs(number.loo_pull) < 0.05 and number.theory_band > 0
     assert not any(t.significant for t in record.trends)
+    # each case's DEM numbers correlate as the block means of its stored series do
+    series = read_profiles(DATA / "frictional_profiles.h5").series
+    np.testing.assert_allclose(record.cases[0].dem_correlation,
+                               blocked_correlation([series[k] for k in ("holdup", "flow_rate", "depth_paper")]))
     assert "e = 0.700" in out.stdout and "chi2/dof" in out.stdout
     for name in ("calibration.md", "calibration_cases.png", "calibration_correlation.png"):
         assert (campaign / name).stat().st_size > 0

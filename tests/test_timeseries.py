@@ -79,3 +79,30 @@ def test_drift_errors_are_calibrated_on_pure_noise():
         d = relative_drift(t, ar1(0.7, t.size, 100 + seed, mean=5.0, sigma=0.2))
         z.append(abs(d.relative) / d.stderr > student_t.ppf(0.975, d.dof))
     assert 0.01 <= np.mean(z) <= 0.12
+
+
+def test_the_correlation_of_two_means_is_recovered_from_correlated_ar1_series():
+    # y = rho a + sqrt(1 - rho^2) b with a, b independent AR(1) of one phi: the means correlate by rho exactly
+    from infra.timeseries import blocked_correlation
+    rng = np.random.default_rng(11)
+    n, phi, rho = 2 ** 17, 0.9, 0.8  # ~500 blocks at the plateau: r scatters by (1 - r^2)/sqrt(500)
+    a, b = (lfilter([1.0], [1.0, -phi], rng.standard_normal(n)) for _ in range(2))
+    y = rho * a + math.sqrt(1 - rho ** 2) * b
+    R = blocked_correlation([a, y, b])
+    assert R.shape == (3, 3) and np.allclose(np.diag(R), 1.0) and np.allclose(R, R.T)
+    assert R[0, 1] == pytest.approx(rho, abs=0.05) and R[0, 2] == pytest.approx(0.0, abs=0.15)
+    assert R[1, 2] == pytest.approx(math.sqrt(1 - rho ** 2), abs=0.1)
+
+
+def test_the_correlation_is_that_of_the_block_means_at_the_slowest_series_block_size():
+    from infra.timeseries import blocked_correlation
+    rng = np.random.default_rng(3)
+    slow = lfilter([1.0], [1.0, -0.95], rng.standard_normal(4096))
+    fast = rng.standard_normal(4096) + 0.1 * slow
+    size = max(blocked_stderr(s).block_size for s in (slow, fast))
+    assert size > 1
+    means = [s[: 4096 // size * size].reshape(-1, size).mean(axis=1) for s in (slow, fast)]
+    np.testing.assert_allclose(blocked_correlation([slow, fast]), np.corrcoef(means), rtol=1e-12)
+    # a constant series correlates with nothing
+    R = blocked_correlation([slow, np.ones(4096)])
+    assert R[0, 1] == 0.0 and R[1, 1] == 1.0

@@ -146,15 +146,11 @@ def test_one_law_pooled_from_cases_on_it_is_that_law_and_a_case_on_another_stand
 
 
 def test_the_campaign_command_pools_its_cases_and_feeds_the_one_law_to_each_case(tmp_path):
-    import shutil
     import subprocess
     import sys
     text = 'name = "pool"\nbase = "frictional"\ndrop = ["numerics.initial_state"]\n' \
            '[[axes]]\nfield = "sidewalls.gap"\nvalues = [9.0, 10.0, 11.0]\n'
-    root = campaign_directory(tmp_path / "c", text, drifting_label="gap-11")
-    from dem_cases.campaign import campaign_from_mapping
-    for case in campaign_from_mapping(tomllib.loads(text)).cases[:2]:  # gap-11: no profiles, a drifting window
-        shutil.copy(DATA / "frictional_profiles.h5", root / case.directory / "profiles.h5")
+    root = campaign_directory(tmp_path / "c", text, drifting_label="gap-11")  # every case the same profiles
     out = subprocess.run([sys.executable, "-m", "app", "campaign", "wall-law", str(root)], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     record = CampaignWallLawRecord.read(root / "campaign_wall_law.json")
