@@ -328,43 +328,49 @@ def _residuals(f, dem, white):
 
 def _levenberg_marquardt(model: _Model, theta, f, solutions, J, dem, white):
     """Minimise χ² from ``theta``, where every case is solved: ``f`` its numbers, ``solutions`` their
-    solutions' names, ``J`` the Jacobian there. Returns (θ, f, J, χ², iterations, outcome, solution names),
-    outcome 'converged' | 'iterations' (not converged) | 'stalled' (no step longer than ``STEP_TOLERANCE``
-    of the difference steps lowers χ² although the linearised χ² could fall by more than ``CHI2_RESOLUTION``)
-    | 'unconstrained' (fewer usable numbers than parameters, or a singular normal matrix). A trial point is
-    accepted only where every case is solved by the full solution."""
+    solutions' names, ``J`` the Jacobian there. Returns (θ, f, J, χ², iterations, outcome, solution names,
+    remaining), outcome 'converged' | 'resolution' (no step longer than ``STEP_TOLERANCE`` of the difference
+    steps lowers χ², the full solution's numbers being rough on that scale, while the linearised minimum lies
+    within one scaled σ) | 'stalled' (the same, the linearised minimum farther) | 'iterations' (not
+    converged) | 'unconstrained' (fewer usable numbers than parameters, or a singular normal matrix);
+    ``remaining`` the linearised χ² decrease still possible at θ over max(1, χ²/dof), the square of the
+    distance to that minimum in scaled σ. A trial point is accepted only where every case is solved by the
+    full solution."""
     r, chi2 = _residuals(f, dem, white)
     lam, iterations, n_fit = 1e-3, 0, len(model.fit)
+    remaining = math.nan
     for iterations in range(1, MAX_ITERATIONS + 1):
         A, b = _usable(np.einsum("cpo,cof->cpf", white, J), r)
         if A.shape[0] < n_fit or np.linalg.matrix_rank(A) < n_fit:
-            return theta, f, J, chi2, iterations, "unconstrained", solutions
+            return theta, f, J, chi2, iterations, "unconstrained", solutions, remaining
         H, g = A.T @ A, A.T @ b
         tolerance = STEP_TOLERANCE * np.abs([_step(n, x) for n, x in zip(model.fit, theta)])
         gauss_newton = _clip(theta + np.linalg.solve(H, g), model.fit) - theta
         # a misfit (χ²/dof > 1) scales the resolution as it scales the errors (``stderr_scaled``)
-        resolution = CHI2_RESOLUTION * max(1.0, chi2 / max(b.size - n_fit, 1))
-        if np.all(np.abs(gauss_newton) <= tolerance) or float(g @ np.linalg.solve(H, g)) < resolution:
-            return theta, f, J, chi2, iterations, "converged", solutions
+        scale = max(1.0, chi2 / max(b.size - n_fit, 1))
+        remaining = float(g @ np.linalg.solve(H, g)) / scale
+        if np.all(np.abs(gauss_newton) <= tolerance) or remaining < CHI2_RESOLUTION:
+            return theta, f, J, chi2, iterations, "converged", solutions, remaining
         while True:
             trial = _clip(theta + np.linalg.solve(H + lam * np.diag(np.diag(H)), g), model.fit)
             if np.all(np.abs(trial - theta) <= tolerance):  # damped below the resolution: no step found
-                return theta, f, J, chi2, iterations, "stalled", solutions
+                outcome = "resolution" if remaining < 1.0 else "stalled"
+                return theta, f, J, chi2, iterations, outcome, solutions, remaining
             f_trial, s_trial, firsts = model.at(trial)
             r_trial, chi2_trial = _residuals(f_trial, dem, white)
             if chi2_trial < chi2 and not np.isnan(f_trial).any() and all(s == "full" for s in s_trial):
                 break
             lam *= 4.0
             if lam > 1e8:
-                return theta, f, J, chi2, iterations, "stalled", solutions
+                return theta, f, J, chi2, iterations, "stalled", solutions, remaining
         model.adopt(firsts)
         small = chi2 - chi2_trial <= CHI2_TOLERANCE * max(chi2, 1e-12)
         theta, f, r, chi2, solutions = trial, f_trial, r_trial, chi2_trial, s_trial
         lam = max(lam / 3.0, 1e-7)
         J = model.jacobian(theta, f, solutions)
         if small:
-            return theta, f, J, chi2, iterations, "converged", solutions
-    return theta, f, J, chi2, iterations, "iterations", solutions
+            return theta, f, J, chi2, iterations, "converged", solutions, remaining
+    return theta, f, J, chi2, iterations, "iterations", solutions, remaining
 
 
 def _usable(A, r):
@@ -450,11 +456,12 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
         dem_err = np.array([[c.dem[k][1] for k in OBSERVABLES] for c in cases], dtype=float)
         R = np.array([np.eye(len(OBSERVABLES)) if c.dem_correlation is None else c.dem_correlation for c in cases])
         white = whitening(dem_err, model.input_shifts(start, f0, solutions), R)
-        theta, f, J, chi2, iterations, outcome, solutions = _levenberg_marquardt(
+        theta, f, J, chi2, iterations, outcome, solutions, _ = _levenberg_marquardt(
             model, start, f0, solutions, model.jacobian(start, f0, solutions), dem, white)
         G = model.input_shifts(theta, f, solutions)  # the second pass: the inputs' shifts at the fit
         white = whitening(dem_err, G, R)
-        theta, f, J, chi2, more, outcome, solutions = _levenberg_marquardt(model, theta, f, solutions, J, dem, white)
+        theta, f, J, chi2, more, outcome, solutions, remaining = _levenberg_marquardt(
+            model, theta, f, solutions, J, dem, white)
         iterations += more
         r, chi2 = _residuals(f, dem, white)
         A = np.einsum("cpo,cof->cpf", white, J)
@@ -477,7 +484,7 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
         ratio_err = np.abs(ratio) * np.sqrt((dem_err / dem) ** 2 + var_in / f ** 2)
     pulls = residual_pulls(dem, f, dem_err, var_in, J, cov)
     fallback = [f"{c.label} ({s})" for c, s in zip(cases, solutions) if s != "full"]
-    status, message = _status(outcome, fallback, parameters, iterations, model.incomplete)
+    status, message = _status(outcome, fallback, parameters, iterations, model.incomplete, remaining)
     record_cases = []
     for i, c in enumerate(cases):
         numbers = {}
@@ -562,9 +569,10 @@ def _leave_one_out(model: _Model, theta, r, A, J, var_in):
 
 
 def _status(outcome: str, fallback: list[str], parameters: dict, iterations: int,
-            incomplete: list[str]) -> tuple[int, str]:
-    """(status, message): 0 converged; 1 not converged; 2 a case not solved by the full solution at the fit;
-    3 a parameter on its bound; 4 the data do not constrain every parameter."""
+            incomplete: list[str], remaining: float = math.nan) -> tuple[int, str]:
+    """(status, message): 0 converged (or to the full solution's resolution, said); 1 not converged; 2 a
+    case not solved by the full solution at the fit; 3 a parameter on its bound; 4 the data do not
+    constrain every parameter. ``remaining``: :func:`_levenberg_marquardt`'s."""
     at_bound = [n for n, p in parameters.items() if p.at_bound]
     partial = (f"; the band of {', '.join(sorted(set(incomplete)))} lacks an input whose shifted solve failed"
                if incomplete else "")
@@ -573,11 +581,15 @@ def _status(outcome: str, fallback: list[str], parameters: dict, iterations: int
     if fallback:
         return 2, (f"the full solution did not solve {', '.join(fallback)} at the fit, so the fit is not the full "
                    f"solution's{partial}")
-    if outcome != "converged":
-        return 1, (f"not converged: {'no step lowers chi2' if outcome == 'stalled' else 'iterations spent'} after "
-                   f"{iterations} iterations{partial}")
+    distance = f"the linearised minimum {math.sqrt(remaining):.2g} (scaled) sigma away" if math.isfinite(remaining) else ""
+    if outcome not in ("converged", "resolution"):
+        return 1, (f"not converged: {'no step lowers chi2, ' + distance if outcome == 'stalled' else 'iterations spent'}"
+                   f" after {iterations} iterations{partial}")
     if at_bound:
         return 3, f"converged on the bound of {', '.join(at_bound)}: its error is not defined{partial}"
+    if outcome == "resolution":
+        return 0, (f"converged to the full solution's resolution in {iterations} iterations: no shorter step lowers "
+                   f"chi2, {distance}{partial}")
     return 0, f"converged in {iterations} iterations{partial}"
 
 

@@ -171,10 +171,15 @@ def dissipation_rate(nu, G, e, T, L):
     return 12.0 / SQRT_PI * nu * G / L * (1.0 - e * e) * T * np.sqrt(T)
 
 
+def correlation_ratio(G, shear_rate, T, c):
+    """f = (c/2) G^{1/3} |du/dy|/T^{1/2}, the argument of the correlation length L = max(1, f)."""
+    return 0.5 * c * np.cbrt(G) * np.abs(shear_rate) / np.sqrt(T)
+
+
 def correlation_length(G, shear_rate, T, c):
     """L = max[1, (c/2) G^{1/3} (du/dy)/T^{1/2}] (Table I, in the reading of THEORY.md §1).
 
     The text copy of the paper prints "1/2^c"; the form c/2 is the one consistent with Eqs. (5),
     (6) and (8), and the tests check that consistency.
     """
-    return np.maximum(1.0, 0.5 * c * np.cbrt(G) * np.abs(shear_rate) / np.sqrt(T))
+    return np.maximum(1.0, correlation_ratio(G, shear_rate, T, c))

@@ -264,15 +264,33 @@ def _solve_once(system: _System, params: TheoryParameters, cutoff: float, tol: f
     depths = {depth_key(lvl): float(np.interp(lvl, nu, y)) if nu.max() > lvl else 0.0 for lvl in DEPTH_LEVELS}
     # the paper's h applied to the full profiles: the top H of the dense algebraic layer (the highest
     # point with L > 1) plus the diffuse layer its pressure holds at ν = 0.6 → 0 (Eq. 9)
-    dense = np.flatnonzero(L > 1.0 + 1e-9)
-    k = int(dense[0]) if dense.size else p.size - 1  # xi ascending: the first index is the highest point
-    depths["paper"] = float(y[k] + p[k] / (0.5 * NU_DENSE * system.cos))
-    depths["dense_layer"] = float(y[k])
-    q_dense = float(np.trapezoid(u[k:], p[k:])) / system.cos
+    ratio = (ct.correlation_ratio(closures.G, s / closures.eta, T, system.c) if system.correlation
+             else np.zeros_like(p))
+    k, p_top, y_top, u_top = dense_top(p, y, u, ratio)
+    depths["paper"] = y_top + p_top / (0.5 * NU_DENSE * system.cos)
+    depths["dense_layer"] = y_top
+    q_dense = (float(np.trapezoid(u[k:], p[k:])) + 0.5 * (u_top + u[k]) * (p[k] - p_top)) / system.cos
     profiles = {"xi": res.x, "p": p, "y": y, "s": s, "u": u, "T": T, "Q": Q, "nu": nu, "L": L,
                 "stress_ratio": s / p}
-    return FullSolution(True, 0, res.message, p0, float(p[k]), float(u[k]), q_dense, p0 / system.cos, q, depths,
+    return FullSolution(True, 0, res.message, p0, p_top, u_top, q_dense, p0 / system.cos, q, depths,
                         profiles, float(np.max(res.rms_residuals)))
+
+
+def dense_top(p, y, u, ratio) -> tuple[int, float, float, float]:
+    """(k, p, y, u) at the top of the dense layer: k the highest node (nodes run from the surface, index 0,
+    to the bed) where the correlation ratio f of L = max(1, f) exceeds 1, and p, y, u interpolated linearly
+    in f to f = 1 between node k − 1 and k, so that the top moves continuously with the inputs instead of
+    a node spacing at a time. f > 1 at the surface: node 0; nowhere: the bed (the last node)."""
+    dense = np.flatnonzero(ratio > 1.0)
+    if not dense.size or dense[0] == 0:
+        k = int(dense[0]) if dense.size else p.size - 1
+        return k, float(p[k]), float(y[k]), float(u[k])
+    k = int(dense[0])
+    w = (ratio[k] - 1.0) / (ratio[k] - ratio[k - 1])  # 0 at node k, 1 at node k − 1
+
+    def at_top(x):
+        return float(x[k] + w * (x[k - 1] - x[k]))
+    return k, at_top(p), at_top(y), at_top(u)
 
 
 #: A depth scale W/μ_w (W = 57 at μ_w = 0.3) from which every angle converges by

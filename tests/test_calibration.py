@@ -193,15 +193,15 @@ def test_the_fit_of_a_linear_theory_is_its_least_squares_solution_and_a_wrong_ja
     start = np.array([0.5, 0.5])
     model = LinearTheory(X)
     f0, names, _ = model.at(start)
-    theta, *_, outcome, _ = _levenberg_marquardt(model, start, f0, names, model.jacobian(start, f0, names), dem, white)
+    theta, *_, outcome, _, _ = _levenberg_marquardt(model, start, f0, names, model.jacobian(start, f0, names), dem, white)
     assert outcome == "converged"
     # converged means the linearised χ² cannot fall by CHI2_RESOLUTION more: exact for a linear theory
     H = X.reshape(-1, 2).T @ X.reshape(-1, 2)
     assert (theta - exact) @ H @ (theta - exact) < CHI2_RESOLUTION
     # every step the wrong Jacobian proposes raises χ²: no step is found, and that is not convergence
     wrong = LinearTheory(X, jacobian_sign=-1.0)
-    *_, outcome, _ = _levenberg_marquardt(wrong, start, f0, names, wrong.jacobian(start, f0, names), dem, white)
-    assert outcome == "stalled"
+    *_, outcome, _, remaining = _levenberg_marquardt(wrong, start, f0, names, wrong.jacobian(start, f0, names), dem, white)
+    assert outcome == "stalled" and remaining > 1.0
 
 
 def test_leave_one_out_of_a_linear_theory_is_the_exact_refit_without_the_case_and_exposes_an_outlier():

@@ -255,3 +255,24 @@ def test_the_slope_band_does_not_change_the_results(gd_sweep):
         assert other.success
         assert other.holdup == pytest.approx(with_flux[-1].holdup, rel=1e-3)
         assert other.q == pytest.approx(with_flux[-1].q, rel=1e-3)
+
+
+def test_the_dense_top_is_where_the_correlation_ratio_crosses_one_between_nodes():
+    from surfaceflow.full import dense_top
+    # f = 1 + (xi - 0.35)·4 crosses one at xi = 0.35, between the nodes 0.3 and 0.4; p, y, u linear in xi
+    xi = np.linspace(0.0, 1.0, 11)
+    p, y, u = 10.0 * xi, 5.0 * (1.0 - xi), 2.0 - xi
+    k, p_top, y_top, u_top = dense_top(p, y, u, 1.0 + 4.0 * (xi - 0.35))
+    assert k == 4 and p_top == pytest.approx(3.5) and y_top == pytest.approx(3.25) and u_top == pytest.approx(1.65)
+    # L > 1 at the surface: the top node; nowhere: the bed
+    assert dense_top(p, y, u, np.full(11, 2.0)) == (0, 0.0, 5.0, 2.0)
+    assert dense_top(p, y, u, np.full(11, 0.5)) == (10, 10.0, 0.0, 1.0)
+
+
+def test_the_papers_depth_moves_smoothly_with_the_inputs():
+    # the top of the dense layer interpolated between nodes: no jump of a node spacing as c changes
+    # (measured before: steps of -0.012, -0.003, -0.030 between equal steps of c at W = 6)
+    depth = np.array([solve_full(TheoryParameters(W=6.0, e=0.8645, alpha=0.182, mu_w=0.199, c=c), 0.5).depths["paper"]
+                      for c in np.linspace(0.49, 0.51, 9)])
+    steps = np.diff(depth)
+    assert np.all(steps < 0) and np.ptp(steps) < 0.1 * np.abs(steps).mean()
