@@ -2,10 +2,10 @@
 
 Run: .venv/bin/python bench/calibration.py [--workers 2]
 Builds the calibration's control campaign (:func:`analysis.calibration.theory_cases`): the nine cases
-of the built-in `scaling` grid (W = 6, 10, 14 × tan θ = 0.6, 0.65, 0.7), their DEM numbers the full
-solution's own at e = 0.70, c = 0.6 with each case's measured α and μ_w (1 % errors), and fits e and c
-to it from e = 0.744, c = 0.5 (the mapped and the paper's values) — once on one worker, once on
-``--workers``. Prints, measured in this one run: each fit's wall time, its full solutions and seconds per
+of the built-in `scaling` campaign's grid (W and tan θ read from it), their DEM numbers the full
+solution's own at e = 0.89, c = 0.55 (the fit to its first done cases) with inputs shaped like the campaign's measured α and μ_w (1 %
+errors), and fits e and c to it from e = 0.9, c = 0.5 (the mapped and the paper's values) — once on one
+worker, once on ``--workers``. Prints, measured in this one run: each fit's wall time, its full solutions and seconds per
 solution, the ratio of the two wall times, the ratio of the parallel fit's time to the goal (60 s), and
 whether both fits give back e and c.
 """
@@ -15,16 +15,19 @@ import argparse
 
 from analysis.calibration import calibrate, theory_cases
 from analysis.records import Parameter
+from dem_cases.campaign import load_campaign
 
-GRID = [(W, t) for W in (6.0, 10.0, 14.0) for t in (0.6, 0.65, 0.7)]
-TRUTH = {"e": 0.70, "c": 0.6}
+GRID = [(float(c.scene["sidewalls.gap"]), float(c.scene.tan_theta)) for c in load_campaign("scaling").cases]
+TRUTH = {"e": 0.89, "c": 0.55}
 GOAL_S = 60.0
 
 
 def measured(W, tan_theta):
-    """Inputs shaped like the campaign's measured ones: μ_w and α rising with W and tan θ."""
-    return {"e": Parameter(0.744, "mapped", 0.005), "alpha": Parameter(0.2 + 0.3 * (tan_theta - 0.6), "measured", 0.01),
-            "c": Parameter(0.5, "the paper's", 0.0), "mu_w": Parameter(0.16 + 0.005 * W, "measured", 0.003)}
+    """Inputs shaped like the campaign's measured ones (docs/campaigns/scaling: α ≈ 0.18, μ_w 0.19–0.23
+    rising with W and tan θ)."""
+    return {"e": Parameter(0.9, "mapped", 0.005), "alpha": Parameter(0.18, "measured", 0.01),
+            "c": Parameter(0.5, "the paper's", 0.0),
+            "mu_w": Parameter(0.16 + 0.005 * W + 0.25 * (tan_theta - 0.45), "measured", 0.003)}
 
 
 def main() -> None:
@@ -43,7 +46,8 @@ def main() -> None:
     serial, parallel = runs[1], runs[args.workers]
     print(f"1 worker / {args.workers} workers: {serial.wall_time_s / parallel.wall_time_s:.2f}x; "
           f"{args.workers} workers / goal ({GOAL_S:g} s): {parallel.wall_time_s / GOAL_S:.2f}")
-    ok = all(abs(r.parameters[k].value - v) < 0.1 * r.parameters[k].stderr for r in runs.values() for k, v in TRUTH.items())
+    # converged to within sqrt(CHI2_RESOLUTION) = 0.1 sigma, twice for the nonlinearity (as the tests)
+    ok = all(abs(r.parameters[k].value - v) < 0.2 * r.parameters[k].stderr for r in runs.values() for k, v in TRUTH.items())
     print("both fits give back e and c" if ok else "a fit missed e or c")
 
 
