@@ -353,7 +353,8 @@ def _levenberg_marquardt(model: _Model, theta, f, solutions, J, dem, white):
             return theta, f, J, chi2, iterations, "converged", solutions, remaining
         while True:
             trial = _clip(theta + np.linalg.solve(H + lam * np.diag(np.diag(H)), g), model.fit)
-            if np.all(np.abs(trial - theta) <= tolerance):  # damped below the resolution: no step found
+            # damped below the resolution (or without bound): no step found
+            if np.all(np.abs(trial - theta) <= tolerance) or lam > 1e8:
                 outcome = "resolution" if remaining < 1.0 else "stalled"
                 return theta, f, J, chi2, iterations, outcome, solutions, remaining
             f_trial, s_trial, firsts = model.at(trial)
@@ -361,8 +362,6 @@ def _levenberg_marquardt(model: _Model, theta, f, solutions, J, dem, white):
             if chi2_trial < chi2 and not np.isnan(f_trial).any() and all(s == "full" for s in s_trial):
                 break
             lam *= 4.0
-            if lam > 1e8:
-                return theta, f, J, chi2, iterations, "stalled", solutions, remaining
         model.adopt(firsts)
         small = chi2 - chi2_trial <= CHI2_TOLERANCE * max(chi2, 1e-12)
         theta, f, r, chi2, solutions = trial, f_trial, r_trial, chi2_trial, s_trial
