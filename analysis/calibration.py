@@ -409,7 +409,9 @@ def trends(cases: list[CaseData], ratio: np.ndarray, ratio_err: np.ndarray) -> l
         for j, name in enumerate(OBSERVABLES):
             y, s = ratio[:, j], ratio_err[:, j]
             ok = np.isfinite(y) & np.isfinite(s) & (s > 0)
-            slope, stderr = _weighted_slope(x[ok], y[ok], s[ok]) if ok.sum() >= 3 else (None, None)
+            # one value of the variable leaves no slope; its weighted spread is rounding, not zero
+            testable = ok.sum() >= 3 and np.ptp(x[ok]) > 0
+            slope, stderr = _weighted_slope(x[ok], y[ok], s[ok]) if testable else (None, None)
             if slope is None:
                 out.append(Trend(name, variable, None, None, None, False))
                 continue

@@ -245,3 +245,14 @@ def test_a_trend_is_significant_exactly_when_its_slope_exceeds_students_factor_t
         assert by["flow_rate", "W"].stderr == pytest.approx(stderr, rel=1e-9)
         assert by["flow_rate", "W"].significant is significant
         assert not by["flow_rate", "tan_theta"].significant
+
+
+def test_a_variable_with_one_value_has_no_trend_however_its_weighted_spread_rounds():
+    from analysis.calibration import CaseData, trends
+    # three cases at W = 6: the weighted mean of 6.0 rounds away from 6.0, which must not become a slope
+    cases = [CaseData(str(i), str(i), t, 6.0, {}, {}) for i, t in enumerate((0.45, 0.5, 0.55))]
+    ratio = np.array([[1.0, 0.9, 1.1], [1.02, 0.95, 1.05], [0.99, 1.0, 1.0]])
+    err = np.array([[0.013, 0.013, 0.017], [0.011, 0.021, 0.016], [0.012, 0.017, 0.018]])  # q's errors round
+    by = {(t.observable, t.variable): t for t in trends(cases, ratio, err)}
+    assert all(by[k, "W"].slope is None and not by[k, "W"].significant for k in ("holdup", "flow_rate", "depth_paper"))
+    assert by["flow_rate", "tan_theta"].slope is not None
