@@ -282,10 +282,9 @@ def dense_top(p, y, u, ratio) -> tuple[int, float, float, float]:
     in f to f = 1 between node k − 1 and k, so that the top moves continuously with the inputs instead of
     a node spacing at a time. f > 1 at the surface: node 0; nowhere: the bed (the last node)."""
     dense = np.flatnonzero(ratio > 1.0)
-    if not dense.size or dense[0] == 0:
-        k = int(dense[0]) if dense.size else p.size - 1
+    k = int(dense[0]) if dense.size else p.size - 1
+    if k == 0 or not dense.size:
         return k, float(p[k]), float(y[k]), float(u[k])
-    k = int(dense[0])
     w = (ratio[k] - 1.0) / (ratio[k] - ratio[k - 1])  # 0 at node k, 1 at node k − 1
 
     def at_top(x):
