@@ -389,24 +389,36 @@ def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **opt
     return results
 
 
+@dataclass(frozen=True)
+class _FrictionHomotopy:
+    """μ_λ(ξ) = (1 − λ) μ_w + λ μ(ξ): the constant friction at λ = 0, the law at λ = 1."""
+
+    law: WallFrictionLaw
+    mu_w: float
+    weight: float
+
+    def __call__(self, xi):
+        return (1.0 - self.weight) * self.mu_w + self.weight * self.law(xi)
+
+
 def solve_with_wall_law(params: TheoryParameters, tan_theta: float, law: WallFrictionLaw, start: FullSolution,
                         max_solves: int = 16, **options) -> FullSolution:
     """The full solution with the wall law ``law`` from ``start``, a converged solution with the constant
-    μ_w of ``params``: directly, else by continuation in ln ξ₀ (:func:`_march`) from 10⁻³ ξ₀, where the law
-    is all but the constant K μ_max, up to ξ₀. Fails (status 5) when ``max_solves`` are spent first."""
+    μ_w of ``params``: directly, else by continuation (:func:`_march`) in λ of μ_λ = (1 − λ) μ_w + λ μ(ξ)
+    from λ = 0, which is ``start`` itself, to λ = 1. (Continuing from a saturated law instead would need a
+    flowing layer at the constant K μ_max, which a narrow channel need not have.) Fails (status 5) when
+    ``max_solves`` are spent first."""
     sol = solve_full(params, tan_theta, guess=start, wall_friction_law=law, **options)
-    if sol.success:
+    if sol.success or not start.success:
         return sol
-    lo = math.log(law.xi_0 * 1e-3)
 
-    def at(x, guess):
-        return solve_full(params, tan_theta, guess=guess, wall_friction_law=replace(law, xi_0=math.exp(x)), **options)
+    def at(weight, guess):
+        return solve_full(params, tan_theta, guess=guess,
+                          wall_friction_law=law if weight == 1.0 else _FrictionHomotopy(law, params.mu_w, weight),
+                          **options)
 
-    first = at(lo, start)
-    if not first.success:
-        return replace(sol, message=f"{sol.message}; from a saturated law too: {first.message}")
-    marched, reached, _ = _march(at, lo, math.log(law.xi_0), first, (math.log(law.xi_0) - lo) / 4.0, max_solves)
+    marched, reached, _ = _march(at, 0.0, 1.0, start, 0.25, max_solves)
     if marched is not None:
         return marched
-    return FullSolution(False, 5, f"continuation of the wall law stalled at xi_0 = {math.exp(reached):.4g} of "
-                                  f"{law.xi_0:.4g} after {max_solves} solves")
+    return FullSolution(False, 5, f"{sol.message}; continuation from the constant mu_w = {params.mu_w:.4g} to the wall "
+                                  f"law stalled at weight {reached:.3g} of 1 after {max_solves} solves")

@@ -3,6 +3,7 @@ friction at rest), the fit recovering the law a synthetic profile was built with
 import functools
 import math
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +51,23 @@ def test_a_law_that_lets_the_slow_bed_slip_freely_holds_more_than_its_saturated_
     sol = solve_with_wall_law(PARAMS, 0.65, law, constant())
     saturated = solve_with_wall_law(PARAMS, 0.65, WallFrictionLaw(0.3, 1e-6, 1.0, 0.94), constant())
     assert sol.success and sol.holdup > saturated.holdup  # less wall support: a deeper layer at the same angle
+
+
+def test_a_law_the_direct_solve_misses_is_reached_from_the_constant_friction():
+    # W = 6, tan θ = 0.5 with the scaling campaign's pooled law: from the constant-μ_w solution the direct solve
+    # meets a singular Jacobian, and the saturated law K μ_max = 0.31 holds no flowing layer at W = 6 to start from
+    params = TheoryParameters(e=0.9, alpha=0.18205325803948194, mu_w=0.19859859714268213, W=6.0)
+    law = WallFrictionLaw(0.3, 1.370798439864575, 0.9829000417520024, 1.025715147051085)
+    start = solve_full(params, 0.5)
+    assert not solve_full(params, 0.5, guess=start, wall_friction_law=law).success
+    sol = solve_with_wall_law(params, 0.5, law, start)
+    # the same solution by another path: ξ₀ stepped up from 1.26, where the direct solve converges
+    chain = start
+    for xi_0 in (1.26, 1.30, 1.33, law.xi_0):
+        chain = solve_full(params, 0.5, guess=chain, wall_friction_law=replace(law, xi_0=xi_0))
+        assert chain.success, chain.message
+    assert sol.success, sol.message
+    assert sol.holdup == pytest.approx(chain.holdup, rel=1e-3) and sol.q == pytest.approx(chain.q, rel=1e-3)
 
 
 def synthetic(law: WallFrictionLaw, blocks=20, noise=0.01, seed=3):
