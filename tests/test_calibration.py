@@ -13,12 +13,14 @@ import numpy as np
 import pytest
 from synthetic import campaign_directory
 
-from analysis.calibration import calibrate, check_fit, steady_cases, theory_cases, whitening
+from analysis.calibration import calibrate, campaign_cases, check_fit, steady_cases, theory_cases, whitening
 from analysis.coarse_grain import read_profiles
+from analysis.prediction import _numbers
 from analysis.records import CalibrationRecord, Parameter
-from dem_cases.campaign import campaign_from_mapping
+from dem_cases.campaign import campaign_from_mapping, load_campaign
 from infra.errors import InputError, InvalidParameter
 from infra.timeseries import blocked_correlation
+from surfaceflow.parameters import TheoryParameters
 
 DATA = Path(__file__).parent / "data"
 TRUTH = {"e": 0.70, "c": 0.6}
@@ -256,3 +258,16 @@ def test_a_variable_with_one_value_has_no_trend_however_its_weighted_spread_roun
     by = {(t.observable, t.variable): t for t in trends(cases, ratio, err)}
     assert all(by[k, "W"].slope is None and not by[k, "W"].significant for k in ("holdup", "flow_rate", "depth_paper"))
     assert by["flow_rate", "tan_theta"].slope is not None
+
+
+def test_the_full_solution_solves_every_stored_scaling_case_across_the_fits_reach_cold():
+    # the calibration's fit moves e and c far from the measured inputs; a hole there would stall it, so the
+    # flowing corners of its reach (e 0.85-0.96, c 0.25-2) are solved from the analytical guess, no warm start
+    root = Path(__file__).parents[1] / "docs" / "campaigns" / "scaling"
+    cases, _ = campaign_cases(load_campaign(root / "campaign.toml"), root)
+    assert len(cases) >= 5
+    for case in cases:
+        inputs = {k: case.inputs[k].value for k in ("alpha", "mu_w")}
+        for e, c in ((0.85, 0.25), (0.96, 2.0)):
+            *_, message, _, solution = _numbers(TheoryParameters(e=e, c=c, W=case.W, **inputs), case.tan_theta, True)
+            assert solution is not None, f"{case.label} at e={e}, c={c}: {message}"
