@@ -76,8 +76,10 @@ INPUTS = ("e", "c", "alpha", "mu_w")
 DEFAULT_FIT = ("e", "c")
 #: the DEM numbers the fit uses
 OBSERVABLES = ("holdup", "flow_rate", "depth_paper")
-#: the box the fit stays in: the theory's range of each input, with a margin from its singular ends
-BOUNDS = {"e": (0.05, 0.98), "c": (0.05, 5.0), "alpha": (0.02, 1.5), "mu_w": (0.01, 2.0)}
+#: the box the fit stays in: the theory's range of each input, with a margin from its singular ends; c from
+#: half the paper's 0.5, because below it the full solution fails from the analytical guess (measured on the
+#: scaling cases W = 6 and 14 at c = 0.05–0.2: it fails at e = 0.9 and 0.96, and at W = 14 at 0.85 too)
+BOUNDS = {"e": (0.05, 0.98), "c": (0.25, 5.0), "alpha": (0.02, 1.5), "mu_w": (0.01, 2.0)}
 #: forward-difference steps of the Jacobian: large against the solver's relative tolerance (1e-4)
 STEPS = {"e": 2e-3, "c": 5e-3, "alpha": 2e-3, "mu_w": 2e-3}
 MAX_ITERATIONS = 30

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from synthetic import campaign_directory
 
-from analysis.calibration import calibrate, campaign_cases, check_fit, steady_cases, theory_cases, whitening
+from analysis.calibration import BOUNDS, calibrate, campaign_cases, check_fit, steady_cases, theory_cases, whitening
 from analysis.coarse_grain import read_profiles
 from analysis.prediction import _numbers
 from analysis.records import CalibrationRecord, Parameter
@@ -262,12 +262,12 @@ def test_a_variable_with_one_value_has_no_trend_however_its_weighted_spread_roun
 
 def test_the_full_solution_solves_every_stored_scaling_case_across_the_fits_reach_cold():
     # the calibration's fit moves e and c far from the measured inputs; a hole there would stall it, so the
-    # flowing corners of its reach (e 0.85-0.96, c 0.25-2) are solved from the analytical guess, no warm start
+    # flowing corners of its reach (e 0.85-0.96, c over its bounds) are solved from the analytical guess
     root = Path(__file__).parents[1] / "docs" / "campaigns" / "scaling"
     cases, _ = campaign_cases(load_campaign(root / "campaign.toml"), root)
     assert len(cases) >= 5
     for case in cases:
         inputs = {k: case.inputs[k].value for k in ("alpha", "mu_w")}
-        for e, c in ((0.85, 0.25), (0.96, 2.0)):
+        for e, c in ((0.85, BOUNDS["c"][0]), (0.96, BOUNDS["c"][1])):
             *_, message, _, solution = _numbers(TheoryParameters(e=e, c=c, W=case.W, **inputs), case.tan_theta, True)
             assert solution is not None, f"{case.label} at e={e}, c={c}: {message}"
