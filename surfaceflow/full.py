@@ -403,14 +403,18 @@ class _FrictionHomotopy:
 
 def solve_with_wall_law(params: TheoryParameters, tan_theta: float, law: WallFrictionLaw, start: FullSolution,
                         max_solves: int = 16, **options) -> FullSolution:
-    """The full solution with the wall law ``law`` from ``start``, a converged solution with the constant
-    μ_w of ``params``: directly, else by continuation (:func:`_march`) in λ of μ_λ = (1 − λ) μ_w + λ μ(ξ)
-    from λ = 0, which is ``start`` itself, to λ = 1. (Continuing from a saturated law instead would need a
-    flowing layer at the constant K μ_max, which a narrow channel need not have.) Fails (status 5) when
-    ``max_solves`` are spent first."""
+    """The full solution with the wall law ``law`` from ``start``, a converged solution to guess from (best
+    the constant-μ_w one of ``params``): directly, else by continuation (:func:`_march`) in λ of
+    μ_λ = (1 − λ) μ_w + λ μ(ξ) from λ = 0, guessed by ``start``, to λ = 1. (A saturated law K μ_max is no start:
+    at W = 6, tan θ = 0.5 its full solution fails, singular Jacobian.) With λ < 1 the friction at rest is (1 − λ) μ_w, not 0,
+    so the check against the trivial solution (α as the stopping angle) is looser there than it could be,
+    which only refuses fewer steps. Fails with the direct solve's status when ``start`` did not converge,
+    and with status 5 when ``max_solves`` are spent first."""
     sol = solve_full(params, tan_theta, guess=start, wall_friction_law=law, **options)
-    if sol.success or not start.success:
+    if sol.success:
         return sol
+    if not start.success:
+        return replace(sol, message=f"no converged solution to continue from ({start.message}); {sol.message}")
 
     def at(weight, guess):
         return solve_full(params, tan_theta, guess=guess,

@@ -1,6 +1,7 @@
 """Campaign calibration: one parameter set recovered exactly from cases the theory itself made, a planted
 trend caught, bad requests refused; the CLI on a campaign directory of such cases."""
 import functools
+import itertools
 import json
 import math
 import subprocess
@@ -260,14 +261,15 @@ def test_a_variable_with_one_value_has_no_trend_however_its_weighted_spread_roun
     assert by["flow_rate", "tan_theta"].slope is not None
 
 
-def test_the_full_solution_solves_every_stored_scaling_case_across_the_fits_reach_cold():
+def test_the_full_solution_solves_every_steady_stored_scaling_case_at_the_corners_of_the_fits_reach():
     # the calibration's fit moves e and c far from the measured inputs; a hole there would stall it, so the
-    # flowing corners of its reach (e 0.85-0.96, c over its bounds) are solved from the analytical guess
+    # flowing corners of its reach (e 0.85 and 0.96, c on its bounds) are solved without a warm start, as
+    # `_numbers` solves them (directly from the analytical guess, else swept in tan θ)
     root = Path(__file__).parents[1] / "docs" / "campaigns" / "scaling"
     cases, _ = campaign_cases(load_campaign(root / "campaign.toml"), root)
-    assert len(cases) >= 5
+    assert len(cases) >= 6  # W = 6 and 10 at 0.5, 0.55; W = 10 at 0.45; W = 14 at 0.55
     for case in cases:
         inputs = {k: case.inputs[k].value for k in ("alpha", "mu_w")}
-        for e, c in ((0.85, BOUNDS["c"][0]), (0.96, BOUNDS["c"][1])):
+        for e, c in itertools.product((0.85, 0.96), BOUNDS["c"]):
             *_, message, _, solution = _numbers(TheoryParameters(e=e, c=c, W=case.W, **inputs), case.tan_theta, True)
             assert solution is not None, f"{case.label} at e={e}, c={c}: {message}"

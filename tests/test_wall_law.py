@@ -54,12 +54,13 @@ def test_a_law_that_lets_the_slow_bed_slip_freely_holds_more_than_its_saturated_
 
 
 def test_a_law_the_direct_solve_misses_is_reached_from_the_constant_friction():
-    # W = 6, tan θ = 0.5 with the scaling campaign's pooled law: from the constant-μ_w solution the direct solve
-    # meets a singular Jacobian, and the saturated law K μ_max = 0.31 holds no flowing layer at W = 6 to start from
+    # W = 6, tan θ = 0.5 with the law pooled over the scaling campaign's five steady W = 6 and 10 cases: from the
+    # constant-μ_w solution the direct solve meets a singular Jacobian (and so did the saturated law K μ_max)
     params = TheoryParameters(e=0.9, alpha=0.18205325803948194, mu_w=0.19859859714268213, W=6.0)
     law = WallFrictionLaw(0.3, 1.370798439864575, 0.9829000417520024, 1.025715147051085)
     start = solve_full(params, 0.5)
-    assert not solve_full(params, 0.5, guess=start, wall_friction_law=law).success
+    assert start.success, start.message
+    assert not solve_full(params, 0.5, guess=start, wall_friction_law=law).success  # the continuation is needed
     sol = solve_with_wall_law(params, 0.5, law, start)
     # the same solution by another path: ξ₀ stepped up from 1.26, where the direct solve converges
     chain = start
