@@ -417,8 +417,7 @@ def solve_with_wall_law(params: TheoryParameters, tan_theta: float, law: WallFri
         return replace(sol, message=f"no converged solution to continue from ({start.message}); {sol.message}")
 
     def at(weight, guess):
-        return solve_full(params, tan_theta, guess=guess,
-                          wall_friction_law=law if weight == 1.0 else _FrictionHomotopy(law, params.mu_w, weight),
+        return solve_full(params, tan_theta, guess=guess, wall_friction_law=_FrictionHomotopy(law, params.mu_w, weight),
                           **options)
 
     marched, reached, _ = _march(at, 0.0, 1.0, start, 0.25, max_solves)

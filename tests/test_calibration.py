@@ -14,7 +14,17 @@ import numpy as np
 import pytest
 from synthetic import campaign_directory
 
-from analysis.calibration import BOUNDS, calibrate, campaign_cases, check_fit, steady_cases, theory_cases, whitening
+from analysis.calibration import (
+    BOUNDS,
+    CaseData,
+    calibrate,
+    campaign_cases,
+    check_fit,
+    steady_cases,
+    theory_cases,
+    trends,
+    whitening,
+)
 from analysis.coarse_grain import read_profiles
 from analysis.prediction import _numbers
 from analysis.records import CalibrationRecord, Parameter
@@ -251,7 +261,6 @@ def test_a_trend_is_significant_exactly_when_its_slope_exceeds_students_factor_t
 
 
 def test_a_variable_with_one_value_has_no_trend_however_its_weighted_spread_rounds():
-    from analysis.calibration import CaseData, trends
     # three cases at W = 6: the weighted mean of 6.0 rounds away from 6.0, which must not become a slope
     cases = [CaseData(str(i), str(i), t, 6.0, {}, {}) for i, t in enumerate((0.45, 0.5, 0.55))]
     ratio = np.array([[1.0, 0.9, 1.1], [1.02, 0.95, 1.05], [0.99, 1.0, 1.0]])
