@@ -276,7 +276,7 @@ def test_the_full_solution_solves_every_steady_stored_scaling_case_at_the_corner
     # `_numbers` solves them (directly from the analytical guess, else swept in tan θ)
     root = Path(__file__).parents[1] / "docs" / "campaigns" / "scaling"
     cases, _ = campaign_cases(load_campaign(root / "campaign.toml"), root)
-    assert len(cases) >= 6  # W = 6 and 10 at 0.5, 0.55; W = 10 at 0.45; W = 14 at 0.55
+    assert len(cases) == 8  # all nine but W = 6 at tan θ = 0.45, which drifts
     for case in cases:
         inputs = {k: case.inputs[k].value for k in ("alpha", "mu_w")}
         for e, c in itertools.product((0.85, 0.96), BOUNDS["c"]):
