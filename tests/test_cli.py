@@ -41,6 +41,8 @@ def test_predict_table_is_readable():
     (["--W", "-3"], "--W="), (["--W", "nan"], "--W="), (["--alpha", "inf"], "--alpha="), (["--e", "0.95"], "--e="),
     (["--tan-theta", "-1"], "--tan-theta="), (["--tan-theta", "nan"], "--tan-theta="), (["--e", "x"], "--e"),
     (["--tan-theta", "inf"], "--tan-theta="), (["--tan-theta", "1e300"], "--tan-theta=1e+300 is out of range: allowed [0, 100]"),
+    (["--W", "1e300"], "--W=1e+300 is out of range: allowed [1, 1e+06]"), (["--W", "0.5"], "--W=0.5"),
+    (["--mu-w", "1e-300"], "--mu-w=1e-300 is out of range: allowed [1e-06, 1e+06]"), (["--mu-w", "1e300"], "--mu-w=1e+300"),
 ])
 def test_bad_input_is_one_line_exit_2_no_traceback(args, field):
     base = ["predict", "--tan-theta", "0.5"] if "--tan-theta" not in args else ["predict"]

@@ -1,12 +1,14 @@
 """Property-based checks over the documented parameter ranges (issue: e ∈ [0.3, 0.95], α ∈ [0.2, 0.6],
 c ∈ [0.2, 2], μ_w ∈ [0.02, 1], W ∈ [3, 10⁴], tan θ ∈ [0, 3])."""
+import itertools
+
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from infra.errors import InvalidParameter
 from surfaceflow.analytical import solve_analytical
-from surfaceflow.parameters import TheoryParameters
+from surfaceflow.parameters import MU_W_RANGE, W_RANGE, TheoryParameters
 
 FIELDS = ("H", "h", "p_H", "p_0", "G_bar", "A", "u_H", "q_H", "q")
 
@@ -32,6 +34,27 @@ def test_results_are_finite_non_negative_or_a_named_error(p, t):
     for name in ("y", "nu", "p", "stress_ratio", "u", "T", "L"):
         x = getattr(prof, name)
         assert np.all(np.isfinite(x)) and np.all(x >= 0), name
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.builds(TheoryParameters, e=st.floats(1e-6, 0.99), alpha=st.floats(1e-6, 0.6), c=st.floats(1e-6, 1e6),
+                 mu_w=st.floats(*MU_W_RANGE), W=st.floats(*W_RANGE)),
+       st.lists(st.floats(0.0, 100.0), min_size=1, max_size=10))
+def test_every_accepted_sidewall_input_gives_finite_results_up_to_the_ranges_ends(p, t):
+    # W and mu_w enter as W/mu_w, 10^-12 to 10^12 inside the ranges; a q of its 5/2 power stays finite
+    try:
+        sol = solve_analytical(p, t)
+    except InvalidParameter as exc:
+        assert exc.name == "e"
+        return
+    for name in FIELDS:
+        assert np.all(np.isfinite(getattr(sol, name))), name
+
+
+def test_the_sidewall_ranges_ends_are_accepted_and_finite():
+    for W, mu_w in itertools.product(W_RANGE, MU_W_RANGE):
+        sol = solve_analytical(TheoryParameters(W=W, mu_w=mu_w), [0.0, 0.5, 100.0])
+        assert all(np.all(np.isfinite(getattr(sol, name))) for name in FIELDS), (W, mu_w)
 
 
 @settings(max_examples=300, deadline=None)
