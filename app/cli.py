@@ -19,7 +19,7 @@ from analysis.criteria import COST_TOLERANCE
 from analysis.kernels import DEFAULT_KERNEL
 from infra.errors import InputError
 from surfaceflow.analytical import REGIMES, solve_analytical, stopping_angle, stopping_height
-from surfaceflow.parameters import MU_W_RANGE, W_RANGE, TheoryParameters
+from surfaceflow.parameters import RANGES, TheoryParameters
 
 EXIT_BAD_INPUT = 2
 EXIT_NO_SPACE = 1
@@ -34,14 +34,19 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+def _range(name: str) -> str:
+    low, high = RANGES[name]
+    return f"{low:g} <= {name} <= {high:g}"
+
+
 def _add_theory_parameters(p: argparse.ArgumentParser) -> None:
     ref = TheoryParameters()
     p.add_argument("--e", type=float, default=ref.e, help=f"effective restitution, 0 < e < 1 (default {ref.e})")
     p.add_argument("--alpha", type=float, default=ref.alpha,
-                   help=f"stress ratio at the bed, 0 < alpha < k(e) (default {ref.alpha})")
-    p.add_argument("--c", type=float, default=ref.c, help=f"correlation-length coefficient, c > 0 (default {ref.c})")
-    p.add_argument("--mu-w", type=float, default=ref.mu_w, help=f"sidewall friction, {MU_W_RANGE[0]:g} <= mu_w <= {MU_W_RANGE[1]:g} (default {ref.mu_w})")
-    p.add_argument("--W", type=float, default=ref.W, help=f"gap between the sidewalls in d, {W_RANGE[0]:g} <= W <= {W_RANGE[1]:g} (default {ref.W:g})")
+                   help=f"stress ratio at the bed, {RANGES['alpha'][0]:g} <= alpha < k(e) (default {ref.alpha})")
+    p.add_argument("--c", type=float, default=ref.c, help=f"correlation-length coefficient, {_range('c')} (default {ref.c})")
+    p.add_argument("--mu-w", type=float, default=ref.mu_w, help=f"sidewall friction, {_range('mu_w')} (default {ref.mu_w})")
+    p.add_argument("--W", type=float, default=ref.W, help=f"gap between the sidewalls in d, {_range('W')} (default {ref.W:g})")
 
 
 def _theory_parameters(args) -> TheoryParameters:

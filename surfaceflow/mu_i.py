@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from infra.errors import InvalidParameter, check_real
-from surfaceflow.parameters import MU_W_RANGE, W_RANGE
+from surfaceflow.parameters import check_input
 
 # Gauss–Legendre nodes on [0, 1]; with x = s² the integrands below are smooth rational functions.
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(48)
@@ -47,8 +47,8 @@ class MuIRheology:
         check_real("mu_2", self.mu_2, self.mu_s, None)
         check_real("I_0", self.I_0, 0.0, None)
         check_real("phi", self.phi, 0.0, 1.0)
-        check_real("mu_w", self.mu_w, *MU_W_RANGE, low_open=False, high_open=False)
-        check_real("W", self.W, *W_RANGE, low_open=False, high_open=False)
+        check_input("mu_w", self.mu_w)
+        check_input("W", self.W)
 
     def _tan(self, tan_theta) -> np.ndarray:
         t = np.atleast_1d(np.asarray(tan_theta, dtype=float))

@@ -9,12 +9,18 @@ from dataclasses import asdict, dataclass
 
 from infra.errors import check_real
 
-#: The sidewall inputs' accepted ranges (ends included). The gap holds at least one sphere; beyond them the
-#: walls' depth scale W/μ_w (the layer's depth grows as it, its flow rate as its 5/2 power) leaves double
-#: precision (measured: W = 10¹⁰⁰ with μ_w = 10⁹, or μ_w = 10⁻³⁰⁰, gave NaN; μ_w = 10³⁰⁰ an infinite stopping
-#: angle), while W/μ_w from 10⁻¹² to 10¹² inside them already spans the narrow- and wide-channel limits.
-W_RANGE = (1.0, 1.0e6)
-MU_W_RANGE = (1.0e-6, 1.0e6)
+#: Closed ranges of the inputs besides e ∈ (0, 1) (α is bounded above by k(e) where the solution needs it).
+#: The gap holds at least one sphere. Beyond the ends the solution leaves double precision (measured before
+#: the ranges: W = 10¹⁰⁰ with μ_w = 10⁹, μ_w = 10⁻³⁰⁰, α = 10⁻³⁰⁰, c = 10±³⁰⁰ or δ = 10³⁰⁰ gave NaN or inf),
+#: while inside them W/μ_w, the walls' depth scale whose 5/2 power the flow rate carries, spans 10⁻¹² to
+#: 10¹², both channel limits.
+RANGES = {"alpha": (1.0e-6, None), "c": (1.0e-6, 1.0e6), "mu_w": (1.0e-6, 1.0e6), "W": (1.0, 1.0e6),
+          "delta": (0.0, 1.0e6)}
+
+
+def check_input(name: str, value) -> float:
+    """``value`` as a float if it lies in ``RANGES[name]`` (ends included), else a one-line refusal."""
+    return check_real(name, value, *RANGES[name], low_open=False, high_open=False)
 
 
 @dataclass(frozen=True)
@@ -23,12 +29,14 @@ class TheoryParameters:
 
     e : effective coefficient of restitution, 0 < e < 1.
     alpha : stress ratio s/p at the bed where shear rigidity sets in (the angle of repose of a
-        wide channel), 0 < alpha.
-    c : coefficient of the correlation length L (Table I), c > 0.
-    mu_w : Coulomb friction coefficient of the sidewalls (Eq. 1), mu_w in ``MU_W_RANGE`` (ends included).
-    W : gap between the sidewalls in particle diameters, W in ``W_RANGE`` (ends included).
+        wide channel).
+    c : coefficient of the correlation length L (Table I).
+    mu_w : Coulomb friction coefficient of the sidewalls (Eq. 1), 
+    W : gap between the sidewalls in particle diameters, 
     delta : the δ of Eq. (15), which the paper does not define; 0 (the default) makes s̄/p̄ the
-        average of the stress ratio over the dense layer (THEORY.md §3). delta ≥ 0.
+        average of the stress ratio over the dense layer (THEORY.md §3).
+
+    alpha, c, mu_w, W and delta each lie in ``RANGES`` (ends included).
 
     The paper's reference set for glass spheres between glass walls is ``TheoryParameters()``:
     e = 0.6, alpha = 0.4, c = 0.5, mu_w = 0.25, W = 57.
@@ -43,11 +51,8 @@ class TheoryParameters:
 
     def __post_init__(self):
         object.__setattr__(self, "e", check_real("e", self.e, 0.0, 1.0))
-        object.__setattr__(self, "alpha", check_real("alpha", self.alpha, 0.0, None))
-        object.__setattr__(self, "c", check_real("c", self.c, 0.0, None))
-        object.__setattr__(self, "mu_w", check_real("mu_w", self.mu_w, *MU_W_RANGE, low_open=False, high_open=False))
-        object.__setattr__(self, "W", check_real("W", self.W, *W_RANGE, low_open=False, high_open=False))
-        object.__setattr__(self, "delta", check_real("delta", self.delta, 0.0, None, low_open=False))
+        for name in RANGES:
+            object.__setattr__(self, name, check_input(name, getattr(self, name)))
 
     def as_dict(self) -> dict:
         return asdict(self)

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 
 from infra.errors import InvalidParameter
 from surfaceflow.analytical import solve_analytical
-from surfaceflow.parameters import MU_W_RANGE, W_RANGE, TheoryParameters
+from surfaceflow.parameters import RANGES, TheoryParameters
 
 FIELDS = ("H", "h", "p_H", "p_0", "G_bar", "A", "u_H", "q_H", "q")
 
@@ -37,10 +37,10 @@ def test_results_are_finite_non_negative_or_a_named_error(p, t):
 
 
 @settings(max_examples=200, deadline=None)
-@given(st.builds(TheoryParameters, e=st.floats(1e-6, 0.99), alpha=st.floats(1e-6, 0.6), c=st.floats(1e-6, 1e6),
-                 mu_w=st.floats(*MU_W_RANGE), W=st.floats(*W_RANGE)),
+@given(st.builds(TheoryParameters, e=st.floats(0.0, 1.0, exclude_min=True, exclude_max=True),
+                 **{name: st.floats(low, 0.6 if high is None else high) for name, (low, high) in RANGES.items()}),
        st.lists(st.floats(0.0, 100.0), min_size=1, max_size=10))
-def test_every_accepted_sidewall_input_gives_finite_results_up_to_the_ranges_ends(p, t):
+def test_every_accepted_input_gives_finite_results_up_to_the_ranges_ends(p, t):
     # W and mu_w enter as W/mu_w, 10^-12 to 10^12 inside the ranges; a q of its 5/2 power stays finite
     try:
         sol = solve_analytical(p, t)
@@ -51,10 +51,13 @@ def test_every_accepted_sidewall_input_gives_finite_results_up_to_the_ranges_end
         assert np.all(np.isfinite(getattr(sol, name))), name
 
 
-def test_the_sidewall_ranges_ends_are_accepted_and_finite():
-    for W, mu_w in itertools.product(W_RANGE, MU_W_RANGE):
-        sol = solve_analytical(TheoryParameters(W=W, mu_w=mu_w), [0.0, 0.5, 100.0])
-        assert all(np.all(np.isfinite(getattr(sol, name))) for name in FIELDS), (W, mu_w)
+def test_the_ranges_ends_are_accepted_and_finite():
+    ends = {name: (low, 0.3 if high is None else high) for name, (low, high) in RANGES.items()}
+    for values in itertools.product(*ends.values()):
+        sol = solve_analytical(TheoryParameters(e=0.6, **dict(zip(ends, values))), [0.0, 0.5, 100.0])
+        prof = sol.profiles(n_dense=8, n_diffuse=4)
+        assert all(np.all(np.isfinite(getattr(sol, name))) for name in FIELDS), values
+        assert all(np.all(np.isfinite(getattr(prof, name))) for name in ("y", "nu", "p", "u", "T", "L")), values
 
 
 @settings(max_examples=300, deadline=None)
