@@ -30,7 +30,7 @@ from liggghts_inputs.collisions import CollisionRecord
 from liggghts_inputs.records import SteadyState
 from liggghts_inputs.steady import window_state
 from surfaceflow import DEPTH_LEVELS
-from surfaceflow.parameters import TheoryParameters
+from surfaceflow.parameters import TheoryParameters, check_input
 from surfaceflow.restitution import MAPPINGS, effective_restitution
 
 from .coarse_grain import CoarseGrainResults
@@ -364,7 +364,8 @@ def check_inputs(e=None, alpha=None, c=None, mu_w=None, e_mapping: str = DEFAULT
     """Validate given theory parameters up front (one-line errors naming the parameter)."""
     if e_mapping not in MAPPINGS:
         raise InvalidParameter("e_mapping", e_mapping, "one of " + ", ".join(MAPPINGS))
-    for name, value, low, high in (("e", e, 0.0, 1.0), ("alpha", alpha, 0.0, None), ("c", c, 0.0, None),
-                                   ("mu_w", mu_w, 0.0, None)):
+    if e is not None:
+        check_real("e", e, 0.0, 1.0)
+    for name, value in (("alpha", alpha), ("c", c), ("mu_w", mu_w)):
         if value is not None:
-            check_real(name, value, low, high)
+            check_input(name, value)

@@ -23,7 +23,7 @@ import numpy as np
 from infra.errors import InvalidParameter
 from surfaceflow.analytical import NO_FLOW, REGIMES, solve_analytical, stopping_angle
 from surfaceflow.full import solve_full, sweep_full
-from surfaceflow.parameters import RANGES, TheoryParameters
+from surfaceflow.parameters import TheoryParameters
 
 from .records import Parameter, Prediction
 from .theory_numbers import analytical_numbers, full_numbers
@@ -74,9 +74,6 @@ def predict(inputs: dict[str, Parameter], tan_theta: float, W: float, full: bool
         for name in ("e", "alpha", "mu_w"):
             if value[name] is None:
                 raise InvalidParameter(name, None, "a value", inputs[name].source)
-        if value["mu_w"] < RANGES["mu_w"][0]:
-            raise InvalidParameter("mu_w", value["mu_w"], f"[{RANGES['mu_w'][0]:g}, {RANGES['mu_w'][1]:g}]",
-                                   "no wall friction: the theory's depth is unbounded")
         params = TheoryParameters(e=value["e"], alpha=value["alpha"], c=value["c"], mu_w=value["mu_w"], W=W)
         numbers, solution, profiles, message, analytical, central = _numbers(params, tan_theta, full)
         sol = solve_analytical(params, [tan_theta])

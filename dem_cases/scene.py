@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from infra.errors import InputError
+from surfaceflow.parameters import RANGES as THEORY_RANGES
 
 from .states import check_compatible, load_state
 
@@ -179,8 +180,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
     },
     "sizing": {
         "e": _f(0.6, 0.0, 1.0, lo_open=True, hi_open=True, doc="theory restitution used to size the pile"),
-        "alpha": _f(0.4, 0.0, 2.0, lo_open=True, doc="theory bed stress ratio used to size the pile"),
-        "c": _f(0.5, 0.0, 10.0, lo_open=True, doc="theory correlation-length coefficient used to size the pile"),
+        "alpha": _f(0.4, THEORY_RANGES["alpha"][0], 2.0, doc="theory bed stress ratio used to size the pile"),
+        "c": _f(0.5, THEORY_RANGES["c"][0], 10.0, doc="theory correlation-length coefficient used to size the pile"),
         "wall_mobilisation": _f(0.5, 0.0, 1.0, lo_open=True,
                                 doc="mu_w used for sizing = this x the particle-wall friction"),
     },

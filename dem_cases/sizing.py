@@ -45,8 +45,8 @@ def size_pile(scene) -> PileSize:
         return PileSize(geo["particles"] / per_depth, geo["particles"], "given", None)
     if geo["depth"] is not None:
         return PileSize(geo["depth"], max(1, round(geo["depth"] * per_depth)), "given", None)
-    params = sizing_theory(scene)
     try:
+        params = sizing_theory(scene)
         h = float(solve_analytical(params, [scene.tan_theta]).h[0])
     except InvalidParameter as exc:
         raise InputError(f"sizing.{exc}") from None  # e.g. "sizing.e=0.95 is out of range: ..."

@@ -9,11 +9,9 @@ from dataclasses import asdict, dataclass
 
 from infra.errors import check_real
 
-#: Closed ranges of the inputs besides e ∈ (0, 1) (α is bounded above by k(e) where the solution needs it).
-#: The gap holds at least one sphere. Beyond the ends the solution leaves double precision (measured before
-#: the ranges: W = 10¹⁰⁰ with μ_w = 10⁹, μ_w = 10⁻³⁰⁰, α = 10⁻³⁰⁰, c = 10±³⁰⁰ or δ = 10³⁰⁰ gave NaN or inf),
-#: while inside them W/μ_w, the walls' depth scale whose 5/2 power the flow rate carries, spans 10⁻¹² to
-#: 10¹², both channel limits.
+#: Closed ranges of the inputs besides e ∈ (0, 1) (α is bounded above by k(e) where the solution needs it):
+#: the gap holds a sphere, and beyond the other ends the analytical solution leaves double precision
+#: (docs/ARCHITECTURE.md, "Input ranges").
 RANGES = {"alpha": (1.0e-6, None), "c": (1.0e-6, 1.0e6), "mu_w": (1.0e-6, 1.0e6), "W": (1.0, 1.0e6),
           "delta": (0.0, 1.0e6)}
 
@@ -31,8 +29,8 @@ class TheoryParameters:
     alpha : stress ratio s/p at the bed where shear rigidity sets in (the angle of repose of a
         wide channel).
     c : coefficient of the correlation length L (Table I).
-    mu_w : Coulomb friction coefficient of the sidewalls (Eq. 1), 
-    W : gap between the sidewalls in particle diameters, 
+    mu_w : Coulomb friction coefficient of the sidewalls (Eq. 1).
+    W : gap between the sidewalls in particle diameters.
     delta : the δ of Eq. (15), which the paper does not define; 0 (the default) makes s̄/p̄ the
         average of the stress ratio over the dense layer (THEORY.md §3).
 

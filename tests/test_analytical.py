@@ -181,7 +181,9 @@ def test_bad_tan_theta_is_rejected(bad):
 
 
 @pytest.mark.parametrize("field, value", [("e", 0.0), ("e", 1.0), ("c", 0.0), ("mu_w", -1.0), ("W", 0.0),
-                                          ("alpha", np.nan), ("W", np.inf), ("delta", -1.0)])
+                                          ("alpha", np.nan), ("W", np.inf), ("delta", -1.0), ("alpha", 9e-7),
+                                          ("c", 9e-7), ("c", 1.1e6), ("mu_w", 9e-7), ("mu_w", 1.1e6), ("W", 0.99),
+                                          ("W", 1.1e6), ("delta", 1.1e6)])
 def test_bad_parameters_are_rejected_naming_the_field(field, value):
     with pytest.raises(InvalidParameter, match=f"^{field}="):
         replace(REF, **{field: value})

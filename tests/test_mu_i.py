@@ -57,6 +57,12 @@ def test_no_flow_below_mu_s_and_no_steady_flow_from_mu_2():
         MuIRheology(mu_s=0.5, mu_2=0.4)
 
 
+@pytest.mark.parametrize("field, value", [("W", 0.99), ("W", 1.1e6), ("mu_w", 9e-7), ("mu_w", 1.1e6)])
+def test_the_sidewall_inputs_out_of_the_theorys_ranges_are_refused(field, value):
+    with pytest.raises(InvalidParameter, match=f"^{field}={value!r} is out of range: allowed \\["):
+        MuIRheology(**{field: value})
+
+
 def test_flow_rate_increases_with_inclination():
     t = np.linspace(RHEO.mu_s, RHEO.mu_2, 500)[:-1]
     assert np.all(np.diff(RHEO.flow_rate(t)) > 0)

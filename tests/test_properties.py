@@ -1,5 +1,6 @@
 """Property-based checks over the documented parameter ranges (issue: e ∈ [0.3, 0.95], α ∈ [0.2, 0.6],
-c ∈ [0.2, 2], μ_w ∈ [0.02, 1], W ∈ [3, 10⁴], tan θ ∈ [0, 3])."""
+c ∈ [0.2, 2], μ_w ∈ [0.02, 1], W ∈ [3, 10⁴], tan θ ∈ [0, 3]), and finiteness over every accepted input
+(``surfaceflow.parameters.RANGES``)."""
 import itertools
 
 import numpy as np
@@ -41,7 +42,7 @@ def test_results_are_finite_non_negative_or_a_named_error(p, t):
                  **{name: st.floats(low, 0.6 if high is None else high) for name, (low, high) in RANGES.items()}),
        st.lists(st.floats(0.0, 100.0), min_size=1, max_size=10))
 def test_every_accepted_input_gives_finite_results_up_to_the_ranges_ends(p, t):
-    # W and mu_w enter as W/mu_w, 10^-12 to 10^12 inside the ranges; a q of its 5/2 power stays finite
+    # W and mu_w enter as W/mu_w, 10^-6 to 10^12 inside the ranges; a q of its 5/2 power stays finite
     try:
         sol = solve_analytical(p, t)
     except InvalidParameter as exc:

@@ -80,7 +80,9 @@ def test_profiles_of_an_older_layout_are_coarse_grained_again(quick, tmp_path):
 @pytest.mark.parametrize("args, field", [(["--mu-w", "-1"], "--mu-w=-1"), (["--e", "2"], "--e=2"), (["--np", "0"], "--np=0"),
                                          (["--width", "-1"], "--width=-1"), (["--kernel", "box"], "--kernel='box'"),
                                          (["--t-start", "-5"], "--t-start=-5"),
-                                         (["--e-mapping", "walton"], "--e-mapping='walton'")])
+                                         (["--e-mapping", "walton"], "--e-mapping='walton'"),
+                                         (["--mu-w", "1e300"], "--mu-w=1e+300"), (["--c", "1e300"], "--c=1e+300"),
+                                         (["--alpha", "1e-300"], "--alpha=1e-300")])
 def test_bad_options_are_one_line_exit_2(tmp_path, args, field):
     result = run("verify", "--quick", "-o", str(tmp_path / "v"), *args)
     assert result.returncode == 2
