@@ -33,6 +33,10 @@ from .wall_law import WallFrictionLaw
 #: Bed pressure below which a converged solution is the trivial one (no flowing layer: a thousandth of a
 #: particle's weight). Just above the stopping angle p₀ is ~1.8 (reference set), so the two never mix.
 NO_LAYER_PRESSURE = 1e-3
+#: Relative depth of negative u or s (of their largest magnitudes) that makes a converged solution one that
+#: flows up the slope (:func:`solve_full`); 22 flowing solutions (W = 5–57, walls, Garzó–Dufty) reach at
+#: most 2e-24 below zero, roundoff.
+UPSLOPE_TOLERANCE = 1e-6
 #: Largest relative change of holdup or q between the cutoffs ε and 1e-3 ε accepted with the
 #: Garzó–Dufty flux (:func:`solve_full`).
 CUTOFF_CHECK_TOLERANCE = 1e-3
@@ -246,6 +250,13 @@ def _solve_once(system: _System, params: TheoryParameters, cutoff: float, tol: f
     p0 = float(res.p[0])
     if not (np.all(np.isfinite(res.y)) and np.all(np.isfinite(T)) and p0 > 0):
         return FullSolution(False, 4, "converged to a non-physical solution (non-positive p_0)")
+    # a layer is sheared down the slope, u(bed) = 0 and du/dy = s/η, so u ≥ 0 and s ≥ 0 throughout (to
+    # roundoff); a branch that meets the residual tolerance with either negative is not a flow (the trivial
+    # solution, p₀ → 0, is noise about zero and judged below)
+    if p0 >= NO_LAYER_PRESSURE and (np.min(u) < -UPSLOPE_TOLERANCE * np.max(np.abs(u))
+                                    or np.min(s) < -UPSLOPE_TOLERANCE * np.max(np.abs(s))):
+        return FullSolution(False, 4, f"converged to a non-physical solution that flows up the slope (u down to "
+                                      f"{np.min(u):.3g}, s/p_0 down to {np.min(s) / p0:.3g})")
     # Eq. (24); α as W → ∞, and with a wall law, whose friction vanishes with the flow
     t_stop = float(stopping_angle(params)) if wall_friction and system.law is None else params.alpha
     if p0 < NO_LAYER_PRESSURE and tan_theta > t_stop:

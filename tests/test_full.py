@@ -157,6 +157,18 @@ def test_the_trivial_solution_is_a_failure_above_the_stopping_angle():
     assert flowing.success and flowing.holdup > 1.0
 
 
+def test_a_solution_flowing_up_the_slope_is_a_failure_not_a_result():
+    # the flowing layer is sheared down the slope: u(bed) = 0 and du/dy = s/η ≥ 0, so u ≥ 0 and s ≥ 0
+    # everywhere; from the μ_w = 0.05 solution at 0.5 the collocation at 0.75 converges (residuals within
+    # tol) to a branch with s < 0 and u down to −153, q = −32, which must not come back as a result
+    deep = TheoryParameters(mu_w=0.05)
+    start = solve_full(deep, 0.5)
+    assert start.success and np.min(start.profiles["u"]) >= -1e-9 * np.max(start.profiles["u"])
+    sol = solve_full(deep, 0.75, guess=start)
+    assert not sol.success and sol.status == 4 and "up the slope" in sol.message, sol.message
+    assert math.isnan(sol.q)
+
+
 def test_accuracy_table_and_files(tmp_path):
     import json
 
@@ -241,7 +253,10 @@ def test_the_garzo_dufty_flux_fails_its_cutoff_check_where_the_atmosphere_is_sin
     assert atmosphere_exponent(0.6) == pytest.approx(0.4651 / 0.5349, rel=1e-3)
     base = solve_full(REF, 0.6, guess=sweep_full(REF, [0.5, 0.6])[1])
     sol = solve_full(REF, 0.6, guess=base, density_gradient_flux=True)
-    assert not sol.success and sol.status in (1, 2, 6) and math.isnan(sol.holdup)
+    # where the collocation meets its tolerance, the hot top's wall drag (2 μ_w T/W per unit p) has turned s
+    # negative there: caught as a flow up the slope (status 4) before the cutoff check (6)
+    assert not sol.success and sol.status in (1, 2, 4, 6) and math.isnan(sol.holdup)
+    assert sol.status != 4 or "up the slope" in sol.message
     below = solve_full(REF, 0.5, density_gradient_flux=True)
     assert below.success and "Cutoff check" in below.message
 
