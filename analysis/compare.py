@@ -20,6 +20,7 @@ integrated numbers, the profiles, the sidewalls and the momentum balance.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from scipy.stats import t as student_t
@@ -40,22 +41,34 @@ from .criteria import (
     CREEP_FRACTION,
     MOMENTUM_TOLERANCE,
     PROFILE_FRACTION,
-    SHEAR_BED_FRACTION,
     SURFACE_NU,
     THEORY_Z,
 )
+from .joint import JointSetting, joint_members, joint_report
 from .kernels import Kernel
-from .observables import _integral_above, depth_name, measure
-from .prediction import Prediction, predict
+from .ladder import ladder
+from .observables import _integral_above, creep_beds, depth_name, measure
+from .prediction import PROFILE_FIELDS, full_profiles, predict, theory_parameters, with_band_term
 from .records import (
     Comparison,
     ComparisonReport,
     Measurement,
     MomentumBalance,
     Parameter,
+    Prediction,
     ProfileComparison,
+    Resolution,
     SlipRatio,
     WallCheck,
+)
+from .resolution import (
+    INCONCLUSIVE,
+    judged,
+    profile_resolution,
+    relative_difference,
+    resolution,
+    resolution_target,
+    theory_variances,
 )
 
 #: The mapping of the particles' (e_n, β₀, μ) to the theory's e unless another is asked for.
@@ -131,22 +144,83 @@ def mapped_restitution(scene, mapping: str, collisions: CollisionRecord | None) 
     others = [v for v in (_mapped(m, e_n, mu, beta0) for m in MAPPINGS) if v is not None]
     spread = 0.5 * (max(others) - min(others)) if len(others) > 1 else 0.0
     return Parameter(value, f"mapping '{mapping}' from material.restitution e_n = {e_n:g}, {how}; uncertainty: half "
-                            f"the range of the {len(others)} mapping(s) that apply", spread)
+                            f"the range of the {len(others)} mapping(s) that apply", spread,
+                     {"mapping": spread})
+
+
+def _half_spread(values) -> float:
+    values = [v for v in values if v is not None]
+    return 0.5 * (max(values) - min(values)) if len(values) > 1 else 0.0
 
 
 def _alpha(dem: dict, errors: dict) -> Parameter:
-    """α measured at the bed, its uncertainty the standard error and half its spread over the bed
-    definitions (``BED_FRACTIONS`` and the shear-rate bed), combined."""
+    """α measured at the bed, with its standard error (where the bed is, is the band's bed-definition
+    term, :func:`bed_definition_term`, which moves α and μ_w together)."""
     if dem.get("alpha") is None:
         return Parameter(None, "measured: the DEM profile has no bed (no creep below the flow)")
-    at = [dem[k] for k in (*(f"alpha_bed_{f:g}" for f in BED_FRACTIONS), "alpha_bed_shear") if dem.get(k) is not None]
-    spread = 0.5 * (max(at) - min(at)) if len(at) > 1 else 0.0
     se = errors["alpha"].stderr if "alpha" in errors else 0.0
     return Parameter(dem["alpha"], f"measured: s/p at the bed y_0 (u = {CREEP_FRACTION:g} u_surface); uncertainty: "
-                                   f"its standard error {se:.2g} and half its spread {spread:.2g} over beds at u = "
-                                   + ", ".join(f"{f:g}" for f in BED_FRACTIONS) + " u_surface and where du/dy = "
-                                   f"{SHEAR_BED_FRACTION:g} of its largest value",
-                     math.hypot(se, spread))
+                                   f"its standard error {se:.2g} (the bed's definition: its own term of the band)",
+                     se, {"statistical": se})
+
+
+def _wall_friction(dem: dict, errors: dict) -> Parameter:
+    """μ_w as the theory's wall term means it, ∫τ_w/∫σ_yy above the bed (Eq. 1: τ_w = μ_w p, p = σ_yy), with
+    two named parts of its uncertainty: the standard error, and half its difference from the Coulomb
+    coefficient ∫τ_w/∫σ_w (the two agree where σ_w = σ_yy, as the theory's isotropic p assumes)."""
+    on_p = dem.get("wall_friction_on_p")
+    if not on_p:
+        return Parameter(None, "measured: no wall forces in this run")
+    se = errors["wall_friction_on_p"].stderr if "wall_friction_on_p" in errors else 0.0
+    coulomb = _half_spread([on_p, dem.get("effective_wall_friction")])
+    parts = {"statistical": se, "normal stress (sigma_w for sigma_yy)": coulomb}
+    return Parameter(on_p, "measured: integral of tau_w over integral of sigma_yy above the bed (the theory's wall "
+                           "term is mu_w p, p = sigma_yy); uncertainty: its standard error and half its difference "
+                           "from integral tau_w / integral sigma_w (the bed's definition: its own term of the band)",
+                     math.hypot(se, coulomb), parts)
+
+
+BED_TERM = "bed definition"
+
+
+def bed_definition_term(results: CoarseGrainResults, dem: dict, inputs: dict[str, Parameter], theory: Prediction,
+                        tan_theta: float, W: float) -> Prediction:
+    """``theory`` with the bed-definition term in its band: where the flow ends is a definition (the DEM's
+    velocity creeps on below any bed), and the bed moves α = s/p there and μ_w = ∫τ_w/∫σ_yy above it
+    together, and the DEM's holdup and depths with them. The theory is solved at the (α, μ_w) of the
+    shallowest and the deepest creep bed (:func:`analysis.observables.creep_beds` and y_0) and the DEM
+    measured from each; the term is half the change of theory − DEM between them (on the profiles, half
+    the change of the theory's profile placed on the DEM's grid). Inputs that were given stay fixed; with
+    neither α nor μ_w measured, or a side that fails, ``theory`` is returned unchanged."""
+    measured = [k for k in ("alpha", "mu_w") if inputs[k].source.startswith("measured") and inputs[k].value]
+    beds = {k: v for k, v in creep_beds(results.y, results.fields).items() if v is not None}
+    if not measured or theory.solution != "full" or not beds or dem.get("bed") is None:
+        return theory
+    beds[""] = dem["bed"]
+    sides = []
+    for bed in (min(beds.values()), max(beds.values())):
+        at = measure(results.y, results.fields, tan_theta, W, bed=bed)
+        given = {"alpha": at.get("alpha"), "mu_w": at.get("wall_friction_on_p")}
+        try:
+            params = theory_parameters({k: (replace(p, value=given[k]) if k in measured else p)
+                                        for k, p in inputs.items()}, W)
+            side = full_profiles(params, tan_theta)
+        except InvalidParameter:
+            side = None
+        if side is None:  # the band lacks this term: named, so that no verdict counts it as sharp
+            return replace(theory, band_incomplete=[*theory.band_incomplete, BED_TERM])
+        sides.append((bed, at, *side))
+    (lo_bed, lo_dem, lo_th, lo_prof), (hi_bed, hi_dem, hi_th, hi_prof) = sides
+    shifts = {}
+    for name in theory.numbers:
+        if lo_dem.get(name) is None or hi_dem.get(name) is None:
+            continue
+        shifts[name] = 0.5 * ((hi_th[name] - hi_dem[name]) - (lo_th[name] - lo_dem[name]))
+    on_grid = theory.profiles["y"] + dem["bed"]  # the solution's heights, placed on the DEM's grid
+    profile_shifts = {k: 0.5 * (np.interp(on_grid - hi_bed, hi_prof["y"], hi_prof[k], left=np.nan, right=np.nan)
+                                - np.interp(on_grid - lo_bed, lo_prof["y"], lo_prof[k], left=np.nan, right=np.nan))
+                      for k in PROFILE_FIELDS}
+    return with_band_term(theory, BED_TERM, shifts, profile_shifts)
 
 
 def theory_inputs(scene, dem: dict, errors: dict, e=None, alpha=None, c=None, mu_w=None,
@@ -154,13 +228,8 @@ def theory_inputs(scene, dem: dict, errors: dict, e=None, alpha=None, c=None, mu
     """The theory's e, α, c and μ_w for a DEM case, each given (exact) or from its source with its
     uncertainty: e mapped, α and μ_w (∫τ_w/∫σ_yy, the theory's form of the wall term) measured, c the
     paper's."""
-    on_p = dem.get("wall_friction_on_p")
-    measured_mu = (Parameter(on_p, "measured: integral of tau_w over integral of sigma_yy above the bed (the "
-                                   "theory's wall term is mu_w p, p = sigma_yy)", errors["wall_friction_on_p"].stderr
-                             if "wall_friction_on_p" in errors else 0.0) if on_p else
-                   Parameter(None, "measured: no wall forces in this run"))
     chosen = {"e": mapped_restitution(scene, e_mapping, collisions), "alpha": _alpha(dem, errors),
-              "c": Parameter(TheoryParameters().c, "the paper's reference value"), "mu_w": measured_mu}
+              "c": Parameter(TheoryParameters().c, "the paper's reference value"), "mu_w": _wall_friction(dem, errors)}
     for name, given in (("e", e), ("alpha", alpha), ("c", c), ("mu_w", mu_w)):
         if given is not None:
             chosen[name] = Parameter(float(given), "given")
@@ -182,18 +251,31 @@ def integrated_verdict(dem, error: BlockedError | None, theory, band: float = 0.
     return ("agree" if abs(dem - theory) <= bound else "disagree"), bound
 
 
-def _integrated(dem: dict, errors: dict, theory: Prediction, scene_theory: Prediction) -> list[Comparison]:
+def number_resolution(name: str, bound, error: BlockedError | None, theory: Prediction, target: float,
+                      steady: SteadyState | None) -> Resolution:
+    """The resolution of the verdict on the integrated number ``name`` (:mod:`analysis.resolution`)."""
+    statistical = student_factor(error.dof) * error.stderr if error is not None else 0.0
+    variances = theory_variances(theory, {term: shifts.get(name) for term, shifts in theory.band_terms.items()})
+    drift = steady.drift.get(name) if steady is not None else None
+    return resolution(bound, theory.numbers.get(name), statistical, variances, target,
+                      drift.detectable if drift is not None else None, theory.band_incomplete)
+
+
+def _integrated(dem: dict, errors: dict, theory: Prediction, scene_theory: Prediction, target: float,
+                steady: SteadyState) -> list[Comparison]:
     out = []
     for name in COMPARED:
         error = errors.get(name)
         verdict, bound = integrated_verdict(dem.get(name), error, theory.numbers.get(name), theory.band.get(name))
         verdict_scene, _ = integrated_verdict(dem.get(name), error, scene_theory.numbers.get(name), scene_theory.band.get(name))
+        res = number_resolution(name, bound, error, theory, target, steady)
         out.append(Comparison(name=name, dem=dem.get(name), dem_stderr=error.stderr if error else None,
-                              theory=theory.numbers.get(name), bound=bound, verdict=verdict,
+                              theory=theory.numbers.get(name), bound=bound,
+                              verdict=judged(verdict, res, relative_difference(dem.get(name), theory.numbers.get(name))),
                               theory_band=theory.band.get(name), theory_solution=theory.solution,
                               theory_analytical=theory.analytical.get(name),
                               theory_scene=scene_theory.numbers.get(name), theory_scene_band=scene_theory.band.get(name),
-                              verdict_scene=verdict_scene))
+                              verdict_scene=verdict_scene, resolution=res))
     if theory.regime == "dense" and dem.get(depth_name(min(DEPTH_LEVELS))) is not None:
         out.append(Comparison(name="diffuse_layer", dem=None, dem_stderr=None, theory=0.0, bound=None,
                               verdict="not comparable", note="the theory predicts no diffuse layer at this inclination"))
@@ -214,44 +296,60 @@ class _ProfileJudge:
     """Compares profiles of one result set over its flowing layer at its independent points: a point
     agrees when the DEM's interval (t, the blocks' degrees of freedom) and the theory's band overlap."""
 
-    def __init__(self, results: CoarseGrainResults, dem: dict):
+    def __init__(self, results: CoarseGrainResults, dem: dict, target: float):
         self.y, self.y0 = results.y, dem["bed"]
         self.flowing = (self.y > self.y0) & (self.y < dem["surface"])
         self.independent = independent_points(self.y, results.meta)
         self.t = student_factor(results.meta.blocks - 1)
+        self.target = target
 
-    def __call__(self, name, dem, stderr, theory, band=None) -> ProfileComparison:
+    def __call__(self, name, dem, stderr, theory, band=None, variances=None) -> ProfileComparison:
+        """``variances``: the theory's band as named variances per point (:func:`theory_variances`)."""
         ok = self.flowing & self.independent & np.isfinite(dem) & np.isfinite(theory)
-        bound = self.t * np.nan_to_num(stderr) + THEORY_Z * (np.nan_to_num(band) if band is not None else 0.0)
+        statistical = self.t * np.nan_to_num(stderr)
+        bound = statistical + THEORY_Z * (np.nan_to_num(band) if band is not None else 0.0)
         within = ok & (np.abs(dem - theory) <= bound)
         n = int(ok.sum())
         fraction = float(within.sum() / n) if n else None
         verdict = "not comparable" if not n else ("agree" if fraction >= PROFILE_FRACTION else "disagree")
-        return ProfileComparison(name=name, points=n, fraction_within=fraction, verdict=verdict, y=self.y,
+        res = profile_resolution(bound, theory, ok, statistical, variances or {}, self.target)
+        return ProfileComparison(name=name, points=n, fraction_within=fraction, verdict=judged(verdict, res), y=self.y,
                                  y_above_bed=self.y - self.y0, dem=dem, dem_stderr=stderr, theory=theory,
                                  in_flowing_layer=self.flowing, counted=ok,
-                                 theory_band=band if band is not None else np.zeros_like(self.y))
+                                 theory_band=band if band is not None else np.zeros_like(self.y), resolution=res)
+
+
+#: the profiles compared with the theory's: (verdict name, DEM field, theory key)
+PROFILES = (("velocity", "velocity_x", "u"), ("volume_fraction", "volume_fraction", "nu"),
+            ("granular_temperature", "granular_temperature", "T"), ("stress_ratio", "stress_ratio", "stress_ratio"))
+
+
+def theory_on_grid(theory: Prediction, above: np.ndarray, key: str) -> np.ndarray:
+    """The theory's profile ``key`` (or its band, ``<key>_band``, or a term's shift, ``<key>_shift_<term>``) at
+    heights ``above`` the bed (NaN outside the solution's layer)."""
+    prof = theory.profiles
+    return np.interp(above, prof["y"], prof[key], left=np.nan, right=np.nan)
 
 
 def _profiles(results: CoarseGrainResults, dem: dict, theory: Prediction, tan_theta: float,
-              W: float) -> list[ProfileComparison]:
+              W: float, target: float) -> list[ProfileComparison]:
     """u, ν, T and s/p against the theory's profiles (with their bands), and s/p against Eq. (4) and its
     integral form evaluated with the DEM's own p and ν and the theory's μ_w."""
     if not theory.profiles or dem.get("bed") is None:
         return []
-    judge = _ProfileJudge(results, dem)
+    judge = _ProfileJudge(results, dem, target)
     y, f, err = results.y, results.fields, results.stderr
     above = y - dem["bed"]
     prof = theory.profiles
 
-    def on_dem_grid(key):
-        return np.interp(above, prof["y"], prof[key], left=np.nan, right=np.nan)
+    def judged_profile(name, field, key):
+        band = theory_on_grid(theory, above, f"{key}_band") if f"{key}_band" in prof else None
+        shifts = {term: theory_on_grid(theory, above, f"{key}_shift_{term}") for term in theory.band_terms
+                  if f"{key}_shift_{term}" in prof}
+        return judge(name, f[field], err[field], theory_on_grid(theory, above, key), band,
+                     theory_variances(theory, shifts))
 
-    out = [judge(name, f[field], err[field], on_dem_grid(key), on_dem_grid(f"{key}_band") if f"{key}_band" in prof
-                 else None)
-           for name, field, key in (("velocity", "velocity_x", "u"), ("volume_fraction", "volume_fraction", "nu"),
-                                    ("granular_temperature", "granular_temperature", "T"),
-                                    ("stress_ratio", "stress_ratio", "stress_ratio"))]
+    out = [judged_profile(*row) for row in PROFILES]
     mu_w = theory.inputs["mu_w"].value
     cos = 1 / math.sqrt(1 + tan_theta ** 2)
     p, nu = f["stress_yy"], f["volume_fraction"]
@@ -264,15 +362,20 @@ def _profiles(results: CoarseGrainResults, dem: dict, theory: Prediction, tan_th
     return out
 
 
-def _walls(results: CoarseGrainResults, dem: dict, errors: dict, mu_w: float) -> WallCheck | None:
+def _walls(results: CoarseGrainResults, dem: dict, errors: dict, mu_w: float, target: float,
+           steady: SteadyState) -> WallCheck | None:
     """The sidewall assumption: the mobilised friction against the scene's μ_w, the wall normal stress
     and σ_zz against σ_yy, the slip."""
     f = results.fields
     if "wall_friction" not in f or dem.get("bed") is None:
         return None
-    judge, stderr = _ProfileJudge(results, dem), results.stderr
+    judge, stderr = _ProfileJudge(results, dem, target), results.stderr
     eff, error = dem.get("effective_wall_friction"), errors.get("effective_wall_friction")
     verdict, bound = integrated_verdict(eff, error, mu_w)
+    drift = steady.drift.get("effective_wall_friction")
+    res = resolution(bound, mu_w, student_factor(error.dof) * error.stderr if error else 0.0, {}, target,
+                     drift.detectable if drift is not None else None)
+    verdict = judged(verdict, res, relative_difference(eff, mu_w))
     slip = errors.get("slip_ratio")
     return WallCheck(
         friction_profile=judge("wall_friction", f["wall_friction"], stderr["wall_friction"],
@@ -281,7 +384,7 @@ def _walls(results: CoarseGrainResults, dem: dict, errors: dict, mu_w: float) ->
                                         stderr["wall_normal_stress"], f["stress_yy"]),
         stress_zz_vs_stress_yy=judge("stress_zz_vs_stress_yy", f["stress_zz"], stderr["stress_zz"], f["stress_yy"]),
         effective_friction=Comparison(name="effective_wall_friction", dem=eff, dem_stderr=error.stderr if error else None,
-                                      theory=mu_w, bound=bound, verdict=verdict),
+                                      theory=mu_w, bound=bound, verdict=verdict, resolution=res),
         slip_ratio=SlipRatio(dem=dem.get("slip_ratio"), dem_stderr=slip.stderr if slip else None,
                              meaning="mass-weighted wall slip velocity over the mean velocity in the flowing layer"),
         numbers={k: _measurement(dem.get(k), errors.get(k)) for k in
@@ -319,7 +422,7 @@ def _unless_drifting(report: ComparisonReport) -> ComparisonReport:
     if report.steady_state.steady:
         return report
     def hold(item):
-        return item.replace(verdict=NOT_STEADY) if item.verdict in ("agree", "disagree") else item
+        return item.replace(verdict=NOT_STEADY) if item.verdict in ("agree", "disagree", INCONCLUSIVE) else item
 
     def hold_both(c):
         held = hold(c)
@@ -329,34 +432,50 @@ def _unless_drifting(report: ComparisonReport) -> ComparisonReport:
         walls = walls.replace(**{k: hold(getattr(walls, k)) for k in ("friction_profile", "normal_stress_vs_pressure",
                                                                        "stress_zz_vs_stress_yy", "effective_friction")})
     return report.replace(comparisons=[hold_both(c) for c in report.comparisons], profiles=[hold(p) for p in report.profiles],
-                          walls=walls, momentum_balance=hold(report.momentum_balance))
+                          walls=walls, momentum_balance=hold(report.momentum_balance),
+                          joint=hold(report.joint) if report.joint is not None else None)
 
 
 def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None, e_mapping: str = DEFAULT_MAPPING,
-            collisions: CollisionRecord | None = None) -> ComparisonReport:
+            collisions: CollisionRecord | None = None, wrong_theories: bool = True) -> ComparisonReport:
     """The comparison of coarse-grained DEM profiles with the theory (``e``, ``alpha``, ``c``, ``mu_w``
     replace the mapped or measured inputs; ``e_mapping`` names the mapping of the particles'
-    restitution and friction to the theory's e, with β₀ from ``collisions`` for "seed")."""
+    restitution and friction to the theory's e, with β₀ from ``collisions`` for "seed"). The ladder of
+    wrong theories (:mod:`analysis.ladder`, twelve more solves) is tried unless ``wrong_theories`` is False
+    (a study that reads only the verdicts, such as a calibration's cases)."""
     scene = results.meta.scene
     tan_theta, W = scene.tan_theta, scene["sidewalls.gap"]
     dem = measure(results.y, results.fields, tan_theta, W)
     errors = series_errors(results)
     inputs = theory_inputs(scene, dem, errors, e, alpha, c, mu_w, e_mapping, collisions)
-    theory = predict(inputs, tan_theta, W)
+    theory = bed_definition_term(results, dem, inputs, predict(inputs, tan_theta, W), tan_theta, W)
     scene_mu = (Parameter(scene.wall_friction, "scene: sidewalls.friction (the theory's assumption: fully mobilised)")
                 if scene.wall_friction > 0 else Parameter(None, "scene: frictionless sidewalls"))
     scene_theory = predict({**inputs, "mu_w": scene_mu}, tan_theta, W)
+    target, steady = resolution_target(scene), steady_window(results)
     report = ComparisonReport(
         scene=scene.name, scene_hash=scene.scene_hash(), tan_theta=tan_theta, W=W,
         criteria={"confidence": CONFIDENCE, "theory_z": THEORY_Z, "profile_fraction": PROFILE_FRACTION,
                   "creep_fraction": CREEP_FRACTION, "bed_fractions": list(BED_FRACTIONS), "surface_nu": SURFACE_NU,
                   "profile_points": "one per kernel support (independent points)",
-                  "rule": "agree when |DEM - theory| <= t sigma_DEM + z sigma_theory"},
-        steady_state=steady_window(results),
+                  "rule": "agree when |DEM - theory| <= t sigma_DEM + z sigma_theory",
+                  "resolution_target": target,
+                  "inconclusive": "agree only when the window (bound / |theory|) is within the resolution target; "
+                                  "neither agree nor disagree when the steady-state test could miss a drift of more "
+                                  "than half the window"},
+        steady_state=steady,
         parameters=inputs, measured={k: _measurement(dem[k], errors.get(k)) for k in dem}, theory=theory,
-        theory_scene=scene_theory, comparisons=_integrated(dem, errors, theory, scene_theory),
-        profiles=_profiles(results, dem, theory, tan_theta, W),
-        walls=_walls(results, dem, errors, scene.wall_friction), momentum_balance=_momentum_balance(dem, errors))
+        theory_scene=scene_theory, comparisons=_integrated(dem, errors, theory, scene_theory, target, steady),
+        profiles=_profiles(results, dem, theory, tan_theta, W, target),
+        walls=_walls(results, dem, errors, scene.wall_friction, target, steady),
+        momentum_balance=_momentum_balance(dem, errors))
+    members = joint_members(results, dem, errors, {q.name: q for q in report.profiles},
+                            {name: field for name, field, _ in PROFILES})
+    setting = (JointSetting(results, dem, members, theory, tan_theta, W)
+               if members is not None and theory.solution != "none" else None)
+    verdicts = {c.name: c.verdict for c in report.comparisons}
+    report = report.replace(joint=joint_report(setting, verdicts), ladder=ladder(theory, report.comparisons, setting, tan_theta, W)
+                            if wrong_theories else None)
     return _unless_drifting(report)
 
 

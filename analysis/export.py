@@ -1,10 +1,18 @@
-"""Snapshots of a particle store in the formats the visualisation tools of the field open (OVITO among
-them): a LAMMPS text dump or extended XYZ, with radius, velocity and species, in SI.
+"""Snapshots of a particle store in the formats the visualisation tools of the field open (OVITO 3 and
+ASE among them): a LAMMPS text dump or extended XYZ, with radius, velocity and species, in SI.
 
-``lammps-dump``: one file ``snapshots.dump`` with every chosen frame (``ITEM: TIMESTEP`` ... ``ITEM:
-ATOMS id type x y z vx vy vz radius``; the box from the store, periodic in x, and in z without walls).
-``extxyz``: one file ``snapshots.xyz``, a frame per block with ``Lattice`` (the box edges), ``pbc`` and
-``Properties=species:I:1:pos:R:3:velo:R:3:radius:R:1``, and the time in ``Time``.
+Every number is a plain decimal, the shortest that reads back as the same float64 (never a numpy
+repr such as ``np.float64(0.004)``, which neither OVITO nor ASE reads).
+
+``lammps-dump``: one file ``snapshots.dump`` with every chosen frame, as LAMMPS' ``dump custom``
+writes it: ``ITEM: TIMESTEP``, ``ITEM: NUMBER OF ATOMS``, ``ITEM: BOX BOUNDS pp ff pp|ff`` (the box from
+the store, from 0 to its edges; periodic in x, and in z without walls) with one ``lo hi`` line per axis,
+and ``ITEM: ATOMS id type x y z vx vy vz radius``.
+``extxyz``: one file ``snapshots.xyz``, a frame per block: the count, then the comment line with
+``Lattice`` (the three cell vectors, 9 numbers), ``pbc``, ``Properties=species:S:1:pos:R:3:velo:R:3:
+radius:R:1:id:I:1:atom_type:I:1``, ``Time`` (s) and ``Step``. ``species`` is ``X`` (ASE's dummy
+element: a grain has no chemical element, and ASE accepts only element symbols there); the LAMMPS atom
+type is ``atom_type``.
 """
 from __future__ import annotations
 
@@ -60,21 +68,37 @@ def export(store: ParticleStore, directory, fmt: str = "lammps-dump", frames: st
     return name
 
 
+def _num(x) -> str:
+    """A number as a plain decimal: the shortest that reads back as the same float64 (Python's float
+    formatting, ``0.004``, ``-1.5e-05``; never a numpy repr)."""
+    return str(float(x))
+
+
+def _table(*columns) -> str:
+    """The rows of ``columns`` (each (N,) or (N, k)) space-separated: integers as integers, floats as
+    :func:`_num`, strings as they are."""
+    if not len(columns[0]):
+        return ""  # a frame without particles has no rows
+    cells = []
+    for col in map(np.asarray, columns):
+        fmt = _num if np.issubdtype(col.dtype, np.floating) else (lambda v: str(v.item()))
+        cells.append([" ".join(map(fmt, row)) for row in col.reshape(len(col), -1)])
+    return "".join(" ".join(row) + "\n" for row in zip(*cells))
+
+
 def _lammps(fr: dict, step: int, time: float, periodic_z: bool) -> str:
     L, H, W = fr["edges"]
-    rows = np.column_stack([fr["id"], fr["species"], fr["position"], fr["velocity"], fr["radius"]])
-    head = (f"ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n{len(rows)}\n"
-            f"ITEM: BOX BOUNDS pp ff {'pp' if periodic_z else 'ff'}\n0 {L!r}\n0 {H!r}\n0 {W!r}\n"
+    head = (f"ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n{len(fr['id'])}\n"
+            f"ITEM: BOX BOUNDS pp ff {'pp' if periodic_z else 'ff'}\n0 {_num(L)}\n0 {_num(H)}\n0 {_num(W)}\n"
             "ITEM: ATOMS id type x y z vx vy vz radius\n")
-    body = "\n".join(f"{int(r[0])} {int(r[1])} " + " ".join(repr(float(v)) for v in r[2:]) for r in rows)
-    return head + body + "\n"
+    return head + _table(fr["id"], fr["species"], fr["position"], fr["velocity"], fr["radius"])
 
 
 def _extxyz(fr: dict, step: int, time: float, periodic_z: bool) -> str:
     L, H, W = fr["edges"]
-    n = len(fr["id"])
-    head = (f"{n}\nLattice=\"{L!r} 0 0 0 {H!r} 0 0 0 {W!r}\" pbc=\"T F {'T' if periodic_z else 'F'}\" "
-            f"Properties=species:I:1:pos:R:3:velo:R:3:radius:R:1 Time={time!r} Step={step}\n")
-    rows = np.column_stack([fr["species"], fr["position"], fr["velocity"], fr["radius"]])
-    body = "\n".join(f"{int(r[0])} " + " ".join(repr(float(v)) for v in r[1:]) for r in rows)
-    return head + body + "\n"
+    lattice = " ".join((_num(L), "0 0 0", _num(H), "0 0 0", _num(W)))
+    head = (f"{len(fr['id'])}\nLattice=\"{lattice}\" pbc=\"T F {'T' if periodic_z else 'F'}\" "
+            "Properties=species:S:1:pos:R:3:velo:R:3:radius:R:1:id:I:1:atom_type:I:1 "
+            f"Time={_num(time)} Step={step}\n")
+    species = np.full(len(fr["id"]), "X")
+    return head + _table(species, fr["position"], fr["velocity"], fr["radius"], fr["id"], fr["species"])

@@ -5,9 +5,10 @@ Conventions (the levels are :mod:`analysis.criteria`'s and the theory's ``DEPTH_
 
 * the free surface y_s is the highest y where ν = ``SURFACE_NU`` (0.1); the surface velocity is u(y_s);
 * the bed y_0 (the theory's y = 0, where rate-independent rigidity sets in) is the highest y below y_s
-  where u falls to ``CREEP_FRACTION`` (1 %) of the surface velocity; α is measured as s/p there (and,
-  for its uncertainty, at the beds of ``BED_FRACTIONS`` and where du/dy falls to ``SHEAR_BED_FRACTION`` of
-  its largest value, :func:`shear_rate_bed`);
+  where u falls to ``CREEP_FRACTION`` (1 %) of the surface velocity; α is measured as s/p there (and at
+  the other creep beds, :func:`creep_beds`: those of ``BED_FRACTIONS`` and where du/dy falls to
+  ``SHEAR_BED_FRACTION`` of its largest value, :func:`shear_rate_bed`, whose spread is the band's
+  bed-definition term);
 * depths are measured from y_0 to where ν falls to 0.5, 0.1 and 0.01 ("depth_nu=0.5", ...), and
   "depth_paper" is y_0 to the free surface ν → 0 (the theory's h; in the DEM, where ν = 0.01);
 * the holdup is ∫ ν dy above y_0 (the theory's p_0 / cos θ); q = ∫ ν u dy over the whole profile.
@@ -81,22 +82,35 @@ def _integral_above(y, f, y0):
     return float(np.trapezoid(np.nan_to_num(np.interp(fine, y, f)), fine))
 
 
-def measure(y, fields, tan_theta, W):
-    """Every DEM number of one profile set (the time average or one block)."""
+def creep_beds(y, fields) -> dict[str, float | None]:
+    """The beds of the other definitions (keys ``bed_<fraction>`` for ``BED_FRACTIONS`` and ``bed_shear``):
+    where u = fraction × u_s, and where du/dy falls to ``SHEAR_BED_FRACTION`` of its largest value."""
+    nu, u = fields["volume_fraction"], np.nan_to_num(fields["velocity_x"])
+    y_s = _crossing_from_top(y, nu, SURFACE_NU)
+    if y_s is None:
+        return {}
+    beds = {f"bed_{fraction:g}": _bed(y, nu, u, fraction)[0] for fraction in BED_FRACTIONS}
+    beds["bed_shear"] = shear_rate_bed(y, u, y_s)
+    return beds
+
+
+def measure(y, fields, tan_theta, W, bed: float | None = None):
+    """Every DEM number of one profile set (the time average or one block); ``bed`` replaces the bed y_0
+    of the convention (module docstring) by another height."""
     nu, u = fields["volume_fraction"], np.nan_to_num(fields["velocity_x"])
     y0, y_s, u_s = _bed(y, nu, u)
+    if bed is not None and y_s is not None:
+        y0 = float(bed)
     out = {"bed": y0, "surface": y_s, "surface_velocity": u_s,
            "flow_rate": float(np.trapezoid(nu * u, y))}
     if y0 is None:
         return out
     ratio = np.nan_to_num(fields["stress_ratio"])
     out["alpha"] = float(np.interp(y0, y, ratio))
-    # α at the other bed definitions: their spread is part of α's uncertainty
-    for fraction in BED_FRACTIONS:
-        bed = _bed(y, nu, u, fraction)[0]
-        out[f"alpha_bed_{fraction:g}"] = None if bed is None else float(np.interp(bed, y, ratio))
-    bed = shear_rate_bed(y, u, y_s)
-    out["alpha_bed_shear"] = None if bed is None else float(np.interp(bed, y, ratio))
+    # α at the other bed definitions (the bed-definition term of the band is analysis.compare's)
+    beds = creep_beds(y, fields)
+    for key, other in beds.items():
+        out[f"alpha_{key}"] = None if other is None else float(np.interp(other, y, ratio))
     out["holdup"] = _integral_above(y, nu, y0)
     for level in DEPTH_LEVELS:
         top = _crossing_from_top(y, nu, level)

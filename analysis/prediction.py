@@ -12,6 +12,9 @@ prediction is solved again at x ± σ for each such input, and the band of a num
 √Σ_i ((f(x_i + σ_i) − f(x_i − σ_i))/2)², a linearisation. An input whose ± solves fail is named in
 ``band_incomplete``; where one side fails (e.g. α − σ below the stopping angle's α, where the theory has
 no full solution but no flow), the one-sided difference f(x_i ± σ_i) − f(x_i) stands in for it.
+The full solution's own discretisation error is a term of the band too: the numbers solved again at a
+tenth of the collocation tolerance, their change. Each term's signed shift δ_i = σ_i ∂f/∂x_i is kept
+(``Prediction.band_terms``) so that the theory's covariance Σ_i δ_i δ_iᵀ can be formed (:mod:`analysis.joint`).
 """
 from __future__ import annotations
 
@@ -32,20 +35,30 @@ from .theory_numbers import analytical_numbers, full_numbers
 UNCERTAIN = ("e", "alpha", "mu_w")
 
 
-def _full(params: TheoryParameters, tan_theta: float, guess=None):
+#: the collocation tolerance the discretisation term is read at: a tenth of solve_full's default 1e-4
+FINE_TOLERANCE = 1e-5
+DISCRETISATION = "discretisation"
+
+
+def _full(params: TheoryParameters, tan_theta: float, guess=None, options=None, continuation: bool = True):
     """The converged full solution at tan θ (from ``guess``, a neighbouring solution, if given), by
-    continuation from near the stopping angle if the direct solve fails; or (None, message)."""
-    sol = solve_full(params, tan_theta, guess=guess)
+    continuation from near the stopping angle if the direct solve fails; or (None, message). ``options``
+    go to :func:`surfaceflow.full.solve_full` (e.g. ``correlation_length=False``, ``tol``)."""
+    options = options or {}
+    sol = solve_full(params, tan_theta, guess=guess, **options)
     if sol.success:
         return sol, ""
+    if not continuation:
+        return None, f"the full solution did not converge from its guess (status {sol.status}: {sol.message})"
     start = min(tan_theta, float(stopping_angle(params)) + 0.01)
-    swept = sweep_full(params, list(np.linspace(start, tan_theta, 6)))[-1]
+    swept = sweep_full(params, list(np.linspace(start, tan_theta, 6)), **options)[-1]
     if swept.success:
         return swept, ""
     return None, f"the full solution did not converge (status {swept.status}: {swept.message})"
 
 
-def _numbers(params: TheoryParameters, tan_theta: float, full: bool, guess=None):
+def _numbers(params: TheoryParameters, tan_theta: float, full: bool, guess=None, options=None,
+             continuation: bool = True):
     """(numbers, solution name, profiles, message, analytical numbers, full solution or None) at one
     parameter set (raises InvalidParameter where the theory does not apply); the analytical solution
     stands in where the full one fails."""
@@ -56,7 +69,7 @@ def _numbers(params: TheoryParameters, tan_theta: float, full: bool, guess=None)
                 None)
     message = ""
     if full:
-        fs, message = _full(params, tan_theta, guess)
+        fs, message = _full(params, tan_theta, guess, options, continuation)
         if fs is not None:
             p = fs.profiles
             order = np.argsort(p["y"])  # the solution runs from the surface down
@@ -67,22 +80,86 @@ def _numbers(params: TheoryParameters, tan_theta: float, full: bool, guess=None)
     return analytical, "analytical", profiles, message, analytical, None
 
 
+def theory_parameters(inputs: dict[str, Parameter], W: float) -> TheoryParameters:
+    """The theory's parameters from the inputs' values (raises InvalidParameter naming a missing one)."""
+    value = {k: p.value for k, p in inputs.items()}
+    for name in ("e", "alpha", "mu_w"):
+        if value[name] is None:
+            raise InvalidParameter(name, None, "a value", inputs[name].source)
+    return TheoryParameters(e=value["e"], alpha=value["alpha"], c=value["c"], mu_w=value["mu_w"], W=W)
+
+
+def full_solution(params: TheoryParameters, tan_theta: float):
+    """The converged full solution at tan θ (by continuation from near the stopping angle where the direct
+    solve fails), or None."""
+    return _full(params, tan_theta)[0]
+
+
+def solution_numbers_and_profiles(params: TheoryParameters, tan_theta: float, options=None, guess=None):
+    """(numbers, solution name, profiles from the bed up, message) of one solve without a band: the full
+    solution (``options`` to :func:`surfaceflow.full.solve_full`), the analytical one standing in where it
+    fails (raises InvalidParameter where the theory does not apply). With ``guess`` (a neighbouring
+    FullSolution) only the direct solve from it is tried, no continuation: a bounded cost per solve."""
+    numbers, solution, profiles, message, _, _ = _numbers(params, tan_theta, True, guess=guess, options=options,
+                                                          continuation=guess is None)
+    return numbers, solution, profiles, message
+
+
 def predict(inputs: dict[str, Parameter], tan_theta: float, W: float, full: bool = True) -> Prediction:
     """The prediction and its band for ``inputs`` (e, alpha, c, mu_w as :class:`Parameter`)."""
-    value = {k: p.value for k, p in inputs.items()}
     try:
-        for name in ("e", "alpha", "mu_w"):
-            if value[name] is None:
-                raise InvalidParameter(name, None, "a value", inputs[name].source)
-        params = TheoryParameters(e=value["e"], alpha=value["alpha"], c=value["c"], mu_w=value["mu_w"], W=W)
+        params = theory_parameters(inputs, W)
         numbers, solution, profiles, message, analytical, central = _numbers(params, tan_theta, full)
         sol = solve_analytical(params, [tan_theta])
     except InvalidParameter as exc:
         return Prediction(inputs=inputs, solution="none", numbers={}, band={}, analytical={}, error=str(exc))
-    band, profile_band, incomplete = _band(params, inputs, tan_theta, solution == "full", numbers, profiles, central)
+    terms, profile_terms, incomplete = _band(params, inputs, tan_theta, solution == "full", numbers, profiles, central)
+    if central is not None:
+        fine = _discretisation(params, tan_theta, numbers, profiles, central)
+        if fine is not None:
+            terms[DISCRETISATION], profile_terms[DISCRETISATION] = fine
+    band = {k: math.sqrt(sum(t[k] ** 2 for t in terms.values())) for k in numbers}
+    profile_band = {}
+    if profiles.get("y") is not None:
+        profile_band = {k: np.sqrt(sum((np.nan_to_num(t[k]) ** 2 for t in profile_terms.values()),
+                                       np.zeros(len(profiles["y"])))) for k in PROFILE_FIELDS}
+    shifts = {f"{k}_shift_{name}": v[k] for name, v in profile_terms.items() for k in PROFILE_FIELDS}
     return Prediction(inputs=inputs, solution=solution, numbers=numbers, band=band, analytical=analytical,
                       regime=REGIMES[sol.regime[0]], k=float(sol.k), message=message, band_incomplete=incomplete,
-                      profiles={**profiles, **{f"{k}_band": v for k, v in profile_band.items()}})
+                      profiles={**profiles, **{f"{k}_band": v for k, v in profile_band.items()}, **shifts},
+                      band_terms=terms)
+
+
+def full_profiles(params: TheoryParameters, tan_theta: float) -> tuple[dict, dict] | None:
+    """(numbers, profiles from the bed up) of the converged full solution, or None where it fails."""
+    numbers, solution, profiles, _ = solution_numbers_and_profiles(params, tan_theta)
+    return (numbers, profiles) if solution == "full" else None
+
+
+def with_band_term(prediction: Prediction, name: str, shifts: dict, profile_shifts: dict) -> Prediction:
+    """``prediction`` with one more term of its band: signed ``shifts`` of its numbers and ``profile_shifts``
+    of its profiles (on its own y), the band recombined in quadrature."""
+    terms = {**prediction.band_terms, name: shifts}
+    band = {k: math.sqrt(sum(t.get(k, 0.0) ** 2 for t in terms.values())) for k in prediction.numbers}
+    profiles = dict(prediction.profiles)
+    for k in PROFILE_FIELDS:
+        profiles[f"{k}_shift_{name}"] = profile_shifts[k]
+        profiles[f"{k}_band"] = np.sqrt(profiles[f"{k}_band"] ** 2 + np.nan_to_num(profile_shifts[k]) ** 2)
+    return replace(prediction, band=band, band_terms=terms, profiles=profiles)
+
+
+def _discretisation(params, tan_theta, central, central_profiles, solution):
+    """The change of the numbers and profiles when the full solution is solved again, from itself, at
+    ``FINE_TOLERANCE``: the discretisation term of the band (None where the finer solve fails)."""
+    fine = solve_full(params, tan_theta, guess=solution, tol=FINE_TOLERANCE)
+    if not fine.success:
+        return None
+    numbers = full_numbers(fine)
+    order = np.argsort(fine.profiles["y"])
+    fine_profiles = {k: fine.profiles[k][order] for k in ("y", *PROFILE_FIELDS)}
+    here = _on(central_profiles["y"], fine_profiles)
+    return ({k: numbers[k] - central[k] for k in central},
+            {k: here[k] - central_profiles[k] for k in PROFILE_FIELDS})
 
 
 PROFILE_FIELDS = ("u", "nu", "T", "stress_ratio")
@@ -95,11 +172,10 @@ def _on(y, profiles: dict) -> dict:
 
 def _band(params: TheoryParameters, inputs: dict[str, Parameter], tan_theta: float, full: bool, central: dict,
           central_profiles: dict, guess):
-    """(band of each number, band of each profile on the central y, inputs whose ± solves failed)."""
-    squares = {k: 0.0 for k in central}
+    """(signed shift σ_i ∂f/∂x_i of each number per input, the same of each profile on the central y, inputs
+    whose ± solves failed)."""
     y = central_profiles.get("y")
-    profile_squares = {k: np.zeros(len(y)) for k in PROFILE_FIELDS} if y is not None else {}
-    incomplete = []
+    terms, profile_terms, incomplete = {}, {}, []
     for name in UNCERTAIN:
         sigma = inputs[name].uncertainty
         if not sigma:
@@ -121,10 +197,7 @@ def _band(params: TheoryParameters, inputs: dict[str, Parameter], tan_theta: flo
             weight = 1.0 if sides.count(None) == 1 else 0.0
             sides = [s if s is not None else here for s in sides]
         (plus, plus_p), (minus, minus_p) = sides
-        for k in squares:
-            squares[k] += (weight * (plus[k] - minus[k])) ** 2
+        terms[name] = {k: weight * (plus[k] - minus[k]) for k in central}
         if plus_p is not None and minus_p is not None:
-            for k in profile_squares:
-                profile_squares[k] += np.nan_to_num(weight * (plus_p[k] - minus_p[k])) ** 2
-    return ({k: math.sqrt(v) for k, v in squares.items()}, {k: np.sqrt(v) for k, v in profile_squares.items()},
-            incomplete)
+            profile_terms[name] = {k: weight * (plus_p[k] - minus_p[k]) for k in PROFILE_FIELDS}
+    return terms, profile_terms, incomplete

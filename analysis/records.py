@@ -75,6 +75,26 @@ class Parameter(Record):
     value: float | None
     source: str
     uncertainty: float = 0.0
+    #: the named parts of ``uncertainty`` (statistical, a definition's spread, ...), combined in quadrature
+    components: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Resolution(Record):
+    """What a verdict could have detected (:mod:`analysis.resolution`): ``window`` the acceptance window's
+    half-width relative to the theory (bound / |theory|), against the scene's ``target``; ``detectable_drift``
+    the relative drift the window's steady-state test could have missed (None: not tested); ``budget`` each
+    term's share of the window's variance (DEM noise, each input's named parts, the theory's discretisation),
+    ``dominant`` the largest; ``conclusive`` False when the window is wider than the target or the drift it
+    could miss exceeds half of it, ``reason`` says which."""
+
+    window: float | None
+    target: float
+    detectable_drift: float | None
+    budget: dict[str, float]
+    dominant: str | None
+    conclusive: bool
+    reason: str
 
 
 @dataclass(frozen=True)
@@ -111,6 +131,7 @@ class Comparison(Record):
     theory_scene_band: float | None = None
     verdict_scene: str | None = None
     note: str | None = None
+    resolution: Resolution | None = None
 
 
 @dataclass(frozen=True)
@@ -131,6 +152,7 @@ class ProfileComparison(Record):
     in_flowing_layer: list[bool]
     counted: list[bool]
     theory_band: list[float | None] = field(default_factory=list)
+    resolution: Resolution | None = None
 
 
 @dataclass(frozen=True)
@@ -151,6 +173,9 @@ class Prediction(Record):
     message: str = ""
     band_incomplete: list[str] = field(default_factory=list)
     profiles: dict = field(default_factory=dict)
+    #: the band's terms: for each (an input, "discretisation", "bed definition") the signed shift of each number;
+    #: ``profiles`` holds the same on the solution's y as ``<field>_shift_<term>``
+    band_terms: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -186,13 +211,63 @@ class WallCheck(Record):
 
 
 @dataclass(frozen=True)
+class JointTest(Record):
+    """The headline numbers and the independent profile points tested together (:mod:`analysis.joint`):
+    χ² = rᵀ (C_DEM + C_theory)⁻¹ r over the ``members`` (r = DEM − theory), C_theory propagated from the inputs'
+    covariance (and the discretisation), C_DEM from the blocked errors, minimised over where the theory's bed
+    is placed in the DEM's (``bed_offset``); ``dof`` = number of members − 1,
+    ``p_value`` P(χ²_dof ≥ statistic); ``verdict`` agree when p ≥ 1 − CONFIDENCE; ``marginal`` the counts of
+    the report's own verdicts of the same members (agree / disagree / inconclusive)."""
+
+    members: list[str]
+    statistic: float | None
+    dof: int
+    p_value: float | None
+    verdict: str
+    marginal: dict[str, int]
+    note: str = ""
+    #: the theory's bed placed this far above the DEM's, d (the nuisance parameter χ² is minimised over)
+    bed_offset: float | None = None
+
+
+@dataclass(frozen=True)
+class Rung(Record):
+    """One wrong theory of the ladder (:mod:`analysis.ladder`): its ``change`` to the right theory, the relative
+    ``shift`` it makes in q and u_s, the same verdicts (``verdicts`` of the headline numbers, the joint test's
+    ``joint_statistic`` and ``joint_p``) with the right theory's windows, and whether it is ``caught``: by a
+    marginal verdict that the right theory passes, or by the joint test (χ² above the right theory's by more
+    than the 1-dof critical value). ``expected``: it moves q or u_s by more than that number's window."""
+
+    name: str
+    change: str
+    shift: dict[str, float | None]
+    verdicts: dict[str, str]
+    joint_statistic: float | None
+    joint_p: float | None
+    caught_marginal: bool
+    caught_joint: bool
+    expected: bool
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class Ladder(Record):
+    """The verdict tried on wrong theories: the ``rungs``, and ``tells`` per input the smallest change of it
+    that was caught ("e: 0.02", or "not within the ladder")."""
+
+    rungs: list[Rung]
+    tells: dict[str, str]
+    summary: str
+
+
+@dataclass(frozen=True)
 class ComparisonReport(Record):
     """``report.json``: DEM profiles against the theory (written by :func:`analysis.compare.compare`,
     drawn by :mod:`analysis.report`). ``steady_state`` is the trend test of the averaging window; when it
     is drifting every verdict is ``not steady``. ``stages``, ``run`` and ``versions`` are added by ``verify``."""
 
     LAYOUT = "surfaceflow.report"
-    LAYOUT_VERSION = 1
+    LAYOUT_VERSION = 2  # 2: resolutions, the joint test, the ladder of wrong theories
 
     scene: str
     scene_hash: str
@@ -208,6 +283,8 @@ class ComparisonReport(Record):
     profiles: list[ProfileComparison]
     walls: WallCheck | None
     momentum_balance: MomentumBalance
+    joint: JointTest | None = None
+    ladder: Ladder | None = None
     stages: dict | None = None
     run: dict | None = None
     versions: dict | None = None
@@ -447,3 +524,69 @@ class CalibrationRecord(Record):
     solves: int
     workers: int
     wall_time_s: float
+
+
+@dataclass(frozen=True)
+class ReplicaNumber(Record):
+    """One number over the replicas (:mod:`analysis.replicas`): its ``values`` and stated ``stderrs`` per replica,
+    their mean, the replica standard deviation, the mean stated error and their ``ratio``, and the consistency
+    χ² = Σ (x − x̄)²/σ² on ``dof`` = N − 1 with its p-value."""
+
+    name: str
+    values: list[float | None]
+    stderrs: list[float | None]
+    mean: float | None
+    replica_sd: float | None
+    mean_stderr: float | None
+    ratio: float | None
+    chi2: float | None
+    dof: int
+    p_value: float | None
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class ReplicaSummary(Record):
+    """``replicas.json``: the replicas of one scene together: per verdict the counts of what the replicas said,
+    the DEM numbers' and the measured inputs' replica statistics."""
+
+    LAYOUT = "surfaceflow.replicas"
+    LAYOUT_VERSION = 1
+
+    scene: str
+    scene_hash: str
+    replicas: int
+    done: int
+    directories: list[str]
+    verdicts: dict[str, dict[str, int]]
+    numbers: list[ReplicaNumber]
+    inputs: list[ReplicaNumber]
+    summary: str
+
+
+@dataclass(frozen=True)
+class CompensationVariant(Record):
+    """One theory with an assumption replaced by the DEM (:mod:`analysis.compensation`): its holdup, q and u_s,
+    and whether each is ``within`` or ``outside`` the right theory's window."""
+
+    name: str
+    change: str
+    numbers: dict[str, float | None]
+    verdicts: dict[str, str]
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class CompensationRecord(Record):
+    """``compensation.json``: is the constant-μ_w theory's agreement a compensation of errors?"""
+
+    LAYOUT = "surfaceflow.compensation"
+    LAYOUT_VERSION = 1
+
+    scene: str
+    scene_hash: str
+    right: dict[str, str]
+    right_numbers: dict[str, float | None]
+    variants: list[CompensationVariant]
+    q_shift: dict[str, float]
+    answer: str

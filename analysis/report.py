@@ -9,7 +9,8 @@ from infra.files import write_text_atomic
 from infra.plotting import new_figure, save_figure
 
 from .closures import markdown_lines as closure_lines
-from .records import ClosuresRecord, ComparisonReport, WallLawRecord
+from .compensation import markdown_lines as compensation_lines
+from .records import ClosuresRecord, ComparisonReport, CompensationRecord, WallLawRecord
 from .wall_law import markdown_lines as wall_law_lines
 
 
@@ -43,11 +44,59 @@ def _headlines(report: ComparisonReport) -> list[str]:
             out.append(f"- {c.name}: DEM {_fmt(c.dem)}; no theory ({report.theory.error or 'not comparable'}).")
             continue
         rel = f"{100 * (c.dem / c.theory - 1):+.0f} %" if c.dem is not None and c.theory else "—"
+        window = c.resolution.window if c.resolution is not None else None
         out.append(f"- {c.name}: DEM {_fmt(c.dem)} ± {_fmt(c.dem_stderr, 2)} against {_fmt(c.theory)} ± "
-                   f"{_fmt(c.theory_band, 2)} ({c.theory_solution} solution, measured inputs; DEM {rel}): **{c.verdict}**"
+                   f"{_fmt(c.theory_band, 2)} ({c.theory_solution} solution, measured inputs; DEM {rel}; window "
+                   f"±{_fmt(None if window is None else 100 * window, 3)} %): **{c.verdict}**"
                    + (f"; with the scene's μ_w {_fmt(c.theory_scene)}: {c.verdict_scene}" if c.theory_scene is not None
                       else "") + ".")
     return out
+
+
+def _resolution_words(res) -> str:
+    """What a verdict could and could not have detected, in words."""
+    if res is None:
+        return "—"
+    if res.window is None:
+        return f"no window: {res.reason}"
+    words = f"detects a theory off by more than ±{100 * res.window:.3g} %, not less"
+    if res.dominant is not None:
+        words += f"; window set by {res.dominant} ({100 * res.budget[res.dominant]:.0f} % of its variance)"
+    return words + ("" if res.conclusive else f"; {res.reason}")
+
+
+def _resolution_lines(report: ComparisonReport) -> list[str]:
+    """The section on what each verdict could detect, the joint test and the ladder of wrong theories."""
+    target = report.criteria.get("resolution_target")
+    lines = ["## What each verdict could detect", "",
+             f"Window: the largest |DEM − theory| a verdict accepts, relative to the theory; above the resolution "
+             f"target ({_fmt(None if target is None else 100 * target, 3)} %) a verdict cannot say agree, and where "
+             "the steady-state test could miss a drift of more than half the window it says neither (inconclusive).",
+             "", "| verdict | window | resolution |", "|---|---|---|"]
+    items = [(c.name, c.resolution) for c in report.comparisons] + [(q.name, q.resolution) for q in report.profiles]
+    if report.walls:
+        items.append(("effective_wall_friction", report.walls.effective_friction.resolution))
+    lines += [f"| {name} | {_fmt(None if r is None or r.window is None else 100 * r.window, 3)} % | "
+              f"{_resolution_words(r)} |" for name, r in items]
+    j = report.joint
+    if j is not None:
+        lines += ["", f"**Joint test** of {len(j.members)} members ({j.note}): χ² = {_fmt(j.statistic)} on {j.dof}, "
+                      f"p = {_fmt(j.p_value, 3)}: **{j.verdict}**; their own verdicts one by one: "
+                      + ", ".join(f"{v} {n}" for v, n in sorted(j.marginal.items())) + "."]
+    ladder = report.ladder
+    if ladder is not None:
+        lines += ["", "**Ladder of wrong theories**, judged with the right theory's windows: " + ladder.summary + ". "
+                  "This case tells " + "; ".join(f"{k} to {v}" for k, v in ladder.tells.items()) + ".", "",
+                  "| wrong theory | change | q shift | u_s shift | holdup / q / u_s | χ² | caught | should be |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r in ladder.rungs:
+            shift = {k: _fmt(None if v is None else 100 * v, 3) for k, v in r.shift.items()}
+            caught = ("joint" if r.caught_joint else "") + (" marginal" if r.caught_marginal else "")
+            lines.append(f"| {r.name} | {r.change} | {shift.get('flow_rate', '—')} % | "
+                         f"{shift.get('surface_velocity', '—')} % | "
+                         + " / ".join(r.verdicts.get(k, "—") for k in ("holdup", "flow_rate", "surface_velocity"))
+                         + f" | {_fmt(r.joint_statistic)} | {caught.strip() or 'no'} | {'yes' if r.expected else 'no'} |")
+    return lines + [""]
 
 
 def _prediction_lines(title: str, th) -> list[str]:
@@ -59,9 +108,10 @@ def _prediction_lines(title: str, th) -> list[str]:
             + (f"; band incomplete for {', '.join(th.band_incomplete)}" if th.band_incomplete else "")]
 
 
-def markdown(report: ComparisonReport, closures: ClosuresRecord | None = None, wall_law: WallLawRecord | None = None) -> str:
+def markdown(report: ComparisonReport, closures: ClosuresRecord | None = None, wall_law: WallLawRecord | None = None,
+             compensation: CompensationRecord | None = None) -> str:
     """report.md: the steady-state lines and headlines first, then the tables (with the sections of
-    ``closures`` and ``wall_law`` when given)."""
+    ``closures``, ``wall_law`` and ``compensation`` when given)."""
     p = report.parameters
     steady = report.steady_state
     c = report.criteria
@@ -86,6 +136,7 @@ def markdown(report: ComparisonReport, closures: ClosuresRecord | None = None, w
     lines += ["", "## Profiles (flowing layer, y above the bed y₀)", "", "| profile | points | within bounds | verdict |",
               "|---|---|---|---|"]
     lines += [f"| {q.name} | {q.points} | {_fmt(q.fraction_within, 2)} | {q.verdict} |" for q in report.profiles]
+    lines += ["", *_resolution_lines(report)]
     walls = report.walls
     if walls:
         ef = walls.effective_friction
@@ -115,6 +166,8 @@ def markdown(report: ComparisonReport, closures: ClosuresRecord | None = None, w
         lines += closure_lines(closures)
     if wall_law is not None:
         lines += wall_law_lines(wall_law)
+    if compensation is not None:
+        lines += compensation_lines(compensation)
     if report.stages:
         lines += ["## Stages", "", "| stage | status | wall time (s) |", "|---|---|---|"]
         lines += [f"| {k} | {v['status']} | {v['wall_time_s']:.1f} |" for k, v in report.stages.items()]
@@ -193,13 +246,13 @@ def figures(report: ComparisonReport, directory: Path) -> list[str]:
 
 
 def write_report(report: ComparisonReport, directory, closures: ClosuresRecord | None = None,
-                 wall_law: WallLawRecord | None = None) -> list[str]:
-    """report.json, report.md and the figures in ``directory`` (with ``closures`` and ``wall_law``: their
-    sections in report.md); returns the names written."""
+                 wall_law: WallLawRecord | None = None, compensation: CompensationRecord | None = None) -> list[str]:
+    """report.json, report.md and the figures in ``directory`` (with ``closures``, ``wall_law`` and
+    ``compensation``: their sections in report.md); returns the names written."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     report.write(directory / "report.json")
-    write_text_atomic(directory / "report.md", markdown(report, closures, wall_law))
+    write_text_atomic(directory / "report.md", markdown(report, closures, wall_law, compensation))
     return ["report.json", "report.md", *figures(report, directory)]
 
 

@@ -29,6 +29,7 @@ from liggghts_inputs.run import RUN_FILE, check_ranks, run_scene, sha256_text
 from .closures import RELATIONS, closure_tests, write_closures
 from .coarse_grain import CoarseGrainer, check_settings, read_profiles, write_profiles
 from .compare import check_inputs, compare
+from .compensation import COMPENSATION_FILE, compensation_study
 from .kernels import DEFAULT_KERNEL
 from .records import ComparisonReport, ProfilesMeta
 from .report import flow_figures, write_report
@@ -56,6 +57,7 @@ def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = DEFAULT_KERNE
         refuse_links(out, ["particles.h5", "profiles.h5", "report.json", "report.md", "stages.json",
                            "profiles.png", "stress_ratio.png", "wall_friction.png", "flow_snapshot.png", "yz_maps.png",
                            "closures.json", *(f"closure_{name}.png" for name in RELATIONS), "wall_law.json",
+                           "compensation.json",
                            "wall_law.png"])
         return _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progress)
 
@@ -147,8 +149,13 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
     except InputError as exc:  # no e or no flowing layer: the report says why the closures are missing
         table_one, written = None, []
         progress(f"[{len(STAGES)}/{len(STAGES)}] compare: no closures ({exc})")
-    law = wall_law_study(results, e=report.parameters["e"].value)
+    law = wall_law_study(results, e=report.parameters["e"].value, collisions=collisions)
     written += write_wall_law(law, out)
+    compensation = compensation_study(results, report, table_one)
+    if compensation is not None:
+        compensation.write(out / COMPENSATION_FILE)
+        written.append(COMPENSATION_FILE)
+        progress(f"[{len(STAGES)}/{len(STAGES)}] compare: compensation? {compensation.answer}")
     if table_one is not None and table_one.steady != "steady":
         progress(f"[{len(STAGES)}/{len(STAGES)}] compare: Table I height by height: not steady, no verdict")
     elif table_one is not None:
@@ -160,7 +167,7 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
              + (f"xi_0 = {law.fit.xi_0:.3g}, n = {law.fit.n:.3g}; flow rate with it {q.theory:.4g} "
                 f"({q.verdict})" if law.fit.success and q is not None and q.theory is not None else law.law_message
                 or law.fit.message))
-    written = write_report(report, out, table_one, law) + written
+    written = write_report(report, out, table_one, law, compensation) + written
     with ParticleStore(store_path) as store:
         written += flow_figures(results, store, out)
     progress(f"[{len(STAGES)}/{len(STAGES)}] compare: wrote " + ", ".join(written))
@@ -171,14 +178,23 @@ def summary_lines(report: ComparisonReport) -> list[str]:
     """A few lines for the terminal: whether the window is steady, then the verdicts."""
     steady = report.steady_state
     lines = [f"{'steady state':>18}: {steady.verdict} ({steady.message})"]
+    def window(item):
+        res = item.resolution
+        return "" if res is None or res.window is None else f" (window ±{100 * res.window:.3g} %)"
+
     lines += [f"{c.name:>18}: DEM {c.dem if c.dem is None else round(c.dem, 4)} "
-             f"theory {c.theory if c.theory is None else round(c.theory, 4)} -> {c.verdict}"
+             f"theory {c.theory if c.theory is None else round(c.theory, 4)} -> {c.verdict}{window(c)}"
              for c in report.comparisons]
-    lines += [f"{q.name:>18}: {q.verdict}" for q in report.profiles]
+    lines += [f"{q.name:>18}: {q.verdict}{window(q)}" for q in report.profiles]
     if report.walls:
         ef = report.walls.effective_friction
         lines.append(f"{'wall friction':>18}: effective {ef.dem:.3g} vs mu_w {ef.theory:.3g} -> {ef.verdict}")
     lines.append(f"{'momentum balance':>18}: {report.momentum_balance.verdict}")
+    if report.joint is not None and report.joint.statistic is not None:
+        j = report.joint
+        lines.append(f"{'joint test':>18}: chi2 {j.statistic:.4g} on {j.dof}, p = {j.p_value:.2g} -> {j.verdict}")
+    if report.ladder is not None:
+        lines.append(f"{'wrong theories':>18}: {report.ladder.summary}")
     return lines
 
 

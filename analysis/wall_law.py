@@ -25,9 +25,10 @@ import numpy as np
 from scipy.optimize import curve_fit
 from scipy.stats import chi2 as chi2_distribution
 
-from infra.errors import InputError
+from infra.errors import InputError, InvalidParameter
 from infra.files import write_text_atomic
 from infra.plotting import new_figure, save_figure
+from surfaceflow.analytical import solve_analytical
 from surfaceflow.full import solve_full, solve_with_wall_law
 from surfaceflow.parameters import TheoryParameters
 from surfaceflow.wall_law import WallFrictionLaw, mobilised_fraction
@@ -177,8 +178,14 @@ def wall_law_study(results: CoarseGrainResults, e=None, e_mapping: str = DEFAULT
         why = fit.message if not fit.success else f"no {', '.join(missing)}: {inputs[missing[0]].source}"
         return WallLawRecord(scene=scene.name, scene_hash=scene.scene_hash(), steady=steady, fit=fit, inputs=inputs,
                              constant=[], law=[], constant_message=why, law_message=why)
-    params = TheoryParameters(e=inputs["e"].value, alpha=inputs["alpha"].value, c=inputs["c"].value,
-                              mu_w=inputs["mu_w"].value, W=W)
+    try:
+        params = TheoryParameters(e=inputs["e"].value, alpha=inputs["alpha"].value, c=inputs["c"].value,
+                                  mu_w=inputs["mu_w"].value, W=W)
+        solve_analytical(params, [tan_theta])  # refuses the inputs the theory does not apply to (k <= alpha)
+    except InvalidParameter as exc:  # a measured input outside the theory's ranges is a finding, not the user's fault
+        why = f"the theory does not apply to the measured inputs: {exc}"
+        return WallLawRecord(scene=scene.name, scene_hash=scene.scene_hash(), steady=steady, fit=fit, inputs=inputs,
+                             constant=[], law=[], constant_message=why, law_message=why)
     shape = law_fit if law_fit is not None else fit
     law = WallFrictionLaw(fit.mu_max, shape.xi_0, shape.n, fit.janssen)
     source = law_source if law_fit is not None else "fitted on this case"

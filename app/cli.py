@@ -162,12 +162,17 @@ def _build_parser() -> argparse.ArgumentParser:
     verify = sub.add_parser("verify", help="run a scene in LIGGGHTS and verify it against the theory")
     verify.add_argument("scene", nargs="?", default="default", help="built-in scene or TOML file (default: default)")
     verify.add_argument("-o", "--output", required=True, help="output directory")
-    verify.add_argument("--np", type=int, default=1, help="MPI ranks of the flow stage (default 1)")
+    verify.add_argument("--np", type=int, default=None,
+                        help="MPI ranks of the flow stage (default 1; with --replicas: the cores left per replica)")
     verify.add_argument("--quick", action="store_true", help="run the smoke scene for a fast look")
     verify.add_argument("--kernel", default=DEFAULT_KERNEL,
                         help=f"coarse-graining kernel: heaviside | gauss | lucy (default {DEFAULT_KERNEL})")
     verify.add_argument("--width", type=float, default=None, help="kernel width in d")
     verify.add_argument("--t-start", type=float, default=None, help="averaging start (default: steady time)")
+    verify.add_argument("--replicas", type=int, default=None,
+                        help="N >= 2 independent realisations (seeds s, s+1, ...), each verified in OUTPUT/seed-*, "
+                             "and OUTPUT/replicas.{json,md}: the verdicts' counts and the replica spread (resumable)")
+    verify.add_argument("--jobs", type=int, default=None, help="with --replicas: replicas run at a time")
     _add_given_theory(verify)
     verify.set_defaults(func=_cmd_verify)
     cost = sub.add_parser("cost", help="what accuracy costs in time: DEM numerics, averaging, coarse-graining, theory")
@@ -511,7 +516,8 @@ def _cmd_coarse_grain(args) -> int:
 
 
 def _collisions(args):
-    """The collision record for ``compare``: the one named, or verify's beside the profiles, or None."""
+    """The collision record for ``compare``, ``closures`` and ``wall-law`` (so that they map e as ``verify``
+    did): the one named, or verify's beside the profiles, or None."""
     from liggghts_inputs.collisions import COLLISIONS_FILE, CollisionRecord
 
     path = Path(args.collisions) if args.collisions else Path(args.profiles).parent / "collide" / COLLISIONS_FILE
@@ -571,7 +577,26 @@ def _cmd_verify(args) -> int:
     from dem_cases import get_scene
 
     scene = get_scene("smoke" if args.quick else args.scene)
-    report = verify(scene, args.output, np_ranks=args.np, kernel=args.kernel, width=args.width,
+    if args.replicas is not None:
+        from analysis.compare import DEFAULT_MAPPING
+        from analysis.replicas import summary_lines as replica_lines
+        from analysis.replicas import verify_replicas
+        from dem_cases.campaign import replica_campaign
+
+        given = [f"--{k.replace('_', '-')}" for k, v in _given_theory(args).items() if v is not None and k != "e_mapping"]
+        changed = [flag for flag, v in (("--kernel", args.kernel != DEFAULT_KERNEL or None), ("--width", args.width),
+                                        ("--t-start", args.t_start)) if v is not None]
+        if given or changed or args.e_mapping != DEFAULT_MAPPING:
+            raise InputError(f"--replicas with {', '.join(given + changed) or '--e-mapping'}: the replicas are verified "
+                             "as the scene is; compare a replica's profiles with other settings by 'surfaceflow compare'")
+        replica_campaign(scene, args.replicas)  # bad input refused before anything runs
+        summary = verify_replicas(scene, args.output, args.replicas, np_ranks=args.np, jobs=args.jobs)
+        print("\n".join(replica_lines(summary)))
+        print(f"report: {args.output}/replicas.md")
+        return 0 if summary.done == args.replicas else 1
+    if args.jobs is not None:
+        raise InputError("--jobs: allowed only with --replicas")
+    report = verify(scene, args.output, np_ranks=1 if args.np is None else args.np, kernel=args.kernel, width=args.width,
                     t_start=args.t_start, theory=_given_theory(args))
     print("\n".join(summary_lines(report)))
     print(f"report: {args.output}/report.md")

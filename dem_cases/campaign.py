@@ -129,6 +129,32 @@ def campaign_from_mapping(data: dict) -> Campaign:
     return Campaign(str(name), tuple(cases))
 
 
+def replica_campaign(scene: Scene, replicas: int) -> Campaign:
+    """``replicas`` independent realisations of ``scene``: the same scene with ``numerics.seed`` = s, s + 1, …
+    (s the scene's own seed), so the packing, the sizes and the velocities start from independent random
+    draws. The first replica is the scene itself (same hash: a plain ``verify`` of it is reused). A scene
+    that starts from a stored pile (``numerics.initial_state``) draws nothing at random, so it is refused.
+    """
+    if scene["numerics.initial_state"] is not None:
+        raise InputError(f"replicas: numerics.initial_state={scene['numerics.initial_state']!r}: a run from a "
+                         "stored pile has no random draw to vary; replicate a scene that prepares its own pile",
+                         field="replicas")
+    low, high = SCHEMA["numerics"]["seed"].low, SCHEMA["numerics"]["seed"].high
+    if not isinstance(replicas, int) or isinstance(replicas, bool) or not 2 <= replicas <= high - low + 1:
+        raise InputError(f"replicas={replicas!r} is out of range: allowed an integer in [2, {high - low + 1}]",
+                         field="replicas")
+    first = scene["numerics.seed"]
+    if first + replicas - 1 > high:
+        raise InputError(f"replicas={replicas}: numerics.seed = {first} + {replicas - 1} exceeds the seeds' range "
+                         f"[{low}, {high}]", field="replicas")
+    cases = []
+    for seed in range(first, first + replicas):
+        data = scene.as_dict()
+        data["numerics"]["seed"] = seed
+        cases.append(Case(f"seed-{seed}", scene_from_mapping(data)))
+    return Campaign(f"{scene.name}-replicas", tuple(cases))
+
+
 def builtin_campaign_names() -> list[str]:
     folder = resources.files(__package__) / "builtin" / "campaigns"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))

@@ -164,6 +164,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
                                 doc="with max_flow_time: continue until the steady window is at least this long, so "
                                     "that the slow observables (the bed, the wall friction) are averaged over it "
                                     f"(absent: {MIN_STEADY_FLOW_TIME:g})"),
+        "resolution_target": _f(None, 0.0, 10.0, lo_open=True,
+                                doc="the widest acceptance window, relative to the theory, at which a verdict may "
+                                    "say agree; wider ones are inconclusive (absent: 0.1)"),
         "initial_state": Field("name", None,
                                doc="start the flow from this stored flowing pile (dem_cases/builtin/states) "
                                    "instead of a freshly settled one"),

@@ -71,7 +71,8 @@ class _Progress:
     def update(self, step: int | None, final: bool = False) -> None:
         if not self.enabled or step is None:
             return
-        done = min(1.0, max(step, 0) / max(self.total, 1))
+        span = max(self.total - self.first, 1)  # a chunk counts from its own first step
+        done = min(1.0, max(step - self.first, 0) / span)
         elapsed = time.monotonic() - self.start
         if final and self.last_print >= 1.0:
             return  # already shown complete
@@ -82,8 +83,8 @@ class _Progress:
         ran = max(step, 0) - self.first
         eta = f"{elapsed * max(self.total - step, 0) / ran:6.1f} s" if ran > 0 else "     - s"
         bar = "#" * int(24 * done) + "." * (24 - int(24 * done))
-        text = (f"{self.stage:>8} [{bar}] {100 * done:5.1f}%  t = {step / self.per_unit:8.1f} / "
-                f"{self.total / self.per_unit:.1f} (d/g)^1/2  elapsed {elapsed:6.1f} s  ETA {eta}")
+        text = (f"{self.stage:>8} [{bar}] {100 * done:5.1f}%  t = {max(step - self.first, 0) / self.per_unit:8.1f} / "
+                f"{span / self.per_unit:.1f} (d/g)^1/2  elapsed {elapsed:6.1f} s  ETA {eta}")
         sys.stderr.write(("\r" + text + ("\n" if final else "")) if self.tty else text + "\n")
         sys.stderr.flush()
 

@@ -117,11 +117,13 @@ class _Closures(NamedTuple):
 class _System:
     def __init__(self, params: TheoryParameters, tan_theta: float, dense_coefficient: float,
                  wall_friction: bool, correlation_length: bool, density_gradient_flux: bool = False,
-                 slope_blend: float = GD_SLOPE_BLEND, wall_friction_law: WallFrictionLaw | None = None):
+                 slope_blend: float = GD_SLOPE_BLEND, wall_friction_law: WallFrictionLaw | None = None,
+                 wall_friction_on_p=None):
         self.e, self.alpha, self.c = params.e, params.alpha, params.c
         self.wall_friction = wall_friction
         self.mu_w, self.W = (params.mu_w, params.W) if wall_friction else (0.0, math.inf)
         self.law = wall_friction_law if wall_friction else None
+        self.on_p = wall_friction_on_p if wall_friction else None
         self.correlation = correlation_length
         self.density_gradient = density_gradient_flux
         self.blend = slope_blend
@@ -157,7 +159,10 @@ class _System:
         T = np.exp(log_T)
         c = self.closures(p, T, s)
         dydp = -1.0 / (c.nu * self.cos)
-        mu_w = self.mu_w if self.law is None else self.law(np.maximum(u, 0.0) / np.sqrt(T))
+        if self.on_p is not None:
+            mu_w = self.on_p(p)
+        else:
+            mu_w = self.mu_w if self.law is None else self.law(np.maximum(u, 0.0) / np.sqrt(T))
         return p0 * np.vstack([self.tan - 2.0 * mu_w * p / (self.W * c.nu * self.cos),
                                (s / c.eta) * dydp, self.temperature_slope(p, T, Q, c) / T,
                                (s * s / c.eta - c.gamma) * dydp])
@@ -188,13 +193,15 @@ def solve_full(params: TheoryParameters, tan_theta: float, cutoff: float = 1e-6,
                max_nodes: int = 20000, dense_coefficient: float = CONTINUOUS_G_COEFFICIENT, guess=None,
                wall_friction: bool = True, correlation_length: bool = True,
                density_gradient_flux: bool = False, slope_blend: float = GD_SLOPE_BLEND,
-               wall_friction_law: WallFrictionLaw | None = None) -> FullSolution:
+               wall_friction_law: WallFrictionLaw | None = None, wall_friction_on_p=None) -> FullSolution:
     """The full solution at one inclination (module docstring). ``guess`` is an earlier
     FullSolution (continuation); otherwise the analytical solution is the first guess.
 
     ``wall_friction_law`` (off: the constant ``params.mu_w``): the sidewall friction of Eq. (1) as the
     function μ(u/T^½) of :class:`surfaceflow.wall_law.WallFrictionLaw` (a guess from the constant-μ_w
-    solution helps: :func:`solve_with_wall_law`).
+    solution helps: :func:`solve_with_wall_law`). ``wall_friction_on_p`` (off): the wall term's friction as a
+    function μ(p) of the pressure, so that the wall shear stress μ(p) p is prescribed, e.g. a measured
+    τ_w/σ_yy against σ_yy (from the constant-μ_w solution: :func:`solve_with_wall_stress`).
 
     Effects, each explicit: ``wall_friction`` (off: W → ∞), ``correlation_length`` (off: L = 1),
     ``dense_coefficient`` of G (the paper's 0.63 or the continuous default), ``density_gradient_flux``
@@ -209,7 +216,7 @@ def solve_full(params: TheoryParameters, tan_theta: float, cutoff: float = 1e-6,
     ``CUTOFF_CHECK_TOLERANCE`` (at least 10 ``tol``)."""
     tan_theta = float(as_tan_theta(tan_theta)[0])
     system = _System(params, tan_theta, dense_coefficient, wall_friction, correlation_length, density_gradient_flux,
-                     slope_blend, wall_friction_law)
+                     slope_blend, wall_friction_law, wall_friction_on_p)
     sol = _solve_once(system, params, cutoff, tol, max_nodes, guess)
     if not (density_gradient_flux and sol.success):
         return sol
@@ -258,7 +265,8 @@ def _solve_once(system: _System, params: TheoryParameters, cutoff: float, tol: f
         return FullSolution(False, 4, f"converged to a non-physical solution that flows up the slope (u down to "
                                       f"{np.min(u):.3g}, s/p_0 down to {np.min(s) / p0:.3g})")
     # Eq. (24); α as W → ∞, and with a wall law, whose friction vanishes with the flow
-    t_stop = float(stopping_angle(params)) if wall_friction and system.law is None else params.alpha
+    constant = system.law is None and system.on_p is None
+    t_stop = float(stopping_angle(params)) if wall_friction and constant else params.alpha
     if p0 < NO_LAYER_PRESSURE and tan_theta > t_stop:
         # p₀ → 0 satisfies the equations at every angle (every term scales with p₀); above the
         # stopping angle the flowing layer is the answer, so the trivial one is a failure
@@ -436,3 +444,25 @@ def solve_with_wall_law(params: TheoryParameters, tan_theta: float, law: WallFri
         return marched
     return FullSolution(False, 5, f"{sol.message}; continuation from the constant mu_w = {params.mu_w:.4g} to the wall "
                                   f"law stalled at weight {reached:.3g} of 1 after {max_solves} solves")
+
+
+def solve_with_wall_stress(params: TheoryParameters, tan_theta: float, friction_on_p, start: FullSolution,
+                           max_solves: int = 16, **options) -> FullSolution:
+    """The full solution with the wall shear stress prescribed as μ(p) p (``friction_on_p``: p → μ, e.g. the
+    measured τ_w/σ_yy against σ_yy) instead of μ_w p, from ``start`` (best the constant-μ_w solution of
+    ``params``): directly, else by continuation in λ of (1 − λ) μ_w + λ μ(p) from λ = 0 to 1 (:func:`_march`).
+    Fails with the direct solve's status when ``start`` did not converge, and with status 5 when
+    ``max_solves`` are spent first."""
+    sol = solve_full(params, tan_theta, guess=start, wall_friction_on_p=friction_on_p, **options)
+    if sol.success or not start.success:
+        return sol
+
+    def at(weight, guess):
+        return solve_full(params, tan_theta, guess=guess, **options,
+                          wall_friction_on_p=lambda p: (1.0 - weight) * params.mu_w + weight * friction_on_p(p))
+
+    marched, reached, _ = _march(at, 0.0, 1.0, start, 0.25, max_solves)
+    if marched is not None:
+        return marched
+    return FullSolution(False, 5, f"{sol.message}; continuation from the constant mu_w = {params.mu_w:.4g} to the "
+                                  f"prescribed wall stress stalled at weight {reached:.3g} of 1 after {max_solves} solves")

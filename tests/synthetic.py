@@ -29,6 +29,7 @@ def write_run(path, frames, box, walls="frictional", contacts=None, steady_since
     data["sidewalls"]["kind"] = walls
     if walls != "frictional":
         data["sidewalls"].pop("friction")
+        data["sidewalls"].pop("rolling_friction", None)  # rolling friction needs frictional walls
         data["outputs"]["wall_forces"] = False
     scene = scene_from_mapping(data)
     has_walls = "wall_lo" in frames[0]
@@ -104,7 +105,7 @@ def campaign_directory(root, campaign_text: str, cases=None, drifting_label=None
 
     data_dir = Path(__file__).parent / "data"
     template = compare(read_profiles(data_dir / "frictional_profiles.h5"),
-                       collisions=CollisionRecord.read(data_dir / "frictional_collisions.json"))
+                       collisions=CollisionRecord.read(data_dir / "frictional_collisions.json"), wrong_theories=False)
     campaign = campaign_from_mapping(tomllib.loads(campaign_text))
     root = Path(root)
     root.mkdir(parents=True)

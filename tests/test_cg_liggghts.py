@@ -18,6 +18,9 @@ TAN_THETA = 0.1
 def pile_scene(fmt="text"):
     data = tomllib.loads(builtin_scene_text("smoke"))
     data["name"] = "static_pile"
+    # frictional monodisperse particles (e_n = 0.6, friction 0.5), far below their angle of repose at TAN_THETA
+    data["material"].update(restitution=0.6, friction=0.5)
+    data["material"].pop("size_spread", None)
     data["sidewalls"] = {"kind": "none", "gap": 5.0}  # z periodic: no wall carries any weight
     data["geometry"].update(length=5.0, particles=400)
     data["inclination"]["tan_theta"] = TAN_THETA  # far below the angle of repose: the pile stays put

@@ -16,12 +16,17 @@ pytestmark = pytest.mark.skipif(shutil.which("liggghts") is None,
 
 
 def smoke(friction=None, restitution=0.6):
+    """The smoke scene with particles of ``restitution`` and, if ``friction`` is given, that friction between
+    frictionless walls; else particle friction 0.5 between its frictional walls (0.3), without rolling friction."""
     data = tomllib.loads(builtin_scene_text("smoke"))
     data["material"]["restitution"] = restitution
     if friction is not None:
         data["material"]["friction"] = friction
         data["sidewalls"] = {"kind": "frictionless", "gap": 4.0}
         data["outputs"]["wall_forces"] = False
+    else:
+        data["material"]["friction"] = 0.5
+        data["sidewalls"].pop("rolling_friction", None)
     return scene_from_mapping(data)
 
 
@@ -54,12 +59,14 @@ def test_the_command_prints_the_summary(tmp_path):
     out = subprocess.run([sys.executable, "-m", "app", "collide", "smoke", "-o", str(tmp_path)], capture_output=True,
                          text=True)
     assert out.returncode == 0, out.stderr
-    assert "pair impacts: e_n = 0.599" in out.stdout and "(set 0.6), beta0 = " in out.stdout
+    assert "pair impacts: e_n = 0.899" in out.stdout and "(set 0.9), beta0 = " in out.stdout
 
 
 @pytest.mark.parametrize("name, e, spread", [
     # default, frictionless: no tangential force, so beta0 = -1 and every mapping gives e = e_n exactly
     ("default", 0.9, 0.0),
+    # smoke: default's particles with soft contacts, so that the quick look has a theory
+    ("smoke", 0.9, 0.0),
     # glass: chosen so that the seed's mapping with the measured beta0 gives the paper's e = 0.6, and
     # Chialvo-Sundaresan's within 0.01 of it
     ("glass", 0.61, 0.005),
@@ -73,5 +80,5 @@ def test_the_built_in_materials_map_to_the_effective_restitution_their_scenes_st
     mapped = mapped_restitution(scene, "seed", record)
     assert mapped.value == pytest.approx(e, abs=0.005), mapped.source
     assert mapped.uncertainty <= spread, mapped.source
-    if name == "default":
+    if name in ("default", "smoke"):
         assert "beta0 = -1 for frictionless contacts" in mapped.source

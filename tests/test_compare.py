@@ -82,11 +82,24 @@ def theory_results(noise=0.01, blocks=40, seed=0, drift=0.0):
     return CoarseGrainResults(y, mean, stderr, per_block, meta, series, {}), sol
 
 
-def test_agrees_on_a_case_built_to_agree():
+def test_agrees_on_a_case_built_to_agree_and_its_ladder_catches_every_rung_that_moves_q_or_u_s_beyond_its_window():
     report = built_to_agree()
     verdicts = {c.name: c.verdict for c in report.comparisons}
-    for name in ("holdup", "flow_rate", "surface_velocity", "depth_paper", "depth_nu=0.5", "depth_nu=0.1"):
-        assert verdicts[name] == "agree", (name, report.comparisons)
+    assert verdicts["flow_rate"] == "agree"
+    # holdup and u_s: windows of 1-2 %, below twice the 2 % drift the steady-state test could miss
+    for name in ("holdup", "surface_velocity", "depth_nu=0.5", "depth_nu=0.1"):
+        assert verdicts[name] in ("agree", "inconclusive"), (name, report.comparisons)
+        if verdicts[name] == "inconclusive":
+            assert "drift" in report.comparison(name).resolution.reason
+    # (depth_paper, to nu = 0.01, is not asserted: at a 1 % window the DEM's convention and the theory's differ,
+    # docs/decisions/0003)
+    joint = report.joint
+    assert joint.dof == len(joint.members) - 1 and joint.bed_offset is not None
+    rungs = {r.name: r for r in report.ladder.rungs}
+    assert set(rungs) >= {"e + 0.02", "e - 0.05", "c x 2", "mu_w + 10 %", "L = 1", "mu(I)"}
+    expected = [r for r in rungs.values() if r.expected]
+    assert len(expected) >= 10 and all(r.caught_joint or r.caught_marginal for r in expected)
+    assert report.ladder.tells["e"] == "0.02" and report.ladder.tells["mu_w"] == "5 %"
     assert report.parameters["alpha"].value == pytest.approx(0.4, abs=0.02)
     assert report.parameters["mu_w"].source.startswith("measured")
     assert report.theory_scene.inputs["mu_w"].source.startswith("scene") and report.theory.solution == "full"
@@ -98,14 +111,14 @@ def test_agrees_on_a_case_built_to_agree():
 
 def test_a_doubled_wall_friction_disagrees_on_the_case_built_to_agree():
     res, _ = theory_results()
-    report = compare(res, e=0.6, c=0.5, mu_w=2 * MU_W)
+    report = compare(res, e=0.6, c=0.5, mu_w=2 * MU_W, wrong_theories=False)
     verdicts = {c.name: c.verdict for c in report.comparisons}
     assert verdicts["holdup"] == "disagree" and verdicts["depth_paper"] == "disagree"
     assert report.parameters["mu_w"] == Parameter(2 * MU_W, "given")
 
 
 def test_a_wrong_restitution_disagrees_on_the_case_built_to_agree():
-    report = compare(theory_results()[0], e=0.95, c=0.5)
+    report = compare(theory_results()[0], e=0.95, c=0.5, wrong_theories=False)
     verdicts = {c.name: c.verdict for c in report.comparisons}
     assert verdicts["flow_rate"] == "disagree" or report.theory.error  # e = 0.95 leaves no dense layer or a wrong q
 
@@ -114,7 +127,8 @@ def test_a_wrong_restitution_disagrees_on_the_case_built_to_agree():
 def real(mu_w=None):
     """The comparison of the profiles of a real LIGGGHTS run of `default` (its stored verify output)."""
     collisions = CollisionRecord.read(DATA / "frictional_collisions.json")
-    return compare(read_profiles(DATA / "frictional_profiles.h5"), mu_w=mu_w, collisions=collisions), collisions
+    return (compare(read_profiles(DATA / "frictional_profiles.h5"), mu_w=mu_w, collisions=collisions,
+                    wrong_theories=False), collisions)
 
 
 def test_real_profiles_a_steady_window_inputs_from_their_sources_and_closed_balances():
@@ -140,7 +154,7 @@ def test_real_profiles_agree_on_holdup_and_depth_with_the_measured_inputs_and_no
 
 def test_a_drifting_window_gets_no_verdict():
     res, _ = theory_results(drift=0.08)  # u rises by 8 % across the window
-    report = compare(res, e=0.6, c=0.5)
+    report = compare(res, e=0.6, c=0.5, wrong_theories=False)
     assert not report.steady_state.steady and report.steady_state.verdict == "drifting"
     assert report.steady_state.drift["flow_rate"].relative == pytest.approx(0.08, abs=0.02)
     assert {c.verdict for c in report.comparisons} <= {"not steady", "not comparable"}
@@ -173,7 +187,7 @@ def test_profile_verdicts_count_one_point_per_kernel_support():
     # 0.25-spaced points counts every 8th
     assert 0 < u.points <= flowing
     lucy = replace(res, meta=res.meta.replace(kernel="lucy", width=1.0, grid_spacing=0.25))
-    assert compare(lucy, e=0.6, c=0.5).profile("velocity").points <= (flowing + 7) // 8 + 1
+    assert compare(lucy, e=0.6, c=0.5, wrong_theories=False).profile("velocity").points <= (flowing + 7) // 8 + 1
 
 
 def test_the_shear_rate_bed_is_where_an_exponential_creep_has_slowed_its_shear_to_one_percent():
@@ -209,7 +223,7 @@ def control(**given):
     """The comparison of the real LIGGGHTS profiles of the `default` scene, the positive control
     (frictionless spheres, its main job's verify output: tests/data/default_profiles.h5)."""
     collisions = CollisionRecord.read(DATA / "default_collisions.json")
-    return compare(read_profiles(DATA / "default_profiles.h5"), collisions=collisions, **given)
+    return compare(read_profiles(DATA / "default_profiles.h5"), collisions=collisions, wrong_theories=not given, **given)
 
 
 def test_the_positive_control_is_steady_and_agrees_on_holdup_flow_rate_and_depth_with_its_measured_inputs():

@@ -1,6 +1,7 @@
 """The full boundary-value solution (THEORY.md §4): cutoff independence, convergence under refinement,
 the global energy balance, the scaling with W, the limits it uses, and the hard cases."""
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from surfaceflow.full import (
     _System,
     atmosphere_exponent,
     solve_full,
+    solve_with_wall_stress,
     sweep_full,
     volume_fraction,
 )
@@ -291,3 +293,17 @@ def test_the_papers_depth_moves_smoothly_with_the_inputs():
                       for c in np.linspace(0.49, 0.51, 9)])
     steps = np.diff(depth)
     assert np.all(steps < 0) and np.ptp(steps) < 0.1 * np.abs(steps).mean()
+
+
+def test_a_prescribed_wall_stress_mu_p_is_the_constant_wall_friction_when_mu_is_constant():
+    params = TheoryParameters(e=0.9, alpha=0.17, mu_w=0.22, W=10.0)
+    constant = solve_full(params, 0.5)
+    assert constant.success, constant.message
+    same = solve_with_wall_stress(params, 0.5, lambda p: np.full_like(p, 0.22), constant)
+    # the same problem solved again from its own solution: equal to the collocation tolerance (1e-4 in the residual)
+    assert same.success and same.q == pytest.approx(constant.q, rel=1e-3)
+    doubled = solve_with_wall_stress(params, 0.5, lambda p: np.full_like(p, 0.44), constant)
+    reference = solve_full(replace(params, mu_w=0.44), 0.5)
+    assert doubled.success and reference.success
+    assert doubled.q == pytest.approx(reference.q, rel=1e-3) and doubled.holdup == pytest.approx(reference.holdup,
+                                                                                                  rel=1e-3)

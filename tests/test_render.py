@@ -79,22 +79,24 @@ def test_outputs_off_render_no_output_commands():
 
 
 def test_no_walls_renders_no_walls_and_a_periodic_z():
-    r = render(scene(sidewalls__kind="none", sidewalls__friction=None, outputs__wall_forces=False))
+    r = render(scene(sidewalls__kind="none", sidewalls__friction=None, sidewalls__rolling_friction=None,
+                     outputs__wall_forces=False))
     for text in (r.prepare, r.flow):
         assert "zplane" not in text and "boundary p fm p" in text
-        assert "peratomtypepair 1 0.5" in text  # one material type only
+        assert "coefficientFriction peratomtypepair 1 0.0" in text  # one material type only
     assert "create_box 1 box" in r.prepare
 
 
 def test_frictionless_walls_have_zero_wall_friction():
-    r = render(scene(sidewalls__kind="frictionless", sidewalls__friction=None, outputs__wall_forces=False))
+    r = render(scene(material__friction=0.5, sidewalls__kind="frictionless", sidewalls__friction=None,
+                     sidewalls__rolling_friction=None, outputs__wall_forces=False))
     assert "coefficientFriction peratomtypepair 2 0.5 0.0 0.0 0.5" in r.flow
     assert "zplane" in r.flow
 
 
 def test_rolling_friction_only_when_given():
-    assert "rolling" not in render(scene()).flow
-    r = render(scene(material__rolling_friction=0.1))
+    assert "rolling" not in render(scene(sidewalls__rolling_friction=None)).flow
+    r = render(scene(material__rolling_friction=0.1, sidewalls__rolling_friction=None))
     assert "rolling_friction cdt" in r.flow and "coefficientRollingFriction peratomtypepair 2 0.1" in r.flow
 
 
@@ -139,11 +141,12 @@ def test_rolling_friction_on_the_wall_contacts_only():
         assert "wall/gran model hertz tangential history rolling_friction cdt primitive type 2" in text
     both = render(scene(material__rolling_friction=0.1, sidewalls__rolling_friction=0.5))
     assert "coefficientRollingFriction peratomtypepair 2 0.1 0.5 0.5 0.1" in both.flow
-    assert "coefficientRollingFriction peratomtypepair 2 0.1 0.1 0.1 0.1" in render(scene(material__rolling_friction=0.1)).flow
+    assert "coefficientRollingFriction peratomtypepair 2 0.1 0.1 0.1 0.1" in render(
+        scene(material__rolling_friction=0.1, sidewalls__rolling_friction=None)).flow
 
 
 def test_a_size_spread_inserts_five_equally_numerous_sizes_and_steps_for_the_smallest():
-    mono, poly = render(scene()), render(scene(material__size_spread=0.1))
+    mono, poly = render(scene(material__size_spread=None)), render(scene(material__size_spread=0.1))
     radii = [float(x) for x in re.findall(r"particletemplate/sphere \d+ atom_type 1 density constant \S+ radius constant (\S+)",
                                          poly.prepare)]
     d = 1e-3

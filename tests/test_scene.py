@@ -106,7 +106,8 @@ def test_depth_is_sized_from_the_theory_when_not_given():
 
 
 def test_frictionless_walls_need_an_explicit_depth():
-    data = with_(sidewalls__kind="frictionless", sidewalls__friction=None, geometry__particles=None)
+    data = with_(sidewalls__kind="frictionless", sidewalls__friction=None, sidewalls__rolling_friction=None,
+                 geometry__particles=None)
     with pytest.raises(InputError, match="geometry.depth or geometry.particles is required"):
         scene_from_mapping(data)
 
@@ -151,11 +152,12 @@ def test_size_classes_have_mean_d_and_the_given_relative_spread(spread):
     assert x.size == 5 and x.mean() == pytest.approx(1.0, abs=1e-15)
     assert x.std() == pytest.approx(spread, rel=1e-12)  # number-weighted, the classes equally numerous
     assert s.mean_particle_volume == pytest.approx(np.mean(x ** 3), rel=1e-15)
-    assert scene_from_mapping(base()).size_classes == (1.0,) and scene_from_mapping(base()).mean_particle_volume == 1.0
+    mono = scene_from_mapping(with_(material__size_spread=None))
+    assert mono.size_classes == (1.0,) and mono.mean_particle_volume == 1.0
 
 
 def test_a_polydisperse_pile_of_the_same_depth_has_fewer_particles_in_proportion_to_its_mean_volume():
-    mono = scene_from_mapping(with_(geometry__particles=None, geometry__depth=20.0))
+    mono = scene_from_mapping(with_(geometry__particles=None, geometry__depth=20.0, material__size_spread=None))
     poly = scene_from_mapping(with_(geometry__particles=None, geometry__depth=20.0,
                                      material__size_spread=0.2))
     ratio = size_pile(mono).particles / size_pile(poly).particles

@@ -161,8 +161,8 @@ def test_a_chunks_eta_is_its_own_steps_rate_times_the_steps_left(capsys, monkeyp
     clock = iter([100.0, 110.0])  # the chunk starts at 100 s and has run 10 s at the update
     monkeypatch.setattr(run.time, "monotonic", lambda: next(clock))
     progress = run._Progress("flow 2", 2000, 10.0, enabled=True, first_step=1000)
-    progress.update(1250)  # 250 steps in 10 s, 750 left: 30 s
-    assert re.search(r"62\.5%.*elapsed +10\.0 s +ETA +30\.0 s", capsys.readouterr().err)
+    progress.update(1250)  # 250 steps in 10 s, 750 left: 30 s; the chunk counts from its own first step
+    assert re.search(r"25\.0%  t = +25\.0 / 100\.0 .*elapsed +10\.0 s +ETA +30\.0 s", capsys.readouterr().err)
 
 
 def test_a_chunked_run_stops_when_steady_and_precise_continues_otherwise_and_fails_not_steady_at_its_cap():

@@ -28,7 +28,8 @@ def test_verify_quick_writes_a_report_that_parses(quick):
     assert set(report["stages"]) == {"collide", "run", "ingest", "coarse-grain", "compare"}
     assert report["versions"]["liggghts"].startswith("LIGGGHTS-PUBLIC 3.8")
     assert {c["name"] for c in report["comparisons"]} >= {"holdup", "flow_rate", "depth_paper"}
-    assert all(c["verdict"] in ("agree", "disagree", "not comparable", "not steady") for c in report["comparisons"])
+    assert all(c["verdict"] in ("agree", "disagree", "inconclusive", "not comparable", "not steady")
+               for c in report["comparisons"])
     assert report["steady_state"]["verdict"] in ("steady", "drifting")
     assert report["parameters"]["e"]["source"].startswith("mapping 'seed'")
     assert (out / "report.md").read_text().startswith("# surfaceflow verification: scene `smoke`")
