@@ -124,7 +124,9 @@ def markdown(report: ComparisonReport, closures: ClosuresRecord | None = None, w
              "propagated from the inputs' uncertainties through the solution); a profile agrees when ≥ "
              f"{c['profile_fraction']:.0%} of its independent flowing-layer points (one per kernel support) do.", "",
              "## Theory inputs", "", "| parameter | value | ± (1σ) | source |", "|---|---|---|---|"]
-    lines += [f"| {k} | {_fmt(v.value)} | {_fmt(v.uncertainty, 2)} | {v.source} |" for k, v in p.items()]
+    lines += [f"| {k} | {_fmt(v.value)} | {_fmt(v.uncertainty, 2)}"
+              + (" (" + ", ".join(f"{part} {_fmt(x, 2)}" for part, x in v.components.items()) + ")"
+                 if v.components else "") + f" | {v.source} |" for k, v in p.items()]
     lines += ["", *_prediction_lines("with the measured inputs", report.theory),
               *_prediction_lines("with the scene's wall friction", report.theory_scene)]
     lines += ["", "## Global quantities", "",
