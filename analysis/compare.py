@@ -267,8 +267,11 @@ def _integrated(dem: dict, errors: dict, theory: Prediction, scene_theory: Predi
     for name in COMPARED:
         error = errors.get(name)
         verdict, bound = integrated_verdict(dem.get(name), error, theory.numbers.get(name), theory.band.get(name))
-        verdict_scene, _ = integrated_verdict(dem.get(name), error, scene_theory.numbers.get(name), scene_theory.band.get(name))
+        verdict_scene, bound_scene = integrated_verdict(dem.get(name), error, scene_theory.numbers.get(name),
+                                                        scene_theory.band.get(name))
         res = number_resolution(name, bound, error, theory, target, steady)
+        verdict_scene = judged(verdict_scene, number_resolution(name, bound_scene, error, scene_theory, target, steady),
+                               relative_difference(dem.get(name), scene_theory.numbers.get(name)))
         out.append(Comparison(name=name, dem=dem.get(name), dem_stderr=error.stderr if error else None,
                               theory=theory.numbers.get(name), bound=bound,
                               verdict=judged(verdict, res, relative_difference(dem.get(name), theory.numbers.get(name))),
@@ -426,7 +429,7 @@ def _unless_drifting(report: ComparisonReport) -> ComparisonReport:
 
     def hold_both(c):
         held = hold(c)
-        return held.replace(verdict_scene=NOT_STEADY) if c.verdict_scene in ("agree", "disagree") else held
+        return held.replace(verdict_scene=NOT_STEADY) if c.verdict_scene in ("agree", "disagree", INCONCLUSIVE) else held
     walls = report.walls
     if walls is not None:
         walls = walls.replace(**{k: hold(getattr(walls, k)) for k in ("friction_profile", "normal_stress_vs_pressure",
@@ -451,7 +454,8 @@ def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None, 
     theory = bed_definition_term(results, dem, inputs, predict(inputs, tan_theta, W), tan_theta, W)
     scene_mu = (Parameter(scene.wall_friction, "scene: sidewalls.friction (the theory's assumption: fully mobilised)")
                 if scene.wall_friction > 0 else Parameter(None, "scene: frictionless sidewalls"))
-    scene_theory = predict({**inputs, "mu_w": scene_mu}, tan_theta, W)
+    scene_inputs = {**inputs, "mu_w": scene_mu}
+    scene_theory = bed_definition_term(results, dem, scene_inputs, predict(scene_inputs, tan_theta, W), tan_theta, W)
     target, steady = resolution_target(scene), steady_window(results)
     report = ComparisonReport(
         scene=scene.name, scene_hash=scene.scene_hash(), tan_theta=tan_theta, W=W,
