@@ -48,7 +48,7 @@ from .joint import JointSetting, joint_members, joint_report
 from .kernels import Kernel
 from .ladder import ladder
 from .observables import _integral_above, creep_beds, depth_name, measure
-from .prediction import PROFILE_FIELDS, full_profiles, predict, theory_parameters, with_band_term
+from .prediction import PROFILE_FIELDS, predict, solution_numbers_and_profiles, theory_parameters, with_band_term
 from .records import (
     Comparison,
     ComparisonReport,
@@ -111,6 +111,12 @@ def _measurement(value, error: BlockedError | None) -> Measurement:
 
 
 # -- the theory side -----------------------------------------------------------------------------------
+def _half_spread(values) -> float:
+    """Half the range of the values that are not None (0 for fewer than two)."""
+    values = [v for v in values if v is not None]
+    return 0.5 * (max(values) - min(values)) if len(values) > 1 else 0.0
+
+
 def _mapped(mapping: str, e_n: float, mu: float, beta0):
     try:
         return effective_restitution(mapping, e_n, mu, beta0)
@@ -142,15 +148,10 @@ def mapped_restitution(scene, mapping: str, collisions: CollisionRecord | None) 
     else:
         how = "frictionless particles"
     others = [v for v in (_mapped(m, e_n, mu, beta0) for m in MAPPINGS) if v is not None]
-    spread = 0.5 * (max(others) - min(others)) if len(others) > 1 else 0.0
+    spread = _half_spread(others)
     return Parameter(value, f"mapping '{mapping}' from material.restitution e_n = {e_n:g}, {how}; uncertainty: half "
                             f"the range of the {len(others)} mapping(s) that apply", spread,
                      {"mapping": spread})
-
-
-def _half_spread(values) -> float:
-    values = [v for v in values if v is not None]
-    return 0.5 * (max(values) - min(values)) if len(values) > 1 else 0.0
 
 
 def _alpha(dem: dict, errors: dict) -> Parameter:
@@ -204,12 +205,12 @@ def bed_definition_term(results: CoarseGrainResults, dem: dict, inputs: dict[str
         try:
             params = theory_parameters({k: (replace(p, value=given[k]) if k in measured else p)
                                         for k, p in inputs.items()}, W)
-            side = full_profiles(params, tan_theta)
+            numbers, solution, profiles, _ = solution_numbers_and_profiles(params, tan_theta)
         except InvalidParameter:
-            side = None
-        if side is None:  # the band lacks this term: named, so that no verdict counts it as sharp
+            solution = "none"
+        if solution != "full":  # the band lacks this term: named, so that no verdict counts it as sharp
             return replace(theory, band_incomplete=[*theory.band_incomplete, BED_TERM])
-        sides.append((bed, at, *side))
+        sides.append((bed, at, numbers, profiles))
     (lo_bed, lo_dem, lo_th, lo_prof), (hi_bed, hi_dem, hi_th, hi_prof) = sides
     shifts = {}
     for name in theory.numbers:
@@ -251,14 +252,18 @@ def integrated_verdict(dem, error: BlockedError | None, theory, band: float = 0.
     return ("agree" if abs(dem - theory) <= bound else "disagree"), bound
 
 
-def number_resolution(name: str, bound, error: BlockedError | None, theory: Prediction, target: float,
-                      steady: SteadyState | None) -> Resolution:
-    """The resolution of the verdict on the integrated number ``name`` (:mod:`analysis.resolution`)."""
+def number_resolution(name: str, bound, error: BlockedError | None, theory_value, target: float,
+                      steady: SteadyState | None, theory: Prediction | None = None) -> Resolution:
+    """The resolution of the verdict on the integrated number ``name`` against ``theory_value``
+    (:mod:`analysis.resolution`): the DEM's part t σ from ``error``, the drift the window's steady-state test
+    could miss, and, with a ``theory`` (a :class:`Prediction`), its band's terms and failed terms."""
     statistical = student_factor(error.dof) * error.stderr if error is not None else 0.0
-    variances = theory_variances(theory, {term: shifts.get(name) for term, shifts in theory.band_terms.items()})
+    variances = (theory_variances(theory, {term: shifts.get(name) for term, shifts in theory.band_terms.items()})
+                 if theory is not None else {})
     drift = steady.drift.get(name) if steady is not None else None
-    return resolution(bound, theory.numbers.get(name), statistical, variances, target,
-                      drift.detectable if drift is not None else None, theory.band_incomplete)
+    return resolution(bound, theory_value, statistical, variances, target,
+                      drift.detectable if drift is not None else None,
+                      theory.band_incomplete if theory is not None else ())
 
 
 def _integrated(dem: dict, errors: dict, theory: Prediction, scene_theory: Prediction, target: float,
@@ -269,8 +274,9 @@ def _integrated(dem: dict, errors: dict, theory: Prediction, scene_theory: Predi
         verdict, bound = integrated_verdict(dem.get(name), error, theory.numbers.get(name), theory.band.get(name))
         verdict_scene, bound_scene = integrated_verdict(dem.get(name), error, scene_theory.numbers.get(name),
                                                         scene_theory.band.get(name))
-        res = number_resolution(name, bound, error, theory, target, steady)
-        verdict_scene = judged(verdict_scene, number_resolution(name, bound_scene, error, scene_theory, target, steady),
+        res = number_resolution(name, bound, error, theory.numbers.get(name), target, steady, theory)
+        verdict_scene = judged(verdict_scene, number_resolution(name, bound_scene, error, scene_theory.numbers.get(name),
+                                                                target, steady, scene_theory),
                                relative_difference(dem.get(name), scene_theory.numbers.get(name)))
         out.append(Comparison(name=name, dem=dem.get(name), dem_stderr=error.stderr if error else None,
                               theory=theory.numbers.get(name), bound=bound,
@@ -375,9 +381,7 @@ def _walls(results: CoarseGrainResults, dem: dict, errors: dict, mu_w: float, ta
     judge, stderr = _ProfileJudge(results, dem, target), results.stderr
     eff, error = dem.get("effective_wall_friction"), errors.get("effective_wall_friction")
     verdict, bound = integrated_verdict(eff, error, mu_w)
-    drift = steady.drift.get("effective_wall_friction")
-    res = resolution(bound, mu_w, student_factor(error.dof) * error.stderr if error else 0.0, {}, target,
-                     drift.detectable if drift is not None else None)
+    res = number_resolution("effective_wall_friction", bound, error, mu_w, target, steady)
     verdict = judged(verdict, res, relative_difference(eff, mu_w))
     slip = errors.get("slip_ratio")
     return WallCheck(
@@ -424,12 +428,13 @@ def _unless_drifting(report: ComparisonReport) -> ComparisonReport:
     """A drifting window is never reported as agreeing or disagreeing: every verdict becomes ``not steady``."""
     if report.steady_state.steady:
         return report
+    held = ("agree", "disagree", INCONCLUSIVE)
+
     def hold(item):
-        return item.replace(verdict=NOT_STEADY) if item.verdict in ("agree", "disagree", INCONCLUSIVE) else item
+        return item.replace(verdict=NOT_STEADY) if item.verdict in held else item
 
     def hold_both(c):
-        held = hold(c)
-        return held.replace(verdict_scene=NOT_STEADY) if c.verdict_scene in ("agree", "disagree", INCONCLUSIVE) else held
+        return hold(c).replace(verdict_scene=NOT_STEADY) if c.verdict_scene in held else hold(c)
     walls = report.walls
     if walls is not None:
         walls = walls.replace(**{k: hold(getattr(walls, k)) for k in ("friction_profile", "normal_stress_vs_pressure",

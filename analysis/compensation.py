@@ -24,6 +24,7 @@ from surfaceflow.full import solve_with_wall_stress
 from .coarse_grain import CoarseGrainResults
 from .prediction import full_solution, solution_numbers_and_profiles, theory_parameters
 from .records import ClosuresRecord, ComparisonReport, CompensationRecord, CompensationVariant
+from .resolution import in_window
 from .theory_numbers import full_numbers
 
 NUMBERS = ("holdup", "flow_rate", "surface_velocity")
@@ -49,13 +50,9 @@ def _variant(name: str, change: str, numbers: dict | None, report: ComparisonRep
     by_name = {c.name: c for c in report.comparisons}
     if numbers is None:
         return CompensationVariant(name=name, change=change, numbers={}, verdicts={}, message=message)
-    verdicts = {}
-    for k in NUMBERS:
-        c = by_name.get(k)
-        if c is None or c.dem is None or c.bound is None or numbers.get(k) is None:
-            verdicts[k] = "not comparable"
-        else:
-            verdicts[k] = "within" if abs(c.dem - numbers[k]) <= c.bound else "outside"
+    label = {True: "within", False: "outside", None: "not comparable"}
+    verdicts = {k: label[in_window(by_name[k].dem, numbers.get(k), by_name[k].bound) if k in by_name else None]
+                for k in NUMBERS}
     return CompensationVariant(name=name, change=change, numbers={k: numbers.get(k) for k in NUMBERS},
                                verdicts=verdicts, message=message)
 
@@ -100,7 +97,7 @@ def compensation_study(results: CoarseGrainResults, report: ComparisonReport,
     shifts = {v.name: (v.numbers["flow_rate"] / q_right.theory - 1.0) for v in variants
               if v.numbers.get("flow_rate") is not None and q_right.theory}
     moved = [v.name for v in variants if v.verdicts.get("flow_rate") == "outside"]
-    within = q_right.dem is not None and q_right.bound is not None and abs(q_right.dem - q_right.theory) <= q_right.bound
+    within = in_window(q_right.dem, q_right.theory, q_right.bound) is True
     words = ", ".join(f"{name} {100 * x:+.0f} %" for name, x in shifts.items())
     opposite = (len(shifts) == 2 and np.prod(list(shifts.values())) < 0 and target is not None
                 and all(abs(x) > target for x in shifts.values()))

@@ -25,6 +25,7 @@ from .criteria import CONFIDENCE
 from .joint import joint_verdict
 from .prediction import full_solution, solution_numbers_and_profiles, theory_parameters
 from .records import Comparison, Ladder, Prediction, Rung
+from .resolution import in_window
 
 HEADLINE = ("holdup", "flow_rate", "surface_velocity")
 SHIFTED = ("flow_rate", "surface_velocity")
@@ -67,13 +68,10 @@ def _unsolved(name: str, change: str, why: str) -> Rung:
 
 
 def _caught(verdicts: dict, right: dict) -> bool:
-    return any(verdicts[k] == "disagree" and right.get(k) == "within" for k in verdicts)
+    return any(verdicts[k] == "disagree" and right.get(k) is True for k in verdicts)
 
 
-def _within(dem, theory, bound) -> str:
-    if dem is None or theory is None or bound is None or not np.isfinite(theory):
-        return "not comparable"
-    return "within" if abs(dem - theory) <= bound else "disagree"
+VERDICT = {True: "agree", False: "disagree", None: "not comparable"}
 
 
 def ladder(theory: Prediction, comparisons: list[Comparison], joint, tan_theta: float, W: float) -> Ladder | None:
@@ -83,7 +81,7 @@ def ladder(theory: Prediction, comparisons: list[Comparison], joint, tan_theta: 
     if theory.solution == "none":
         return None
     by_name = {c.name: c for c in comparisons}
-    right = {k: _within(by_name[k].dem, by_name[k].theory, by_name[k].bound) for k in HEADLINE if k in by_name}
+    right = {k: in_window(by_name[k].dem, by_name[k].theory, by_name[k].bound) for k in HEADLINE if k in by_name}
     critical = float(chi2.ppf(CONFIDENCE, 1))
     base = {}  # the right theory's (χ², members) with and without its profiles
 
@@ -119,8 +117,8 @@ def ladder(theory: Prediction, comparisons: list[Comparison], joint, tan_theta: 
             else:
                 note = f"the full solution failed, the {solution} one stands in" + (f" ({note})" if note else "")
         shift = {k: (numbers[k] / theory.numbers[k] - 1.0 if theory.numbers.get(k) else None) for k in SHIFTED}
-        verdicts = {k: _within(by_name[k].dem, numbers.get(k), by_name[k].bound) for k in HEADLINE if k in by_name}
-        verdicts = {k: ("agree" if v == "within" else v) for k, v in verdicts.items()}
+        verdicts = {k: VERDICT[in_window(by_name[k].dem, numbers.get(k), by_name[k].bound)] for k in HEADLINE
+                    if k in by_name}
         statistic = p = None
         caught_joint = False
         if joint is not None:

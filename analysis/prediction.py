@@ -130,12 +130,6 @@ def predict(inputs: dict[str, Parameter], tan_theta: float, W: float, full: bool
                       band_terms=terms)
 
 
-def full_profiles(params: TheoryParameters, tan_theta: float) -> tuple[dict, dict] | None:
-    """(numbers, profiles from the bed up) of the converged full solution, or None where it fails."""
-    numbers, solution, profiles, _ = solution_numbers_and_profiles(params, tan_theta)
-    return (numbers, profiles) if solution == "full" else None
-
-
 def with_band_term(prediction: Prediction, name: str, shifts: dict, profile_shifts: dict) -> Prediction:
     """``prediction`` with one more term of its band: signed ``shifts`` of its numbers and ``profile_shifts``
     of its profiles (on its own y), the band recombined in quadrature."""

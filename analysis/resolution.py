@@ -119,6 +119,14 @@ def judged(verdict: str, res: Resolution | None, difference: float | None = None
     return verdict
 
 
+def in_window(dem, theory, bound) -> bool | None:
+    """Whether |DEM − theory| ≤ ``bound``: another theory's number judged with a verdict's window (None where
+    a side or the bound is missing)."""
+    if dem is None or theory is None or bound is None or not np.isfinite(theory):
+        return None
+    return bool(abs(dem - theory) <= bound)
+
+
 def relative_difference(dem, theory) -> float | None:
     """|DEM − theory| / |theory| (None where either is missing or the theory is 0)."""
     if dem is None or theory is None or not np.isfinite(dem) or not np.isfinite(theory) or theory == 0:

@@ -410,14 +410,38 @@ def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **opt
 
 @dataclass(frozen=True)
 class _FrictionHomotopy:
-    """μ_λ(ξ) = (1 − λ) μ_w + λ μ(ξ): the constant friction at λ = 0, the law at λ = 1."""
+    """μ_λ(x) = (1 − λ) μ_w + λ μ(x): the constant friction at λ = 0, ``law`` (a friction of one variable, the
+    wall law's ξ = u/T^½ or the pressure p) at λ = 1."""
 
-    law: WallFrictionLaw
+    law: object
     mu_w: float
     weight: float
 
-    def __call__(self, xi):
-        return (1.0 - self.weight) * self.mu_w + self.weight * self.law(xi)
+    def __call__(self, x):
+        return (1.0 - self.weight) * self.mu_w + self.weight * self.law(x)
+
+
+def _from_constant_friction(params: TheoryParameters, tan_theta: float, keyword: str, friction, start: FullSolution,
+                            max_solves: int, what: str, options: dict) -> FullSolution:
+    """The full solution with ``solve_full``'s ``keyword`` option set to ``friction``, from ``start``: directly,
+    else by continuation (:func:`_march`) in λ of :class:`_FrictionHomotopy` from λ = 0, guessed by ``start``,
+    to λ = 1. Fails with the direct solve's status when ``start`` did not converge, and with status 5 when
+    ``max_solves`` are spent first."""
+    sol = solve_full(params, tan_theta, guess=start, **{keyword: friction}, **options)
+    if sol.success:
+        return sol
+    if not start.success:
+        return replace(sol, message=f"no converged solution to continue from ({start.message}); {sol.message}")
+
+    def at(weight, guess):
+        return solve_full(params, tan_theta, guess=guess, **{keyword: _FrictionHomotopy(friction, params.mu_w, weight)},
+                          **options)
+
+    marched, reached, _ = _march(at, 0.0, 1.0, start, 0.25, max_solves)
+    if marched is not None:
+        return marched
+    return FullSolution(False, 5, f"{sol.message}; continuation from the constant mu_w = {params.mu_w:.4g} to the {what} "
+                                  f"stalled at weight {reached:.3g} of 1 after {max_solves} solves")
 
 
 def solve_with_wall_law(params: TheoryParameters, tan_theta: float, law: WallFrictionLaw, start: FullSolution,
@@ -429,21 +453,7 @@ def solve_with_wall_law(params: TheoryParameters, tan_theta: float, law: WallFri
     so the check against the trivial solution (α as the stopping angle) is looser there than it could be,
     which only refuses fewer steps. Fails with the direct solve's status when ``start`` did not converge,
     and with status 5 when ``max_solves`` are spent first."""
-    sol = solve_full(params, tan_theta, guess=start, wall_friction_law=law, **options)
-    if sol.success:
-        return sol
-    if not start.success:
-        return replace(sol, message=f"no converged solution to continue from ({start.message}); {sol.message}")
-
-    def at(weight, guess):
-        return solve_full(params, tan_theta, guess=guess, wall_friction_law=_FrictionHomotopy(law, params.mu_w, weight),
-                          **options)
-
-    marched, reached, _ = _march(at, 0.0, 1.0, start, 0.25, max_solves)
-    if marched is not None:
-        return marched
-    return FullSolution(False, 5, f"{sol.message}; continuation from the constant mu_w = {params.mu_w:.4g} to the wall "
-                                  f"law stalled at weight {reached:.3g} of 1 after {max_solves} solves")
+    return _from_constant_friction(params, tan_theta, "wall_friction_law", law, start, max_solves, "wall law", options)
 
 
 def solve_with_wall_stress(params: TheoryParameters, tan_theta: float, friction_on_p, start: FullSolution,
@@ -453,16 +463,5 @@ def solve_with_wall_stress(params: TheoryParameters, tan_theta: float, friction_
     ``params``): directly, else by continuation in λ of (1 − λ) μ_w + λ μ(p) from λ = 0 to 1 (:func:`_march`).
     Fails with the direct solve's status when ``start`` did not converge, and with status 5 when
     ``max_solves`` are spent first."""
-    sol = solve_full(params, tan_theta, guess=start, wall_friction_on_p=friction_on_p, **options)
-    if sol.success or not start.success:
-        return sol
-
-    def at(weight, guess):
-        return solve_full(params, tan_theta, guess=guess, **options,
-                          wall_friction_on_p=lambda p: (1.0 - weight) * params.mu_w + weight * friction_on_p(p))
-
-    marched, reached, _ = _march(at, 0.0, 1.0, start, 0.25, max_solves)
-    if marched is not None:
-        return marched
-    return FullSolution(False, 5, f"{sol.message}; continuation from the constant mu_w = {params.mu_w:.4g} to the "
-                                  f"prescribed wall stress stalled at weight {reached:.3g} of 1 after {max_solves} solves")
+    return _from_constant_friction(params, tan_theta, "wall_friction_on_p", friction_on_p, start, max_solves,
+                                   "prescribed wall stress", options)
