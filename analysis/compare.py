@@ -6,8 +6,8 @@ series, read on the blocking plateau (:func:`series_errors`), and an interval fr
 
 The theory is the full boundary-value solution (:mod:`analysis.prediction`; the analytical one beside
 it, and in its place, marked, where the full one fails), evaluated twice: with the measured inputs
-(the effective wall friction ∫τ_w/∫σ_w, α at the bed, e mapped from the particles' collisions) — the
-test of the theory's closures — and with the scene's particle–wall friction as μ_w — the test of its
+(μ_w = ∫τ_w/∫σ_yy where the walls slide, above the level where s/p reaches k; α at the bed; e mapped
+from the particles' collisions) — the test of the theory's closures — and with the scene's particle–wall friction as μ_w — the test of its
 assumption that the sidewalls mobilise their friction. Each prediction carries a band from its
 inputs' uncertainties. A verdict is ``agree`` when the DEM's interval and the theory's band overlap at
 ``CONFIDENCE``, |DEM − theory| ≤ t σ_DEM + z σ_theory; ``disagree`` otherwise; ``not comparable`` when a
@@ -26,11 +26,12 @@ import numpy as np
 from scipy.stats import t as student_t
 
 from infra.errors import InvalidParameter, check_real
-from infra.timeseries import BlockedError, blocked_stderr
+from infra.timeseries import BlockedError, blocked_stderr, with_extra_variance
 from liggghts_inputs.collisions import CollisionRecord
 from liggghts_inputs.records import SteadyState
 from liggghts_inputs.steady import window_state
 from surfaceflow import DEPTH_LEVELS
+from surfaceflow.analytical import critical_stress_ratio
 from surfaceflow.parameters import TheoryParameters, check_input
 from surfaceflow.restitution import MAPPINGS, effective_restitution
 
@@ -41,6 +42,9 @@ from .criteria import (
     CREEP_FRACTION,
     MOMENTUM_TOLERANCE,
     PROFILE_FRACTION,
+    REALISATION_DOF,
+    REALISATION_SPREAD,
+    REALISATION_SPREAD_ALPHA,
     SURFACE_NU,
     THEORY_Z,
 )
@@ -80,18 +84,27 @@ NOT_STEADY = "not steady"
 COMPARED = ("holdup", "flow_rate", "surface_velocity", *[f"depth_nu={v:g}" for v in DEPTH_LEVELS], "depth_paper")
 
 
-def per_block_numbers(results: CoarseGrainResults, tan_theta: float, W: float) -> list[dict]:
+def per_block_numbers(results: CoarseGrainResults, tan_theta: float, W: float, dense_top: float | None = None) -> list[dict]:
     """The DEM numbers of :func:`measure` for each block of ``results`` (one dict per block)."""
-    return [measure(results.y, {k: v[b] for k, v in results.blocks.items()}, tan_theta, W)
+    return [measure(results.y, {k: v[b] for k, v in results.blocks.items()}, tan_theta, W, dense_top=dense_top)
             for b in range(next(iter(results.blocks.values())).shape[0])]
 
 
 def series_errors(results: CoarseGrainResults) -> dict[str, BlockedError]:
     """The standard error of each DEM number from its own time series (``results.series``) by
     blocking, read on the Flyvbjerg–Petersen plateau: a slow number (the bed, the wall-friction
-    integral) gets the longer blocks it needs. Numbers undefined somewhere in the window have none."""
-    return {k: blocked_stderr(v) for k, v in results.series.items()
-            if k != "time" and v.size >= 2 and np.all(np.isfinite(v))}
+    integral) gets the longer blocks it needs; the compared numbers and α with the scatter between
+    realisations added (``REALISATION_SPREAD``). Numbers undefined somewhere in the window have none."""
+    errors = {k: blocked_stderr(v) for k, v in results.series.items()
+              if k != "time" and v.size >= 2 and np.all(np.isfinite(v))}
+    for key, error in errors.items():
+        if key == "alpha":
+            errors[key] = with_extra_variance(error, REALISATION_SPREAD_ALPHA, REALISATION_DOF,
+                                              f"with {REALISATION_SPREAD_ALPHA:.2g} between realisations")
+        elif key in COMPARED:
+            errors[key] = with_extra_variance(error, REALISATION_SPREAD * abs(error.mean), REALISATION_DOF,
+                                              f"with {100 * REALISATION_SPREAD:.2g} % between realisations")
+    return errors
 
 
 def dem_numbers(results: CoarseGrainResults, tan_theta: float, W: float) -> tuple[dict, dict]:
@@ -165,20 +178,59 @@ def _alpha(dem: dict, errors: dict) -> Parameter:
                      se, {"statistical": se})
 
 
-def _wall_friction(dem: dict, errors: dict) -> Parameter:
-    """μ_w as the theory's wall term means it, ∫τ_w/∫σ_yy above the bed (Eq. 1: τ_w = μ_w p, p = σ_yy), with
-    two named parts of its uncertainty: the standard error, and half its difference from the Coulomb
-    coefficient ∫τ_w/∫σ_w (the two agree where σ_w = σ_yy, as the theory's isotropic p assumes)."""
-    on_p = dem.get("wall_friction_on_p")
-    if not on_p:
-        return Parameter(None, "measured: no wall forces in this run")
-    se = errors["wall_friction_on_p"].stderr if "wall_friction_on_p" in errors else 0.0
-    coulomb = _half_spread([on_p, dem.get("effective_wall_friction")])
-    parts = {"statistical": se, "normal stress (sigma_w for sigma_yy)": coulomb}
-    return Parameter(on_p, "measured: integral of tau_w over integral of sigma_yy above the bed (the theory's wall "
-                           "term is mu_w p, p = sigma_yy); uncertainty: its standard error and half its difference "
-                           "from integral tau_w / integral sigma_w (the bed's definition: its own term of the band)",
-                     math.hypot(se, coulomb), parts)
+def sliding_numbers(results: CoarseGrainResults, dem: dict, tan_theta: float, W: float, k: float) -> tuple[dict, dict]:
+    """(values, errors) of the sliding layer's base y_k and wall friction (:func:`analysis.observables.measure`
+    with the theory's ``k``): from the time-averaged profiles, each with the standard error of its ``B``
+    block values, std/√B on B − 1 degrees of freedom (they need k, which the time series are not made
+    with)."""
+    keys = ("sliding_base", "wall_friction_sliding", "coulomb_friction_sliding")
+    at = measure(results.y, results.fields, tan_theta, W, bed=dem.get("bed"), dense_top=k)
+    blocks = per_block_numbers(results, tan_theta, W, dense_top=k)
+    values, errors = {}, {}
+    for key in keys:
+        values[key] = at.get(key)
+        per_block = np.array([np.nan if b.get(key) is None else b[key] for b in blocks], float)
+        if values[key] is not None and per_block.size > 1 and np.all(np.isfinite(per_block)):
+            errors[key] = BlockedError(values[key], float(per_block.std(ddof=1) / math.sqrt(per_block.size)),
+                                       results.meta.block_snapshots, per_block.size, per_block.size - 1, False,
+                                       f"from the {per_block.size} blocks' values")
+    return values, errors
+
+
+def _wall_friction(results: CoarseGrainResults, dem: dict, errors: dict, e: Parameter, tan_theta: float,
+                   W: float) -> tuple[Parameter, dict, dict]:
+    """(μ_w, the sliding layer's numbers, their errors): μ_w as the theory's wall term means it, a sliding
+    Coulomb friction acting on p = σ_yy (Eq. 1), measured where the walls slide with the flow: ∫τ_w/∫σ_yy
+    above the sliding layer's base y_k, where s/p reaches k(e) (:func:`sliding_numbers`). Its named parts:
+    the standard error; half its difference from the Coulomb coefficient ∫τ_w/∫σ_w there (they agree where
+    σ_w = σ_yy, as the theory's isotropic p assumes); half the change of y_k's μ_w when k is that of e ± σ_e.
+    No bed enters: below y_k the walls creep with the bed and are partly mobilised, which the constant-μ_w
+    theory does not describe (the wall law's subject). Where s/p never reaches k (no diffuse layer) the walls
+    are taken above the bed y_0."""
+    if dem.get("wall_friction_on_p") is None:
+        return Parameter(None, "measured: no wall forces in this run"), {}, {}
+    if e.value is None:
+        return Parameter(None, "measured: needs the theory's k, that is e, which is missing"), {}, {}
+    k = float(critical_stress_ratio(e.value))
+    values, errs = sliding_numbers(results, dem, tan_theta, W, k)
+    if values["wall_friction_sliding"] is None:
+        on_p, where = dem["wall_friction_on_p"], f"above the bed (s/p never reaches k = {k:.3g}: no sliding layer)"
+        coulomb, se = dem.get("effective_wall_friction"), errors["wall_friction_on_p"].stderr if "wall_friction_on_p" in errors else 0.0
+        level = 0.0
+    else:
+        on_p, where = values["wall_friction_sliding"], f"above y_k = {values['sliding_base']:.3g} d, where s/p = k = {k:.3g}"
+        coulomb = values["coulomb_friction_sliding"]
+        se = errs["wall_friction_sliding"].stderr if "wall_friction_sliding" in errs else 0.0
+        sides = [measure(results.y, results.fields, tan_theta, W, bed=dem.get("bed"),
+                         dense_top=float(critical_stress_ratio(min(max(e.value + sign * (e.uncertainty or 0.0), 0.0), 1.0))))
+                 .get("wall_friction_sliding") for sign in (-1, 1)]
+        level = _half_spread(sides)
+    parts = {"statistical": se, "normal stress (sigma_w for sigma_yy)": _half_spread([on_p, coulomb]),
+             "sliding-layer base (k at e +- sigma_e)": level}
+    return (Parameter(on_p, f"measured: integral of tau_w over integral of sigma_yy {where} (the theory's wall term "
+                            "is a sliding Coulomb friction on p = sigma_yy); uncertainty: its standard error, half its "
+                            "difference from integral tau_w / integral sigma_w there, and the base's change with e",
+                      math.sqrt(sum(v ** 2 for v in parts.values())), parts), values, errs)
 
 
 BED_TERM = "bed definition"
@@ -187,13 +239,13 @@ BED_TERM = "bed definition"
 def bed_definition_term(results: CoarseGrainResults, dem: dict, inputs: dict[str, Parameter], theory: Prediction,
                         tan_theta: float, W: float) -> Prediction:
     """``theory`` with the bed-definition term in its band: where the flow ends is a definition (the DEM's
-    velocity creeps on below any bed), and the bed moves α = s/p there and μ_w = ∫τ_w/∫σ_yy above it
-    together, and the DEM's holdup and depths with them. The theory is solved at the (α, μ_w) of the
-    shallowest and the deepest creep bed (:func:`analysis.observables.creep_beds` and y_0) and the DEM
+    velocity creeps on below any bed), and the bed moves α = s/p there and the DEM's holdup and depths
+    with it (μ_w is measured above the sliding layer's base, which no bed moves). The theory is solved at
+    the α of the shallowest and the deepest creep bed (:func:`analysis.observables.creep_beds` and y_0) and the DEM
     measured from each; the term is half the change of theory − DEM between them (on the profiles, half
-    the change of the theory's profile placed on the DEM's grid). Inputs that were given stay fixed; with
-    neither α nor μ_w measured, or a side that fails, ``theory`` is returned unchanged."""
-    measured = [k for k in ("alpha", "mu_w") if inputs[k].source.startswith("measured") and inputs[k].value]
+    the change of the theory's profile placed on the DEM's grid). A given α stays fixed; with α not
+    measured, or a side that fails, ``theory`` is returned unchanged."""
+    measured = [k for k in ("alpha",) if inputs[k].source.startswith("measured") and inputs[k].value]
     beds = {k: v for k, v in creep_beds(results.y, results.fields).items() if v is not None}
     if not measured or theory.solution != "full" or not beds or dem.get("bed") is None:
         return theory
@@ -201,7 +253,7 @@ def bed_definition_term(results: CoarseGrainResults, dem: dict, inputs: dict[str
     sides = []
     for bed in (min(beds.values()), max(beds.values())):
         at = measure(results.y, results.fields, tan_theta, W, bed=bed)
-        given = {"alpha": at.get("alpha"), "mu_w": at.get("wall_friction_on_p")}
+        given = {"alpha": at.get("alpha")}
         try:
             params = theory_parameters({k: (replace(p, value=given[k]) if k in measured else p)
                                         for k, p in inputs.items()}, W)
@@ -224,14 +276,20 @@ def bed_definition_term(results: CoarseGrainResults, dem: dict, inputs: dict[str
     return with_band_term(theory, BED_TERM, shifts, profile_shifts)
 
 
-def theory_inputs(scene, dem: dict, errors: dict, e=None, alpha=None, c=None, mu_w=None,
+def theory_inputs(results: CoarseGrainResults, dem: dict, errors: dict, e=None, alpha=None, c=None, mu_w=None,
                   e_mapping: str = DEFAULT_MAPPING, collisions: CollisionRecord | None = None) -> dict[str, Parameter]:
-    """The theory's e, α, c and μ_w for a DEM case, each given (exact) or from its source with its
-    uncertainty: e mapped, α and μ_w (∫τ_w/∫σ_yy, the theory's form of the wall term) measured, c the
-    paper's."""
-    chosen = {"e": mapped_restitution(scene, e_mapping, collisions), "alpha": _alpha(dem, errors),
-              "c": Parameter(TheoryParameters().c, "the paper's reference value"), "mu_w": _wall_friction(dem, errors)}
-    for name, given in (("e", e), ("alpha", alpha), ("c", c), ("mu_w", mu_w)):
+    """The theory's e, α, c and μ_w for a DEM case (``results``, its numbers ``dem`` and their ``errors``),
+    each given (exact) or from its source with its uncertainty: e mapped, α (s/p at the bed) and μ_w
+    (:func:`_wall_friction`: ∫τ_w/∫σ_yy where the walls slide) measured, c the paper's. The sliding layer's
+    numbers join ``dem`` and ``errors``."""
+    scene = results.meta.scene
+    chosen = {"e": Parameter(float(e), "given") if e is not None else mapped_restitution(scene, e_mapping, collisions),
+              "alpha": _alpha(dem, errors), "c": Parameter(TheoryParameters().c, "the paper's reference value")}
+    chosen["mu_w"], sliding, sliding_errors = _wall_friction(results, dem, errors, chosen["e"], scene.tan_theta,
+                                                             scene["sidewalls.gap"])
+    dem.update(sliding)
+    errors.update(sliding_errors)
+    for name, given in (("alpha", alpha), ("c", c), ("mu_w", mu_w)):
         if given is not None:
             chosen[name] = Parameter(float(given), "given")
     return chosen
@@ -455,7 +513,7 @@ def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None, 
     tan_theta, W = scene.tan_theta, scene["sidewalls.gap"]
     dem = measure(results.y, results.fields, tan_theta, W)
     errors = series_errors(results)
-    inputs = theory_inputs(scene, dem, errors, e, alpha, c, mu_w, e_mapping, collisions)
+    inputs = theory_inputs(results, dem, errors, e, alpha, c, mu_w, e_mapping, collisions)
     theory = bed_definition_term(results, dem, inputs, predict(inputs, tan_theta, W), tan_theta, W)
     scene_mu = (Parameter(scene.wall_friction, "scene: sidewalls.friction (the theory's assumption: fully mobilised)")
                 if scene.wall_friction > 0 else Parameter(None, "scene: frictionless sidewalls"))

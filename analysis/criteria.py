@@ -12,8 +12,11 @@ The cost study (:mod:`analysis.cost`) accepts a setting whose headline numbers m
 Conventions of the DEM measurement: the free surface is where ν = ``SURFACE_NU``; the bed y₀ is the
 highest point below it where u = ``CREEP_FRACTION`` × the surface velocity; α is also read at the beds of
 ``BED_FRACTIONS`` and at the bed where the shear rate falls to ``SHEAR_BED_FRACTION`` of its largest value
-below the surface: the theory solved at the (α, μ_w) of the extreme beds, against the DEM measured from
-them, gives the band's bed-definition term (:func:`analysis.compare.bed_definition_term`).
+below the surface: the theory solved at the α of the extreme beds, against the DEM measured from them,
+gives the band's bed-definition term (:func:`analysis.compare.bed_definition_term`).
+
+The DEM error of a number is its blocked standard error combined with ``REALISATION_SPREAD``, the scatter
+between independent realisations that one run's time series cannot see (docs/decisions/0007).
 """
 SIGMAS = 2.0
 #: two-sided confidence of a verdict's statistical interval (Student t with the blocks' degrees of freedom)
@@ -22,7 +25,7 @@ PROFILE_FRACTION = 0.8
 MOMENTUM_TOLERANCE = 0.05
 COST_TOLERANCE = 0.03
 CREEP_FRACTION = 0.01
-#: the other creep-bed definitions (u = fraction × u_surface) whose spread of (α, μ_w) is the band's
+#: the other creep-bed definitions (u = fraction × u_surface) whose spread of α is the band's
 #: bed-definition term; the theory's bed is where rate-independent rigidity sets in, so only creep levels
 #: (at 0.1 u_surface the layer still shears at the dense layer's rate)
 BED_FRACTIONS = (0.001, 0.01)
@@ -34,3 +37,11 @@ SURFACE_NU = 0.1
 #: the widest acceptance window (relative to the theory) at which a verdict may say agree, unless a scene
 #: sets numerics.resolution_target (:mod:`analysis.resolution`)
 DEFAULT_RESOLUTION_TARGET = 0.10
+#: the standard deviation between independent realisations (seeds) of a DEM number beyond its blocked errors,
+#: sqrt(s² − σ̄²) over the control's four replicas (docs/replicas/default): relative, 0.54–0.68 % for the
+#: holdup, q, u_s and the depths; absolute for α (s/p at a bed whose height varies), 0.0050 (3 % of 0.166);
+#: μ_w's stated error covers its spread. Applied to every scene, with the replicas' degrees of freedom,
+#: until its own replicas measure it.
+REALISATION_SPREAD = 0.0065
+REALISATION_SPREAD_ALPHA = 0.0050
+REALISATION_DOF = 3

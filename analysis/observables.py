@@ -11,7 +11,10 @@ Conventions (the levels are :mod:`analysis.criteria`'s and the theory's ``DEPTH_
   bed-definition term);
 * depths are measured from y_0 to where ν falls to 0.5, 0.1 and 0.01 ("depth_nu=0.5", ...), and
   "depth_paper" is y_0 to the free surface ν → 0 (the theory's h; in the DEM, where ν = 0.01);
-* the holdup is ∫ ν dy above y_0 (the theory's p_0 / cos θ); q = ∫ ν u dy over the whole profile.
+* the holdup is ∫ ν dy above y_0 (the theory's p_0 / cos θ); q = ∫ ν u dy over the whole profile;
+* the sliding layer starts at y_k, the lowest height above y_0 where s/p reaches the theory's k (the top of
+  its dense layer, Eq. 5): above it the walls slide with the flow, and the wall friction of the theory's
+  sliding Coulomb wall term, ``wall_friction_sliding``, is ∫τ_w/∫σ_yy above y_k (docs/decisions/0006).
 """
 from __future__ import annotations
 
@@ -94,9 +97,24 @@ def creep_beds(y, fields) -> dict[str, float | None]:
     return beds
 
 
-def measure(y, fields, tan_theta, W, bed: float | None = None):
+def sliding_layer_base(y, ratio, y0, y_s, k):
+    """y_k: the lowest height between the bed ``y0`` and the free surface ``y_s`` where the stress ratio
+    ``ratio`` (n,) first reaches ``k`` going up (linear interpolation), or None where it does not there (no
+    diffuse layer; above y_s the ratio of the dilute top is noise)."""
+    above = np.flatnonzero((y > y0) & (y < y_s) & (np.nan_to_num(ratio) >= k))
+    if not above.size:
+        return None
+    i = int(above[0])
+    if i == 0 or y[i - 1] <= y0:
+        return float(y[i])
+    r0, r1 = ratio[i - 1], ratio[i]
+    return float(y[i - 1] + (y[i] - y[i - 1]) * (k - r0) / (r1 - r0))
+
+
+def measure(y, fields, tan_theta, W, bed: float | None = None, dense_top: float | None = None):
     """Every DEM number of one profile set (the time average or one block); ``bed`` replaces the bed y_0
-    of the convention (module docstring) by another height."""
+    of the convention (module docstring) by another height; with ``dense_top`` (the theory's k) the
+    sliding layer's base y_k and its wall friction are measured too."""
     nu, u = fields["volume_fraction"], np.nan_to_num(fields["velocity_x"])
     y0, y_s, u_s = _bed(y, nu, u)
     if bed is not None and y_s is not None:
@@ -127,6 +145,14 @@ def measure(y, fields, tan_theta, W, bed: float | None = None):
         # the theory's wall term is mu_w p with p = sigma_yy: the friction it needs is tau_w over sigma_yy
         out["wall_friction_on_p"] = wall / p_integral if p_integral > 0 else None
         out["janssen_ratio"] = normal / p_integral if p_integral > 0 else None
+        if dense_top is not None:
+            y_k = sliding_layer_base(y, ratio, y0, y_s, dense_top)
+            out["sliding_base"] = y_k
+            top_p = _integral_above(y, fields["stress_yy"], y_k) if y_k is not None else 0.0
+            top_w = _integral_above(y, fields["wall_normal_stress"], y_k) if y_k is not None else 0.0
+            top_tau = _integral_above(y, fields["wall_shear_stress"], y_k) if y_k is not None else 0.0
+            out["wall_friction_sliding"] = top_tau / top_p if top_p > 0 else None
+            out["coulomb_friction_sliding"] = top_tau / top_w if top_w > 0 else None
         # the share of the weight above the bed the walls carry (their y-force; cos θ ∫ν dy is the weight)
         cos = 1.0 / math.sqrt(1 + tan_theta ** 2)
         out["wall_weight_share"] = (2.0 / W) * _integral_above(y, fields["wall_shear_stress_y"], y0) / (

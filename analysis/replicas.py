@@ -12,6 +12,8 @@ one verify per case) into ``DIR/<seed-k>-<hash>/``. The combined record ``DIR/re
   blocked errors describe the replica scatter when p is not small (s/σ̄ ≈ 1);
 * per measured theory input (α, μ_w), the same against the input's stated uncertainty, so that a
   stated uncertainty that does not cover the replica spread shows.
+
+:func:`rejudge` judges the replicas' stored profiles again with this version's comparison (no DEM run).
 """
 from __future__ import annotations
 
@@ -24,7 +26,13 @@ from dem_cases.campaign import replica_campaign
 from dem_cases.scene import Scene
 from infra.files import write_text_atomic
 
+from liggghts_inputs.collisions import COLLISIONS_FILE, CollisionRecord
+
 from .campaign import case_state, run_campaign
+from .closures import closure_tests
+from .coarse_grain import read_profiles
+from .compare import compare
+from .compensation import COMPENSATION_FILE, compensation_study
 from .records import ComparisonReport, ReplicaNumber, ReplicaSummary
 
 REPLICAS_FILE = "replicas.json"
@@ -127,3 +135,28 @@ def summary_lines(summary: ReplicaSummary) -> list[str]:
                          f"{n.mean_stderr:.2g} (chi2 p = {n.p_value:.2g})")
     return lines
 
+
+
+def rejudge(scene: Scene, replicas: int, root) -> ReplicaSummary:
+    """Judge the stored ``profiles.h5`` of each replica of ``scene`` done under ``root`` again with this
+    version's comparison (no DEM run; the collisions beside it where stored): rewrite its ``report.json``
+    (keeping the run's stages, run and versions) and ``compensation.json``, then ``replicas.{json,md}``."""
+    root = Path(root)
+    for case in replica_campaign(scene, replicas).cases:
+        directory = root / case.directory
+        if case_state(case, root)["state"] != "done":
+            continue
+        collisions = directory / "collide" / COLLISIONS_FILE
+        results = read_profiles(directory / "profiles.h5")
+        old = ComparisonReport.read(directory / "report.json")
+        report = compare(results, collisions=CollisionRecord.read(collisions) if collisions.exists() else None)
+        report = report.replace(stages=old.stages, run=old.run, versions=old.versions)
+        report.write(directory / "report.json")
+        table_one = closure_tests(results, report.parameters["e"], report.parameters["c"].value)
+        compensation = compensation_study(results, report, table_one)
+        if compensation is not None:
+            compensation.write(directory / COMPENSATION_FILE)
+    summary = summarise(scene, replicas, root)
+    summary.write(root / REPLICAS_FILE)
+    write_text_atomic(root / "replicas.md", markdown(summary))
+    return summary

@@ -170,7 +170,7 @@ def wall_law_study(results: CoarseGrainResults, e=None, e_mapping: str = DEFAULT
     tan_theta, W = scene.tan_theta, scene["sidewalls.gap"]
     dem = measure(results.y, results.fields, tan_theta, W)
     errors = series_errors(results)
-    inputs = theory_inputs(scene, dem, errors, e=e, e_mapping=e_mapping, collisions=collisions)
+    inputs = theory_inputs(results, dem, errors, e=e, e_mapping=e_mapping, collisions=collisions)
     fit = own_fit if own_fit is not None else fit_wall_law(results)
     steady = steady_window(results).verdict
     missing = [k for k, v in inputs.items() if v.value is None]

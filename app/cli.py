@@ -267,7 +267,7 @@ def _add_given_theory(p: argparse.ArgumentParser) -> None:
     p.add_argument("--alpha", type=float, default=None, help="bed stress ratio (default: measured from the DEM)")
     p.add_argument("--c", type=float, default=None, help="correlation-length coefficient (default 0.5)")
     p.add_argument("--mu-w", type=float, default=None,
-                   help="sidewall friction (default: the scene's particle-wall friction)")
+                   help="sidewall friction (default: measured, integral of tau_w over integral of sigma_yy where the walls slide)")
 
 
 def _profile_study(sub, name: str, help_text: str, outputs: str, func, with_c: bool = False) -> None:

@@ -33,6 +33,7 @@ from infra.errors import InputError
 
 from . import builtin_scene_names, builtin_scene_text
 from .scene import NAME_PATTERN, SCHEMA, Scene, _nearest, scene_from_mapping
+from .states import load_state
 
 COMBINATIONS = ("grid", "zip")
 MAX_CASES = 10_000
@@ -129,16 +130,37 @@ def campaign_from_mapping(data: dict) -> Campaign:
     return Campaign(str(name), tuple(cases))
 
 
+#: what a replica of a scene that starts from a stored pile takes from the pile's own recipe: its spin-up
+RESPUN = (("material", "youngs_modulus"), ("numerics", "timestep_fraction"), ("numerics", "settle_time"),
+          ("numerics", "flow_time"), ("numerics", "max_flow_time"), ("numerics", "target_stderr"),
+          ("numerics", "min_steady_window"), ("numerics", "seed"))
+
+
 def replica_campaign(scene: Scene, replicas: int) -> Campaign:
     """``replicas`` independent realisations of ``scene``: the same scene with ``numerics.seed`` = s, s + 1, …
     (s the scene's own seed), so the packing, the sizes and the velocities start from independent random
     draws. The first replica is the scene itself (same hash: a plain ``verify`` of it is reused). A scene
-    that starts from a stored pile (``numerics.initial_state``) draws nothing at random, so it is refused.
+    that starts from a stored pile (``numerics.initial_state``) draws nothing at random, so its replicas are
+    re-spun: each prepares its own pile from rest and flows as the stored pile's recipe did (its stiffness,
+    timestep, settling, chunks and seed, :data:`RESPUN`, from the state's scene), seeds counted from the
+    recipe's, so that the first replica repeats the spin-up of the stored pile itself; a pile whose recipe
+    started from another stored pile is refused.
     """
+    data = scene.as_dict()
     if scene["numerics.initial_state"] is not None:
-        raise InputError(f"replicas: numerics.initial_state={scene['numerics.initial_state']!r}: a run from a "
-                         "stored pile has no random draw to vary; replicate a scene that prepares its own pile",
-                         field="replicas")
+        name = scene["numerics.initial_state"]
+        recipe = load_state(name).scene
+        if recipe.get("numerics", {}).get("initial_state"):
+            raise InputError(f"replicas: numerics.initial_state={name!r} was itself spun up from the stored pile "
+                             f"{recipe['numerics']['initial_state']!r}: a replica cannot repeat that chain from rest",
+                             field="replicas")
+        data["numerics"].pop("initial_state")
+        for section, key in RESPUN:
+            if key in recipe.get(section, {}):
+                data[section][key] = recipe[section][key]
+            else:
+                data[section].pop(key, None)
+        scene = scene_from_mapping(data)
     low, high = SCHEMA["numerics"]["seed"].low, SCHEMA["numerics"]["seed"].high
     if not isinstance(replicas, int) or isinstance(replicas, bool) or not 2 <= replicas <= high - low + 1:
         raise InputError(f"replicas={replicas!r} is out of range: allowed an integer in [2, {high - low + 1}]",

@@ -7,6 +7,8 @@ stage (is the flow steady?) and the analysis (standard errors, drifts, the avera
   level; the naive standard error of the block means rises with the block size until blocks are longer
   than the correlation, then stays on a plateau, read at the first level whose rise is within its own
   uncertainty, SE/√(2(B−1)), with at least ``MIN_BLOCKS`` blocks; intervals use Student's t with the blocks' degrees of freedom.
+* :func:`with_extra_variance` — a blocked error combined with an independent error of known degrees of
+  freedom (Welch–Satterthwaite).
 * :func:`blocked_correlation` — the correlation of several series' means, from their block means.
 * :func:`relative_drift` — the least-squares drift across a window, slope × window length / |mean|,
   with its standard error from the block means at the plateau's block size.
@@ -116,6 +118,19 @@ def blocked_stderr(series, min_blocks: int = MIN_BLOCKS) -> BlockedError:
     return BlockedError(mean, lv.stderr, lv.block_size, lv.blocks, lv.blocks - 1, False,
                         f"no plateau of the blocked error with >= {min_blocks} blocks; read at {lv.blocks} blocks "
                         f"of {lv.block_size}")
+
+
+def with_extra_variance(error: BlockedError, extra: float, extra_dof: int, note: str) -> BlockedError:
+    """``error`` with an independent error ``extra`` (a standard deviation with ``extra_dof`` degrees of
+    freedom) added in quadrature: σ = (σ_b² + σ_x²)^½ on the Welch–Satterthwaite degrees of freedom
+    ν = σ⁴ / (σ_b⁴/ν_b + σ_x⁴/ν_x), rounded down (at least 1)."""
+    if extra <= 0 or not math.isfinite(error.stderr):
+        return error
+    var = error.stderr ** 2 + extra ** 2
+    denominator = (error.stderr ** 4 / error.dof if error.dof > 0 else 0.0) + extra ** 4 / extra_dof
+    dof = max(1, int(var ** 2 / denominator)) if denominator > 0 else error.dof
+    return BlockedError(error.mean, math.sqrt(var), error.block_size, error.blocks, dof, error.plateau,
+                        "; ".join(t for t in (error.note, note) if t))
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ Regimes of an inclination tan θ (THEORY.md §3):
 * ``dense``: tan θ_stop ≤ tan θ < k; a dense algebraic layer only.
 * ``dense+diffuse``: tan θ ≥ k; the dense layer has its maximal depth and a diffuse layer sits on it.
 
-Decisions where the paper is silent (recorded in docs/ARCHITECTURE.md):
+Decisions where the paper is silent (recorded in docs/decisions/0018-where-the-paper-is-silent.md):
 
 * δ of Eq. (15) is a parameter defaulting to 0 (``TheoryParameters.delta``).
 * In the dense layer the coefficients F and J take their dense limits and ν = 0.6, as in Eq. (16);

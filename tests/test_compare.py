@@ -12,6 +12,8 @@ from synthetic import profiles_meta
 
 from analysis.coarse_grain import CoarseGrainResults, read_profiles
 from analysis.compare import compare, per_block_numbers
+from analysis.criteria import REALISATION_DOF, REALISATION_SPREAD
+from infra.timeseries import blocked_stderr, with_extra_variance
 from analysis.records import Parameter
 from dem_cases import builtin_scene_text, scene_from_mapping
 from liggghts_inputs.collisions import CollisionRecord
@@ -140,7 +142,7 @@ def test_real_profiles_a_steady_window_inputs_from_their_sources_and_closed_bala
     e = report.parameters["e"]
     assert e.value == pytest.approx(effective_restitution("seed", 0.9, 0.5, collisions.beta0()), rel=1e-12)
     assert e.source.startswith("mapping 'seed'") and 0 < e.uncertainty < 0.05
-    assert report.parameters["mu_w"].source.startswith("measured: integral of tau_w over integral of sigma_yy")
+    assert report.parameters["mu_w"].source.startswith("measured: integral of tau_w over integral of sigma_yy above y_k")
     assert report.theory.solution == "full" and report.theory_scene.solution == "full"
     assert report.momentum_balance.verdict == "agree"  # the coarse-grained stresses balance the weight
     # the walls mobilise less than their friction, and the theory with the scene's μ_w is too shallow
@@ -148,12 +150,17 @@ def test_real_profiles_a_steady_window_inputs_from_their_sources_and_closed_bala
     assert report.comparison("holdup").verdict_scene == "disagree"
 
 
-def test_real_profiles_do_not_disagree_on_holdup_and_depth_with_the_measured_inputs_but_do_with_twice_the_wall_friction():
+def test_real_profiles_walls_slide_fully_only_above_the_dense_layer_so_the_theory_with_their_friction_is_shallow():
     report, _ = real()
-    for name in ("holdup", "depth_paper"):
-        assert report.comparison(name).verdict in ("agree", "inconclusive"), report.comparison(name)
-    doubled, _ = real(mu_w=2 * report.parameters["mu_w"].value)
+    sliding, whole = report.parameters["mu_w"], report.measured["wall_friction_on_p"]
+    # where the walls slide (s/p >= k) they carry more friction than averaged over the creeping dense layer
+    assert sliding.source.startswith("measured") and "where s/p = k" in sliding.source
+    assert sliding.value - whole.value > 2 * math.hypot(sliding.uncertainty, whole.stderr)
+    holdup = report.comparison("holdup")
+    assert holdup.verdict == "disagree" and holdup.theory < holdup.dem  # the constant mu_w drags the dense layer too
+    doubled, _ = real(mu_w=2 * sliding.value)
     assert doubled.comparison("holdup").verdict == "disagree" and doubled.comparison("depth_paper").verdict == "disagree"
+    assert doubled.comparison("holdup").theory < holdup.theory
 
 
 def test_a_drifting_window_gets_no_verdict():
@@ -174,8 +181,11 @@ def test_errors_come_from_each_numbers_own_series_with_student_t():
     report = built_to_agree()
     holdup = report.measured["holdup"]
     x = res.series["holdup"]
-    assert holdup.dof is not None and holdup.dof >= 9
-    assert holdup.stderr == pytest.approx(np.std(x, ddof=1) / np.sqrt(x.size), rel=0.5)
+    blocked = blocked_stderr(x)
+    assert blocked.dof >= 9 and blocked.stderr == pytest.approx(np.std(x, ddof=1) / np.sqrt(x.size), rel=0.5)
+    # the blocked error and the scatter between realisations, which one run's series cannot see
+    both = with_extra_variance(blocked, REALISATION_SPREAD * abs(blocked.mean), REALISATION_DOF, "")
+    assert (holdup.stderr, holdup.dof) == (pytest.approx(both.stderr, rel=1e-12), both.dof)
     c = report.comparison("holdup")
     from scipy.stats import t
     assert c.bound == pytest.approx(t.ppf(0.975, holdup.dof) * holdup.stderr + 1.959963984540054 * c.theory_band)
@@ -231,26 +241,40 @@ def control(**given):
     return compare(read_profiles(DATA / "default_profiles.h5"), collisions=collisions, wrong_theories=not given, **given)
 
 
-def test_the_positive_control_is_steady_its_q_within_5_percent_but_too_wide_to_tell_and_its_depths_disagree():
+def test_the_positive_control_with_the_friction_of_its_sliding_walls_flows_too_slowly():
     report = control()
     assert report.steady_state.steady and all(abs(d.relative) <= 0.02 for d in report.steady_state.drift.values())
     e = report.parameters["e"]
     assert e.value == 0.9 and e.uncertainty == 0.0 and "beta0 = -1 for frictionless contacts" in e.source
     assert report.theory.solution == "full"
-    q = report.comparison("flow_rate")
-    assert abs(q.dem / q.theory - 1) < 0.05 and q.verdict == "inconclusive"
-    assert q.resolution.window > 0.5 and q.resolution.dominant == "bed definition"
-    for name in ("depth_paper", "depth_nu=0.1"):  # the bed moves both sides: sharp windows, and a difference
+    # the walls slide above y_k and mobilise nearly their friction 0.3 there, against 0.22 over the whole layer
+    mu_w = report.parameters["mu_w"]
+    assert report.measured["wall_friction_on_p"].value < mu_w.value - 2 * mu_w.uncertainty < 0.3
+    assert report.measured["sliding_base"].value > report.measured["bed"].value + 5
+    for name in ("flow_rate", "surface_velocity"):  # no bed moves mu_w: windows of tens of per cent, not 70 %
         c = report.comparison(name)
-        assert c.verdict == "disagree" and c.resolution.window < 0.1, c
+        assert c.verdict == "disagree" and c.theory < c.dem and c.resolution.window < 0.3, c
+        assert c.resolution.dominant.startswith("mu_w")
+    assert report.comparison("depth_paper").verdict == "disagree"
     assert report.momentum_balance.verdict == "agree"
 
 
 def test_the_positive_control_disagrees_with_fully_mobilised_walls_and_with_a_wrong_restitution():
     report = control()
-    # the theory's own assumption, μ_w = the particle-wall friction 0.3: the walls mobilise 0.22 of it
+    # the theory's own assumption, μ_w = the particle-wall friction 0.3: averaged over the layer the walls mobilise 0.22
     assert report.walls.effective_friction.verdict == "disagree"
     assert report.comparison("flow_rate").verdict_scene == "disagree"
     assert control(mu_w=0.3).comparison("flow_rate").verdict == "disagree"
     wrong_e = control(e=0.6)
     assert wrong_e.comparison("flow_rate").verdict == "disagree" and wrong_e.comparison("depth_paper").verdict == "disagree"
+
+
+def test_a_measured_wall_friction_outside_the_theorys_range_is_a_finding_not_a_refused_flag():
+    from analysis.prediction import predict
+    inputs = {"e": Parameter(0.9, "given"), "alpha": Parameter(0.17, "given"), "c": Parameter(0.5, "given"),
+              "mu_w": Parameter(-1e-4, "measured: integral of tau_w over integral of sigma_yy")}
+    pred = predict(inputs, 0.5, 10.0)
+    assert pred.solution == "none" and pred.error.startswith("the measured mu_w = -0.0001 is outside the theory's range")
+    assert "the walls carry no shear" in pred.error and "--mu-w" not in pred.error
+    given = predict({**inputs, "mu_w": Parameter(-1e-4, "given")}, 0.5, 10.0)
+    assert given.error == "mu_w=-0.0001 is out of range: allowed [1e-06, 1e+06]"

@@ -106,3 +106,13 @@ def test_the_correlation_is_that_of_the_block_means_at_the_slowest_series_block_
     # a constant series correlates with nothing
     R = blocked_correlation([slow, np.ones(4096)])
     assert R[0, 1] == 0.0 and R[1, 1] == 1.0
+
+
+def test_an_extra_independent_error_adds_in_quadrature_on_welch_satterthwaite_degrees_of_freedom():
+    from infra.timeseries import BlockedError, with_extra_variance
+    base = BlockedError(10.0, 3.0, 4, 11, 10, True)
+    combined = with_extra_variance(base, 4.0, 3, "between realisations")
+    assert combined.stderr == 5.0 and combined.mean == 10.0 and combined.note == "between realisations"
+    # ν = 25² / (3⁴/10 + 4⁴/3) = 625 / 93.43 = 6.69 → 6
+    assert combined.dof == 6
+    assert with_extra_variance(base, 0.0, 3, "none") == base

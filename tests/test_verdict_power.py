@@ -71,7 +71,7 @@ def test_every_verdict_of_the_control_states_its_resolution_and_the_ladder_is_in
         if item.verdict == "agree":
             assert res.conclusive
     flow = report.comparison("flow_rate").resolution
-    assert flow.dominant == "bed definition"  # (α, μ_w) move together with the bed, and q with them
+    assert flow.dominant.startswith("mu_w")  # q follows the sliding walls' friction; the bed moves only α
     assert report.joint is not None and report.joint.dof == len(report.joint.members) - 1
     assert report.ladder is not None and len(report.ladder.rungs) == 12
     assert set(report.ladder.tells) == {"e", "c", "mu_w", "L"}
@@ -85,15 +85,27 @@ def test_replica_statistics_are_exact():
 
 
 def test_replicas_are_the_scene_with_consecutive_seeds_the_first_the_scene_itself():
-    scene = get_scene("default")
+    scene = get_scene("smoke")
     campaign = replica_campaign(scene, 3)
     assert [c.scene["numerics.seed"] for c in campaign.cases] == [1, 2, 3]
     assert campaign.cases[0].scene.scene_hash() == scene.scene_hash()
     assert len({c.directory for c in campaign.cases}) == 3
     with pytest.raises(InputError, match=r"^replicas=1 is out of range"):
         replica_campaign(scene, 1)
-    with pytest.raises(InputError, match="numerics.initial_state"):
-        replica_campaign(get_scene("frictional"), 2)
+    with pytest.raises(InputError, match="numerics.initial_state='default' was itself spun up"):
+        replica_campaign(get_scene("frictional"), 2)  # its pile went through two stored piles before
+
+
+def test_replicas_of_a_scene_from_a_stored_pile_are_re_spun_from_rest_as_its_recipe():
+    from dem_cases.states import load_state
+    scene = get_scene("default")
+    recipe = load_state(scene["numerics.initial_state"]).scene
+    campaign = replica_campaign(scene, 2)
+    for case, seed in zip(campaign.cases, (recipe["numerics"]["seed"], recipe["numerics"]["seed"] + 1)):
+        assert case.scene["numerics.initial_state"] is None and case.scene["numerics.seed"] == seed
+        for key in ("settle_time", "flow_time", "max_flow_time", "min_steady_window"):
+            assert case.scene[f"numerics.{key}"] == recipe["numerics"][key]
+        assert case.scene["outputs.snapshots"] and case.scene["outputs.contacts"] == scene["outputs.contacts"]
 
 
 @pytest.mark.skipif(shutil.which("liggghts") is None, reason="LIGGGHTS is not installed")
