@@ -527,6 +527,7 @@ def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None, 
                   "profile_points": "one per kernel support (independent points)",
                   "rule": "agree when |DEM - theory| <= t sigma_DEM + z sigma_theory",
                   "resolution_target": target,
+                  "averaging_time": results.meta.t_end - results.meta.t_start,
                   "inconclusive": "agree only when the window (bound / |theory|) is within the resolution target; "
                                   "neither agree nor disagree when the steady-state test could miss a drift of more "
                                   "than half the window"},

@@ -11,6 +11,7 @@ from infra.plotting import new_figure, save_figure
 from .closures import markdown_lines as closure_lines
 from .compensation import markdown_lines as compensation_lines
 from .records import ClosuresRecord, ComparisonReport, CompensationRecord, WallLawRecord
+from .resolution import averaging_for
 from .wall_law import markdown_lines as wall_law_lines
 
 
@@ -65,19 +66,35 @@ def _resolution_words(res) -> str:
     return words + ("" if res.conclusive else f"; {res.reason}")
 
 
+def _cost_words(res, averaged, target) -> str:
+    """The averaging a verdict's window at ``target`` would need (:func:`analysis.resolution.averaging_for`)."""
+    if res is None or res.window is None or averaged is None or target is None:
+        return "—"
+    if res.window <= target:
+        return "reached"
+    needed = averaging_for(res, averaged, target)
+    if needed is None:
+        return f"none: its lasting terms alone exceed ±{100 * target:.3g} %"
+    return f"≥ {needed:.3g} (d/g)^½ ({needed / averaged:.2g}×)"
+
+
 def _resolution_lines(report: ComparisonReport) -> list[str]:
     """The section on what each verdict could detect, the joint test and the ladder of wrong theories."""
     target = report.criteria.get("resolution_target")
+    averaged = report.criteria.get("averaging_time")
     lines = ["## What each verdict could detect", "",
              f"Window: the largest |DEM − theory| a verdict accepts, relative to the theory; above the resolution "
              f"target ({_fmt(None if target is None else 100 * target, 3)} %) a verdict cannot say agree, and where "
              "the steady-state test could miss a drift of more than half the window it says neither (inconclusive).",
-             "", "| verdict | window | resolution |", "|---|---|---|"]
+             f"The last column is the averaging a window at the target would need (from the "
+             f"{_fmt(averaged, 3)} (d/g)^½ averaged: the statistical share of its variance falls as 1/T, the rest "
+             "stays; a lower bound, since the spread between realisations does not average away).",
+             "", "| verdict | window | resolution | averaging for the target |", "|---|---|---|---|"]
     items = [(c.name, c.resolution) for c in report.comparisons] + [(q.name, q.resolution) for q in report.profiles]
     if report.walls:
         items.append(("effective_wall_friction", report.walls.effective_friction.resolution))
     lines += [f"| {name} | {_fmt(None if r is None or r.window is None else 100 * r.window, 3)} % | "
-              f"{_resolution_words(r)} |" for name, r in items]
+              f"{_resolution_words(r)} | {_cost_words(r, averaged, target)} |" for name, r in items]
     j = report.joint
     if j is not None:
         lines += ["", f"**Joint test** of {len(j.members)} members ({j.note}): χ² = {_fmt(j.statistic)} on {j.dof}, "

@@ -132,3 +132,24 @@ def relative_difference(dem, theory) -> float | None:
     if dem is None or theory is None or not np.isfinite(dem) or not np.isfinite(theory) or theory == 0:
         return None
     return float(abs(dem - theory) / abs(theory))
+
+
+def statistical_share(res: Resolution) -> float:
+    """The share of a window's variance that falls as 1/T with the averaging time T: the DEM's noise and each
+    input's statistical part (the definitions' spreads, the mapping and the discretisation stay)."""
+    return float(sum(v for k, v in res.budget.items() if k == DEM_NOISE or k.endswith(": statistical")))
+
+
+def averaging_for(res: Resolution, averaged: float, window: float) -> float | None:
+    """The averaging time at which the verdict's window would be ``window``, from ``averaged`` (the time it
+    averaged) with the statistical share s of its variance w² falling as 1/T and the rest staying:
+    T = averaged · s w² / (window² − (1 − s) w²); None where the staying part alone is wider than ``window``.
+    The spread between realisations is counted with the DEM's noise, though averaging does not shrink it,
+    so the time is a lower bound."""
+    if res.window is None:
+        return None
+    share = statistical_share(res)
+    fixed = (1.0 - share) * res.window ** 2
+    if window ** 2 <= fixed:
+        return None
+    return float(averaged * share * res.window ** 2 / (window ** 2 - fixed))

@@ -92,7 +92,7 @@ def test_replicas_are_the_scene_with_consecutive_seeds_the_first_the_scene_itsel
     assert len({c.directory for c in campaign.cases}) == 3
     with pytest.raises(InputError, match=r"^replicas=1 is out of range"):
         replica_campaign(scene, 1)
-    with pytest.raises(InputError, match="numerics.initial_state='default' was itself spun up"):
+    with pytest.raises(InputError, match="numerics.initial_state='default-2400' was itself spun up"):
         replica_campaign(get_scene("frictional"), 2)  # its pile went through two stored piles before
 
 
@@ -129,3 +129,16 @@ def test_verify_replicas_runs_each_seed_in_liggghts_and_counts_the_verdicts(tmp_
                               str(tmp_path / "no")], capture_output=True, text=True)
     assert refused.returncode == 2 and refused.stderr.count("\n") == 1 and "replicas" in refused.stderr
     assert not (tmp_path / "no").exists()
+
+
+def test_the_averaging_a_window_needs_follows_its_statistical_share():
+    from analysis.records import Resolution
+    from analysis.resolution import averaging_for, statistical_share
+    res = Resolution(window=0.2, target=0.1, detectable_drift=None, conclusive=False, reason="wide", dominant="DEM noise",
+                     budget={"DEM noise": 0.5, "mu_w: statistical": 0.25, "mu_w: normal stress": 0.25})
+    assert statistical_share(res) == 0.75
+    # w² = 0.04: 0.01 stays, 0.03 falls as 1/T; a window of 0.1 needs 0.03 T / (0.01 - 0.01): never
+    assert averaging_for(res, 100.0, 0.1) is None
+    # a window of 0.15: 0.0225 - 0.01 = 0.0125 -> T = 100 * 0.03 / 0.0125 = 240
+    assert averaging_for(res, 100.0, 0.15) == pytest.approx(240.0)
+    assert averaging_for(res, 100.0, 0.2) == pytest.approx(100.0)
