@@ -16,7 +16,7 @@ warm-started from the case's last accepted solution; a case it cannot solve at t
 
 per case over its three numbers, where R is the correlation of the case's three DEM numbers (one run
 gives all three: the block means of their series in ``profiles.h5`` at the slowest one's block size,
-:func:`infra.timeseries.blocked_correlation`; holdup and depth move together), column m of G, ∂f/∂x_m σ_m (a forward difference of one σ_m),
+:func:`surfaceflow.infra.timeseries.blocked_correlation`; holdup and depth move together), column m of G, ∂f/∂x_m σ_m (a forward difference of one σ_m),
 carries the uncertainty of the case's measured input x_m into the theory — one input moves all three
 numbers together, so C is not diagonal; G is evaluated at the start and again at the fit (two passes).
 The minimiser is Levenberg–Marquardt with forward-difference Jacobians, inside ``BOUNDS``, on the
@@ -50,9 +50,9 @@ import numpy as np
 from scipy.stats import chi2 as chi2_distribution
 
 from dem_cases.campaign import Campaign
-from infra.errors import InputError, InvalidParameter
-from infra.plotting import new_figure, save_figure
-from infra.timeseries import blocked_correlation
+from surfaceflow.infra.errors import InputError, InvalidParameter
+from surfaceflow.infra.plotting import new_figure, save_figure
+from surfaceflow.infra.timeseries import blocked_correlation
 from surfaceflow.parameters import TheoryParameters
 
 from .campaign import case_state, machine_cores
@@ -690,7 +690,7 @@ def excluded_lines(excluded: dict[str, str]) -> list[str]:
 
 def write_calibration(record: CalibrationRecord, directory) -> list[str]:
     """calibration.json, calibration.md and the figures in ``directory`` (atomically); the names written."""
-    from infra.files import write_text_atomic
+    from surfaceflow.infra.files import write_text_atomic
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)

@@ -16,12 +16,23 @@ import sys
 import time
 from pathlib import Path
 
-from dem_cases.campaign import Campaign
-from infra.errors import InputError, InvalidParameter, check_positive_int
-from infra.files import directory_lock, lock_held, write_text_atomic
+from dem_cases.campaign import Campaign, load_campaign
 from liggghts_inputs.records import RunRecord
 from liggghts_inputs.render import render
 from liggghts_inputs.run import RUN_FILE, check_ranks
+from surfaceflow.infra.errors import InputError, InvalidParameter, check_positive_int
+from surfaceflow.infra.files import directory_lock, lock_held, write_text_atomic
+
+#: a campaign directory's copy of its campaign file
+CAMPAIGN_FILE = "campaign.toml"
+
+
+def load_campaign_directory(directory) -> Campaign:
+    """The campaign of a campaign directory, read from its copy of the campaign file."""
+    path = Path(directory) / CAMPAIGN_FILE
+    if not path.is_file():
+        raise InputError(f"{directory}: not a campaign directory (no {CAMPAIGN_FILE})")
+    return load_campaign(path)
 
 
 def plan_rows(campaign: Campaign) -> list[dict]:
@@ -144,7 +155,7 @@ def run_campaign(campaign: Campaign, campaign_text: str, root, jobs: int | None 
                 directory = root / case.directory
                 log = open(directory / "verify.log", "w")
                 running[case.directory] = (case, log, subprocess.Popen(
-                    [sys.executable, "-m", "app", "verify", str(directory / "scene.toml"), "-o",
+                    [sys.executable, "-m", "surfaceflow", "verify", str(directory / "scene.toml"), "-o",
                      str(directory), "--np", str(np_ranks)], stdout=log, stderr=subprocess.STDOUT))
             for key, (case, log, proc) in list(running.items()):
                 if proc.poll() is not None:
@@ -170,7 +181,7 @@ def run_campaign(campaign: Campaign, campaign_text: str, root, jobs: int | None 
 def prepare_cases(campaign: Campaign, campaign_text: str, root: Path) -> list:
     """Write campaign.toml and each pending or failed case's scene.toml; return those cases."""
     root.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(root / "campaign.toml", campaign_text)
+    write_text_atomic(root / CAMPAIGN_FILE, campaign_text)
     todo = [c for c in campaign.cases if case_state(c, root)["state"] in ("pending", "failed")]
     for case in todo:
         (root / case.directory).mkdir(parents=True, exist_ok=True)
@@ -206,7 +217,7 @@ def write_slurm(campaign: Campaign, campaign_text: str, root, np_ranks: int = 1,
             lines.append(f"#SBATCH --time={time_limit}")
         lines += ["set -euo pipefail",
                   f'case=$(sed -n "$((SLURM_ARRAY_TASK_ID + 1))p" {slurm}/cases.txt)',
-                  f'exec {sys.executable} -m app verify "{root}/$case/scene.toml" -o "{root}/$case" '
+                  f'exec {sys.executable} -m surfaceflow verify "{root}/$case/scene.toml" -o "{root}/$case" '
                   f"--np {np_ranks}"]
         write_text_atomic(slurm / "job.sh", "\n".join(lines) + "\n")
         (slurm / "job.sh").chmod(0o755)

@@ -41,8 +41,6 @@ from pathlib import Path
 
 import numpy as np
 
-from infra.errors import InputError
-from infra.plotting import new_figure, save_figure
 from surfaceflow.constitutive import (
     G_DENSE_COEFFICIENT,
     NU_SINGULAR,
@@ -56,6 +54,8 @@ from surfaceflow.constitutive import (
     shear_viscosity,
     viscosity_function,
 )
+from surfaceflow.infra.errors import InputError
+from surfaceflow.infra.plotting import new_figure, save_figure
 from surfaceflow.parameters import TheoryParameters
 
 from .coarse_grain import CoarseGrainResults

@@ -42,9 +42,9 @@ import numpy as np
 
 from dem_cases.scene import scene_from_mapping
 from dem_cases.units import DemUnits
-from infra.errors import InputError, check_positive_int, check_real
-from infra.files import atomic_path
-from infra.timeseries import integrated_autocorrelation_time
+from surfaceflow.infra.errors import InputError, check_positive_int, check_real
+from surfaceflow.infra.files import atomic_path
+from surfaceflow.infra.timeseries import integrated_autocorrelation_time
 
 from . import binning
 from .kernels import DEFAULT_KERNEL, DEFAULT_WIDTH, Kernel, accumulate, interpolate

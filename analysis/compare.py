@@ -25,13 +25,13 @@ from dataclasses import replace
 import numpy as np
 from scipy.stats import t as student_t
 
-from infra.errors import InvalidParameter, check_real
-from infra.timeseries import BlockedError, blocked_stderr, with_extra_variance
 from liggghts_inputs.collisions import CollisionRecord
 from liggghts_inputs.records import SteadyState
 from liggghts_inputs.steady import window_state
 from surfaceflow import DEPTH_LEVELS
 from surfaceflow.analytical import critical_stress_ratio
+from surfaceflow.infra.errors import InvalidParameter, check_real
+from surfaceflow.infra.timeseries import BlockedError, blocked_stderr, with_extra_variance
 from surfaceflow.parameters import TheoryParameters, check_input
 from surfaceflow.restitution import MAPPINGS, effective_restitution
 

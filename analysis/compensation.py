@@ -18,8 +18,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from infra.errors import InvalidParameter
 from surfaceflow.full import solve_with_wall_stress
+from surfaceflow.infra.errors import InvalidParameter
 
 from .coarse_grain import CoarseGrainResults
 from .prediction import full_solution, solution_numbers_and_profiles, theory_parameters

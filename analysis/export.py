@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from infra.errors import InputError
-from infra.files import atomic_path
+from surfaceflow.infra.errors import InputError
+from surfaceflow.infra.files import atomic_path
 
 from .store import ParticleStore
 

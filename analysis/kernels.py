@@ -25,7 +25,7 @@ from functools import cached_property
 import numpy as np
 from scipy.special import ndtr
 
-from infra.errors import InputError, check_real
+from surfaceflow.infra.errors import InputError, check_real
 
 KERNELS = ("heaviside", "gauss", "lucy")
 DEFAULT_WIDTH = {"heaviside": 0.5, "gauss": 0.5, "lucy": 1.0}

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.stats import chi2
 
-from infra.errors import InvalidParameter
+from surfaceflow.infra.errors import InvalidParameter
 from surfaceflow.mu_i import MuIRheology
 
 from .criteria import CONFIDENCE

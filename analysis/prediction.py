@@ -23,9 +23,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from infra.errors import InvalidParameter
 from surfaceflow.analytical import NO_FLOW, REGIMES, solve_analytical, stopping_angle
 from surfaceflow.full import solve_full, sweep_full
+from surfaceflow.infra.errors import InvalidParameter
 from surfaceflow.parameters import TheoryParameters
 
 from .records import Parameter, Prediction

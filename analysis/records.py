@@ -1,4 +1,4 @@
-"""Typed hand-offs of the analysis stage (:class:`infra.records.Record`): the profiles' metadata, the
+"""Typed hand-offs of the analysis stage (:class:`surfaceflow.infra.records.Record`): the profiles' metadata, the
 comparison report (``report.json``) and a campaign's summary row.
 
 Each is a frozen dataclass read with its layout and version checked, so a reader fails at load with
@@ -13,8 +13,8 @@ from functools import cached_property
 import numpy as np
 
 from dem_cases.scene import Scene, scene_from_mapping
-from infra.records import Record
 from liggghts_inputs.records import RunRecord, SteadyState
+from surfaceflow.infra.records import Record
 
 
 @dataclass(frozen=True)

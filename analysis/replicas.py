@@ -24,9 +24,8 @@ from scipy.stats import chi2
 
 from dem_cases.campaign import replica_campaign
 from dem_cases.scene import Scene
-from infra.files import write_text_atomic
-
 from liggghts_inputs.collisions import COLLISIONS_FILE, CollisionRecord
+from surfaceflow.infra.files import write_text_atomic
 
 from .campaign import case_state, run_campaign
 from .closures import closure_tests

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
-from infra.files import write_text_atomic
-from infra.plotting import new_figure, save_figure
+from surfaceflow.infra.files import write_text_atomic
+from surfaceflow.infra.plotting import new_figure, save_figure
 
 from .closures import markdown_lines as closure_lines
 from .compensation import markdown_lines as compensation_lines

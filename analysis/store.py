@@ -35,12 +35,12 @@ import h5py
 import numpy as np
 
 from dem_cases.units import DemUnits
-from infra import VERSION
-from infra.errors import InputError
-from infra.files import atomic_path
 from liggghts_inputs.records import RunRecord
 from liggghts_inputs.render import CONTACT_COLUMNS, WALL_FORCE_COLUMNS, chunk_file
 from liggghts_inputs.run import RUN_FILE
+from surfaceflow.infra import VERSION
+from surfaceflow.infra.errors import InputError
+from surfaceflow.infra.files import atomic_path
 
 from .readers import BinaryDumpReader, ChainedReader, Snapshot, TextDumpReader, prefetch, read_chained_wall_forces
 

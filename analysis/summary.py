@@ -17,10 +17,10 @@ import h5py
 import numpy as np
 
 from dem_cases.campaign import Campaign
-from infra.errors import InvalidParameter
-from infra.files import atomic_path
-from infra.plotting import new_figure, save_figure
 from surfaceflow.analytical import solve_analytical, stopping_angle
+from surfaceflow.infra.errors import InvalidParameter
+from surfaceflow.infra.files import atomic_path
+from surfaceflow.infra.plotting import new_figure, save_figure
 from surfaceflow.parameters import TheoryParameters
 
 from .campaign import case_state

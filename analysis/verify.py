@@ -19,12 +19,12 @@ import h5py
 import numpy as np
 
 from dem_cases.scene import Scene
-from infra import VERSION
-from infra.errors import InputError
-from infra.files import directory_lock, refuse_links, write_text_atomic
 from liggghts_inputs.collisions import COLLISIONS_FILE, CollisionRecord, run_collisions
 from liggghts_inputs.records import RunRecord
 from liggghts_inputs.run import RUN_FILE, check_ranks, run_scene, sha256_text
+from surfaceflow.infra import VERSION
+from surfaceflow.infra.errors import InputError
+from surfaceflow.infra.files import directory_lock, refuse_links, write_text_atomic
 
 from .closures import RELATIONS, closure_tests, write_closures
 from .coarse_grain import CoarseGrainer, check_settings, read_profiles, write_profiles
@@ -37,6 +37,20 @@ from .store import ParticleStore, ingest_run
 from .wall_law import wall_law_study, write_wall_law
 
 STAGES = ("collide", "run", "ingest", "coarse-grain", "compare")
+
+
+#: verify's directory, inside its output, of the collision runs of the scene's particles
+COLLIDE_DIR = "collide"
+
+
+def collision_record(profiles, collisions=None) -> CollisionRecord | None:
+    """The collision record for studying a profile file on its own (compare, closures, wall-law map e as
+    :func:`verify` did): the file ``collisions`` names, or else verify's ``collide/collisions.json`` beside
+    the profiles, or None where there is none."""
+    path = Path(collisions) if collisions else Path(profiles).parent / COLLIDE_DIR / COLLISIONS_FILE
+    if collisions is None and not path.exists():
+        return None
+    return CollisionRecord.read(path)
 
 
 def _file_key(path: Path) -> str:
@@ -83,7 +97,7 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
         write_text_atomic(out / "stages.json", json.dumps(done, indent=1) + "\n")
         progress(f"[{number}/{len(STAGES)}] {name}: {message} ({stages[name]['wall_time_s']:.1f} s)")
 
-    collide_dir = out / "collide"
+    collide_dir = out / COLLIDE_DIR
     collisions_file = collide_dir / COLLISIONS_FILE
 
     def do_collide():

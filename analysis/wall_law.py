@@ -25,11 +25,11 @@ import numpy as np
 from scipy.optimize import curve_fit
 from scipy.stats import chi2 as chi2_distribution
 
-from infra.errors import InputError, InvalidParameter
-from infra.files import write_text_atomic
-from infra.plotting import new_figure, save_figure
 from surfaceflow.analytical import solve_analytical
 from surfaceflow.full import solve_full, solve_with_wall_law
+from surfaceflow.infra.errors import InputError, InvalidParameter
+from surfaceflow.infra.files import write_text_atomic
+from surfaceflow.infra.plotting import new_figure, save_figure
 from surfaceflow.parameters import TheoryParameters
 from surfaceflow.wall_law import WallFrictionLaw, mobilised_fraction
 

@@ -122,7 +122,7 @@ MEMORY_CHILD = """
 import json, sys
 from analysis.store import ingest_run, ParticleStore
 from analysis.coarse_grain import CoarseGrainer
-from infra.errors import InputError
+from surfaceflow.infra.errors import InputError
 run, out = sys.argv[1], sys.argv[2]
 ingest_run(run, out)
 with ParticleStore(out) as s:

@@ -34,7 +34,8 @@ def main() -> None:
         raise SystemExit(f"{verify_dir} or {bare} exists: the benchmark needs fresh directories")
 
     start = time.monotonic()
-    subprocess.run([sys.executable, "-m", "app", "verify", "-o", str(verify_dir), "--np", str(args.np)], check=True)
+    subprocess.run([sys.executable, "-m", "surfaceflow", "verify", "-o", str(verify_dir), "--np", str(args.np)],
+                   check=True)
     whole = time.monotonic() - start
     report = json.loads((verify_dir / "report.json").read_text())
     record = RunRecord.read(verify_dir / "run" / RUN_FILE)

@@ -6,7 +6,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-from infra.errors import InputError
+from surfaceflow.infra.errors import InputError
 
 from .scene import SCHEMA, Scene, load_scene, scene_from_mapping
 

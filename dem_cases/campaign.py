@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from infra.errors import InputError
+from surfaceflow.infra.errors import InputError
 
 from . import builtin_scene_names, builtin_scene_text
 from .scene import NAME_PATTERN, SCHEMA, Scene, _nearest, scene_from_mapping

@@ -21,7 +21,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from infra.errors import InputError
+from surfaceflow.infra.errors import InputError
 from surfaceflow.parameters import RANGES as THEORY_RANGES
 
 from .states import check_compatible, load_state

@@ -12,8 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from infra.errors import InputError, InvalidParameter
 from surfaceflow.analytical import solve_analytical, stopping_height
+from surfaceflow.infra.errors import InputError, InvalidParameter
 from surfaceflow.parameters import TheoryParameters
 
 #: Solid fraction of the settled pile used to turn a depth into a number of particles and back.

@@ -19,9 +19,9 @@ import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from infra.errors import InputError
-from infra.files import atomic_path
-from infra.records import Record
+from surfaceflow.infra.errors import InputError
+from surfaceflow.infra.files import atomic_path
+from surfaceflow.infra.records import Record
 
 STATES_DIR = Path(__file__).parent / "builtin" / "states"
 #: (section, key) pairs, or whole sections as (section, "*"), that a scene may change against its state.

@@ -30,10 +30,10 @@ import numpy as np
 
 from dem_cases.scene import Scene
 from dem_cases.units import DemUnits
-from infra.errors import InputError
-from infra.files import directory_lock, write_text_atomic
-from infra.plotting import new_figure, save_figure
-from infra.records import Record
+from surfaceflow.infra.errors import InputError
+from surfaceflow.infra.files import directory_lock, write_text_atomic
+from surfaceflow.infra.plotting import new_figure, save_figure
+from surfaceflow.infra.records import Record
 
 from .render import _materials, _num, contact_model, soft_particles
 from .run import liggghts_command

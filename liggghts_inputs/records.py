@@ -2,13 +2,13 @@
 
 :class:`RunRecord` is written by :mod:`liggghts_inputs.run` and read by every later stage (the particle
 store keeps a copy, the profiles keep the store's). Reading it checks its layout, version and types
-(:class:`infra.records.Record`), so a damaged or foreign run.json is one error line at load.
+(:class:`surfaceflow.infra.records.Record`), so a damaged or foreign run.json is one error line at load.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from infra.records import Record
+from surfaceflow.infra.records import Record
 
 
 @dataclass(frozen=True)
@@ -31,7 +31,7 @@ class StageRecord(Record):
 @dataclass(frozen=True)
 class DriftRecord(Record):
     """The relative drift of one observable across a window, its standard error and degrees of freedom
-    (:class:`infra.timeseries.Drift`), and ``detectable``, the smallest |drift| the trend test would have
+    (:class:`surfaceflow.infra.timeseries.Drift`), and ``detectable``, the smallest |drift| the trend test would have
     called drifting in this window (the tolerance, or t·σ where the noise is larger, at most the gross
     limit: :mod:`liggghts_inputs.steady`)."""
 

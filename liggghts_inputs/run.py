@@ -24,8 +24,8 @@ import numpy as np
 
 from dem_cases.scene import NAME_PATTERN, Scene
 from dem_cases.states import StateRecord, load_state, restart_bytes, save_state
-from infra.errors import InputError, check_positive_int
-from infra.files import atomic_path, directory_lock, refuse_links, write_text_atomic
+from surfaceflow.infra.errors import InputError, check_positive_int
+from surfaceflow.infra.files import atomic_path, directory_lock, refuse_links, write_text_atomic
 
 from .records import RunRecord, StageRecord, SteadyState
 from .render import RenderedRun, chunk_file, render, render_flow

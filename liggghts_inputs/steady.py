@@ -1,7 +1,7 @@
 """Is the flow steady? Trend tests on the observables a verdict uses.
 
 For every observable the relative drift across the window (least-squares slope × window length / |mean|,
-:func:`infra.timeseries.relative_drift`) is tested. A window is *drifting* when some observable's drift
+:func:`surfaceflow.infra.timeseries.relative_drift`) is tested. A window is *drifting* when some observable's drift
 is both beyond ``tolerance`` (the scene's ``numerics.steady_tolerance``, 2 % by default: the drift that
 matters) and beyond its noise (|drift| > t·σ at the family-wise ``CONFIDENCE``, Bonferroni over the
 observables: a drift that is real), or when a drift is beyond ``GROSS_DRIFT`` tolerances whatever its noise
@@ -35,7 +35,7 @@ from typing import NamedTuple
 import numpy as np
 
 from dem_cases.scene import MIN_STEADY_FLOW_TIME, SCHEMA
-from infra.timeseries import blocked_stderr, relative_drift
+from surfaceflow.infra.timeseries import blocked_stderr, relative_drift
 
 from .records import DriftRecord, SteadyState
 
@@ -140,7 +140,7 @@ class ChunkDecision(NamedTuple):
 
 def relative_precision(time, series: dict, since: float) -> tuple[str, float]:
     """The least precise of ``series`` over t ≥ ``since`` and its relative standard error of the mean
-    (blocked on its plateau, :func:`infra.timeseries.blocked_stderr`)."""
+    (blocked on its plateau, :func:`surfaceflow.infra.timeseries.blocked_stderr`)."""
     keep = np.asarray(time) >= since - 1e-9
     relative = {}
     for name, x in series.items():

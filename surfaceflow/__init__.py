@@ -2,8 +2,12 @@
 
 The theory is dimensionless (particle diameter d, particle density ρ_p, gravity g). Frame: x down
 the slope, y normal to the free surface (upwards, y = 0 at the bed), z across the channel.
+
+Two subpackages are not the theory: :mod:`surfaceflow.infra`, the shared infrastructure below it and
+below every stage, and :mod:`surfaceflow.cli`, the command line on top of every stage (``python -m
+surfaceflow``), which nothing here imports.
 """
-from infra.errors import InvalidParameter
+from surfaceflow.infra.errors import InvalidParameter
 
 from .analytical import (
     DEPTH_LEVELS,

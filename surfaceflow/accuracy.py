@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from infra.files import write_text_atomic
-from infra.plotting import new_figure, save_figure
+from surfaceflow.infra.files import write_text_atomic
+from surfaceflow.infra.plotting import new_figure, save_figure
 
 from .analytical import DEPTH_LEVELS, depth_key, solve_analytical
 from .full import sweep_full

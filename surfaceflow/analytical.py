@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from infra.errors import InvalidParameter
+from surfaceflow.infra.errors import InvalidParameter
 
 from .constitutive import SQRT_PI, conductivity_function_dense, viscosity_function_dense
 from .parameters import TheoryParameters

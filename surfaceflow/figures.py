@@ -5,7 +5,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from infra.plotting import new_figure
+from surfaceflow.infra.plotting import new_figure
 
 from .analytical import solve_analytical, stopping_angle
 from .mu_i import MuIRheology

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from infra.errors import InvalidParameter, check_real
+from surfaceflow.infra.errors import InvalidParameter, check_real
 from surfaceflow.parameters import check_input
 
 # Gauss–Legendre nodes on [0, 1]; with x = s² the integrands below are smooth rational functions.

@@ -1,13 +1,13 @@
 """Validated parameter sets of the theory.
 
-Construction validates every field and raises :class:`infra.errors.InvalidParameter`, whose one-line
+Construction validates every field and raises :class:`surfaceflow.infra.errors.InvalidParameter`, whose one-line
 message names the parameter, the value received and the allowed range.
 """
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from infra.errors import check_real
+from surfaceflow.infra.errors import check_real
 
 #: Closed ranges of the inputs besides e ∈ (0, 1) (α is bounded above by k(e) where the solution needs it):
 #: the gap holds a sphere, and beyond the other ends the analytical solution leaves double precision

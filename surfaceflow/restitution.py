@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from infra.errors import InvalidParameter, check_real
+from surfaceflow.infra.errors import InvalidParameter, check_real
 
 MAPPINGS = ("seed", "chialvo-sundaresan", "normal")
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from infra.errors import check_real
+from surfaceflow.infra.errors import check_real
 
 
 def mobilised_fraction(xi, xi_0, n):

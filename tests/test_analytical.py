@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
-from infra.errors import InvalidParameter
 from surfaceflow import constitutive as ct
 from surfaceflow.analytical import (
     DENSE,
@@ -20,6 +19,7 @@ from surfaceflow.analytical import (
     stopping_angle,
     stopping_height,
 )
+from surfaceflow.infra.errors import InvalidParameter
 from surfaceflow.parameters import TheoryParameters
 
 REF = TheoryParameters()

@@ -1,43 +1,127 @@
-"""The import graph reads one way: infra below everything; scenes → inputs → analysis, the theory
-beside them; the command line (app) on top, imported by nobody."""
+"""The import graph reads one way: surfaceflow.infra below everything; the theory (the rest of
+surfaceflow) on it; scenes → inputs → analysis above the theory; the command line (surfaceflow.cli) on
+top, imported by nobody but ``surfaceflow/__main__.py``. The distribution installs only the four
+top-level packages."""
 import ast
+import subprocess
+import sys
+import tomllib
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-#: package → the project packages it may import (besides itself)
+#: the four top-level packages a ``pip install`` puts into site-packages
+TOP_LEVEL = {"surfaceflow", "dem_cases", "liggghts_inputs", "analysis"}
+INFRA, THEORY, CLI = "surfaceflow.infra", "surfaceflow", "surfaceflow.cli"
+#: layer → the layers of ours it may import (besides itself)
 ALLOWED = {
-    "infra": set(),
-    "surfaceflow": {"infra"},
-    "dem_cases": {"infra", "surfaceflow"},
-    "liggghts_inputs": {"infra", "surfaceflow", "dem_cases"},
-    "analysis": {"infra", "surfaceflow", "dem_cases", "liggghts_inputs"},
-    "app": {"infra", "surfaceflow", "dem_cases", "liggghts_inputs", "analysis"},
+    INFRA: set(),
+    THEORY: {INFRA},
+    "dem_cases": {INFRA, THEORY},
+    "liggghts_inputs": {INFRA, THEORY, "dem_cases"},
+    "analysis": {INFRA, THEORY, "dem_cases", "liggghts_inputs"},
+    CLI: {INFRA, THEORY, "dem_cases", "liggghts_inputs", "analysis"},
 }
+#: what surfaceflow.infra may import besides the standard library
+INFRA_THIRD_PARTY = {"numpy", "scipy", "h5py", "matplotlib"}
 
 
-def imported_packages(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text())
-    names = set()
-    for node in ast.walk(tree):
+def layer_of(module: str) -> str | None:
+    """The layer of a dotted module name, or None for a module not ours."""
+    parts = module.split(".")
+    if parts[0] not in TOP_LEVEL:
+        return None
+    if parts[0] == "surfaceflow" and len(parts) > 1 and f"surfaceflow.{parts[1]}" in (INFRA, CLI):
+        return f"surfaceflow.{parts[1]}"
+    return parts[0]
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def layer_of_file(path: Path) -> str:
+    """``surfaceflow/__main__.py`` is the command line's entry point; every other file is its module's layer."""
+    name = module_name(path)
+    return CLI if name == "surfaceflow.__main__" else layer_of(name)
+
+
+def imported_modules(path: Path, name: str = "") -> set[str]:
+    """Every module ``path`` imports, relative imports resolved against ``name`` (its dotted name);
+    ``from package import name`` counts as importing ``package.name``."""
+    package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+    modules = set()
+    for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
-            names |= {a.name.split(".")[0] for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names.add(node.module.split(".")[0])
-    return names & set(ALLOWED)
+            modules |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = ".".join(package[:len(package) - node.level + 1] + ([node.module] if node.module else [])) \
+                if node.level else node.module
+            modules |= {f"{base}.{a.name}" for a in node.names}
+    return modules
 
 
-@pytest.mark.parametrize("package", sorted(ALLOWED))
-def test_a_package_imports_only_what_lies_below_it(package):
-    files = sorted((ROOT / package).rglob("*.py"))
+def imported_layers(path: Path, name: str = "") -> set[str]:
+    return {layer for layer in map(layer_of, imported_modules(path, name)) if layer is not None}
+
+
+def project_files() -> list[Path]:
+    return sorted(p for top in TOP_LEVEL for p in (ROOT / top).rglob("*.py"))
+
+
+@pytest.mark.parametrize("layer", sorted(ALLOWED))
+def test_a_layer_imports_only_what_lies_below_it(layer):
+    files = [p for p in project_files() if layer_of_file(p) == layer]
     assert files
     for path in files:
-        wrong = imported_packages(path) - ALLOWED[package] - {package}
+        wrong = imported_layers(path, module_name(path)) - ALLOWED[layer] - {layer}
+        assert not wrong, f"{path.relative_to(ROOT)} imports {sorted(wrong)}"
+
+
+def test_the_command_line_is_imported_only_by_the_entry_point():
+    importers = [p.relative_to(ROOT).as_posix() for p in project_files() if layer_of_file(p) != CLI
+                 and CLI in imported_layers(p, module_name(p))]
+    assert importers == []
+    assert CLI in imported_layers(ROOT / "surfaceflow" / "__main__.py", "surfaceflow.__main__")
+
+
+def test_infra_imports_only_the_standard_library_and_the_numerical_stack():
+    files = [p for p in project_files() if layer_of_file(p) == INFRA]
+    for path in files:
+        outside = {m.split(".")[0] for m in imported_modules(path, module_name(path)) if layer_of(m) is None}
+        wrong = outside - INFRA_THIRD_PARTY - set(sys.stdlib_module_names) - {"__future__"}
         assert not wrong, f"{path.relative_to(ROOT)} imports {sorted(wrong)}"
 
 
 def test_the_detector_sees_a_forbidden_import(tmp_path):
     bad = tmp_path / "m.py"
-    bad.write_text("import numpy\nfrom app.cli import main\nfrom . import x\n")
-    assert imported_packages(bad) == {"app"}
+    bad.write_text("import numpy\nfrom surfaceflow.cli import main\nfrom . import x\nimport analysis.store\n"
+                   "from surfaceflow import infra, figures\n")
+    assert imported_layers(bad, "surfaceflow.m") == {CLI, THEORY, INFRA, "analysis"}
+    package = tmp_path / "__init__.py"
+    package.write_text("from .infra.errors import InputError\nfrom .cli import main\n")
+    assert imported_layers(package, "surfaceflow") == {INFRA, CLI}
+    up = tmp_path / "m.py"
+    up.write_text("from . import files\nfrom ..cli import main\n")
+    assert imported_layers(up, "surfaceflow.infra.m") == {INFRA, CLI}
+
+
+def test_the_distribution_declares_only_the_four_top_level_packages():
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    packages = config["tool"]["setuptools"]["packages"]
+    assert {p.split(".")[0] for p in packages} <= TOP_LEVEL, packages
+    assert set(config["tool"]["ruff"]["lint"]["isort"]["known-first-party"]) <= TOP_LEVEL
+    # every package directory with an __init__.py is declared, so none is left out of the wheel
+    found = {module_name(p) for p in project_files() if p.name == "__init__.py"}
+    assert found == set(packages)
+    assert config["project"]["scripts"]["surfaceflow"] == "surfaceflow.cli:main"
+
+
+@pytest.mark.parametrize("first", sorted(TOP_LEVEL | {INFRA, CLI}))
+def test_the_packages_import_in_any_order(first):
+    others = ", ".join(sorted(TOP_LEVEL - {first}))
+    out = subprocess.run([sys.executable, "-c", f"import {first}; import {others}"], capture_output=True, text=True,
+                         cwd=ROOT)
+    assert out.returncode == 0, out.stderr

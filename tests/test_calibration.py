@@ -29,8 +29,8 @@ from analysis.coarse_grain import read_profiles
 from analysis.prediction import _numbers
 from analysis.records import CalibrationRecord, Parameter
 from dem_cases.campaign import campaign_from_mapping, load_campaign
-from infra.errors import InputError, InvalidParameter
-from infra.timeseries import blocked_correlation
+from surfaceflow.infra.errors import InputError, InvalidParameter
+from surfaceflow.infra.timeseries import blocked_correlation
 from surfaceflow.parameters import TheoryParameters
 
 DATA = Path(__file__).parent / "data"
@@ -105,7 +105,7 @@ def test_bad_requests_are_one_line():
 
 def test_a_campaign_made_by_the_theory_gives_back_its_parameters_through_the_cli_without_its_drifting_case(tmp_path):
     campaign = campaign_directory(tmp_path / "c", CAMPAIGN, synthetic_cases(), drifting_label="gap-10_tan_theta-0p7")
-    out = subprocess.run([sys.executable, "-m", "app", "campaign", "calibrate", str(campaign), "--fit", "e,c"],
+    out = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "calibrate", str(campaign), "--fit", "e,c"],
                          capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     record = CalibrationRecord.read(campaign / "calibration.json")
@@ -127,7 +127,7 @@ def test_a_campaign_made_by_the_theory_gives_back_its_parameters_through_the_cli
     assert "e = 0.700" in out.stdout and "chi2/dof" in out.stdout
     for name in ("calibration.md", "calibration_cases.png", "calibration_correlation.png"):
         assert (campaign / name).stat().st_size > 0
-    bad = subprocess.run([sys.executable, "-m", "app", "campaign", "calibrate", str(campaign), "--fit", "e,gamma"],
+    bad = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "calibrate", str(campaign), "--fit", "e,gamma"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--fit=" in bad.stderr, bad.stderr
     assert json.loads((campaign / "calibration.json").read_text())["campaign"] == "synthetic"  # not overwritten

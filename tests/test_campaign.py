@@ -12,7 +12,7 @@ import pytest
 
 from analysis.campaign import layout, machine_cores, plan_rows
 from dem_cases.campaign import campaign_from_mapping
-from infra.errors import InputError, InvalidParameter
+from surfaceflow.infra.errors import InputError, InvalidParameter
 
 TINY = """
 name = "tiny"
@@ -70,7 +70,7 @@ def test_the_layout_fills_the_cores_and_refuses_more_ranks_than_cores():
 def test_too_many_ranks_for_the_machine_are_one_line_and_nothing_is_written(tmp_path):
     campaign_file = tmp_path / "tiny.toml"
     campaign_file.write_text(TINY)
-    out = subprocess.run([sys.executable, "-m", "app", "campaign", "run", str(campaign_file), "-o",
+    out = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "run", str(campaign_file), "-o",
                           str(tmp_path / "c"), "--jobs", str(machine_cores() + 1)], capture_output=True, text=True)
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "--jobs=" in out.stderr, out.stderr
     assert not (tmp_path / "c").exists()
@@ -81,7 +81,7 @@ def test_a_campaign_killed_mid_case_resumes_and_finishes_every_case(tmp_path):
     campaign_file = tmp_path / "tiny.toml"
     campaign_file.write_text(TINY)
     out = tmp_path / "campaign"
-    cmd = [sys.executable, "-m", "app", "campaign", "run", str(campaign_file), "-o", str(out), "--jobs", "1"]
+    cmd = [sys.executable, "-m", "surfaceflow", "campaign", "run", str(campaign_file), "-o", str(out), "--jobs", "1"]
     runner = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.time() + 60
     first = out / campaign_from_mapping(tomllib.loads(TINY)).cases[0].directory
@@ -89,7 +89,7 @@ def test_a_campaign_killed_mid_case_resumes_and_finishes_every_case(tmp_path):
         time.sleep(0.1)
     os.killpg(runner.pid, signal.SIGKILL)  # the runner and its verify and LIGGGHTS, mid-case
     runner.wait()
-    status = subprocess.run([sys.executable, "-m", "app", "campaign", "status", str(out)],
+    status = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "status", str(out)],
                             capture_output=True, text=True)
     assert status.returncode == 0 and "done" not in status.stdout.splitlines()[0]
     resumed = subprocess.run(cmd, capture_output=True, text=True)
@@ -99,10 +99,10 @@ def test_a_campaign_killed_mid_case_resumes_and_finishes_every_case(tmp_path):
     for case in campaign.cases:
         report = json.loads((out / case.directory / "report.json").read_text())
         assert report["scene_hash"] == case.scene.scene_hash() and report["tan_theta"] == case.scene.tan_theta
-    final = subprocess.run([sys.executable, "-m", "app", "campaign", "status", str(out)],
+    final = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "status", str(out)],
                            capture_output=True, text=True)
     assert final.stdout.strip().splitlines()[-1] == "4 done"
-    summary = subprocess.run([sys.executable, "-m", "app", "campaign", "summary", str(out)],
+    summary = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "summary", str(out)],
                              capture_output=True, text=True)
     assert summary.returncode == 0, summary.stderr
     import h5py

@@ -7,7 +7,7 @@ import pytest
 
 
 def run(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "app", *args], capture_output=True, text=True, cwd=cwd)
+    return subprocess.run([sys.executable, "-m", "surfaceflow", *args], capture_output=True, text=True, cwd=cwd)
 
 
 def test_predict_json_is_one_object_with_the_documented_keys():

@@ -194,7 +194,7 @@ def test_real_profiles_give_finite_sourced_closures_and_count_what_table_one_can
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "app", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "surfaceflow", *args], capture_output=True, text=True)
 
 
 def test_the_command_writes_the_closures_of_real_profiles_and_refuses_bad_input_in_one_line(tmp_path):

@@ -56,7 +56,7 @@ def test_frictional_impacts_stick_near_normal_incidence_and_slide_with_the_set_f
 
 
 def test_the_command_prints_the_summary(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "app", "collide", "smoke", "-o", str(tmp_path)], capture_output=True,
+    out = subprocess.run([sys.executable, "-m", "surfaceflow", "collide", "smoke", "-o", str(tmp_path)], capture_output=True,
                          text=True)
     assert out.returncode == 0, out.stderr
     assert "pair impacts: e_n = 0.899" in out.stdout and "(set 0.9), beta0 = " in out.stdout

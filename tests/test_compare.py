@@ -13,11 +13,11 @@ from synthetic import profiles_meta
 from analysis.coarse_grain import CoarseGrainResults, read_profiles
 from analysis.compare import compare, per_block_numbers
 from analysis.criteria import REALISATION_DOF, REALISATION_SPREAD
-from infra.timeseries import blocked_stderr, with_extra_variance
 from analysis.records import Parameter
 from dem_cases import builtin_scene_text, scene_from_mapping
 from liggghts_inputs.collisions import CollisionRecord
 from surfaceflow.full import sweep_full
+from surfaceflow.infra.timeseries import blocked_stderr, with_extra_variance
 from surfaceflow.parameters import TheoryParameters
 from surfaceflow.restitution import effective_restitution
 

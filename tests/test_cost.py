@@ -14,11 +14,11 @@ from test_compare import TAN, W, theory_results
 
 from analysis.compare import dem_numbers
 from analysis.cost.errors import HEADLINE, acceptable, setting_errors
-from infra.timeseries import averaging_time_errors
+from surfaceflow.infra.timeseries import averaging_time_errors
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "app", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "surfaceflow", *args], capture_output=True, text=True)
 
 
 def test_blocking_on_an_exponentially_correlated_series_follows_one_over_root_t():

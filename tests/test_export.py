@@ -8,7 +8,7 @@ from test_store_readers import small_run
 
 from analysis.export import export
 from analysis.store import ParticleStore, ingest_run
-from infra.errors import InputError
+from surfaceflow.infra.errors import InputError
 
 
 @pytest.fixture()

@@ -104,7 +104,7 @@ def descendants(pid: int) -> list[int]:
 def test_a_killed_liggghts_is_reported_failed(tmp_path):
     scene_file = _long_smoke(tmp_path)
     out = tmp_path / "run"
-    cli = subprocess.Popen([sys.executable, "-m", "app", "run", str(scene_file), "-o", str(out), "--quiet"],
+    cli = subprocess.Popen([sys.executable, "-m", "surfaceflow", "run", str(scene_file), "-o", str(out), "--quiet"],
                            stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
     while not (out / "log.flow").exists() and time.time() < deadline:
@@ -124,7 +124,7 @@ def test_a_killed_liggghts_is_reported_failed(tmp_path):
 
 def test_missing_liggghts_is_one_line_with_the_install_command(tmp_path):
     env = dict(os.environ, PATH=str(Path(sys.executable).parent))
-    out = subprocess.run([sys.executable, "-m", "app", "run", "smoke", "-o", str(tmp_path / "r")],
+    out = subprocess.run([sys.executable, "-m", "surfaceflow", "run", "smoke", "-o", str(tmp_path / "r")],
                          capture_output=True, text=True, env=env)
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from infra.errors import InvalidParameter
+from surfaceflow.infra.errors import InvalidParameter
 from surfaceflow.mu_i import MuIRheology
 
 RHEO = MuIRheology()

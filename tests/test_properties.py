@@ -7,8 +7,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from infra.errors import InvalidParameter
 from surfaceflow.analytical import solve_analytical
+from surfaceflow.infra.errors import InvalidParameter
 from surfaceflow.parameters import RANGES, TheoryParameters
 
 FIELDS = ("H", "h", "p_H", "p_0", "G_bar", "A", "u_H", "q_H", "q")

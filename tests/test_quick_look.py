@@ -12,7 +12,7 @@ pytestmark = pytest.mark.skipif(shutil.which("liggghts") is None, reason="LIGGGH
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "app", *args], capture_output=True, text=True)
+    return subprocess.run([sys.executable, "-m", "surfaceflow", *args], capture_output=True, text=True)
 
 
 @pytest.fixture(scope="module")

@@ -13,8 +13,8 @@ from test_store_readers import small_run
 from analysis.records import ComparisonReport, ProfilesMeta
 from analysis.store import ingest_run
 from dem_cases import get_scene
-from infra.errors import InputError
 from liggghts_inputs.records import DriftRecord, RunRecord, StageRecord, SteadyState
+from surfaceflow.infra.errors import InputError
 
 
 def a_run_record() -> RunRecord:
@@ -98,7 +98,7 @@ def test_ingest_of_a_run_with_a_damaged_record_is_one_line_and_exit_2(tmp_path):
     (run / "run.json").write_text(json.dumps(data))
     with pytest.raises(InputError, match="missing field 'scene_hash'"):
         ingest_run(run, tmp_path / "p.h5")
-    out = subprocess.run([sys.executable, "-m", "app", "ingest", str(run), "-o", str(tmp_path / "p.h5")],
+    out = subprocess.run([sys.executable, "-m", "surfaceflow", "ingest", str(run), "-o", str(tmp_path / "p.h5")],
                          capture_output=True, text=True)
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "missing field 'scene_hash'" in out.stderr
     assert not (tmp_path / "p.h5").exists()

@@ -19,16 +19,16 @@ from synthetic import write_run
 from analysis.readers import BinaryDumpReader, TextDumpReader
 from dem_cases import builtin_scene_text, get_scene, scene_from_mapping
 from dem_cases.scene import SCHEMA, load_scene
-from infra.errors import InputError
 from liggghts_inputs.render import render
 from liggghts_inputs.run import run_rendered
+from surfaceflow.infra.errors import InputError
 
 HAS_LIGGGHTS = shutil.which("liggghts") is not None
 DATA = Path(__file__).parent / "data"
 
 
 def cli(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "app", *args], capture_output=True, text=True, **kw)
+    return subprocess.run([sys.executable, "-m", "surfaceflow", *args], capture_output=True, text=True, **kw)
 
 
 def big_run(tmp_path, frames=60, n=3000):
@@ -41,7 +41,7 @@ def test_a_killed_ingest_leaves_the_previous_store_intact_and_the_next_one_clean
     run = big_run(tmp_path)
     target = tmp_path / "particles.h5"
     target.write_bytes(b"previous good store")
-    proc = subprocess.Popen([sys.executable, "-m", "app", "ingest", str(run), "-o", str(target)],
+    proc = subprocess.Popen([sys.executable, "-m", "surfaceflow", "ingest", str(run), "-o", str(target)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 30
     while not list(tmp_path.glob(".particles.h5.tmp-*")) and time.time() < deadline:
@@ -95,7 +95,7 @@ def test_a_second_runner_on_the_same_directory_is_refused(tmp_path):
     from dem_cases.scene import dump_toml
     scene_file.write_text(dump_toml(data))
     out = tmp_path / "run"
-    first = subprocess.Popen([sys.executable, "-m", "app", "run", str(scene_file), "-o", str(out), "--quiet"],
+    first = subprocess.Popen([sys.executable, "-m", "surfaceflow", "run", str(scene_file), "-o", str(out), "--quiet"],
                              stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL, start_new_session=True)
     try:
         deadline = time.time() + 30
@@ -229,7 +229,7 @@ def test_a_kill_during_coarse_graining_or_report_writing_keeps_the_previous_resu
     assert cli(stage, *args).returncode == 0
     before = {p.name: p.read_bytes() for p in ([target] if target.is_file() else sorted(target.iterdir()))}
     for delay in (0.2, 0.6, 1.0):  # kill at several moments: whatever was being written, nothing old is damaged
-        proc = subprocess.Popen([sys.executable, "-m", "app", stage, *args],
+        proc = subprocess.Popen([sys.executable, "-m", "surfaceflow", stage, *args],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(delay)
         proc.send_signal(signal.SIGKILL)

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from infra.errors import InvalidParameter
+from surfaceflow.infra.errors import InvalidParameter
 from surfaceflow.restitution import MAPPINGS, effective_restitution, no_solution_interval, seed_dissipation
 
 

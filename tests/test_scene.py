@@ -8,8 +8,8 @@ import pytest
 from dem_cases import builtin_scene_names, builtin_scene_text, get_scene, scene_from_mapping
 from dem_cases.sizing import PILE_PACKING, size_pile, sizing_theory
 from dem_cases.units import DemUnits
-from infra.errors import InputError
 from surfaceflow.analytical import solve_analytical
+from surfaceflow.infra.errors import InputError
 
 
 def base():

@@ -80,7 +80,7 @@ def test_a_campaign_through_a_slurm_job_array(cluster, tmp_path):
     campaign_file = tmp_path / "tiny.toml"
     campaign_file.write_text(TINY.replace('combine = "grid"', 'combine = "zip"'))  # two cases
     out = tmp_path / "campaign"
-    cmd = [sys.executable, "-m", "app", "campaign", "slurm", str(campaign_file), "-o", str(out), "--submit"]
+    cmd = [sys.executable, "-m", "surfaceflow", "campaign", "slurm", str(campaign_file), "-o", str(out), "--submit"]
     sub = subprocess.run(cmd, capture_output=True, text=True, env=env)
     assert sub.returncode == 0, sub.stderr
     job = sub.stdout.strip().splitlines()[-1].split()[-1]
@@ -90,7 +90,7 @@ def test_a_campaign_through_a_slurm_job_array(cluster, tmp_path):
         if not queue.strip():
             break
         time.sleep(2)
-    status = subprocess.run([sys.executable, "-m", "app", "campaign", "status", str(out)],
+    status = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "status", str(out)],
                             capture_output=True, text=True, env=env)
     tasks = "\n".join(p.read_text()[-500:] for p in sorted((out / "slurm").glob("task-*.out")))
     assert status.stdout.strip().splitlines()[-1] == "2 done", status.stdout + tasks

@@ -6,10 +6,10 @@ import tomllib
 import pytest
 
 from dem_cases import builtin_scene_text, scene_from_mapping, states
-from infra.errors import InputError
 from liggghts_inputs.records import RunRecord
 from liggghts_inputs.run import run_scene, save_final_state
 from liggghts_inputs.thermo import thermo_table
+from surfaceflow.infra.errors import InputError
 
 pytestmark = pytest.mark.skipif(shutil.which("liggghts") is None,
                                 reason="LIGGGHTS is not installed (scripts/setup.sh installs it)")

@@ -210,7 +210,7 @@ def test_a_steady_window_longer_than_the_cap_is_refused():
     import tomllib
 
     from dem_cases import builtin_scene_text, scene_from_mapping
-    from infra.errors import InputError
+    from surfaceflow.infra.errors import InputError
     data = tomllib.loads(builtin_scene_text("frictional"))
     data["numerics"]["min_steady_window"] = 500.0  # above max_flow_time = 400
     with pytest.raises(InputError, match=r"^numerics.min_steady_window=500.0 needs numerics.max_flow_time"):

@@ -8,8 +8,8 @@ from synthetic import UNITS, write_run
 
 from analysis.readers import TextDumpReader
 from analysis.store import LAYOUT_VERSION, ParticleStore, ingest_run
-from infra.errors import InputError
 from liggghts_inputs.records import RunRecord
+from surfaceflow.infra.errors import InputError
 
 
 def small_run(tmp_path, n_frames=3, **kw):

@@ -7,7 +7,7 @@ import pytest
 from scipy.signal import lfilter
 from scipy.stats import t as student_t
 
-from infra.timeseries import blocked_stderr, blocking_levels, relative_drift
+from surfaceflow.infra.timeseries import blocked_stderr, blocking_levels, relative_drift
 
 
 def ar1(phi, n, seed, mean=10.0, sigma=1.0):
@@ -83,7 +83,7 @@ def test_drift_errors_are_calibrated_on_pure_noise():
 
 def test_the_correlation_of_two_means_is_recovered_from_correlated_ar1_series():
     # y = rho a + sqrt(1 - rho^2) b with a, b independent AR(1) of one phi: the means correlate by rho exactly
-    from infra.timeseries import blocked_correlation
+    from surfaceflow.infra.timeseries import blocked_correlation
     rng = np.random.default_rng(11)
     n, phi, rho = 2 ** 17, 0.9, 0.8  # ~500 blocks at the plateau: r scatters by (1 - r^2)/sqrt(500)
     a, b = (lfilter([1.0], [1.0, -phi], rng.standard_normal(n)) for _ in range(2))
@@ -95,7 +95,7 @@ def test_the_correlation_of_two_means_is_recovered_from_correlated_ar1_series():
 
 
 def test_the_correlation_is_that_of_the_block_means_at_the_slowest_series_block_size():
-    from infra.timeseries import blocked_correlation
+    from surfaceflow.infra.timeseries import blocked_correlation
     rng = np.random.default_rng(3)
     slow = lfilter([1.0], [1.0, -0.95], rng.standard_normal(4096))
     fast = rng.standard_normal(4096) + 0.1 * slow
@@ -109,7 +109,7 @@ def test_the_correlation_is_that_of_the_block_means_at_the_slowest_series_block_
 
 
 def test_an_extra_independent_error_adds_in_quadrature_on_welch_satterthwaite_degrees_of_freedom():
-    from infra.timeseries import BlockedError, with_extra_variance
+    from surfaceflow.infra.timeseries import BlockedError, with_extra_variance
     base = BlockedError(10.0, 3.0, 4, 11, 10, True)
     combined = with_extra_variance(base, 4.0, 3, "between realisations")
     assert combined.stderr == 5.0 and combined.mean == 10.0 and combined.note == "between realisations"

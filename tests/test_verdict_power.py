@@ -15,7 +15,7 @@ from analysis.replicas import replica_number
 from analysis.resolution import INCONCLUSIVE, judged, resolution, theory_variances
 from dem_cases import get_scene
 from dem_cases.campaign import replica_campaign
-from infra.errors import InputError
+from surfaceflow.infra.errors import InputError
 
 
 def test_a_window_is_the_bound_over_the_theory_and_its_budget_the_shares_of_its_variance():
@@ -116,7 +116,7 @@ def test_verify_replicas_runs_each_seed_in_liggghts_and_counts_the_verdicts(tmp_
     from analysis.records import ReplicaSummary
 
     out = tmp_path / "replicas"
-    done = subprocess.run([sys.executable, "-m", "app", "verify", "--quick", "--replicas", "2", "-o", str(out)],
+    done = subprocess.run([sys.executable, "-m", "surfaceflow", "verify", "--quick", "--replicas", "2", "-o", str(out)],
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     summary = ReplicaSummary.read(out / "replicas.json")
@@ -125,7 +125,7 @@ def test_verify_replicas_runs_each_seed_in_liggghts_and_counts_the_verdicts(tmp_
     holdup = next(n for n in summary.numbers if n.name == "holdup")
     assert len(holdup.values) == 2 and holdup.values[0] != holdup.values[1]  # independent seeds, different piles
     assert (out / "replicas.md").read_text().startswith("# Replicas of scene `smoke`")
-    refused = subprocess.run([sys.executable, "-m", "app", "verify", "--quick", "--replicas", "1", "-o",
+    refused = subprocess.run([sys.executable, "-m", "surfaceflow", "verify", "--quick", "--replicas", "1", "-o",
                               str(tmp_path / "no")], capture_output=True, text=True)
     assert refused.returncode == 2 and refused.stderr.count("\n") == 1 and "replicas" in refused.stderr
     assert not (tmp_path / "no").exists()

@@ -14,8 +14,8 @@ from analysis.coarse_grain import CoarseGrainResults, read_profiles
 from analysis.records import CampaignWallLawRecord, WallLawFit, WallLawRecord
 from analysis.wall_law import chi2_per_point, fit_wall_law, pooled_fit, wall_law_study, write_wall_law
 from dem_cases import builtin_scene_text, scene_from_mapping
-from infra.errors import InvalidParameter
 from surfaceflow.full import solve_full, solve_with_wall_law
+from surfaceflow.infra.errors import InvalidParameter
 from surfaceflow.parameters import TheoryParameters
 from surfaceflow.wall_law import WallFrictionLaw
 
@@ -129,11 +129,11 @@ def test_the_command_writes_the_study_and_refuses_bad_input_in_one_line(tmp_path
     import subprocess
     import sys
     profiles = str(DATA / "frictional_profiles.h5")
-    out = subprocess.run([sys.executable, "-m", "app", "wall-law", profiles, "-o", str(tmp_path / "w"), "--e", "0.744",
+    out = subprocess.run([sys.executable, "-m", "surfaceflow", "wall-law", profiles, "-o", str(tmp_path / "w"), "--e", "0.744",
                           "--json"], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout)["fit"]["points"] == real().fit.points
-    bad = subprocess.run([sys.executable, "-m", "app", "wall-law", profiles, "-o", str(tmp_path / "b"), "--e", "1"],
+    bad = subprocess.run([sys.executable, "-m", "surfaceflow", "wall-law", profiles, "-o", str(tmp_path / "b"), "--e", "1"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--e=" in bad.stderr
     assert not (tmp_path / "b").exists()
@@ -170,7 +170,7 @@ def test_the_campaign_command_pools_its_cases_and_feeds_the_one_law_to_each_case
     text = 'name = "pool"\nbase = "frictional"\ndrop = ["numerics.initial_state"]\n' \
            '[[axes]]\nfield = "sidewalls.gap"\nvalues = [9.0, 10.0, 11.0]\n'
     root = campaign_directory(tmp_path / "c", text, drifting_label="gap-11")  # every case the same profiles
-    out = subprocess.run([sys.executable, "-m", "app", "campaign", "wall-law", str(root)], capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "wall-law", str(root)], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     record = CampaignWallLawRecord.read(root / "campaign_wall_law.json")
     own = real().fit

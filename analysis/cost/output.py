@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from infra.files import write_text_atomic
-from infra.plotting import new_figure, save_figure
+from surfaceflow.infra.files import write_text_atomic
+from surfaceflow.infra.plotting import new_figure, save_figure
 
 from .errors import worst_error
 

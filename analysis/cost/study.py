@@ -43,13 +43,13 @@ from pathlib import Path
 import numpy as np
 
 from dem_cases.scene import Scene, scene_from_mapping
-from infra.errors import InputError, check_real
-from infra.files import directory_lock, refuse_links
-from infra.records import plain_json
-from infra.timeseries import averaging_time_errors
 from liggghts_inputs.records import RunRecord
 from liggghts_inputs.run import RUN_FILE
 from surfaceflow.analytical import check_dense_layer_exists, solve_analytical, stopping_angle
+from surfaceflow.infra.errors import InputError, check_real
+from surfaceflow.infra.files import directory_lock, refuse_links
+from surfaceflow.infra.records import plain_json
+from surfaceflow.infra.timeseries import averaging_time_errors
 from surfaceflow.parameters import TheoryParameters
 
 from ..coarse_grain import CoarseGrainer, read_profiles

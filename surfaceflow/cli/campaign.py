@@ -1,0 +1,171 @@
+"""The ``campaign`` command: sweeps of scenes (plan, run, slurm, summary, status, calibrate, wall-law)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from .parser import Parser
+
+
+def add_commands(commands: Parser) -> None:
+    campaign = commands.add_command("campaign", "sweeps of scenes: plan, run, status")
+    campaign.add_commands("campaign_command")
+    plan = campaign.add_command("plan", "list the cases of a campaign with their cost before anything runs")
+    plan.add_argument("file", help="a built-in campaign name (scaling) or a campaign TOML file")
+    plan.set_defaults(func=_cmd_plan)
+    run = campaign.add_command("run", "run the cases not done yet (verify per case)")
+    run.add_argument("file", help="a built-in campaign name (scaling) or a campaign TOML file")
+    run.add_argument("-o", "--output", required=True, help="campaign directory")
+    run.add_argument("--jobs", type=int, default=None,
+                     help="cases at a time (default: fill the machine's cores, one rank per case)")
+    run.add_argument("--np", type=int, default=None,
+                     help="MPI ranks per case (default: the cores the jobs leave, at least 1); jobs x np <= cores")
+    run.set_defaults(func=_cmd_run)
+    slurm = campaign.add_command("slurm", "write (and with --submit, sbatch) a SLURM job array of the cases")
+    slurm.add_argument("file", help="a built-in campaign name or a campaign TOML file")
+    slurm.add_argument("-o", "--output", required=True, help="campaign directory")
+    slurm.add_argument("--np", type=int, default=1, help="MPI ranks (SLURM tasks) per case")
+    slurm.add_argument("--partition", default=None)
+    slurm.add_argument("--time", default=None, help="time limit per case, e.g. 02:00:00")
+    slurm.add_argument("--submit", action="store_true", help="submit with sbatch")
+    slurm.set_defaults(func=_cmd_slurm)
+    summary = campaign.add_command("summary", "summary.h5 and the scaling figures of the done cases")
+    summary.add_argument("directory")
+    summary.set_defaults(func=_cmd_summary)
+    status = campaign.add_command("status", "done / running / failed / pending cases of a campaign directory")
+    status.add_argument("directory")
+    status.set_defaults(func=_cmd_status)
+    calibrate = campaign.add_command("calibrate", "one set of the theory's inputs fitted to every steady case "
+                                                  "(calibration.json, calibration.md, figures)")
+    calibrate.add_argument("directory")
+    calibrate.add_argument("--fit", default="e,c",
+                           help="inputs fitted as one value for all cases, of e, c, alpha, mu_w (default e,c; the "
+                                "others keep each case's measured value)")
+    calibrate.add_argument("--workers", type=int, default=None, help="processes solving cases (default: the cores)")
+    calibrate.add_argument("-o", "--output", default=None, help="directory for the results (default: the campaign's)")
+    calibrate.set_defaults(func=_cmd_calibrate)
+    wall = campaign.add_command("wall-law", "one sidewall friction law fitted to every steady case, and each "
+                                            "case's theory with it (campaign_wall_law.{json,md,png})")
+    wall.add_argument("directory")
+    wall.add_argument("-o", "--output", default=None, help="directory for the results (default: the campaign's)")
+    wall.set_defaults(func=_cmd_wall_law)
+
+
+def _cmd_plan(args) -> int:
+    from analysis.campaign import plan_rows
+    from dem_cases.campaign import load_campaign
+
+    campaign = load_campaign(args.file)
+    rows = plan_rows(campaign)
+    print(f"campaign {campaign.name}: {len(rows)} cases, {sum(r['atom_steps'] for r in rows):.3e} atom-steps in all")
+    print(f"{'case directory':48s} {'particles':>9} {'steps':>10} {'atom-steps':>12}")
+    for r in rows:
+        print(f"{r['directory']:48s} {r['particles']:9d} {r['steps']:10d} {r['atom_steps']:12.3e}")
+    return 0
+
+
+def _print_status(result: dict) -> None:
+    for directory, state in result["cases"].items():
+        print(f"{directory:48s} {state['state']:8s} {state['reason'] or ''}")
+    print(", ".join(f"{n} {k}" for k, n in sorted(result["counts"].items())))
+
+
+def _cmd_run(args) -> int:
+    from analysis.campaign import run_campaign
+    from dem_cases.campaign import campaign_text, load_campaign
+
+    campaign = load_campaign(args.file)
+    result = run_campaign(campaign, campaign_text(args.file), args.output, jobs=args.jobs, np_ranks=args.np)
+    _print_status(result)
+    if result["case_time_s"] > 0:
+        print(f"campaign wall time {result['wall_time_s']:.0f} s for {result['case_time_s']:.0f} s of case time "
+              f"({result['case_time_s'] / result['wall_time_s']:.2f}x; {result['layout']['jobs']} job(s) x "
+              f"{result['layout']['np']} rank(s) on {result['layout']['cores']} cores)")
+    return 0 if set(result["counts"]) <= {"done"} else 1
+
+
+def _cmd_slurm(args) -> int:
+    from analysis.campaign import submit, write_slurm
+    from dem_cases.campaign import campaign_text, load_campaign
+
+    script = write_slurm(load_campaign(args.file), campaign_text(args.file), args.output, args.np,
+                         args.partition, args.time)
+    if script is None:
+        print("every case is done: nothing to submit")
+        return 0
+    print(f"wrote {script}")
+    if args.submit:
+        print(f"submitted job {submit(script)}")
+    return 0
+
+
+def _cmd_summary(args) -> int:
+    from analysis.campaign import load_campaign_directory
+    from analysis.summary import summary_rows, write_summary
+
+    campaign = load_campaign_directory(args.directory)
+    written = write_summary(campaign, Path(args.directory))
+    rows = summary_rows(campaign, Path(args.directory))
+
+    def num(row, key):
+        value = row.get(key)
+        return float("nan") if value is None else value
+
+    print(f"{'case':36s} {'holdup':>8} {'theory':>8} {'full':>8} {'q':>9} {'theory':>9} {'full':>9} {'mu_w eff':>8}")
+    for r in rows:
+        print(f"{r['label']:36s} {num(r, 'holdup'):8.3f} {num(r, 'analytical_holdup'):8.3f} {num(r, 'full_holdup'):8.3f} "
+              f"{num(r, 'flow_rate'):9.3f} {num(r, 'analytical_q'):9.3f} {num(r, 'full_q'):9.3f} "
+              f"{num(r, 'effective_wall_friction'):8.3f}")
+    print(f"wrote {args.directory}/{{{','.join(written)}}}")
+    return 0
+
+
+def _cmd_calibrate(args) -> int:
+    from analysis.calibration import calibrate, campaign_cases, check_fit, write_calibration
+    from analysis.campaign import load_campaign_directory
+    from surfaceflow.infra.errors import check_positive_int
+
+    fit = check_fit([name.strip() for name in args.fit.split(",")])
+    if args.workers is not None:
+        check_positive_int("workers", args.workers)
+    campaign = load_campaign_directory(args.directory)
+    cases, excluded = campaign_cases(campaign, Path(args.directory), fit)
+    record = calibrate(cases, fit, args.workers, campaign.name, excluded)
+    output = args.output or args.directory
+    written = write_calibration(record, output)
+    for name, p in record.parameters.items():
+        print(f"{name} = {p.value:.3f} " + (f"± {p.stderr:.2g} (scaled ± {p.stderr_scaled:.2g})" if p.stderr is not None
+                                             else "(not constrained by the cases)")
+              + (" on its bound" if p.at_bound else ""))
+    print(f"{record.meaning}; {len(record.cases)} case(s), {len(record.excluded)} excluded; {record.message}; "
+          f"{record.solves} full solutions in {record.wall_time_s:.1f} s")
+    for t in record.trends:
+        if t.significant:
+            print(f"trend left over: DEM/theory {t.observable} changes by {t.change:+.3g} across the campaign's "
+                  f"{t.variable}")
+    print(f"wrote {output}/{{{','.join(written)}}}")
+    return 0
+
+
+def _cmd_wall_law(args) -> int:
+    from analysis.campaign import load_campaign_directory
+    from analysis.wall_law import campaign_wall_law, write_campaign_wall_law
+
+    record = campaign_wall_law(load_campaign_directory(args.directory), Path(args.directory))
+    output = args.output or args.directory
+    written = write_campaign_wall_law(record, output)
+    p = record.pooled
+    print(f"one law for {len(record.cases)} case(s) ({len(record.excluded)} excluded): xi_0 = {p.xi_0:.3g} ± "
+          f"{p.xi_0_stderr:.2g}, n = {p.n:.3g} ± {p.n_stderr:.2g}, chi2/dof = {p.chi2_per_dof:.3g}")
+    for label, case in record.cases.items():
+        agree = [sum(c.verdict == "agree" for c in side) for side in (case.constant, case.law)]
+        print(f"  {label}: chi2/N under the pooled law {record.chi2_per_dof[label]:.3g}; agreements: constant mu_w "
+              f"{agree[0]}, pooled law {agree[1]} of {len(case.constant)}")
+    print(f"wrote {output}/{{{','.join(written)}}}")
+    return 0
+
+
+def _cmd_status(args) -> int:
+    from analysis.campaign import load_campaign_directory, status
+
+    _print_status(status(load_campaign_directory(args.directory), Path(args.directory)))
+    return 0

@@ -1,0 +1,69 @@
+"""The commands of the DEM data: ``ingest`` (run → particle store), ``export`` (store → snapshots),
+``coarse-grain`` (store → profiles)."""
+from __future__ import annotations
+
+import sys
+
+from analysis.kernels import DEFAULT_KERNEL
+
+from .parser import Parser
+
+
+def add_commands(commands: Parser) -> None:
+    ingest = commands.add_command("ingest", "DEM output of a run directory -> HDF5 particle store (H5MD)")
+    ingest.add_argument("run_dir")
+    ingest.add_argument("-o", "--output", required=True, help="particle store, e.g. particles.h5")
+    ingest.set_defaults(func=_cmd_ingest)
+
+    export = commands.add_command("export", "particle store -> snapshots OVITO opens (LAMMPS dump or extended XYZ)")
+    export.add_argument("store", help="particle store written by 'surfaceflow ingest'")
+    export.add_argument("-o", "--output", required=True, help="directory for snapshots.dump or snapshots.xyz")
+    export.add_argument("--format", default="lammps-dump", help="lammps-dump | extxyz (default lammps-dump)")
+    export.add_argument("--frames", default=None, help="an index or start:stop[:step] (default: all)")
+    export.set_defaults(func=_cmd_export)
+
+    cg = commands.add_command("coarse-grain", "particle store -> profiles against y with standard errors")
+    cg.add_argument("store", help="particle store written by 'surfaceflow ingest'")
+    cg.add_argument("-o", "--output", required=True, help="profile file, e.g. profiles.h5")
+    cg.add_argument("--kernel", default=DEFAULT_KERNEL, help=f"heaviside (bins) | gauss | lucy (default {DEFAULT_KERNEL})")
+    cg.add_argument("--width", type=float, default=None,
+                    help="heaviside: half the bin width; gauss: standard deviation; lucy: half-support; in d "
+                         "(defaults 0.5, 0.5, 1.0)")
+    cg.add_argument("--t-start", type=float, default=None,
+                    help="first time averaged, (d/g)^1/2 of the flow stage (default: when the run became steady)")
+    cg.set_defaults(func=_cmd_coarse_grain)
+
+
+def _cmd_ingest(args) -> int:
+    from analysis.store import ingest_run
+
+    report = ingest_run(args.run_dir, args.output)
+    for problem in report.problems:
+        print(f"surfaceflow: warning: {problem}", file=sys.stderr)
+    print(f"wrote {args.output}: {report.frames} snapshots of {report.particles} particles, "
+          f"{report.contacts} contacts")
+    return 0
+
+
+def _cmd_export(args) -> int:
+    from analysis.export import export
+    from analysis.store import ParticleStore
+
+    with ParticleStore(args.store) as store:
+        name = export(store, args.output, args.format, args.frames)
+    print(f"wrote {args.output}/{name}")
+    return 0
+
+
+def _cmd_coarse_grain(args) -> int:
+    from analysis.coarse_grain import CoarseGrainer, write_profiles
+    from analysis.store import ParticleStore
+
+    with ParticleStore(args.store) as store:
+        results = CoarseGrainer(store, args.kernel, args.width, args.t_start).run().results
+        write_profiles(results, store, args.output)
+    m = results.meta
+    print(f"wrote {args.output}: {results.y.size} points ({m.kernel}, width {m.width:g} d), "
+          f"{m.snapshots} snapshots from t = {m.t_start:.4g}, {m.blocks} blocks of {m.block_snapshots} "
+          f"(correlation time {m.correlation_time:.3g} (d/g)^1/2)")
+    return 0
