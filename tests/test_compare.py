@@ -15,9 +15,9 @@ from analysis.compare import compare, per_block_numbers
 from analysis.criteria import REALISATION_DOF, REALISATION_SPREAD
 from analysis.records import Parameter
 from dem_cases import builtin_scene_text, scene_from_mapping
-from infra.timeseries import blocked_stderr, with_extra_variance
 from liggghts_inputs.collisions import CollisionRecord
 from surfaceflow.full import sweep_full
+from surfaceflow.infra.timeseries import blocked_stderr, with_extra_variance
 from surfaceflow.parameters import TheoryParameters
 from surfaceflow.restitution import effective_restitution
 
