@@ -59,7 +59,7 @@ from surfaceflow.constitutive import (
 from surfaceflow.parameters import TheoryParameters
 
 from .coarse_grain import CoarseGrainResults
-from .compare import DEFAULT_MAPPING, independent_points, mapped_restitution, steady_window, student_factor
+from .compare import DEFAULT_MAPPING, independent_points, particle_restitution, steady_window, student_factor
 from .criteria import PROFILE_FRACTION, THEORY_Z
 from .observables import measure
 from .records import ClosuresRecord, ClosureTest, Parameter
@@ -218,7 +218,7 @@ def closures(results: CoarseGrainResults, e: float | None = None, c: float | Non
     """:func:`closure_tests` with e given (exact) or mapped from the particles as ``compare`` maps it
     (``e_mapping``, β₀ from ``collisions`` for "seed")."""
     chosen = (Parameter(float(e), "given") if e is not None else
-              mapped_restitution(results.meta.scene, e_mapping, collisions))
+              particle_restitution(results.meta, e_mapping, collisions))
     return closure_tests(results, chosen, c)
 
 

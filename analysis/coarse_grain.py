@@ -505,10 +505,13 @@ class CoarseGrainer:
         """Kinetic, contact and wall sums per frame, (frames, n), about ``mean_velocity``."""
         has_contacts = self.store.has_contacts
         names = PASS2 + FLUX[:1 + has_contacts] + (WALL + WALL_CONTACT if self._has_walls else ())
-        walls = ["wall_force_lo", "wall_force_hi", "angular_velocity"] if self._has_walls else []
+        walls = ["wall_force_lo", "wall_force_hi"] if self._has_walls else []
+        # a user run may have wall forces without ω: the contact points' slip is then not measured (NaN)
+        spin = self._has_walls and "angular_velocity" in self.store.elements
         second = {name: [] for name in names}
         for start, stop in self._batches(self._selected):
-            fr = self._frames(start, stop, BASE_ELEMENTS + walls + (["id"] if has_contacts else []))
+            fr = self._frames(start, stop, BASE_ELEMENTS + walls + (["angular_velocity"] if spin else [])
+                              + (["id"] if has_contacts else []))
             contacts = self._contacts(start, stop, self._length, self._width_z, self._z_periodic)
             fluctuation = fr["velocity"] - interpolate(self._kernel, mean_velocity, fr["position"][..., 1])
             if contacts is not None:
@@ -519,7 +522,8 @@ class CoarseGrainer:
             sums.update(self.accumulate_kinetic_flux(self._kernel, fr["position"], fr["radius"], fluctuation))
             if self._has_walls:
                 sums.update(self.accumulate_wall_contacts(self._kernel, fr["position"], fr["radius"], fr["velocity"],
-                                                          fr["angular_velocity"], fr["wall_force_lo"],
+                                                          fr["angular_velocity"] if spin else
+                                                          np.full_like(fr["velocity"], np.nan), fr["wall_force_lo"],
                                                           fr["wall_force_hi"], self._width_z))
             for name in names:
                 second[name].append(sums[name])

@@ -167,6 +167,16 @@ def mapped_restitution(scene, mapping: str, collisions: CollisionRecord | None) 
                      {"mapping": spread})
 
 
+def particle_restitution(meta, mapping: str, collisions: CollisionRecord | None) -> Parameter:
+    """:func:`mapped_restitution` of the scene of profiles ``meta`` (:class:`ProfilesMeta`), unless the run is one
+    the suite did not write whose description gave no restitution or friction (``plan["unknown"]``,
+    :mod:`analysis.user_run`): then no value, and the reason."""
+    unknown = [k for k in ("material.restitution", "material.friction") if k in meta.run.plan.get("unknown", ())]
+    if unknown:
+        return Parameter(None, f"not mapped: the description of this run gives no {' and '.join(unknown)}; give e")
+    return mapped_restitution(meta.scene, mapping, collisions)
+
+
 def _alpha(dem: dict, errors: dict) -> Parameter:
     """α measured at the bed, with its standard error (where the bed is, is the band's bed-definition
     term, :func:`bed_definition_term`, which moves α and μ_w together)."""
@@ -208,7 +218,7 @@ def _wall_friction(results: CoarseGrainResults, dem: dict, errors: dict, e: Para
     theory does not describe (the wall law's subject). Where s/p never reaches k (no diffuse layer) the walls
     are taken above the bed y_0."""
     if dem.get("wall_friction_on_p") is None:
-        return Parameter(None, "measured: no wall forces in this run"), {}, {}
+        return Parameter(None, "measured: no wall forces in this run; give mu_w"), {}, {}
     if e.value is None:
         return Parameter(None, "measured: needs the theory's k, that is e, which is missing"), {}, {}
     k = float(critical_stress_ratio(e.value))
@@ -283,7 +293,8 @@ def theory_inputs(results: CoarseGrainResults, dem: dict, errors: dict, e=None, 
     (:func:`_wall_friction`: ∫τ_w/∫σ_yy where the walls slide) measured, c the paper's. The sliding layer's
     numbers join ``dem`` and ``errors``."""
     scene = results.meta.scene
-    chosen = {"e": Parameter(float(e), "given") if e is not None else mapped_restitution(scene, e_mapping, collisions),
+    chosen = {"e": Parameter(float(e), "given") if e is not None else particle_restitution(results.meta, e_mapping,
+                                                                                             collisions),
               "alpha": _alpha(dem, errors), "c": Parameter(TheoryParameters().c, "the paper's reference value")}
     chosen["mu_w"], sliding, sliding_errors = _wall_friction(results, dem, errors, chosen["e"], scene.tan_theta,
                                                              scene["sidewalls.gap"])

@@ -14,11 +14,17 @@ Layout (SI units, ``unit`` attributes on every value and time dataset)::
         step (frames,), time (frames,), offset (frames + 1,): the contacts of frame k are rows
         offset[k]:offset[k+1] of position_i, position_j (M, 3) m, id_i, id_j (M,), periodic (M,)
         (1 where the pair crosses a periodic boundary), force (M, 3) N (the force on i from j),
-        contact_point (M, 3) m.
+        contact_point (M, 3) m; periodic and contact_point are absent where a user run's contact dump
+        had neither (analysis.user_run).
     /observables/wall_force/{step,time,value}   value (rows, 2, 3) N: the total force of the
         z = 0 and z = W walls on the particles, one row per thermo interval.
     /parameters/surfaceflow   attributes: layout_version, scene_toml, scene_hash, run_json,
-        liggghts_version, diameter, density, gravity (SI), timestep.
+        liggghts_version, diameter, density, gravity (SI), timestep; for a run the suite did not write
+        (:mod:`analysis.user_run`) also user_run, the description it was ingested with (JSON), and a
+        scene synthesised from it.
+
+Of the particle elements, position, velocity, radius, id and species are always there; a user run
+lacks what its dumps lacked (angular_velocity, force, the wall forces).
 
 All time-dependent groups of /particles/all share one step and one time dataset (hard links).
 Datasets are chunked one frame at a time and LZF-compressed (fast; gzip cost more
@@ -44,7 +50,8 @@ from liggghts_inputs.run import RUN_FILE
 
 from .readers import BinaryDumpReader, ChainedReader, Snapshot, TextDumpReader, prefetch, read_chained_wall_forces
 
-LAYOUT_VERSION = 2  # 2: run_json is a typed RunRecord (liggghts_inputs.records)
+LAYOUT_VERSION = 3  # 2: run_json is a typed RunRecord (liggghts_inputs.records); 3: user runs (elements,
+#                      contact fields and angular_velocity beside wall forces may be absent)
 COMPRESSION = dict(compression="lzf")  # shuffle cost 20 % of the ingest time and saved nothing
 #: dump column(s) → H5MD element, unit
 ELEMENTS = {
@@ -105,7 +112,9 @@ class _ContactWriter:
              "id_j": ((7,), ""), "periodic": ((8,), ""), "force": ((9, 10, 11), "N"),
              "contact_point": ((12, 13, 14), "m")}
 
-    def __init__(self, root: h5py.File):
+    def __init__(self, root: h5py.File, names=None):
+        """``names``: the datasets written (default: all of ``NAMES``; a user run's contact dump may lack
+        periodic and contact_point)."""
         g = root.create_group("contacts/all")
         g.attrs["description"] = ("particle-particle contacts of each frame: rows offset[k]:offset[k+1]; "
                                   "force is the force on particle i from particle j")
@@ -115,6 +124,8 @@ class _ContactWriter:
         self.offset = g.create_dataset("offset", (1,), maxshape=(None,), dtype=np.int64, chunks=(1024,))
         self.data = {}
         for name, (cols, unit) in self.NAMES.items():
+            if names is not None and name not in names:
+                continue
             shape = (len(cols),) if len(cols) > 1 else ()
             dtype = np.int64 if name.startswith("id") else (np.int8 if name == "periodic" else np.float64)
             ds = g.create_dataset(name, (0, *shape), maxshape=(None, *shape), dtype=dtype,
@@ -125,7 +136,7 @@ class _ContactWriter:
         self.total = 0
 
     def append(self, snap: Snapshot, time: float) -> None:
-        table = [snap.data[f"c_contacts[{i + 1}]"] for i in range(len(CONTACT_COLUMNS))]
+        table = [snap.data.get(f"c_contacts[{i + 1}]") for i in range(len(CONTACT_COLUMNS))]
         m = len(snap)
         for ds, cols in self.data.values():
             ds.resize(self.total + m, axis=0)
@@ -154,55 +165,67 @@ def ingest_run(run_dir, output) -> IngestReport:
     report = IngestReport()
     with atomic_path(output) as tmp, h5py.File(tmp, "w") as h5:
         _write_metadata(h5, record, run_dir)
-        particles = h5.create_group("particles/all")
-        step = particles.create_dataset("step", (0,), maxshape=(None,), dtype=np.int64, chunks=(1024,))
-        time = particles.create_dataset("time", (0,), maxshape=(None,), dtype=np.float64, chunks=(1024,))
-        time.attrs["unit"] = "s"
-        box = particles.create_group("box")
-        box.attrs["dimension"] = 3
-        box.attrs["boundary"] = np.array(["periodic", "none",
-                                          "periodic" if record.sidewalls == "none" else "none"],
-                                         dtype=h5py.string_dtype())
-        edges = _time_dependent(box, "edges", (3,), np.float64, "m", step, time)
-        values = {}
-        contacts = _ContactWriter(h5) if contact_reader else None
-        contact_iter = prefetch(contact_reader) if contact_reader else None
-        for snap in prefetch(reader):
-            n = len(snap)
-            if not values:
-                present = {name: spec for name, spec in ELEMENTS.items() if all(c in snap.data for c in spec[0])}
-                for name, (cols, unit) in present.items():
-                    shape = (n, len(cols)) if len(cols) > 1 else (n,)
-                    values[name] = (_time_dependent(particles, name, shape, INTEGER_ELEMENTS.get(name, np.float64),
-                                                    unit, step, time), cols)
-                report.particles = n
-            elif n != report.particles:
-                report.problems.append(f"snapshot at step {snap.step}: {n} particles, {report.particles} before; "
-                                       "ingest stopped there")
-                break
-            order = np.argsort(snap.data["id"], kind="stable")
-            for ds, cols in values.values():
-                row = np.stack([snap.data[c][order] for c in cols], axis=1) if len(cols) > 1 else snap.data[cols[0]][order]
-                _append(ds, row)
-            _append(edges, snap.box[:, 1] - snap.box[:, 0])
-            _append(step, snap.step)
-            _append(time, snap.step * dt)
-            if contacts is not None:
-                csnap = _matching_contacts(contact_iter, snap.step, report)
-                if csnap is None:
-                    raise InputError(f"{run_dir}: no contact snapshot for step {snap.step}; the dumps disagree")
-                contacts.append(csnap, snap.step * dt)
-            report.frames += 1
+        write_frames(h5, reader, contact_reader, dt, record.sidewalls == "none", report,
+                     lambda step: InputError(f"{run_dir}: no contact snapshot for step {step}; the dumps disagree"))
         report.problems += reader.problems + (contact_reader.problems if contact_reader else [])
         if report.frames == 0:
             raise InputError(f"{paths[0]}: no readable snapshot ({'; '.join(report.problems) or 'empty file'})")
-        if contacts is not None:
-            report.contacts = contacts.total
         if "wall_forces" in files:
             _write_wall_forces(h5, read_chained_wall_forces(run_dir / chunk_file(files["wall_forces"], k)
                                                             for k in chunks), dt)
         h5["parameters/surfaceflow"].attrs["ingest_problems"] = json.dumps(report.problems)
     return report
+
+
+def write_frames(h5: h5py.File, snapshots, contact_snapshots, dt: float, z_periodic: bool, report: IngestReport,
+                 missing_contacts, origin_step: int = 0, contact_names=None, count_changed=None) -> None:
+    """Append the particle snapshots (in the suite's frame and column names, SI) to /particles/all of ``h5``,
+    and with ``contact_snapshots`` each one's contacts (``contact_names``: the datasets, default all) to
+    /contacts/all; the time of a step is (step − ``origin_step``) × ``dt``. ``missing_contacts(step)`` is the
+    error raised when a snapshot has no contacts. A snapshot with another number of particles ends the
+    ingest (a problem in ``report``) unless ``count_changed(step, n, before)`` raises."""
+    particles = h5.create_group("particles/all")
+    step = particles.create_dataset("step", (0,), maxshape=(None,), dtype=np.int64, chunks=(1024,))
+    time = particles.create_dataset("time", (0,), maxshape=(None,), dtype=np.float64, chunks=(1024,))
+    time.attrs["unit"] = "s"
+    box = particles.create_group("box")
+    box.attrs["dimension"] = 3
+    box.attrs["boundary"] = np.array(["periodic", "none", "periodic" if z_periodic else "none"],
+                                     dtype=h5py.string_dtype())
+    edges = _time_dependent(box, "edges", (3,), np.float64, "m", step, time)
+    values = {}
+    contacts = _ContactWriter(h5, contact_names) if contact_snapshots is not None else None
+    contact_iter = prefetch(contact_snapshots) if contact_snapshots is not None else None
+    for snap in prefetch(snapshots):
+        n = len(snap)
+        if not values:
+            present = {name: spec for name, spec in ELEMENTS.items() if all(c in snap.data for c in spec[0])}
+            for name, (cols, unit) in present.items():
+                shape = (n, len(cols)) if len(cols) > 1 else (n,)
+                values[name] = (_time_dependent(particles, name, shape, INTEGER_ELEMENTS.get(name, np.float64),
+                                                unit, step, time), cols)
+            report.particles = n
+        elif n != report.particles:
+            if count_changed is not None:
+                count_changed(snap.step, n, report.particles)
+            report.problems.append(f"snapshot at step {snap.step}: {n} particles, {report.particles} before; "
+                                   "ingest stopped there")
+            break
+        order = np.argsort(snap.data["id"], kind="stable")
+        for ds, cols in values.values():
+            row = np.stack([snap.data[c][order] for c in cols], axis=1) if len(cols) > 1 else snap.data[cols[0]][order]
+            _append(ds, row)
+        _append(edges, snap.box[:, 1] - snap.box[:, 0])
+        _append(step, snap.step)
+        _append(time, (snap.step - origin_step) * dt)
+        if contacts is not None:
+            csnap = _matching_contacts(contact_iter, snap.step, report)
+            if csnap is None:
+                raise missing_contacts(snap.step)
+            contacts.append(csnap, (snap.step - origin_step) * dt)
+        report.frames += 1
+    if contacts is not None:
+        report.contacts = contacts.total
 
 
 def _matching_contacts(contact_iter, step: int, report: IngestReport):
@@ -215,20 +238,25 @@ def _matching_contacts(contact_iter, step: int, report: IngestReport):
 
 
 def _write_metadata(h5: h5py.File, record: RunRecord, run_dir: Path) -> None:
+    write_provenance(h5, record, (run_dir / "scene.toml").read_text())
+
+
+def write_provenance(h5: h5py.File, record: RunRecord, scene_toml: str, **extra) -> None:
+    """/h5md and /parameters/surfaceflow: the scene, the run record and the units (``extra``: more attributes)."""
     meta = h5.create_group("h5md")
     meta.attrs["version"] = np.array([1, 1], dtype=np.int32)
     meta.create_group("author").attrs["name"] = "surfaceflow"
     creator = meta.create_group("creator")
     creator.attrs["name"] = "surfaceflow"
     creator.attrs["version"] = VERSION
-    params = h5.create_group("parameters/surfaceflow")
+    params = h5.require_group("parameters/surfaceflow")
     plan = record.plan
     params.attrs.update({
-        "layout_version": LAYOUT_VERSION, "scene_toml": (run_dir / "scene.toml").read_text(),
+        "layout_version": LAYOUT_VERSION, "scene_toml": scene_toml,
         "scene_hash": record.scene_hash, "run_json": record.to_json(indent=None),
         "liggghts_version": record.liggghts_version or "unknown",
         "diameter": plan["diameter"], "density": plan["density"], "gravity": plan["gravity"],
-        "timestep": plan["timestep"]["timestep"]})
+        "timestep": plan["timestep"]["timestep"], **extra})
 
 
 def _write_wall_forces(h5: h5py.File, table: dict, dt: float) -> None:
@@ -308,4 +336,4 @@ class ParticleStore:
             return None
         g = self.file["contacts/all"]
         lo, hi = g["offset"][k], g["offset"][k + 1]
-        return {name: g[name][lo:hi] for name in _ContactWriter.NAMES}
+        return {name: g[name][lo:hi] for name in _ContactWriter.NAMES if name in g}

@@ -178,6 +178,9 @@ def summary_lines(report: ComparisonReport) -> list[str]:
     """A few lines for the terminal: whether the window is steady, then the verdicts."""
     steady = report.steady_state
     lines = [f"{'steady state':>18}: {steady.verdict} ({steady.message})"]
+    if report.theory.error:  # why there is no theory to compare with, in one line (e.g. no wall forces: no mu_w)
+        missing = [f"no {k} ({p.source})" for k, p in report.theory.inputs.items() if p.value is None]
+        lines.append(f"{'theory':>18}: not solved: {' '.join(('; '.join(missing) or report.theory.error).split())}")
     def window(item):
         res = item.resolution
         return "" if res is None or res.window is None else f" (window ±{100 * res.window:.3g} %)"

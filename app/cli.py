@@ -122,9 +122,10 @@ def _build_parser() -> argparse.ArgumentParser:
     run.set_defaults(func=_cmd_run)
 
     ingest = sub.add_parser("ingest", help="DEM output of a run directory -> HDF5 particle store (H5MD)")
-    ingest.add_argument("run_dir")
+    ingest.add_argument("run_dir", help="a run directory of 'surfaceflow run', or a user run's description file (.toml)")
     ingest.add_argument("-o", "--output", required=True, help="particle store, e.g. particles.h5")
     ingest.set_defaults(func=_cmd_ingest)
+    _add_user_run_ingest(ingest)
 
     export = sub.add_parser("export", help="particle store -> snapshots OVITO opens (LAMMPS dump or extended XYZ)")
     export.add_argument("store", help="particle store written by 'surfaceflow ingest'")
@@ -480,9 +481,35 @@ def _cmd_run(args) -> int:
     return 0
 
 
+# -- user runs (issue 32): ingest a run the suite did not write, from its dumps and a description file --------
+def _add_user_run_ingest(ingest: argparse.ArgumentParser) -> None:
+    """``ingest DESCRIPTION.toml`` or ``ingest DUMP_DIR --description FILE`` (analysis.user_run)."""
+    ingest.add_argument("--description", default=None,
+                        help="a run the suite did not write: its description file (TOML, docs/usage.md); its patterns "
+                             "are relative to RUN_DIR (then the dumps' directory). RUN_DIR may be the description file "
+                             "itself, its patterns then relative to it")
+
+
+def _cmd_ingest_user_run(args) -> int:
+    from analysis.user_run import ingest_user_run
+
+    description, dumps = (args.description, args.run_dir) if args.description else (args.run_dir, None)
+    report = ingest_user_run(description, args.output, dumps=dumps)
+    for problem in report.problems:
+        print(f"surfaceflow: warning: {problem}", file=sys.stderr)
+    for note in report.notes:
+        print(f"surfaceflow: note: {note}", file=sys.stderr)
+    print(f"wrote {args.output}: {report.frames} snapshots of {report.particles} particles, "
+          f"{report.contacts} contacts (a run the suite did not write, as {description} describes it)")
+    return 0
+# -- end of user runs ------------------------------------------------------------------------------------------
+
+
 def _cmd_ingest(args) -> int:
     from analysis.store import ingest_run
 
+    if args.description is not None or Path(args.run_dir).suffix == ".toml":  # a user run (block above)
+        return _cmd_ingest_user_run(args)
     report = ingest_run(args.run_dir, args.output)
     for problem in report.problems:
         print(f"surfaceflow: warning: {problem}", file=sys.stderr)
