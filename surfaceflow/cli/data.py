@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 from analysis.kernels import DEFAULT_KERNEL
 
@@ -11,8 +12,12 @@ from .parser import Parser
 
 def add_commands(commands: Parser) -> None:
     ingest = commands.add_command("ingest", "DEM output of a run directory -> HDF5 particle store (H5MD)")
-    ingest.add_argument("run_dir")
+    ingest.add_argument("run_dir", help="a run directory of 'surfaceflow run', or a user run's description file (.toml)")
     ingest.add_argument("-o", "--output", required=True, help="particle store, e.g. particles.h5")
+    ingest.add_argument("--description", default=None,
+                        help="a run the suite did not write: its description file (TOML, docs/usage.md); its patterns "
+                             "are relative to RUN_DIR (then the dumps' directory). RUN_DIR may be the description file "
+                             "itself, its patterns then relative to it")
     ingest.set_defaults(func=_cmd_ingest)
 
     export = commands.add_command("export", "particle store -> snapshots OVITO opens (LAMMPS dump or extended XYZ)")
@@ -34,9 +39,26 @@ def add_commands(commands: Parser) -> None:
     cg.set_defaults(func=_cmd_coarse_grain)
 
 
+def _cmd_ingest_user_run(args) -> int:
+    """``ingest DESCRIPTION.toml`` or ``ingest DUMP_DIR --description FILE`` (:mod:`analysis.user_run`)."""
+    from analysis.user_run import ingest_user_run
+
+    description, dumps = (args.description, args.run_dir) if args.description else (args.run_dir, None)
+    report = ingest_user_run(description, args.output, dumps=dumps)
+    for problem in report.problems:
+        print(f"surfaceflow: warning: {problem}", file=sys.stderr)
+    for note in report.notes:
+        print(f"surfaceflow: note: {note}", file=sys.stderr)
+    print(f"wrote {args.output}: {report.frames} snapshots of {report.particles} particles, "
+          f"{report.contacts} contacts (a run the suite did not write, as {description} describes it)")
+    return 0
+
+
 def _cmd_ingest(args) -> int:
     from analysis.store import ingest_run
 
+    if args.description is not None or Path(args.run_dir).suffix == ".toml":  # a user run
+        return _cmd_ingest_user_run(args)
     report = ingest_run(args.run_dir, args.output)
     for problem in report.problems:
         print(f"surfaceflow: warning: {problem}", file=sys.stderr)
