@@ -27,7 +27,7 @@ from scipy.integrate import cumulative_trapezoid, solve_bvp
 from . import constitutive as ct
 from .analytical import DEPTH_LEVELS, NU_DENSE, as_tan_theta, depth_key, solve_analytical, stopping_angle
 from .constitutive import G_DENSE_COEFFICIENT, NU_SINGULAR, NU_SWITCH
-from .parameters import TheoryParameters
+from .parameters import RANGES, TheoryParameters
 from .wall_law import WallFrictionLaw
 
 #: Bed pressure below which a converged solution is the trivial one (no flowing layer: a thousandth of a
@@ -390,7 +390,13 @@ def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **opt
     results = _sweep_in_angle(params, tan_thetas, max_solves, **options)
     failed = [i for i, sol in enumerate(results) if not sol.success]
     shallow_width = REFERENCE_DEPTH_SCALE * params.mu_w
-    if failed and options.get("wall_friction", True) and params.W > shallow_width * 1.01:
+    if failed and options.get("wall_friction", True) and shallow_width < RANGES["W"][0]:
+        # the reference depth's W would leave W's range: this step is not taken, and the result says so
+        why = (f"no continuation from the reference depth scale: its W = {REFERENCE_DEPTH_SCALE:g} mu_w = "
+               f"{shallow_width:.3g} is below W's range [{RANGES['W'][0]:g}, {RANGES['W'][1]:g}]")
+        for i in failed:
+            results[i] = replace(results[i], message=f"{results[i].message}; {why}")
+    elif failed and options.get("wall_friction", True) and params.W > shallow_width * 1.01:
         # every angle up to the last failed one, so that the shallow sweep continues in tan θ too
         last = max(float(tan_thetas[i]) for i in failed)
         upto = [i for i in range(len(tan_thetas)) if float(tan_thetas[i]) <= last]

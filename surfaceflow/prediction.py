@@ -80,4 +80,8 @@ def prediction_table(result: dict) -> str:
     for row in result["solutions"]:
         lines.append(f"{row['tan_theta']:9.4f} {math.degrees(math.atan(row['tan_theta'])):6.2f} {row['regime']:>13} "
                      + " ".join(f"{row[c]:11.5g}" if row[c] is not None else f"{'failed':>11}" for c in cols[1:]))
+    failed = [row for row in result["solutions"] if row.get("status") not in (None, 0)]
+    if failed:  # what cannot be solved says why: the solver's status and message
+        lines += [""] + [f"tan_theta = {row['tan_theta']:.4f}: not solved (status {row['status']}): {row['message']}"
+                         for row in failed]
     return "\n".join(lines)
