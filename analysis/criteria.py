@@ -1,6 +1,6 @@
 """The acceptance criteria and measurement conventions of the suite, in one place.
 
-Verdicts (:mod:`analysis.compare`): agree when the DEM's interval and the theory's band overlap,
+Verdicts (:mod:`analysis.judging.compare`): agree when the DEM's interval and the theory's band overlap,
 |DEM − theory| ≤ t σ_DEM + ``THEORY_Z`` σ_theory, t the two-sided Student factor at ``CONFIDENCE`` for the
 blocks' degrees of freedom and σ_theory propagated from the theory's inputs; a profile agrees when ≥
 ``PROFILE_FRACTION`` of its independent flowing-layer points (one per kernel support) do; the
@@ -13,7 +13,7 @@ Conventions of the DEM measurement: the free surface is where ν = ``SURFACE_NU`
 highest point below it where u = ``CREEP_FRACTION`` × the surface velocity; α is also read at the beds of
 ``BED_FRACTIONS`` and at the bed where the shear rate falls to ``SHEAR_BED_FRACTION`` of its largest value
 below the surface: the theory solved at the α of the extreme beds, against the DEM measured from them,
-gives the band's bed-definition term (:func:`analysis.compare.bed_definition_term`).
+gives the band's bed-definition term (:func:`analysis.judging.compare.bed_definition_term`).
 
 The DEM error of a number is its blocked standard error combined with ``REALISATION_SPREAD``, the scatter
 between independent realisations that one run's time series cannot see (docs/decisions/0007).
@@ -35,7 +35,7 @@ SHEAR_BED_FRACTION = 0.01
 THEORY_Z = 1.959963984540054
 SURFACE_NU = 0.1
 #: the widest acceptance window (relative to the theory) at which a verdict may say agree, unless a scene
-#: sets numerics.resolution_target (:mod:`analysis.resolution`)
+#: sets numerics.resolution_target (:mod:`analysis.judging.resolution`)
 DEFAULT_RESOLUTION_TARGET = 0.10
 #: the standard deviation between independent realisations (seeds) of a DEM number beyond its blocked errors,
 #: sqrt(s² − σ̄²) over the control's four replicas (docs/replicas/default): relative, 0.54–0.68 % for the

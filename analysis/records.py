@@ -81,7 +81,7 @@ class Parameter(Record):
 
 @dataclass(frozen=True)
 class Resolution(Record):
-    """What a verdict could have detected (:mod:`analysis.resolution`): ``window`` the acceptance window's
+    """What a verdict could have detected (:mod:`analysis.judging.resolution`): ``window`` the acceptance window's
     half-width relative to the theory (bound / |theory|), against the scene's ``target``; ``detectable_drift``
     the relative drift the window's steady-state test could have missed (None: not tested); ``budget`` each
     term's share of the window's variance (DEM noise, each input's named parts, the theory's discretisation),
@@ -212,7 +212,7 @@ class WallCheck(Record):
 
 @dataclass(frozen=True)
 class JointTest(Record):
-    """The headline numbers and the independent profile points tested together (:mod:`analysis.joint`):
+    """The headline numbers and the independent profile points tested together (:mod:`analysis.judging.joint`):
     χ² = rᵀ (C_DEM + C_theory)⁻¹ r over the ``members`` (r = DEM − theory), C_theory propagated from the inputs'
     covariance (and the discretisation), C_DEM from the blocked errors, minimised over where the theory's bed
     is placed in the DEM's (``bed_offset``); ``dof`` = number of members − 1,
@@ -232,7 +232,7 @@ class JointTest(Record):
 
 @dataclass(frozen=True)
 class Rung(Record):
-    """One wrong theory of the ladder (:mod:`analysis.ladder`): its ``change`` to the right theory, the relative
+    """One wrong theory of the ladder (:mod:`analysis.judging.ladder`): its ``change`` to the right theory, the relative
     ``shift`` it makes in q and u_s, the same verdicts (``verdicts`` of the headline numbers, the joint test's
     ``joint_statistic`` and ``joint_p``) with the right theory's windows, and whether it is ``caught``: by a
     marginal verdict that the right theory passes, or by the joint test (χ² above the right theory's by more
@@ -262,8 +262,8 @@ class Ladder(Record):
 
 @dataclass(frozen=True)
 class ComparisonReport(Record):
-    """``report.json``: DEM profiles against the theory (written by :func:`analysis.compare.compare`,
-    drawn by :mod:`analysis.report`). ``steady_state`` is the trend test of the averaging window; when it
+    """``report.json``: DEM profiles against the theory (written by :func:`analysis.judging.compare.compare`,
+    drawn by :mod:`analysis.pipeline.report`). ``steady_state`` is the trend test of the averaging window; when it
     is drifting every verdict is ``not steady``. ``stages``, ``run`` and ``versions`` are added by ``verify``."""
 
     LAYOUT = "surfaceflow.report"
@@ -298,7 +298,7 @@ class ComparisonReport(Record):
 
 @dataclass(frozen=True)
 class ClosureTest(Record):
-    """One relation of Table I tested point by point (:mod:`analysis.closures`): ``points`` independent
+    """One relation of Table I tested point by point (:mod:`analysis.studies.closures`): ``points`` independent
     flowing-layer heights compared (``outside_range`` more where Table I is undefined, ν ≥ 0.60);
     ``coefficient`` the weighted mean of DEM / Table I with its standard error; ``rms_misfit`` the rms of
     DEM / Table I − 1 and ``ratio_range`` its smallest and largest value (a trend with ν shows there, not in
@@ -353,7 +353,7 @@ class ClosuresRecord(Record):
 @dataclass(frozen=True)
 class WallLawFit(Record):
     """The sidewall friction law τ_w/σ_w = μ_max [1 − exp(−(ξ/ξ₀)^n)], ξ = u/T^½, fitted to one set of
-    profiles (:mod:`analysis.wall_law`): the parameters with standard errors and their correlation,
+    profiles (:mod:`analysis.studies.wall_law`): the parameters with standard errors and their correlation,
     χ²/dof (and ``slip_chi2_per_dof`` of the same law against the contact points' slip over T^½), the heights used, the Janssen ratio K = ∫σ_w/∫σ_yy, and the points (ξ, mobilised fraction, σ)."""
 
     success: bool
@@ -381,7 +381,7 @@ class WallLawFit(Record):
 @dataclass(frozen=True)
 class WallLawComparison(Record):
     """One DEM number against one theory (constant μ_w or the wall law), with the verdict rule of
-    :mod:`analysis.compare`."""
+    :mod:`analysis.judging.compare`."""
 
     name: str
     dem: float | None
@@ -415,7 +415,7 @@ class WallLawRecord(Record):
 
 @dataclass(frozen=True)
 class CampaignWallLawRecord(Record):
-    """``campaign_wall_law.json``: one wall law for every steady case of a campaign (:mod:`analysis.wall_law`):
+    """``campaign_wall_law.json``: one wall law for every steady case of a campaign (:mod:`analysis.studies.wall_law`):
     ``pooled`` fitted on every case's points at once (its ``janssen`` None: each case keeps its own K),
     ``chi2_per_dof`` of each case's points under it (against the case's own fit's), and each case's theory
     with the constant μ_w and with the pooled law against its DEM."""
@@ -432,7 +432,7 @@ class CampaignWallLawRecord(Record):
 
 @dataclass(frozen=True)
 class FittedParameter(Record):
-    """One input fitted to a campaign (:mod:`analysis.calibration`): its value, its standard error from the
+    """One input fitted to a campaign (:mod:`analysis.studies.calibration`): its value, its standard error from the
     covariance (the errors as stated) and scaled by √(χ²/dof) when above 1, where the fit started, and
     whether it ended on its bound."""
 
@@ -447,7 +447,7 @@ class FittedParameter(Record):
 class CalibratedNumber(Record):
     """One DEM number of one case against the calibrated theory (band from the parameters' covariance and
     the case's measured inputs; pull = (DEM − theory)/σ_r with σ_r² = σ_DEM² + σ_in² − the fit's leverage
-    on this number, :func:`analysis.calibration.residual_pulls`) and against its leave-one-case-out
+    on this number, :func:`analysis.studies.calibration.residual_pulls`) and against its leave-one-case-out
     prediction (``loo_*``: the theory refitted without this case, pull over √(σ_DEM² + band²))."""
 
     dem: float
@@ -495,7 +495,7 @@ class Trend(Record):
 @dataclass(frozen=True)
 class CalibrationRecord(Record):
     """``calibration.json``: one set of the theory's inputs for every steady case of a campaign
-    (:mod:`analysis.calibration`). status: 0 converged; 1 not converged; 2 the full solution failed at the
+    (:mod:`analysis.studies.calibration`). status: 0 converged; 1 not converged; 2 the full solution failed at the
     fit for some case; 3 a parameter on its bound; 4 the numbers do not constrain every parameter (its
     errors null)."""
 
@@ -528,7 +528,7 @@ class CalibrationRecord(Record):
 
 @dataclass(frozen=True)
 class ReplicaNumber(Record):
-    """One number over the replicas (:mod:`analysis.replicas`): its ``values`` and stated ``stderrs`` per replica,
+    """One number over the replicas (:mod:`analysis.studies.replicas`): its ``values`` and stated ``stderrs`` per replica,
     their mean, the replica standard deviation, the mean stated error and their ``ratio``, and the consistency
     χ² = Σ (x − x̄)²/σ² on ``dof`` = N − 1 with its p-value."""
 
@@ -566,7 +566,7 @@ class ReplicaSummary(Record):
 
 @dataclass(frozen=True)
 class CompensationVariant(Record):
-    """One theory with an assumption replaced by the DEM (:mod:`analysis.compensation`): its holdup, q and u_s,
+    """One theory with an assumption replaced by the DEM (:mod:`analysis.studies.compensation`): its holdup, q and u_s,
     and whether each is ``within`` or ``outside`` the right theory's window."""
 
     name: str

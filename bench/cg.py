@@ -27,9 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.coarse_grain import BATCH, CoarseGrainer
-from analysis.kernels import Kernel, accumulate
-from analysis.store import ParticleStore, ingest_run
+from analysis.particles.store import ParticleStore, ingest_run
+from analysis.profiles.coarse_grain import BATCH, CoarseGrainer
+from analysis.profiles.kernels import Kernel, accumulate
 from dem_cases import builtin_scene_text, scene_from_mapping
 from liggghts_inputs.run import run_scene
 
@@ -120,8 +120,8 @@ def contact_rate(batches) -> float:
 
 MEMORY_CHILD = """
 import json, sys
-from analysis.store import ingest_run, ParticleStore
-from analysis.coarse_grain import CoarseGrainer
+from analysis.particles.store import ingest_run, ParticleStore
+from analysis.profiles.coarse_grain import CoarseGrainer
 from surfaceflow.infra.errors import InputError
 run, out = sys.argv[1], sys.argv[2]
 ingest_run(run, out)

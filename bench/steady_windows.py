@@ -5,7 +5,7 @@ Run: .venv/bin/python bench/steady_windows.py RUN_DIR --window 100 [--start T] [
 With ``--thermo`` (a run without snapshots) the windows are judged on the run's thermo series instead
 (the kinetic energy and the mean downslope velocity of the flowing particles, every chunk's log).
 Otherwise the run is ingested and coarse-grained once from its first snapshot (the DEM numbers as time series,
-``analysis.observables``); then each consecutive window of ``--window`` (d/g)^½ is judged by the
+``analysis.profiles.observables``); then each consecutive window of ``--window`` (d/g)^½ is judged by the
 steady-state test of the averaging window (``liggghts_inputs.steady.window_state`` on holdup, q,
 surface velocity, bed height, the wall friction and the kinetic energy), and its means are printed
 beside the drifts, so that one sees where the flow settles and whether it stays.
@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.coarse_grain import CoarseGrainer
-from analysis.compare import STEADY_OBSERVABLES
-from analysis.store import ParticleStore, ingest_run
+from analysis.judging.compare import STEADY_OBSERVABLES
+from analysis.particles.store import ParticleStore, ingest_run
+from analysis.profiles.coarse_grain import CoarseGrainer
 from dem_cases.units import DemUnits
 from liggghts_inputs.records import RunRecord
 from liggghts_inputs.render import chunk_file

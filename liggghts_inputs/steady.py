@@ -25,7 +25,7 @@ The run stage tests the thermo series (kinetic energy, mean downslope velocity o
 on windows [t₀, end] with t₀ on a grid of ``WINDOW`` and at least ``MIN_WINDOW`` long, and reports the t₀
 whose window holds the most effectively independent values among those that pass (:func:`steady_state`:
 the earliest passing t₀ would keep the end of a transient that the lenient test lets through); the
-analysis tests the averaging window itself on the observables of the verdict (:mod:`analysis.compare`).
+analysis tests the averaging window itself on the observables of the verdict (:mod:`analysis.judging.compare`).
 """
 from __future__ import annotations
 

@@ -1,6 +1,7 @@
 """The import graph reads one way: surfaceflow.infra below everything; the theory (the rest of
 surfaceflow) on it; scenes → inputs → analysis above the theory; the command line (surfaceflow.cli) on
-top, imported by nobody but ``surfaceflow/__main__.py``. The distribution installs only the four
+top, imported by nobody but ``surfaceflow/__main__.py``. Inside analysis the rooms read one way too, over
+the shared ``analysis.criteria`` and ``analysis.records``. The distribution installs only the four
 top-level packages."""
 import ast
 import subprocess
@@ -23,6 +24,11 @@ ALLOWED = {
     "analysis": {INFRA, THEORY, "dem_cases", "liggghts_inputs"},
     CLI: {INFRA, THEORY, "dem_cases", "liggghts_inputs", "analysis"},
 }
+#: the rooms of analysis, lowest first: a room imports only the rooms before it (and the shared modules)
+ROOMS = ["analysis.particles", "analysis.profiles", "analysis.judging", "analysis.campaigns", "analysis.studies",
+         "analysis.pipeline", "analysis.cost"]
+#: the modules of analysis every room may import; they import no room
+SHARED = {"analysis.criteria", "analysis.records"}
 #: what surfaceflow.infra may import besides the standard library
 INFRA_THIRD_PARTY = {"numpy", "scipy", "h5py", "matplotlib"}
 
@@ -35,6 +41,16 @@ def layer_of(module: str) -> str | None:
     if parts[0] == "surfaceflow" and len(parts) > 1 and f"surfaceflow.{parts[1]}" in (INFRA, CLI):
         return f"surfaceflow.{parts[1]}"
     return parts[0]
+
+
+def room_of(module: str) -> str | None:
+    """The room of analysis a dotted module name lies in: one of ``ROOMS``, ``"shared"`` for the shared
+    modules, ``"analysis"`` for the package itself, None outside analysis."""
+    parts = module.split(".")
+    if parts[0] != "analysis":
+        return None
+    head = ".".join(parts[:2])
+    return head if head in ROOMS else "shared" if head in SHARED else "analysis"
 
 
 def module_name(path: Path) -> str:
@@ -80,6 +96,54 @@ def test_a_layer_imports_only_what_lies_below_it(layer):
         assert not wrong, f"{path.relative_to(ROOT)} imports {sorted(wrong)}"
 
 
+def analysis_files(room: str) -> list[Path]:
+    return [p for p in sorted((ROOT / "analysis").rglob("*.py")) if room_of(module_name(p)) == room]
+
+
+@pytest.mark.parametrize("room", ROOMS)
+def test_a_room_of_analysis_imports_only_the_rooms_below_it(room):
+    below = set(ROOMS[:ROOMS.index(room)]) | {"shared"}
+    files = analysis_files(room)
+    assert files
+    for path in files:
+        rooms = {r for r in map(room_of, imported_modules(path, module_name(path))) if r is not None}
+        wrong = rooms - below - {room}
+        assert not wrong, f"{path.relative_to(ROOT)} imports {sorted(wrong)}"
+
+
+def test_the_shared_modules_and_the_package_import_no_room():
+    for path in analysis_files("shared") + analysis_files("analysis"):
+        rooms = {r for r in map(room_of, imported_modules(path, module_name(path))) if r is not None}
+        assert rooms <= {"shared"}, f"{path.relative_to(ROOT)} imports {sorted(rooms)}"
+    # every module of analysis lies in a room or is shared
+    assert [p.name for p in analysis_files("analysis")] == ["__init__.py"]
+    # importing the package imports none of its modules
+    out = subprocess.run([sys.executable, "-c", "import sys, analysis; print(sorted(m for m in sys.modules "
+                          "if m.startswith('analysis.')))"], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def test_no_private_name_crosses_a_room():
+    for path in sorted((ROOT / "analysis").rglob("*.py")):
+        name = module_name(path)
+        package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                base = ".".join(package[:len(package) - node.level + 1] + ([node.module] if node.module else [])) \
+                    if node.level else node.module
+                private = [a.name for a in node.names if a.name.startswith("_")]
+                assert not private or room_of(base) == room_of(name), \
+                    f"{path.relative_to(ROOT)} imports {private} from {base}"
+
+
+def test_the_detector_sees_a_room_importing_upwards(tmp_path):
+    bad = tmp_path / "m.py"
+    bad.write_text("from ..pipeline.verify import verify\nfrom .observables import measure\nfrom ..records import Parameter\n")
+    modules = imported_modules(bad, "analysis.profiles.m")
+    assert {room_of(m) for m in modules} == {"analysis.pipeline", "analysis.profiles", "shared"}
+    assert room_of("analysis") == "analysis" and room_of("numpy") is None
+
+
 def test_the_command_line_is_imported_only_by_the_entry_point():
     importers = [p.relative_to(ROOT).as_posix() for p in project_files() if layer_of_file(p) != CLI
                  and CLI in imported_layers(p, module_name(p))]
@@ -97,7 +161,7 @@ def test_infra_imports_only_the_standard_library_and_the_numerical_stack():
 
 def test_the_detector_sees_a_forbidden_import(tmp_path):
     bad = tmp_path / "m.py"
-    bad.write_text("import numpy\nfrom surfaceflow.cli import main\nfrom . import x\nimport analysis.store\n"
+    bad.write_text("import numpy\nfrom surfaceflow.cli import main\nfrom . import x\nimport analysis.particles.store\n"
                    "from surfaceflow import infra, figures\n")
     assert imported_layers(bad, "surfaceflow.m") == {CLI, THEORY, INFRA, "analysis"}
     package = tmp_path / "__init__.py"

@@ -14,7 +14,10 @@ import numpy as np
 import pytest
 from synthetic import campaign_directory
 
-from analysis.calibration import (
+from analysis.judging.prediction import theory_numbers_at
+from analysis.profiles.coarse_grain import read_profiles
+from analysis.records import CalibrationRecord, Parameter
+from analysis.studies.calibration import (
     BOUNDS,
     CaseData,
     calibrate,
@@ -25,9 +28,6 @@ from analysis.calibration import (
     trends,
     whitening,
 )
-from analysis.coarse_grain import read_profiles
-from analysis.prediction import _numbers
-from analysis.records import CalibrationRecord, Parameter
 from dem_cases.campaign import campaign_from_mapping, load_campaign
 from surfaceflow.infra.errors import InputError, InvalidParameter
 from surfaceflow.infra.timeseries import blocked_correlation
@@ -156,7 +156,7 @@ def test_in_sample_pulls_divide_by_the_residuals_own_variance_the_hat_matrix():
     cov = np.linalg.inv(X.T @ Wt @ X)
     fit = X @ cov @ X.T @ Wt @ d
     h = np.diag(X @ cov @ X.T @ Wt)
-    from analysis.calibration import residual_pulls
+    from analysis.studies.calibration import residual_pulls
     pulls = residual_pulls(d[:, None], fit[:, None], sigma[:, None], np.zeros((7, 1)), X[:, None, :], cov)
     np.testing.assert_allclose(pulls[:, 0], (d - fit) / (sigma * np.sqrt(1.0 - h)), rtol=1e-12)
     assert np.sum(h) == pytest.approx(2.0)  # the leverages add up to the parameters fitted
@@ -199,7 +199,7 @@ def linear_campaign(outlier=0.0):
 
 
 def test_the_fit_of_a_linear_theory_is_its_least_squares_solution_and_a_wrong_jacobian_stalls():
-    from analysis.calibration import CHI2_RESOLUTION, _levenberg_marquardt
+    from analysis.studies.calibration import CHI2_RESOLUTION, _levenberg_marquardt
     X, dem, err = linear_campaign(outlier=3.0)
     white = whitening(err, np.zeros((6, 3, 1)))
     exact = np.linalg.lstsq(X.reshape(-1, 2), dem.reshape(-1), rcond=None)[0]
@@ -218,7 +218,7 @@ def test_the_fit_of_a_linear_theory_is_its_least_squares_solution_and_a_wrong_ja
 
 
 def test_leave_one_out_of_a_linear_theory_is_the_exact_refit_without_the_case_and_exposes_an_outlier():
-    from analysis.calibration import _leave_one_out
+    from analysis.studies.calibration import _leave_one_out
     X, dem, err = linear_campaign(outlier=4.0)
     theta = np.linalg.lstsq(X.reshape(-1, 2), dem.reshape(-1), rcond=None)[0]
     model = LinearTheory(X)
@@ -237,7 +237,7 @@ def test_leave_one_out_of_a_linear_theory_is_the_exact_refit_without_the_case_an
 
 
 def test_what_chi2_means_is_said_only_of_a_fit_that_succeeded_and_a_too_small_chi2_is_named():
-    from analysis.calibration import _meaning
+    from analysis.studies.calibration import _meaning
     assert "consistent with one parameter set" in _meaning(1.0, 0.4, 7)
     assert "does not explain" in _meaning(3.0, 1e-4, 7)
     assert "errors are overstated" in _meaning(1e-4, 1.0 - 1e-9, 7)
@@ -245,7 +245,7 @@ def test_what_chi2_means_is_said_only_of_a_fit_that_succeeded_and_a_too_small_ch
 
 
 def test_a_trend_is_significant_exactly_when_its_slope_exceeds_students_factor_times_its_error():
-    from analysis.calibration import CaseData, trends
+    from analysis.studies.calibration import CaseData, trends
     # nine cases, ratios exactly on a line in W (no scatter): slope/stderr = z; t(7) at 97.5 % is 2.365
     cases = [CaseData(str(i), str(i), 0.45 + 0.05 * (i % 3), W, {}, {}) for i, W in enumerate([6.0] * 3 + [10.0] * 3 + [14.0] * 3)]
     W = np.array([c.W for c in cases])
@@ -273,12 +273,12 @@ def test_a_variable_with_one_value_has_no_trend_however_its_weighted_spread_roun
 def test_the_full_solution_solves_every_steady_stored_scaling_case_at_the_corners_of_the_fits_reach():
     # the calibration's fit moves e and c far from the measured inputs; a hole there would stall it, so the
     # flowing corners of its reach (e 0.85 and 0.96, c on its bounds) are solved without a warm start, as
-    # `_numbers` solves them (directly from the analytical guess, else swept in tan θ)
+    # `theory_numbers_at` solves them (directly from the analytical guess, else swept in tan θ)
     root = Path(__file__).parents[1] / "docs" / "campaigns" / "scaling"
     cases, _ = campaign_cases(load_campaign(root / "campaign.toml"), root)
     assert len(cases) == 8  # all nine but W = 6 at tan θ = 0.45, which drifts
     for case in cases:
         inputs = {k: case.inputs[k].value for k in ("alpha", "mu_w")}
         for e, c in itertools.product((0.85, 0.96), BOUNDS["c"]):
-            *_, message, _, solution = _numbers(TheoryParameters(e=e, c=c, W=case.W, **inputs), case.tan_theta, True)
+            *_, message, _, solution = theory_numbers_at(TheoryParameters(e=e, c=c, W=case.W, **inputs), case.tan_theta, True)
             assert solution is not None, f"{case.label} at e={e}, c={c}: {message}"

@@ -10,7 +10,7 @@ import tomllib
 
 import pytest
 
-from analysis.campaign import layout, machine_cores, plan_rows
+from analysis.campaigns.campaign import layout, machine_cores, plan_rows
 from dem_cases.campaign import campaign_from_mapping
 from surfaceflow.infra.errors import InputError, InvalidParameter
 

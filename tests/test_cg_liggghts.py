@@ -5,8 +5,8 @@ import tomllib
 import numpy as np
 import pytest
 
-from analysis.coarse_grain import CoarseGrainer
-from analysis.store import ParticleStore, ingest_run
+from analysis.particles.store import ParticleStore, ingest_run
+from analysis.profiles.coarse_grain import CoarseGrainer
 from dem_cases import builtin_scene_text, scene_from_mapping
 from liggghts_inputs.run import run_scene
 

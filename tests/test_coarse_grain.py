@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from synthetic import write_run
 
-from analysis.coarse_grain import CoarseGrainer, integrated_autocorrelation_time
-from analysis.kernels import Kernel
-from analysis.store import ParticleStore, ingest_run
+from analysis.particles.store import ParticleStore, ingest_run
+from analysis.profiles.coarse_grain import CoarseGrainer, integrated_autocorrelation_time
+from analysis.profiles.kernels import Kernel
 
 RNG = np.random.default_rng(7)
 

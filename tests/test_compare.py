@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from synthetic import profiles_meta
 
-from analysis.coarse_grain import CoarseGrainResults, read_profiles
-from analysis.compare import compare, per_block_numbers
 from analysis.criteria import REALISATION_DOF, REALISATION_SPREAD
+from analysis.judging.compare import compare, per_block_numbers
+from analysis.profiles.coarse_grain import CoarseGrainResults, read_profiles
 from analysis.records import Parameter
 from dem_cases import builtin_scene_text, scene_from_mapping
 from liggghts_inputs.collisions import CollisionRecord
@@ -208,7 +208,7 @@ def test_profile_verdicts_count_one_point_per_kernel_support():
 
 
 def test_the_shear_rate_bed_is_where_an_exponential_creep_has_slowed_its_shear_to_one_percent():
-    from analysis.observables import shear_rate_bed
+    from analysis.profiles.observables import shear_rate_bed
     # u' = a above y1 and a exp((y - y1)/lam) below: du/dy = 1 % of its largest value at y1 + lam ln 0.01
     y = np.arange(0.0, 40.0, 0.02)
     a, lam, y1 = 0.5, 2.0, 25.0
@@ -225,7 +225,7 @@ def test_the_bed_definition_term_spans_the_creep_beds_the_shear_rate_bed_among_t
 
 
 def test_a_band_whose_one_side_leaves_the_flowing_regime_takes_the_one_sided_difference():
-    from analysis.prediction import predict
+    from analysis.judging.prediction import predict
     # e = 0.9 at tan θ = 0.5, W = 10: alpha − 0.1 puts the stopping angle above tan θ (no flow), alpha + 0.1 flows
     inputs = {"e": Parameter(0.9, "given"), "alpha": Parameter(0.1672, "given", 0.1), "c": Parameter(0.5, "given"),
               "mu_w": Parameter(0.2233, "given")}
@@ -273,7 +273,7 @@ def test_the_positive_control_disagrees_with_fully_mobilised_walls_and_with_a_wr
 
 
 def test_a_measured_wall_friction_outside_the_theorys_range_is_a_finding_not_a_refused_flag():
-    from analysis.prediction import predict
+    from analysis.judging.prediction import predict
     inputs = {"e": Parameter(0.9, "given"), "alpha": Parameter(0.17, "given"), "c": Parameter(0.5, "given"),
               "mu_w": Parameter(-1e-4, "measured: integral of tau_w over integral of sigma_yy")}
     pred = predict(inputs, 0.5, 10.0)

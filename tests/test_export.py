@@ -6,8 +6,8 @@ import pytest
 from ovito.io import import_file
 from test_store_readers import small_run
 
-from analysis.export import export
-from analysis.store import ParticleStore, ingest_run
+from analysis.particles.export import export
+from analysis.particles.store import ParticleStore, ingest_run
 from surfaceflow.infra.errors import InputError
 
 

@@ -5,8 +5,8 @@ import pytest
 import xarray as xr
 from synthetic import write_run
 
-from analysis.coarse_grain import CoarseGrainer, write_profiles
-from analysis.store import ParticleStore, ingest_run
+from analysis.particles.store import ParticleStore, ingest_run
+from analysis.profiles.coarse_grain import CoarseGrainer, write_profiles
 
 
 @pytest.fixture(scope="module")

@@ -147,7 +147,7 @@ def test_a_finished_pile_is_reused_when_only_the_flow_changes(tmp_path):
 
 
 def test_a_chunked_run_continues_from_its_restart_and_keeps_every_chunk_when_it_stops_at_its_cap(tmp_path):
-    from analysis.readers import ChainedReader, TextDumpReader
+    from analysis.particles.readers import ChainedReader, TextDumpReader
     from liggghts_inputs.render import chunk_file
 
     data = tomllib.loads(builtin_scene_text("smoke"))

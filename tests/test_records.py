@@ -10,8 +10,8 @@ import pytest
 from synthetic import profiles_meta
 from test_store_readers import small_run
 
+from analysis.particles.store import ingest_run
 from analysis.records import ComparisonReport, ProfilesMeta
-from analysis.store import ingest_run
 from dem_cases import get_scene
 from liggghts_inputs.records import DriftRecord, RunRecord, StageRecord, SteadyState
 from surfaceflow.infra.errors import InputError

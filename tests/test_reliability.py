@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from synthetic import write_run
 
-from analysis.readers import BinaryDumpReader, TextDumpReader
+from analysis.particles.readers import BinaryDumpReader, TextDumpReader
 from dem_cases import builtin_scene_text, get_scene, scene_from_mapping
 from dem_cases.scene import SCHEMA, load_scene
 from liggghts_inputs.render import render

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from synthetic import UNITS, write_run
 
-from analysis.readers import TextDumpReader
-from analysis.store import LAYOUT_VERSION, ParticleStore, ingest_run
+from analysis.particles.readers import TextDumpReader
+from analysis.particles.store import LAYOUT_VERSION, ParticleStore, ingest_run
 from liggghts_inputs.records import RunRecord
 from surfaceflow.infra.errors import InputError
 
@@ -113,7 +113,7 @@ def test_stores_that_are_not_ours_or_from_the_future_are_refused(tmp_path):
 
 
 def test_profile_files_that_are_not_ours_are_refused(tmp_path):
-    from analysis.coarse_grain import read_profiles
+    from analysis.profiles.coarse_grain import read_profiles
     (tmp_path / "x.h5").write_text("text")
     with pytest.raises(InputError, match="not an HDF5 file"):
         read_profiles(tmp_path / "x.h5")

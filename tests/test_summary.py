@@ -5,7 +5,7 @@ import numpy as np
 import xarray as xr
 from synthetic import campaign_directory
 
-from analysis.summary import summary_rows, write_summary
+from analysis.campaigns.summary import summary_rows, write_summary
 from dem_cases.campaign import campaign_from_mapping
 
 CAMPAIGN = """

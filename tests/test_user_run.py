@@ -10,10 +10,10 @@ import h5py
 import numpy as np
 import pytest
 
-from analysis.coarse_grain import CoarseGrainer, read_profiles, write_profiles
-from analysis.compare import particle_restitution
-from analysis.store import ParticleStore
-from analysis.user_run import UserRun, ingest_user_run, load_description
+from analysis.judging.compare import particle_restitution
+from analysis.particles.store import ParticleStore
+from analysis.particles.user_run import UserRun, ingest_user_run, load_description
+from analysis.profiles.coarse_grain import CoarseGrainer, read_profiles, write_profiles
 from dem_cases.scene import scene_from_mapping
 from surfaceflow.cli import main
 from surfaceflow.infra.errors import InputError

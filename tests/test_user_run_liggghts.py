@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis.store import ParticleStore
+from analysis.particles.store import ParticleStore
 from surfaceflow.cli import main
 
 pytestmark = pytest.mark.skipif(shutil.which("liggghts") is None,

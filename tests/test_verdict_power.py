@@ -9,10 +9,10 @@ from scipy.stats import chi2
 from test_compare import control
 
 from analysis.criteria import THEORY_Z
-from analysis.joint import chi_square, joint_test, student_variance
+from analysis.judging.joint import chi_square, joint_test, student_variance
+from analysis.judging.resolution import INCONCLUSIVE, judged, resolution, theory_variances
 from analysis.records import Parameter, Prediction
-from analysis.replicas import replica_number
-from analysis.resolution import INCONCLUSIVE, judged, resolution, theory_variances
+from analysis.studies.replicas import replica_number
 from dem_cases import get_scene
 from dem_cases.campaign import replica_campaign
 from surfaceflow.infra.errors import InputError
@@ -132,8 +132,8 @@ def test_verify_replicas_runs_each_seed_in_liggghts_and_counts_the_verdicts(tmp_
 
 
 def test_the_averaging_a_window_needs_follows_its_statistical_share():
+    from analysis.judging.resolution import averaging_for, statistical_share
     from analysis.records import Resolution
-    from analysis.resolution import averaging_for, statistical_share
     res = Resolution(window=0.2, target=0.1, detectable_drift=None, conclusive=False, reason="wide", dominant="DEM noise",
                      budget={"DEM noise": 0.5, "mu_w: statistical": 0.25, "mu_w: normal stress": 0.25})
     assert statistical_share(res) == 0.75

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from synthetic import campaign_directory, profiles_meta
 
-from analysis.coarse_grain import CoarseGrainResults, read_profiles
+from analysis.profiles.coarse_grain import CoarseGrainResults, read_profiles
 from analysis.records import CampaignWallLawRecord, WallLawFit, WallLawRecord
-from analysis.wall_law import chi2_per_point, fit_wall_law, pooled_fit, wall_law_study, write_wall_law
+from analysis.studies.wall_law import chi2_per_point, fit_wall_law, pooled_fit, wall_law_study, write_wall_law
 from dem_cases import builtin_scene_text, scene_from_mapping
 from surfaceflow.full import solve_full, solve_with_wall_law
 from surfaceflow.infra.errors import InvalidParameter
@@ -187,7 +187,7 @@ def test_the_campaign_command_pools_its_cases_and_feeds_the_one_law_to_each_case
 
 
 def test_the_law_band_shifts_along_the_principal_axes_of_xi_0_and_n():
-    from analysis.wall_law import law_shape_axes
+    from analysis.studies.wall_law import law_shape_axes
     s0, sn, rho = 0.7, 0.12, 0.9
     C = np.array([[s0 ** 2, rho * s0 * sn], [rho * s0 * sn, sn ** 2]])
     axes = law_shape_axes(s0, sn, rho)

@@ -2,7 +2,7 @@
 
 :mod:`.study` runs the study (:class:`CostStudy`), :mod:`.errors` holds its error measures and
 acceptance rule, :mod:`.output` writes cost.json, cost.md and cost.png; the time-series statistics
-(blocking) are :mod:`analysis.blocking`'s.
+(blocking) are :mod:`surfaceflow.infra.timeseries`'.
 """
 from .study import CostSettings, CostStudy
 

@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 
-from ..coarse_grain import CoarseGrainResults
-from ..compare import dem_numbers, per_block_numbers
+from ..judging.compare import dem_numbers, per_block_numbers
+from ..profiles.coarse_grain import CoarseGrainResults
 
 HEADLINE = ("holdup", "flow_rate", "surface_velocity")
 PROFILES = (("velocity", "velocity_x"), ("volume_fraction", "volume_fraction"))

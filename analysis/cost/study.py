@@ -4,7 +4,7 @@ Four families of settings, each measured against its own most accurate member:
 
 * ``stiffness`` — Young's modulus E × ``youngs_factors`` at the scene's timestep fraction; reference:
   the stiffest. ``timestep`` — the timestep fraction at the scene's E; reference: the smallest. Each
-  setting is a real LIGGGHTS run (prepare and flow, :func:`analysis.verify.verify` into
+  setting is a real LIGGGHTS run (prepare and flow, :func:`analysis.pipeline.verify.verify` into
   ``DIR/dem/<label>``, so an interrupted study resumes); its cost is the run's wall time.
 * ``averaging`` — the scene as given run ``averaging_run_factor`` (4) times longer, so that many
   windows lie past 5τ, coarse-grained frame by frame; the standard error of an average over a time t is measured directly as the scatter of the means of
@@ -52,13 +52,13 @@ from surfaceflow.infra.records import plain_json
 from surfaceflow.infra.timeseries import averaging_time_errors
 from surfaceflow.parameters import TheoryParameters
 
-from ..coarse_grain import CoarseGrainer, read_profiles
-from ..compare import dem_numbers, per_block_numbers
 from ..criteria import COST_TOLERANCE, SIGMAS
+from ..judging.compare import dem_numbers, per_block_numbers
+from ..judging.theory_numbers import analytical_numbers, full_numbers
+from ..particles.store import ParticleStore
+from ..pipeline.verify import verify
+from ..profiles.coarse_grain import CoarseGrainer, read_profiles
 from ..records import ComparisonReport
-from ..store import ParticleStore
-from ..theory_numbers import analytical_numbers, full_numbers
-from ..verify import verify
 from .errors import HEADLINE, PROFILES, acceptable, number_errors, setting_errors
 from .output import OUTPUTS, write_cost
 

@@ -51,7 +51,7 @@ def add_commands(commands: Parser) -> None:
 
 
 def _cmd_plan(args) -> int:
-    from analysis.campaign import plan_rows
+    from analysis.campaigns.campaign import plan_rows
     from dem_cases.campaign import load_campaign
 
     campaign = load_campaign(args.file)
@@ -70,7 +70,7 @@ def _print_status(result: dict) -> None:
 
 
 def _cmd_run(args) -> int:
-    from analysis.campaign import run_campaign
+    from analysis.campaigns.campaign import run_campaign
     from dem_cases.campaign import campaign_text, load_campaign
 
     campaign = load_campaign(args.file)
@@ -84,7 +84,7 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_slurm(args) -> int:
-    from analysis.campaign import submit, write_slurm
+    from analysis.campaigns.campaign import submit, write_slurm
     from dem_cases.campaign import campaign_text, load_campaign
 
     script = write_slurm(load_campaign(args.file), campaign_text(args.file), args.output, args.np,
@@ -99,8 +99,8 @@ def _cmd_slurm(args) -> int:
 
 
 def _cmd_summary(args) -> int:
-    from analysis.campaign import load_campaign_directory
-    from analysis.summary import summary_rows, write_summary
+    from analysis.campaigns.campaign import load_campaign_directory
+    from analysis.campaigns.summary import summary_rows, write_summary
 
     campaign = load_campaign_directory(args.directory)
     written = write_summary(campaign, Path(args.directory))
@@ -120,8 +120,8 @@ def _cmd_summary(args) -> int:
 
 
 def _cmd_calibrate(args) -> int:
-    from analysis.calibration import calibrate, campaign_cases, check_fit, write_calibration
-    from analysis.campaign import load_campaign_directory
+    from analysis.campaigns.campaign import load_campaign_directory
+    from analysis.studies.calibration import calibrate, campaign_cases, check_fit, write_calibration
     from surfaceflow.infra.errors import check_positive_int
 
     fit = check_fit([name.strip() for name in args.fit.split(",")])
@@ -147,8 +147,8 @@ def _cmd_calibrate(args) -> int:
 
 
 def _cmd_wall_law(args) -> int:
-    from analysis.campaign import load_campaign_directory
-    from analysis.wall_law import campaign_wall_law, write_campaign_wall_law
+    from analysis.campaigns.campaign import load_campaign_directory
+    from analysis.studies.wall_law import campaign_wall_law, write_campaign_wall_law
 
     record = campaign_wall_law(load_campaign_directory(args.directory), Path(args.directory))
     output = args.output or args.directory
@@ -165,7 +165,7 @@ def _cmd_wall_law(args) -> int:
 
 
 def _cmd_status(args) -> int:
-    from analysis.campaign import load_campaign_directory, status
+    from analysis.campaigns.campaign import load_campaign_directory, status
 
     _print_status(status(load_campaign_directory(args.directory), Path(args.directory)))
     return 0

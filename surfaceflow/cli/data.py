@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from analysis.kernels import DEFAULT_KERNEL
+from analysis.profiles.kernels import DEFAULT_KERNEL
 
 from .parser import Parser
 
@@ -40,8 +40,8 @@ def add_commands(commands: Parser) -> None:
 
 
 def _cmd_ingest_user_run(args) -> int:
-    """``ingest DESCRIPTION.toml`` or ``ingest DUMP_DIR --description FILE`` (:mod:`analysis.user_run`)."""
-    from analysis.user_run import ingest_user_run
+    """``ingest DESCRIPTION.toml`` or ``ingest DUMP_DIR --description FILE`` (:mod:`analysis.particles.user_run`)."""
+    from analysis.particles.user_run import ingest_user_run
 
     description, dumps = (args.description, args.run_dir) if args.description else (args.run_dir, None)
     report = ingest_user_run(description, args.output, dumps=dumps)
@@ -55,7 +55,7 @@ def _cmd_ingest_user_run(args) -> int:
 
 
 def _cmd_ingest(args) -> int:
-    from analysis.store import ingest_run
+    from analysis.particles.store import ingest_run
 
     if args.description is not None or Path(args.run_dir).suffix == ".toml":  # a user run
         return _cmd_ingest_user_run(args)
@@ -68,8 +68,8 @@ def _cmd_ingest(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    from analysis.export import export
-    from analysis.store import ParticleStore
+    from analysis.particles.export import export
+    from analysis.particles.store import ParticleStore
 
     with ParticleStore(args.store) as store:
         name = export(store, args.output, args.format, args.frames)
@@ -78,8 +78,8 @@ def _cmd_export(args) -> int:
 
 
 def _cmd_coarse_grain(args) -> int:
-    from analysis.coarse_grain import CoarseGrainer, write_profiles
-    from analysis.store import ParticleStore
+    from analysis.particles.store import ParticleStore
+    from analysis.profiles.coarse_grain import CoarseGrainer, write_profiles
 
     with ParticleStore(args.store) as store:
         results = CoarseGrainer(store, args.kernel, args.width, args.t_start).run().results

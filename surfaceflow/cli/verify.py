@@ -2,7 +2,7 @@
 file each) and ``verify`` (the whole pipeline of a scene, or of its replicas)."""
 from __future__ import annotations
 
-from analysis.kernels import DEFAULT_KERNEL
+from analysis.profiles.kernels import DEFAULT_KERNEL
 from surfaceflow.infra.errors import InputError
 
 from .parser import Parser
@@ -84,10 +84,10 @@ def _print_study(args, record, written: list[str], lines: list[str]) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from analysis.coarse_grain import read_profiles
-    from analysis.compare import check_inputs, compare
-    from analysis.report import write_report
-    from analysis.verify import collision_record, summary_lines
+    from analysis.judging.compare import check_inputs, compare
+    from analysis.pipeline.report import write_report
+    from analysis.pipeline.verify import collision_record, summary_lines
+    from analysis.profiles.coarse_grain import read_profiles
 
     check_inputs(**_given_theory(args))
     report = compare(read_profiles(args.profiles), **_given_theory(args),
@@ -102,10 +102,10 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_closures(args) -> int:
-    from analysis.closures import closures, markdown_lines, write_closures
-    from analysis.coarse_grain import read_profiles
-    from analysis.compare import check_inputs
-    from analysis.verify import collision_record
+    from analysis.judging.compare import check_inputs
+    from analysis.pipeline.verify import collision_record
+    from analysis.profiles.coarse_grain import read_profiles
+    from analysis.studies.closures import closures, markdown_lines, write_closures
 
     check_inputs(e=args.e, c=args.c, e_mapping=args.e_mapping)
     record = closures(read_profiles(args.profiles), args.e, args.c, args.e_mapping,
@@ -114,10 +114,10 @@ def _cmd_closures(args) -> int:
 
 
 def _cmd_wall_law(args) -> int:
-    from analysis.coarse_grain import read_profiles
-    from analysis.compare import check_inputs
-    from analysis.verify import collision_record
-    from analysis.wall_law import markdown_lines, wall_law_study, write_wall_law
+    from analysis.judging.compare import check_inputs
+    from analysis.pipeline.verify import collision_record
+    from analysis.profiles.coarse_grain import read_profiles
+    from analysis.studies.wall_law import markdown_lines, wall_law_study, write_wall_law
 
     check_inputs(e=args.e, e_mapping=args.e_mapping)
     record = wall_law_study(read_profiles(args.profiles), args.e, args.e_mapping,
@@ -126,7 +126,7 @@ def _cmd_wall_law(args) -> int:
 
 
 def _cmd_verify(args) -> int:
-    from analysis.verify import summary_lines, verify
+    from analysis.pipeline.verify import summary_lines, verify
     from dem_cases import get_scene
 
     scene = get_scene("smoke" if args.quick else args.scene)
@@ -144,8 +144,8 @@ def _cmd_verify(args) -> int:
 def _verify_replicas(args, scene) -> int:
     """``verify --replicas N``: the replicas are verified as the scene is, so no setting of the theory or
     the coarse-graining may be given; exit status 1 unless every replica is done."""
-    from analysis.compare import DEFAULT_MAPPING
-    from analysis.replicas import summary_lines, verify_replicas
+    from analysis.judging.compare import DEFAULT_MAPPING
+    from analysis.studies.replicas import summary_lines, verify_replicas
     from dem_cases.campaign import replica_campaign
 
     given = [f"--{k.replace('_', '-')}" for k, v in _given_theory(args).items() if v is not None and k != "e_mapping"]

@@ -2,7 +2,7 @@
 they say together.
 
 The replicas are the campaign :func:`dem_cases.campaign.replica_campaign` (the scene with N consecutive
-seeds, the first its own), run by the campaign runner (:func:`analysis.campaign.run_campaign`: resumable,
+seeds, the first its own), run by the campaign runner (:func:`analysis.campaigns.campaign.run_campaign`: resumable,
 one verify per case) into ``DIR/<seed-k>-<hash>/``. The combined record ``DIR/replicas.json`` (and
 ``replicas.md``) holds, over the replicas done:
 
@@ -27,12 +27,12 @@ from dem_cases.scene import Scene
 from liggghts_inputs.collisions import COLLISIONS_FILE, CollisionRecord
 from surfaceflow.infra.files import write_text_atomic
 
-from .campaign import case_state, run_campaign
+from ..campaigns.campaign import case_state, run_campaign
+from ..judging.compare import compare
+from ..profiles.coarse_grain import read_profiles
+from ..records import ComparisonReport, ReplicaNumber, ReplicaSummary
 from .closures import closure_tests
-from .coarse_grain import read_profiles
-from .compare import compare
 from .compensation import COMPENSATION_FILE, compensation_study
-from .records import ComparisonReport, ReplicaNumber, ReplicaSummary
 
 REPLICAS_FILE = "replicas.json"
 NUMBERS = ("holdup", "flow_rate", "surface_velocity", "depth_nu=0.5", "depth_nu=0.1", "depth_paper")

@@ -1,10 +1,10 @@
 """DEM profiles against the Berzi–Jenkins theory, and the check of its sidewall assumption.
 
 Everything is dimensionless (d, ρ_p, g). The DEM's numbers and their conventions (bed, surface,
-depths, holdup, q) are :mod:`analysis.observables`'; each has a standard error from its own time
+depths, holdup, q) are :mod:`analysis.profiles.observables`'; each has a standard error from its own time
 series, read on the blocking plateau (:func:`series_errors`), and an interval from Student's t.
 
-The theory is the full boundary-value solution (:mod:`analysis.prediction`; the analytical one beside
+The theory is the full boundary-value solution (:mod:`analysis.judging.prediction`; the analytical one beside
 it, and in its place, marked, where the full one fails), evaluated twice: with the measured inputs
 (μ_w = ∫τ_w/∫σ_yy where the walls slide, above the level where s/p reaches k; α at the bed; e mapped
 from the particles' collisions) — the test of the theory's closures — and with the scene's particle–wall friction as μ_w — the test of its
@@ -35,8 +35,7 @@ from surfaceflow.infra.timeseries import BlockedError, blocked_stderr, with_extr
 from surfaceflow.parameters import TheoryParameters, check_input
 from surfaceflow.restitution import MAPPINGS, effective_restitution
 
-from .coarse_grain import CoarseGrainResults
-from .criteria import (
+from ..criteria import (
     BED_FRACTIONS,
     CONFIDENCE,
     CREEP_FRACTION,
@@ -48,12 +47,10 @@ from .criteria import (
     SURFACE_NU,
     THEORY_Z,
 )
-from .joint import JointSetting, joint_members, joint_report
-from .kernels import Kernel
-from .ladder import ladder
-from .observables import _integral_above, creep_beds, depth_name, measure
-from .prediction import PROFILE_FIELDS, predict, solution_numbers_and_profiles, theory_parameters, with_band_term
-from .records import (
+from ..profiles.coarse_grain import CoarseGrainResults
+from ..profiles.kernels import Kernel
+from ..profiles.observables import creep_beds, depth_name, integral_above, measure
+from ..records import (
     Comparison,
     ComparisonReport,
     Measurement,
@@ -65,6 +62,9 @@ from .records import (
     SlipRatio,
     WallCheck,
 )
+from .joint import JointSetting, joint_members, joint_report
+from .ladder import ladder
+from .prediction import PROFILE_FIELDS, predict, solution_numbers_and_profiles, theory_parameters, with_band_term
 from .resolution import (
     INCONCLUSIVE,
     judged,
@@ -170,7 +170,7 @@ def mapped_restitution(scene, mapping: str, collisions: CollisionRecord | None) 
 def particle_restitution(meta, mapping: str, collisions: CollisionRecord | None) -> Parameter:
     """:func:`mapped_restitution` of the scene of profiles ``meta`` (:class:`ProfilesMeta`), unless the run is one
     the suite did not write whose description gave no restitution or friction (``plan["unknown"]``,
-    :mod:`analysis.user_run`): then no value, and the reason."""
+    :mod:`analysis.particles.user_run`): then no value, and the reason."""
     unknown = [k for k in ("material.restitution", "material.friction") if k in meta.run.plan.get("unknown", ())]
     if unknown:
         return Parameter(None, f"not mapped: the description of this run gives no {' and '.join(unknown)}; give e")
@@ -189,7 +189,7 @@ def _alpha(dem: dict, errors: dict) -> Parameter:
 
 
 def sliding_numbers(results: CoarseGrainResults, dem: dict, tan_theta: float, W: float, k: float) -> tuple[dict, dict]:
-    """(values, errors) of the sliding layer's base y_k and wall friction (:func:`analysis.observables.measure`
+    """(values, errors) of the sliding layer's base y_k and wall friction (:func:`analysis.profiles.observables.measure`
     with the theory's ``k``): from the time-averaged profiles, each with the standard error of its ``B``
     block values, std/√B on B − 1 degrees of freedom (they need k, which the time series are not made
     with)."""
@@ -251,7 +251,7 @@ def bed_definition_term(results: CoarseGrainResults, dem: dict, inputs: dict[str
     """``theory`` with the bed-definition term in its band: where the flow ends is a definition (the DEM's
     velocity creeps on below any bed), and the bed moves α = s/p there and the DEM's holdup and depths
     with it (μ_w is measured above the sliding layer's base, which no bed moves). The theory is solved at
-    the α of the shallowest and the deepest creep bed (:func:`analysis.observables.creep_beds` and y_0) and the DEM
+    the α of the shallowest and the deepest creep bed (:func:`analysis.profiles.observables.creep_beds` and y_0) and the DEM
     measured from each; the term is half the change of theory − DEM between them (on the profiles, half
     the change of the theory's profile placed on the DEM's grid). A given α stays fixed; with α not
     measured, or a side that fails, ``theory`` is returned unchanged."""
@@ -324,7 +324,7 @@ def integrated_verdict(dem, error: BlockedError | None, theory, band: float = 0.
 def number_resolution(name: str, bound, error: BlockedError | None, theory_value, target: float,
                       steady: SteadyState | None, theory: Prediction | None = None) -> Resolution:
     """The resolution of the verdict on the integrated number ``name`` against ``theory_value``
-    (:mod:`analysis.resolution`): the DEM's part t σ from ``error``, the drift the window's steady-state test
+    (:mod:`analysis.judging.resolution`): the DEM's part t σ from ``error``, the drift the window's steady-state test
     could miss, and, with a ``theory`` (a :class:`Prediction`), its band's terms and failed terms."""
     statistical = student_factor(error.dof) * error.stderr if error is not None else 0.0
     variances = (theory_variances(theory, {term: shifts.get(name) for term, shifts in theory.band_terms.items()})
@@ -433,8 +433,8 @@ def _profiles(results: CoarseGrainResults, dem: dict, theory: Prediction, tan_th
     p, nu = f["stress_yy"], f["volume_fraction"]
     with np.errstate(divide="ignore", invalid="ignore"):
         eq4 = tan_theta - mu_w * p / (nu * W * cos)
-        integral_above = np.array([_integral_above(y, p, yy) for yy in y])
-        integral = tan_theta - 2.0 * mu_w * integral_above / (W * p)
+        p_above = np.array([integral_above(y, p, yy) for yy in y])
+        integral = tan_theta - 2.0 * mu_w * p_above / (W * p)
     out.append(judge("stress_ratio_vs_eq4", f["stress_ratio"], err["stress_ratio"], eq4))
     out.append(judge("stress_ratio_vs_integral_form", f["stress_ratio"], err["stress_ratio"], integral))
     return out
@@ -518,7 +518,7 @@ def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None, 
     """The comparison of coarse-grained DEM profiles with the theory (``e``, ``alpha``, ``c``, ``mu_w``
     replace the mapped or measured inputs; ``e_mapping`` names the mapping of the particles'
     restitution and friction to the theory's e, with β₀ from ``collisions`` for "seed"). The ladder of
-    wrong theories (:mod:`analysis.ladder`, twelve more solves) is tried unless ``wrong_theories`` is False
+    wrong theories (:mod:`analysis.judging.ladder`, twelve more solves) is tried unless ``wrong_theories`` is False
     (a study that reads only the verdicts, such as a calibration's cases)."""
     scene = results.meta.scene
     tan_theta, W = scene.tan_theta, scene["sidewalls.gap"]

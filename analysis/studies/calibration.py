@@ -9,7 +9,7 @@ Fitted and measured: the names in ``fit`` (default e and c: the material's resti
 correlation length's coefficient, which no case measures directly) are one value for the whole campaign;
 every other input keeps each case's own measured value. A fitted input's measured values are not used.
 
-The fit: generalised least squares of the full solution (:func:`analysis.prediction._numbers`,
+The fit: generalised least squares of the full solution (:func:`analysis.judging.prediction.theory_numbers_at`,
 warm-started from the case's last accepted solution; a case it cannot solve at the start is excluded),
 
     χ²(θ) = Σ_cases (DEM − f(θ))ᵀ C⁻¹ (DEM − f(θ)),   C = D R D + G Gᵀ,   D = diag(σ_DEM),
@@ -55,12 +55,12 @@ from surfaceflow.infra.plotting import new_figure, save_figure
 from surfaceflow.infra.timeseries import blocked_correlation
 from surfaceflow.parameters import TheoryParameters
 
-from .campaign import case_state, machine_cores
-from .coarse_grain import read_profiles
-from .compare import student_factor
-from .criteria import CONFIDENCE
-from .prediction import _numbers
-from .records import (
+from ..campaigns.campaign import case_state, machine_cores
+from ..criteria import CONFIDENCE
+from ..judging.compare import student_factor
+from ..judging.prediction import theory_numbers_at
+from ..profiles.coarse_grain import read_profiles
+from ..records import (
     CalibratedCase,
     CalibratedNumber,
     CalibrationRecord,
@@ -170,7 +170,7 @@ def theory_cases(grid, inputs_of, truth: dict, relative_error: float = 0.01, fac
     for W, tan_theta in grid:
         inputs = inputs_of(W, tan_theta)
         values = {**{k: p.value for k, p in inputs.items()}, **truth}
-        numbers, solution, _, message, *_ = _numbers(TheoryParameters(W=W, **values), tan_theta, True)
+        numbers, solution, _, message, *_ = theory_numbers_at(TheoryParameters(W=W, **values), tan_theta, True)
         if solution != "full":
             raise InputError(f"W={W:g}, tan_theta={tan_theta:g}: no full solution at {truth} ({message})",
                              field="truth")
@@ -196,7 +196,7 @@ def _solve_points(task):
     out, solutions, first = [], [], None
     for i, values in enumerate(points):
         try:
-            numbers, solution, _, _, _, fs = _numbers(TheoryParameters(W=W, **values), tan_theta, True, guess)
+            numbers, solution, _, _, _, fs = theory_numbers_at(TheoryParameters(W=W, **values), tan_theta, True, guess)
         except InvalidParameter:
             out.append(None)
             solutions.append("none")

@@ -7,7 +7,7 @@ each off, in opposite directions: Table I height by height). Two variants test i
   friction on p as a function of the pressure, μ(p) = τ_w/σ_yy against σ_yy at the flowing-layer heights
   above the bed (held at its end values beyond them), :func:`surfaceflow.full.solve_with_wall_stress`;
 * **c from the dissipation**: c fitted by the closures to the DEM's own dissipation (the ``dissipation``
-  relation's fit of :mod:`analysis.closures`).
+  relation's fit of :mod:`analysis.studies.closures`).
 
 Each is solved at the measured inputs and judged with the right theory's window (the report's bounds): if q
 leaves it, the constant-μ_w agreement rested on a compensation. :class:`CompensationRecord` holds the answer.
@@ -21,11 +21,11 @@ import numpy as np
 from surfaceflow.full import solve_with_wall_stress
 from surfaceflow.infra.errors import InvalidParameter
 
-from .coarse_grain import CoarseGrainResults
-from .prediction import full_solution, solution_numbers_and_profiles, theory_parameters
-from .records import ClosuresRecord, ComparisonReport, CompensationRecord, CompensationVariant
-from .resolution import in_window
-from .theory_numbers import full_numbers
+from ..judging.prediction import full_solution, solution_numbers_and_profiles, theory_parameters
+from ..judging.resolution import in_window
+from ..judging.theory_numbers import full_numbers
+from ..profiles.coarse_grain import CoarseGrainResults
+from ..records import ClosuresRecord, ComparisonReport, CompensationRecord, CompensationVariant
 
 NUMBERS = ("holdup", "flow_rate", "surface_velocity")
 COMPENSATION_FILE = "compensation.json"

@@ -15,12 +15,12 @@ Layout (SI units, ``unit`` attributes on every value and time dataset)::
         offset[k]:offset[k+1] of position_i, position_j (M, 3) m, id_i, id_j (M,), periodic (M,)
         (1 where the pair crosses a periodic boundary), force (M, 3) N (the force on i from j),
         contact_point (M, 3) m; periodic and contact_point are absent where a user run's contact dump
-        had neither (analysis.user_run).
+        had neither (analysis.particles.user_run).
     /observables/wall_force/{step,time,value}   value (rows, 2, 3) N: the total force of the
         z = 0 and z = W walls on the particles, one row per thermo interval.
     /parameters/surfaceflow   attributes: layout_version, scene_toml, scene_hash, run_json,
         liggghts_version, diameter, density, gravity (SI), timestep; for a run the suite did not write
-        (:mod:`analysis.user_run`) also user_run, the description it was ingested with (JSON), and a
+        (:mod:`analysis.particles.user_run`) also user_run, the description it was ingested with (JSON), and a
         scene synthesised from it.
 
 Of the particle elements, position, velocity, radius, id and species are always there; a user run

@@ -31,7 +31,7 @@ Statistics: the ratio DEM / Table I at a point and its standard error by the del
 over the profiles' blocks (the derivative u' taken on each replicate); Table I's band from e's uncertainty
 (a central difference). A point agrees when |ratio − 1| ≤ t σ + z σ_band (t the Student factor at
 ``CONFIDENCE`` for blocks − 1 degrees of freedom, z = ``THEORY_Z``); a relation agrees when at least
-``PROFILE_FRACTION`` of its points do — the profile rule of :mod:`analysis.compare`. Coefficients and fits
+``PROFILE_FRACTION`` of its points do — the profile rule of :mod:`analysis.judging.compare`. Coefficients and fits
 are weighted means (weights 1/σ²) whose standard error is inflated by the Birge ratio √(χ²/dof) when it
 exceeds 1 (the scatter about the mean is then larger than the points' errors).
 """
@@ -58,11 +58,11 @@ from surfaceflow.infra.errors import InputError
 from surfaceflow.infra.plotting import new_figure, save_figure
 from surfaceflow.parameters import TheoryParameters
 
-from .coarse_grain import CoarseGrainResults
-from .compare import DEFAULT_MAPPING, independent_points, particle_restitution, steady_window, student_factor
-from .criteria import PROFILE_FRACTION, THEORY_Z
-from .observables import measure
-from .records import ClosuresRecord, ClosureTest, Parameter
+from ..criteria import PROFILE_FRACTION, THEORY_Z
+from ..judging.compare import DEFAULT_MAPPING, independent_points, particle_restitution, steady_window, student_factor
+from ..profiles.coarse_grain import CoarseGrainResults
+from ..profiles.observables import measure
+from ..records import ClosuresRecord, ClosureTest, Parameter
 
 #: the relations tested, with what is measured and what Table I gives
 RELATIONS = {
@@ -77,7 +77,7 @@ RELATIONS = {
 DENSE_ONLY = ("shear_rate", "dissipation")
 CLOSURES_FILE = "closures.json"
 FIELDS = ("volume_fraction", "velocity_x", "granular_temperature", "pressure", "shear_stress")
-#: the profile of the relation that only profiles with contacts hold (:mod:`analysis.coarse_grain`)
+#: the profile of the relation that only profiles with contacts hold (:mod:`analysis.profiles.coarse_grain`)
 FLUX_FIELD = "energy_flux"
 
 

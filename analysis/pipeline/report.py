@@ -8,11 +8,11 @@ import numpy as np
 from surfaceflow.infra.files import write_text_atomic
 from surfaceflow.infra.plotting import new_figure, save_figure
 
-from .closures import markdown_lines as closure_lines
-from .compensation import markdown_lines as compensation_lines
-from .records import ClosuresRecord, ComparisonReport, CompensationRecord, WallLawRecord
-from .resolution import averaging_for
-from .wall_law import markdown_lines as wall_law_lines
+from ..judging.resolution import averaging_for
+from ..records import ClosuresRecord, ComparisonReport, CompensationRecord, WallLawRecord
+from ..studies.closures import markdown_lines as closure_lines
+from ..studies.compensation import markdown_lines as compensation_lines
+from ..studies.wall_law import markdown_lines as wall_law_lines
 
 
 def _fmt(x, digits=4):
@@ -67,7 +67,7 @@ def _resolution_words(res) -> str:
 
 
 def _cost_words(res, averaged, target) -> str:
-    """The averaging a verdict's window at ``target`` would need (:func:`analysis.resolution.averaging_for`)."""
+    """The averaging a verdict's window at ``target`` would need (:func:`analysis.judging.resolution.averaging_for`)."""
     if res is None or res.window is None or averaged is None or target is None:
         return "—"
     if res.window <= target:

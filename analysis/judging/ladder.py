@@ -4,7 +4,7 @@ Each rung changes the right theory (the measured inputs) in one way — e ± 0.0
 μ_w ± 5 % and ± 10 %, no correlation length (L = 1), and the μ(I) comparator (Jop et al. 2005 with the
 glass-bead constants and the measured μ_w) — and is judged with the right theory's windows: its headline
 numbers against the DEM with the right theory's bounds, and the joint test's χ² with the right theory's
-covariance (:mod:`analysis.joint`). A rung is caught marginally when a headline number the right theory
+covariance (:mod:`analysis.judging.joint`). A rung is caught marginally when a headline number the right theory
 passes fails for it, and jointly when its χ² exceeds the right theory's by more than the 1-dof critical
 value at ``CONFIDENCE`` (a likelihood-ratio test of one changed parameter), the difference divided by the
 right theory's χ² per degree of freedom where that exceeds 1 (the Birge ratio of a misspecified model), so the
@@ -21,10 +21,10 @@ from scipy.stats import chi2
 from surfaceflow.infra.errors import InvalidParameter
 from surfaceflow.mu_i import MuIRheology
 
-from .criteria import CONFIDENCE
+from ..criteria import CONFIDENCE
+from ..records import Comparison, Ladder, Prediction, Rung
 from .joint import joint_verdict
 from .prediction import full_solution, solution_numbers_and_profiles, theory_parameters
-from .records import Comparison, Ladder, Prediction, Rung
 from .resolution import in_window
 
 HEADLINE = ("holdup", "flow_rate", "surface_velocity")
@@ -76,7 +76,7 @@ VERDICT = {True: "agree", False: "disagree", None: "not comparable"}
 
 def ladder(theory: Prediction, comparisons: list[Comparison], joint, tan_theta: float, W: float) -> Ladder | None:
     """The ladder of wrong theories around ``theory`` (the right one, with its band terms), judged with its
-    windows (the ``comparisons``' bounds) and its joint test (``joint``, :class:`analysis.joint.JointSetting`,
+    windows (the ``comparisons``' bounds) and its joint test (``joint``, :class:`analysis.judging.joint.JointSetting`,
     or None)."""
     if theory.solution == "none":
         return None

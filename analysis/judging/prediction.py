@@ -14,7 +14,7 @@ prediction is solved again at x ± σ for each such input, and the band of a num
 no full solution but no flow), the one-sided difference f(x_i ± σ_i) − f(x_i) stands in for it.
 The full solution's own discretisation error is a term of the band too: the numbers solved again at a
 tenth of the collocation tolerance, their change. Each term's signed shift δ_i = σ_i ∂f/∂x_i is kept
-(``Prediction.band_terms``) so that the theory's covariance Σ_i δ_i δ_iᵀ can be formed (:mod:`analysis.joint`).
+(``Prediction.band_terms``) so that the theory's covariance Σ_i δ_i δ_iᵀ can be formed (:mod:`analysis.judging.joint`).
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ from surfaceflow.full import solve_full, sweep_full
 from surfaceflow.infra.errors import InvalidParameter
 from surfaceflow.parameters import TheoryParameters
 
-from .records import Parameter, Prediction
+from ..records import Parameter, Prediction
 from .theory_numbers import analytical_numbers, full_numbers
 
 #: the inputs a band is propagated from, in TheoryParameters' names
@@ -57,11 +57,13 @@ def _full(params: TheoryParameters, tan_theta: float, guess=None, options=None, 
     return None, f"the full solution did not converge (status {swept.status}: {swept.message})"
 
 
-def _numbers(params: TheoryParameters, tan_theta: float, full: bool, guess=None, options=None,
-             continuation: bool = True):
-    """(numbers, solution name, profiles, message, analytical numbers, full solution or None) at one
-    parameter set (raises InvalidParameter where the theory does not apply); the analytical solution
-    stands in where the full one fails."""
+def theory_numbers_at(params: TheoryParameters, tan_theta: float, full: bool, guess=None, options=None,
+                      continuation: bool = True):
+    """The theory's headline numbers at one parameter set and tan θ, without a band: (numbers, solution
+    name, profiles from the bed up, message, analytical numbers, full solution or None). With ``full`` the
+    full boundary-value solution (``guess`` and ``options`` to it, by continuation in tan θ where the direct
+    solve fails); the analytical solution stands in where the full one fails, and below the stopping angle
+    (Eq. 24) every number is 0. Raises InvalidParameter where the theory does not apply."""
     sol = solve_analytical(params, [tan_theta])
     analytical = analytical_numbers(sol)
     if sol.regime[0] == NO_FLOW:
@@ -100,7 +102,7 @@ def solution_numbers_and_profiles(params: TheoryParameters, tan_theta: float, op
     solution (``options`` to :func:`surfaceflow.full.solve_full`), the analytical one standing in where it
     fails (raises InvalidParameter where the theory does not apply). With ``guess`` (a neighbouring
     FullSolution) only the direct solve from it is tried, no continuation: a bounded cost per solve."""
-    numbers, solution, profiles, message, _, _ = _numbers(params, tan_theta, True, guess=guess, options=options,
+    numbers, solution, profiles, message, _, _ = theory_numbers_at(params, tan_theta, True, guess=guess, options=options,
                                                           continuation=guess is None)
     return numbers, solution, profiles, message
 
@@ -124,7 +126,7 @@ def predict(inputs: dict[str, Parameter], tan_theta: float, W: float, full: bool
     """The prediction and its band for ``inputs`` (e, alpha, c, mu_w as :class:`Parameter`)."""
     try:
         params = theory_parameters(inputs, W)
-        numbers, solution, profiles, message, analytical, central = _numbers(params, tan_theta, full)
+        numbers, solution, profiles, message, analytical, central = theory_numbers_at(params, tan_theta, full)
         sol = solve_analytical(params, [tan_theta])
     except InvalidParameter as exc:
         return Prediction(inputs=inputs, solution="none", numbers={}, band={}, analytical={},
@@ -194,7 +196,7 @@ def _band(params: TheoryParameters, inputs: dict[str, Parameter], tan_theta: flo
         for sign in (1.0, -1.0):
             try:
                 shifted = replace(params, **{name: getattr(params, name) + sign * sigma})
-                numbers, solution, profiles, *_ = _numbers(shifted, tan_theta, full, guess)
+                numbers, solution, profiles, *_ = theory_numbers_at(shifted, tan_theta, full, guess)
             except InvalidParameter:
                 numbers, solution = None, None
             ok = numbers is not None and solution == ("full" if full else "analytical")

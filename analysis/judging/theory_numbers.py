@@ -1,5 +1,5 @@
 """A theory solution as the numbers a DEM case is compared on: holdup, flow_rate, surface_velocity
-(u where ν = ``SURFACE_NU``) and the depths, under the names of :mod:`analysis.observables`."""
+(u where ν = ``SURFACE_NU``) and the depths, under the names of :mod:`analysis.profiles.observables`."""
 from __future__ import annotations
 
 import numpy as np
@@ -7,7 +7,7 @@ import numpy as np
 from surfaceflow import DEPTH_LEVELS, depth_key
 from surfaceflow.analytical import AnalyticalSolution
 
-from .criteria import SURFACE_NU
+from ..criteria import SURFACE_NU
 
 
 def analytical_numbers(sol: AnalyticalSolution, i: int = 0) -> dict:

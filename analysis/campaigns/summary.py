@@ -23,8 +23,8 @@ from surfaceflow.infra.files import atomic_path
 from surfaceflow.infra.plotting import new_figure, save_figure
 from surfaceflow.parameters import TheoryParameters
 
+from ..records import ComparisonReport, Measurement
 from .campaign import case_state
-from .records import ComparisonReport, Measurement
 
 MEASURED = ("holdup", "flow_rate", "surface_velocity", "depth_nu=0.5", "depth_nu=0.1", "depth_paper",
             "effective_wall_friction", "alpha")

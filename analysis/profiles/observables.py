@@ -24,7 +24,7 @@ import numpy as np
 
 from surfaceflow import DEPTH_LEVELS, depth_key
 
-from .criteria import BED_FRACTIONS, CREEP_FRACTION, SHEAR_BED_FRACTION, SURFACE_NU
+from ..criteria import BED_FRACTIONS, CREEP_FRACTION, SHEAR_BED_FRACTION, SURFACE_NU
 
 
 def depth_name(level) -> str:
@@ -80,7 +80,10 @@ def shear_rate_bed(y, u, y_s, fraction=SHEAR_BED_FRACTION):
     return float(y[k] + (y[k + 1] - y[k]) * (level - r0) / (r1 - r0))
 
 
-def _integral_above(y, f, y0):
+def integral_above(y, f, y0) -> float:
+    """∫ f dy from ``y0`` to the top of the profile (the trapezoid rule on 4000 intervals of the profile
+    interpolated linearly, NaN read as 0): the holdup from ν, the weight of the layer above ``y0`` from P_yy,
+    the wall forces from the wall stresses."""
     fine = np.linspace(y0, y[-1], 4001)
     return float(np.trapezoid(np.nan_to_num(np.interp(fine, y, f)), fine))
 
@@ -125,11 +128,11 @@ def measure(y, fields, tan_theta, W, bed: float | None = None, dense_top: float 
         return out
     ratio = np.nan_to_num(fields["stress_ratio"])
     out["alpha"] = float(np.interp(y0, y, ratio))
-    # α at the other bed definitions (the bed-definition term of the band is analysis.compare's)
+    # α at the other bed definitions (the bed-definition term of the band is analysis.judging.compare's)
     beds = creep_beds(y, fields)
     for key, other in beds.items():
         out[f"alpha_{key}"] = None if other is None else float(np.interp(other, y, ratio))
-    out["holdup"] = _integral_above(y, nu, y0)
+    out["holdup"] = integral_above(y, nu, y0)
     for level in DEPTH_LEVELS:
         top = _crossing_from_top(y, nu, level)
         out[depth_name(level)] = None if top is None else top - y0
@@ -138,9 +141,9 @@ def measure(y, fields, tan_theta, W, bed: float | None = None, dense_top: float 
     s0 = float(np.interp(y0, y, fields["shear_stress"]))
     weight = sin * out["holdup"]
     if "wall_shear_stress" in fields:
-        wall = _integral_above(y, fields["wall_shear_stress"], y0)
-        normal = _integral_above(y, fields["wall_normal_stress"], y0)
-        p_integral = _integral_above(y, fields["stress_yy"], y0)
+        wall = integral_above(y, fields["wall_shear_stress"], y0)
+        normal = integral_above(y, fields["wall_normal_stress"], y0)
+        p_integral = integral_above(y, fields["stress_yy"], y0)
         out["effective_wall_friction"] = wall / normal if normal > 0 else None
         # the theory's wall term is mu_w p with p = sigma_yy: the friction it needs is tau_w over sigma_yy
         out["wall_friction_on_p"] = wall / p_integral if p_integral > 0 else None
@@ -148,17 +151,17 @@ def measure(y, fields, tan_theta, W, bed: float | None = None, dense_top: float 
         if dense_top is not None:
             y_k = sliding_layer_base(y, ratio, y0, y_s, dense_top)
             out["sliding_base"] = y_k
-            top_p = _integral_above(y, fields["stress_yy"], y_k) if y_k is not None else 0.0
-            top_w = _integral_above(y, fields["wall_normal_stress"], y_k) if y_k is not None else 0.0
-            top_tau = _integral_above(y, fields["wall_shear_stress"], y_k) if y_k is not None else 0.0
+            top_p = integral_above(y, fields["stress_yy"], y_k) if y_k is not None else 0.0
+            top_w = integral_above(y, fields["wall_normal_stress"], y_k) if y_k is not None else 0.0
+            top_tau = integral_above(y, fields["wall_shear_stress"], y_k) if y_k is not None else 0.0
             out["wall_friction_sliding"] = top_tau / top_p if top_p > 0 else None
             out["coulomb_friction_sliding"] = top_tau / top_w if top_w > 0 else None
         # the share of the weight above the bed the walls carry (their y-force; cos θ ∫ν dy is the weight)
         cos = 1.0 / math.sqrt(1 + tan_theta ** 2)
-        out["wall_weight_share"] = (2.0 / W) * _integral_above(y, fields["wall_shear_stress_y"], y0) / (
+        out["wall_weight_share"] = (2.0 / W) * integral_above(y, fields["wall_shear_stress_y"], y0) / (
             cos * out["holdup"]) if out["holdup"] > 0 else None
         # z-momentum across the channel: the zz stress with the wall contacts against the wall normal stress
-        zz = _integral_above(y, fields["stress_zz_with_walls"], y0)
+        zz = integral_above(y, fields["stress_zz_with_walls"], y0)
         out["z_balance_residual"] = zz / normal - 1.0 if normal > 0 else None
         # depth-averaged x-momentum (Eq. 1 from y_0 up): s(y_0) = sin θ ∫ν dy − (2/W) ∫ τ_w dy
         out["momentum_residual"] = (s0 - weight + 2.0 * wall / W) / weight if weight > 0 else None

@@ -4,7 +4,7 @@ All fields are dimensionless in the theory's units (d, ρ_p, g); the SI scale of
 attribute. With the particle density ρ_p = 1, a particle's mass is its volume V_i.
 
 Definitions (A = L·W is the area of the x–z cross-section, w_ik the kernel weights of
-:mod:`analysis.kernels`, φ_ik their point form, ℓ_ck the line weight of contact c at point k):
+:mod:`analysis.profiles.kernels`, φ_ik their point form, ℓ_ck the line weight of contact c at point k):
 
 * volume fraction ν_k = Σ_i w_ik / A (also the mass density);
 * velocity u_k = Σ_i w_ik v_i / Σ_i w_ik (mass-weighted);
@@ -46,11 +46,11 @@ from surfaceflow.infra.errors import InputError, check_positive_int, check_real
 from surfaceflow.infra.files import atomic_path
 from surfaceflow.infra.timeseries import integrated_autocorrelation_time
 
+from ..particles.store import ParticleStore
+from ..records import ProfilesMeta
 from . import binning
 from .kernels import DEFAULT_KERNEL, DEFAULT_WIDTH, Kernel, accumulate, interpolate
 from .observables import measure
-from .records import ProfilesMeta
-from .store import ParticleStore
 
 #: Per-frame sums accumulated on the grid (the primitives every field is derived from).
 PASS1 = ("mass", "momentum_x", "momentum_y", "momentum_z")
@@ -206,7 +206,7 @@ MIN_SERIES_POINTS = 20
 
 def observable_series(y, sums: dict, kinetic_energy, time, area: float, length: float, tan_theta: float,
                       W: float) -> tuple[dict, int]:
-    """The DEM numbers of :func:`analysis.observables.measure` as time series, ({name: (G,)}, m).
+    """The DEM numbers of :func:`analysis.profiles.observables.measure` as time series, ({name: (G,)}, m).
 
     Each point is the number of the profiles of m consecutive snapshots (their primitive sums averaged,
     as the time average is); m is the smallest power of two for which every number defined for the
@@ -262,7 +262,7 @@ class CoarseGrainer:
     then ``results``).
 
     kernel : 'heaviside' | 'gauss' | 'lucy' (default ``DEFAULT_KERNEL``, lucy); width : the kernel's width in d (see
-    :mod:`analysis.kernels`), default 0.5 (heaviside: bins of 1 d; gauss: σ), 1.0 (lucy: half-support);
+    :mod:`analysis.profiles.kernels`), default 0.5 (heaviside: bins of 1 d; gauss: σ), 1.0 (lucy: half-support);
     t_start : first time averaged, in (d/g)^½ of the flow stage (default: when the run became steady,
     or 0 if it never did); block_snapshots : frames per block (default ⌈2τ/Δt⌉; 1 gives each
     snapshot's own fields in ``results.blocks``, the time series the averaging-time study needs —
@@ -616,7 +616,7 @@ def write_profiles(results: CoarseGrainResults, store: ParticleStore, path) -> N
         for name, values in results.series.items():
             if name != "time":
                 ds = g.create_dataset(f"series/{name}", data=values)
-                ds.attrs.update({"units": "1", "long_name": f"{name} (analysis.observables) of "
+                ds.attrs.update({"units": "1", "long_name": f"{name} (analysis.profiles.observables) of "
                                                             f"{results.meta.series_snapshots} snapshot(s)"})
                 ds.dims[0].attach_scale(t)
 

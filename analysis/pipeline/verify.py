@@ -26,15 +26,15 @@ from surfaceflow.infra import VERSION
 from surfaceflow.infra.errors import InputError
 from surfaceflow.infra.files import directory_lock, refuse_links, write_text_atomic
 
-from .closures import RELATIONS, closure_tests, write_closures
-from .coarse_grain import CoarseGrainer, check_settings, read_profiles, write_profiles
-from .compare import check_inputs, compare
-from .compensation import COMPENSATION_FILE, compensation_study
-from .kernels import DEFAULT_KERNEL
-from .records import ComparisonReport, ProfilesMeta
+from ..judging.compare import check_inputs, compare
+from ..particles.store import ParticleStore, ingest_run
+from ..profiles.coarse_grain import CoarseGrainer, check_settings, read_profiles, write_profiles
+from ..profiles.kernels import DEFAULT_KERNEL
+from ..records import ComparisonReport, ProfilesMeta
+from ..studies.closures import RELATIONS, closure_tests, write_closures
+from ..studies.compensation import COMPENSATION_FILE, compensation_study
+from ..studies.wall_law import wall_law_study, write_wall_law
 from .report import flow_figures, write_report
-from .store import ParticleStore, ingest_run
-from .wall_law import wall_law_study, write_wall_law
 
 STAGES = ("collide", "run", "ingest", "coarse-grain", "compare")
 

@@ -1,7 +1,7 @@
 """What a verdict could have detected: its acceptance window, the window's budget, and the rule that calls a
 verdict too wide to tell ``inconclusive``.
 
-A verdict accepts |DEM − theory| ≤ t σ_DEM + z σ_theory (:mod:`analysis.compare`). Its resolution is that
+A verdict accepts |DEM − theory| ≤ t σ_DEM + z σ_theory (:mod:`analysis.judging.compare`). Its resolution is that
 bound relative to the theory, ``window`` = bound / |theory|: a theory wrong by less than the window passes
 unseen. The window's budget splits its variance (t σ_DEM)² + z² Σ_i δ_i² into the DEM's noise and the
 theory's terms δ_i (:attr:`analysis.records.Prediction.band_terms`: each input, and the discretisation),
@@ -18,9 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .criteria import DEFAULT_RESOLUTION_TARGET, THEORY_Z
+from ..criteria import DEFAULT_RESOLUTION_TARGET, THEORY_Z
+from ..records import Prediction, Resolution
 from .prediction import DISCRETISATION
-from .records import Prediction, Resolution
 
 INCONCLUSIVE = "inconclusive"
 DEM_NOISE = "DEM noise"

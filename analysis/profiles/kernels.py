@@ -8,7 +8,7 @@ one ``np.bincount`` over the (N, m) index and weight arrays.
 
 * ``heaviside`` — half the bin width: bins [y_k − w, y_k + w]; a particle counts with the exact
   volume of the sphere inside the slab (sphere–slab intersection), divided by the bin width. These
-  volume sums are compiled (:mod:`analysis.binning`); here are the bins' line weights (contacts).
+  volume sums are compiled (:mod:`analysis.profiles.binning`); here are the bins' line weights (contacts).
 * ``gauss`` — the standard deviation σ of a Gaussian, truncated at 5σ (a mass fraction of 6 × 10⁻⁷).
 * ``lucy`` — the half-support c of the Lucy kernel φ(r) = 5/(4c) (1 + 3|r|/c)(1 − |r|/c)³.
 
@@ -85,7 +85,7 @@ class Kernel:
         heaviside: w_ik = V(sphere i ∩ bin k) / (2w); smooth: w_ik = V_i φ(y_k − y_i).
         Indices outside the grid get weight 0 (and index 0)."""
         if self.name == "heaviside":
-            raise ValueError("heaviside volume sums are compiled: analysis.binning")
+            raise ValueError("heaviside volume sums are compiled: analysis.profiles.binning")
         y = np.asarray(y, dtype=float)
         radius = np.asarray(radius, dtype=float)
         first, m = self._neighbours(y, np.full_like(y, self.support))
@@ -96,9 +96,9 @@ class Kernel:
 
     def point_weights(self, y):
         """(index, weight) with weight φ(y_k − y_i) for point quantities (forces on walls); the
-        heaviside form (1/(2w) in the bin of the centre) is compiled in analysis.binning."""
+        heaviside form (1/(2w) in the bin of the centre) is compiled in analysis.profiles.binning."""
         if self.name == "heaviside":
-            raise ValueError("heaviside point sums are compiled: analysis.binning")
+            raise ValueError("heaviside point sums are compiled: analysis.profiles.binning")
         y = np.asarray(y, dtype=float)
         first, m = self._neighbours(y, np.full_like(y, self.support))
         k = first[..., None] + np.arange(m)

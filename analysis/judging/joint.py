@@ -22,9 +22,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.stats import chi2
 
-from .criteria import CONFIDENCE
-from .observables import creep_beds, measure
-from .records import JointTest, Prediction
+from ..criteria import CONFIDENCE
+from ..profiles.observables import creep_beds, measure
+from ..records import JointTest, Prediction
 
 #: the integrated numbers in the joint test, and the profiles (verdict name, theory key) whose counted points
 #: join them: none, because at the DEM's precision (0.2 % per point) the linearised theory covariance is not

@@ -12,7 +12,7 @@ Richard's variable) for its χ²/dof only, to say which of the two orders the da
 Fed back: the full solution with the measured inputs of ``compare`` (e mapped, α and the constant
 μ_w = ∫τ_w/∫σ_yy measured) and again with μ_w replaced by the law K μ_max [1 − exp(−(ξ/ξ₀)^n)]
 (:func:`surfaceflow.full.solve_with_wall_law`), each compared with the DEM's numbers (holdup, flow rate,
-surface velocity, depths) under the verdict rule of :mod:`analysis.compare`, with bands by central
+surface velocity, depths) under the verdict rule of :mod:`analysis.judging.compare`, with bands by central
 differences: α and μ_w for the constant, α, ξ₀ and n for the law.
 """
 from __future__ import annotations
@@ -33,9 +33,7 @@ from surfaceflow.infra.plotting import new_figure, save_figure
 from surfaceflow.parameters import TheoryParameters
 from surfaceflow.wall_law import WallFrictionLaw, mobilised_fraction
 
-from .calibration import excluded_lines, excluded_summary, steady_cases
-from .coarse_grain import CoarseGrainResults, read_profiles
-from .compare import (
+from ..judging.compare import (
     COMPARED,
     DEFAULT_MAPPING,
     independent_points,
@@ -44,9 +42,11 @@ from .compare import (
     steady_window,
     theory_inputs,
 )
-from .observables import measure
-from .records import CampaignWallLawRecord, WallLawComparison, WallLawFit, WallLawRecord
-from .theory_numbers import full_numbers
+from ..judging.theory_numbers import full_numbers
+from ..profiles.coarse_grain import CoarseGrainResults, read_profiles
+from ..profiles.observables import measure
+from ..records import CampaignWallLawRecord, WallLawComparison, WallLawFit, WallLawRecord
+from .calibration import excluded_lines, excluded_summary, steady_cases
 
 WALL_LAW_FILE = "wall_law.json"
 

@@ -13,7 +13,7 @@ fault in one line naming the user's field, its value and what is allowed (``Inpu
 :func:`ingest_user_run` then refuses what the dumps contradict (a column they lack, a particle outside the
 walls) in the same way.
 
-Each snapshot is translated into the suite's vocabulary (:func:`analysis.store.write_frames` writes it): the
+Each snapshot is translated into the suite's vocabulary (:func:`analysis.particles.store.write_frames` writes it): the
 frame rotated into x down the slope, y normal to the bed (up, from the floor), z across the channel from one
 sidewall (z = 0) to the other (z = W), SI; the suite's column names; the sidewall forces split into the
 z = 0 and z = W walls. The frame is right-handed (across = downslope × normal), so the rotation is proper and
@@ -840,7 +840,7 @@ def ingest_user_run(description, output, dumps=None) -> UserIngestReport:
         scene, record, unknown = synthesised_run(run, translator, report.particles, times, description,
                                                  [c for c in first.columns], contact_reader is not None)
         header = (f"# synthesised by surfaceflow from the description {description.name} of a run the suite did not "
-                  "write (analysis.user_run)\n"
+                  "write (analysis.particles.user_run)\n"
                   + (f"# not known from the description (placeholders): {', '.join(unknown)}\n" if unknown else ""))
         write_provenance(h5, record, header + scene.to_toml(), user_run=run.to_json(indent=None),
                          ingest_problems=json.dumps(report.problems))
@@ -893,7 +893,7 @@ def synthesised_run(run: UserRun, translator: _Translator, particles: int, times
         files["contacts"] = run.contacts.pattern
     record = RunRecord(
         status="completed", reason=None, scene_name=scene.name, scene_hash=scene.scene_hash(), scene=scene.as_dict(),
-        plan={"source": "a run the suite did not write (analysis.user_run)", "description": str(description),
+        plan={"source": "a run the suite did not write (analysis.particles.user_run)", "description": str(description),
               "user_run": run.to_dict(), "unknown": unknown, "diameter": d, "density": units.density, "gravity": g,
               "timestep": {"timestep": run.timestep * run.factor("time")}, "files": files,
               "particle_columns": file_columns, "pile": {"particles": particles}},

@@ -1,0 +1,3 @@
+"""The judging room: the DEM's numbers against the theory's. ``theory_numbers`` and ``prediction`` (the
+theory's numbers and band), ``resolution``, ``joint``, ``ladder`` and ``compare`` (report.json's verdicts).
+Imports the profiles and particles rooms."""

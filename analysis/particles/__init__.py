@@ -1,0 +1,3 @@
+"""The particles room: DEM output → the HDF5 particle store. ``readers`` (text and binary dumps), ``store``
+(``ingest_run``, ``ParticleStore``), ``user_run`` (a run the suite did not write), ``export`` (OVITO/ASE).
+Imports no other room."""

@@ -1,0 +1,3 @@
+"""The studies room: what is learnt beyond the verdicts. ``closures`` (Table I), ``wall_law``,
+``compensation``, ``calibration`` (of a campaign), ``replicas`` (the realisation spread). Imports the rooms
+below it: campaigns, judging, profiles, particles."""
