@@ -9,25 +9,18 @@ from surfaceflow.infra.files import write_text_atomic
 from surfaceflow.infra.plotting import new_figure, save_figure
 
 from ..judging.resolution import averaging_for
+from ..markdown import fmt
 from ..records import ClosuresRecord, ComparisonReport, CompensationRecord, WallLawRecord
 from ..studies.closures import markdown_lines as closure_lines
 from ..studies.compensation import markdown_lines as compensation_lines
 from ..studies.wall_law import markdown_lines as wall_law_lines
 
 
-def _fmt(x, digits=4):
-    if x is None:
-        return "—"
-    if isinstance(x, str):
-        return x
-    return f"{x:.{digits}g}"
-
-
 def _steady_lines(steady) -> list[str]:
     """The report's first lines: is the averaging window steady, and how much did each observable drift."""
     head = ("**Steady**: " if steady.steady else "**Not steady: no verdict.** ") + steady.message + "."
-    drifts = ", ".join(f"{name} {100 * d.relative:+.2f} ± {_fmt(None if d.stderr is None else 100 * d.stderr, 2)} %"
-                       + ("" if d.detectable is None else f" (detectable {_fmt(100 * d.detectable, 2)} %)")
+    drifts = ", ".join(f"{name} {100 * d.relative:+.2f} ± {fmt(None if d.stderr is None else 100 * d.stderr, 2)} %"
+                       + ("" if d.detectable is None else f" (detectable {fmt(100 * d.detectable, 2)} %)")
                        for name, d in steady.drift.items())
     return [head, "", f"Drift across the window (tolerance {100 * steady.criterion['tolerance']:g} %; a drift is "
                       f"called real beyond the tolerance and t·σ at {100 * steady.criterion['confidence']:g} % "
@@ -42,14 +35,14 @@ def _headlines(report: ComparisonReport) -> list[str]:
         if c.name not in ("holdup", "flow_rate", "depth_paper"):
             continue
         if c.theory is None:
-            out.append(f"- {c.name}: DEM {_fmt(c.dem)}; no theory ({report.theory.error or 'not comparable'}).")
+            out.append(f"- {c.name}: DEM {fmt(c.dem)}; no theory ({report.theory.error or 'not comparable'}).")
             continue
         rel = f"{100 * (c.dem / c.theory - 1):+.0f} %" if c.dem is not None and c.theory else "—"
         window = c.resolution.window if c.resolution is not None else None
-        out.append(f"- {c.name}: DEM {_fmt(c.dem)} ± {_fmt(c.dem_stderr, 2)} against {_fmt(c.theory)} ± "
-                   f"{_fmt(c.theory_band, 2)} ({c.theory_solution} solution, measured inputs; DEM {rel}; window "
-                   f"±{_fmt(None if window is None else 100 * window, 3)} %): **{c.verdict}**"
-                   + (f"; with the scene's μ_w {_fmt(c.theory_scene)}: {c.verdict_scene}" if c.theory_scene is not None
+        out.append(f"- {c.name}: DEM {fmt(c.dem)} ± {fmt(c.dem_stderr, 2)} against {fmt(c.theory)} ± "
+                   f"{fmt(c.theory_band, 2)} ({c.theory_solution} solution, measured inputs; DEM {rel}; window "
+                   f"±{fmt(None if window is None else 100 * window, 3)} %): **{c.verdict}**"
+                   + (f"; with the scene's μ_w {fmt(c.theory_scene)}: {c.verdict_scene}" if c.theory_scene is not None
                       else "") + ".")
     return out
 
@@ -84,21 +77,21 @@ def _resolution_lines(report: ComparisonReport) -> list[str]:
     averaged = report.criteria.get("averaging_time")
     lines = ["## What each verdict could detect", "",
              f"Window: the largest |DEM − theory| a verdict accepts, relative to the theory; above the resolution "
-             f"target ({_fmt(None if target is None else 100 * target, 3)} %) a verdict cannot say agree, and where "
+             f"target ({fmt(None if target is None else 100 * target, 3)} %) a verdict cannot say agree, and where "
              "the steady-state test could miss a drift of more than half the window it says neither (inconclusive).",
              f"The last column is the averaging a window at the target would need (from the "
-             f"{_fmt(averaged, 3)} (d/g)^½ averaged: the statistical share of its variance falls as 1/T, the rest "
+             f"{fmt(averaged, 3)} (d/g)^½ averaged: the statistical share of its variance falls as 1/T, the rest "
              "stays; a lower bound, since the spread between realisations does not average away).",
              "", "| verdict | window | resolution | averaging for the target |", "|---|---|---|---|"]
     items = [(c.name, c.resolution) for c in report.comparisons] + [(q.name, q.resolution) for q in report.profiles]
     if report.walls:
         items.append(("effective_wall_friction", report.walls.effective_friction.resolution))
-    lines += [f"| {name} | {_fmt(None if r is None or r.window is None else 100 * r.window, 3)} % | "
+    lines += [f"| {name} | {fmt(None if r is None or r.window is None else 100 * r.window, 3)} % | "
               f"{_resolution_words(r)} | {_cost_words(r, averaged, target)} |" for name, r in items]
     j = report.joint
     if j is not None:
-        lines += ["", f"**Joint test** of {len(j.members)} members ({j.note}): χ² = {_fmt(j.statistic)} on {j.dof}, "
-                      f"p = {_fmt(j.p_value, 3)}: **{j.verdict}**; their own verdicts one by one: "
+        lines += ["", f"**Joint test** of {len(j.members)} members ({j.note}): χ² = {fmt(j.statistic)} on {j.dof}, "
+                      f"p = {fmt(j.p_value, 3)}: **{j.verdict}**; their own verdicts one by one: "
                       + ", ".join(f"{v} {n}" for v, n in sorted(j.marginal.items())) + "."]
     ladder = report.ladder
     if ladder is not None:
@@ -107,12 +100,12 @@ def _resolution_lines(report: ComparisonReport) -> list[str]:
                   "| wrong theory | change | q shift | u_s shift | holdup / q / u_s | χ² | caught | should be |",
                   "|---|---|---|---|---|---|---|---|"]
         for r in ladder.rungs:
-            shift = {k: _fmt(None if v is None else 100 * v, 3) for k, v in r.shift.items()}
+            shift = {k: fmt(None if v is None else 100 * v, 3) for k, v in r.shift.items()}
             caught = ("joint" if r.caught_joint else "") + (" marginal" if r.caught_marginal else "")
             lines.append(f"| {r.name} | {r.change} | {shift.get('flow_rate', '—')} % | "
                          f"{shift.get('surface_velocity', '—')} % | "
                          + " / ".join(r.verdicts.get(k, "—") for k in ("holdup", "flow_rate", "surface_velocity"))
-                         + f" | {_fmt(r.joint_statistic)} | {caught.strip() or 'no'} | {'yes' if r.expected else 'no'} |")
+                         + f" | {fmt(r.joint_statistic)} | {caught.strip() or 'no'} | {'yes' if r.expected else 'no'} |")
     return lines + [""]
 
 
@@ -120,8 +113,8 @@ def _prediction_lines(title: str, th) -> list[str]:
     if th.error:
         return [f"- {title}: **the theory does not apply**: {th.error}"]
     mark = "" if th.solution == "full" else f" — **analytical stands in**: {th.message}"
-    return [f"- {title}: {th.solution} solution, regime `{th.regime}`, k = {_fmt(th.k)}"
-            f" (μ_w = {_fmt(th.inputs['mu_w'].value)}){mark}"
+    return [f"- {title}: {th.solution} solution, regime `{th.regime}`, k = {fmt(th.k)}"
+            f" (μ_w = {fmt(th.inputs['mu_w'].value)}){mark}"
             + (f"; band incomplete for {', '.join(th.band_incomplete)}" if th.band_incomplete else "")]
 
 
@@ -141,45 +134,45 @@ def markdown(report: ComparisonReport, closures: ClosuresRecord | None = None, w
              "propagated from the inputs' uncertainties through the solution); a profile agrees when ≥ "
              f"{c['profile_fraction']:.0%} of its independent flowing-layer points (one per kernel support) do.", "",
              "## Theory inputs", "", "| parameter | value | ± (1σ) | source |", "|---|---|---|---|"]
-    lines += [f"| {k} | {_fmt(v.value)} | {_fmt(v.uncertainty, 2)}"
-              + (" (" + ", ".join(f"{part} {_fmt(x, 2)}" for part, x in v.components.items()) + ")"
+    lines += [f"| {k} | {fmt(v.value)} | {fmt(v.uncertainty, 2)}"
+              + (" (" + ", ".join(f"{part} {fmt(x, 2)}" for part, x in v.components.items()) + ")"
                  if v.components else "") + f" | {v.source} |" for k, v in p.items()]
     lines += ["", *_prediction_lines("with the measured inputs", report.theory),
               *_prediction_lines("with the scene's wall friction", report.theory_scene)]
     lines += ["", "## Global quantities", "",
               "| quantity | DEM | ± | theory (measured inputs) | ± | verdict | theory (scene μ_w) | ± | verdict | "
               "analytical |", "|---|---|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {c.name} | {_fmt(c.dem)} | {_fmt(c.dem_stderr, 2)} | {_fmt(c.theory)} | {_fmt(c.theory_band, 2)} | "
-              f"{c.verdict} | {_fmt(c.theory_scene)} | {_fmt(c.theory_scene_band, 2)} | {c.verdict_scene or '—'} | "
-              f"{_fmt(c.theory_analytical)} |" for c in report.comparisons]
+    lines += [f"| {c.name} | {fmt(c.dem)} | {fmt(c.dem_stderr, 2)} | {fmt(c.theory)} | {fmt(c.theory_band, 2)} | "
+              f"{c.verdict} | {fmt(c.theory_scene)} | {fmt(c.theory_scene_band, 2)} | {c.verdict_scene or '—'} | "
+              f"{fmt(c.theory_analytical)} |" for c in report.comparisons]
     lines += ["", "## Profiles (flowing layer, y above the bed y₀)", "", "| profile | points | within bounds | verdict |",
               "|---|---|---|---|"]
-    lines += [f"| {q.name} | {q.points} | {_fmt(q.fraction_within, 2)} | {q.verdict} |" for q in report.profiles]
+    lines += [f"| {q.name} | {q.points} | {fmt(q.fraction_within, 2)} | {q.verdict} |" for q in report.profiles]
     lines += ["", *_resolution_lines(report)]
     walls = report.walls
     if walls:
         ef = walls.effective_friction
         lines += ["", "## Sidewalls: is the friction a single, fully mobilised Coulomb coefficient on p?", "",
-                  f"- effective wall friction ∫τ_w dy / ∫σ_w dy above the bed: {_fmt(ef.dem)} ± {_fmt(ef.dem_stderr, 2)} "
-                  f"against μ_w = {_fmt(ef.theory)}: **{ef.verdict}**",
+                  f"- effective wall friction ∫τ_w dy / ∫σ_w dy above the bed: {fmt(ef.dem)} ± {fmt(ef.dem_stderr, 2)} "
+                  f"against μ_w = {fmt(ef.theory)}: **{ef.verdict}**",
                   f"- τ_w/σ_w profile against μ_w: {walls.friction_profile.verdict} "
-                  f"({_fmt(walls.friction_profile.fraction_within, 2)} of points within bounds)",
+                  f"({fmt(walls.friction_profile.fraction_within, 2)} of points within bounds)",
                   f"- wall normal stress against σ_yy (the theory's p): {walls.normal_stress_vs_pressure.verdict}",
                   f"- σ_zz against σ_yy: {walls.stress_zz_vs_stress_yy.verdict}",
-                  f"- wall slip velocity / mean velocity in the flowing layer: {_fmt(walls.slip_ratio.dem)} (centres), "
-                  f"{_fmt(walls.numbers['contact_slip_ratio'].value)} (contact points, v_x ∓ R ω_y)",
+                  f"- wall slip velocity / mean velocity in the flowing layer: {fmt(walls.slip_ratio.dem)} (centres), "
+                  f"{fmt(walls.numbers['contact_slip_ratio'].value)} (contact points, v_x ∓ R ω_y)",
                   f"- the friction the theory's wall term μ_w p needs, ∫τ_w dy / ∫σ_yy dy: "
-                  f"{_fmt(walls.numbers['wall_friction_on_p'].value)} ± {_fmt(walls.numbers['wall_friction_on_p'].stderr, 2)}"
+                  f"{fmt(walls.numbers['wall_friction_on_p'].value)} ± {fmt(walls.numbers['wall_friction_on_p'].stderr, 2)}"
                   " (this is the measured μ_w the theory is given)",
-                  f"- Janssen ratio ∫σ_w / ∫σ_yy: {_fmt(walls.numbers['janssen_ratio'].value)}; share of the weight "
-                  f"above the bed carried by the walls: {_fmt(walls.numbers['wall_weight_share'].value)}",
-                  f"- z-balance, ∫σ_zz (with the wall contacts) / ∫σ_w − 1: {_fmt(walls.z_balance.residual)} ± "
-                  f"{_fmt(walls.z_balance.stderr, 2)}: **{walls.z_balance.verdict}**"]
+                  f"- Janssen ratio ∫σ_w / ∫σ_yy: {fmt(walls.numbers['janssen_ratio'].value)}; share of the weight "
+                  f"above the bed carried by the walls: {fmt(walls.numbers['wall_weight_share'].value)}",
+                  f"- z-balance, ∫σ_zz (with the wall contacts) / ∫σ_w − 1: {fmt(walls.z_balance.residual)} ± "
+                  f"{fmt(walls.z_balance.stderr, 2)}: **{walls.z_balance.verdict}**"]
     mb = report.momentum_balance
-    lines += ["", f"Depth-averaged x-momentum balance (Eq. 1 with the measured wall shear): residual {_fmt(mb.residual)} "
-                  f"± {_fmt(mb.stderr, 2)} of the weight: **{mb.verdict}** (tolerance {mb.tolerance:g}).", ""]
+    lines += ["", f"Depth-averaged x-momentum balance (Eq. 1 with the measured wall shear): residual {fmt(mb.residual)} "
+                  f"± {fmt(mb.stderr, 2)} of the weight: **{mb.verdict}** (tolerance {mb.tolerance:g}).", ""]
     bed = report.measured["bed"]
-    lines += [f"Bed y₀ = {_fmt(bed.value)} ± {_fmt(bed.stderr, 2)} d (u = {report.criteria['creep_fraction']:g} × the "
+    lines += [f"Bed y₀ = {fmt(bed.value)} ± {fmt(bed.stderr, 2)} d (u = {report.criteria['creep_fraction']:g} × the "
               f"surface velocity); free surface where ν = {report.criteria['surface_nu']:g}.", ""]
     if closures is not None:
         lines += closure_lines(closures)

@@ -59,6 +59,7 @@ from ..campaigns.campaign import case_state, machine_cores
 from ..criteria import CONFIDENCE
 from ..judging.compare import student_factor
 from ..judging.prediction import theory_numbers_at
+from ..markdown import fmt
 from ..profiles.coarse_grain import read_profiles
 from ..records import (
     CalibratedCase,
@@ -619,8 +620,9 @@ def _meaning(chi2_per_dof: float | None, p_value: float | None, dof: int, status
 LABELS = {"holdup": "holdup", "flow_rate": "q", "depth_paper": "depth"}
 
 
-def _fmt(x, digits: int = 4) -> str:
-    return "" if x is None or not math.isfinite(x) else f"{x:.{digits}g}"
+def _cell(x, digits: int = 4) -> str:
+    """A number of calibration.md: blank where it is missing or not finite."""
+    return fmt(_finite(x), digits, missing="")
 
 
 def markdown_lines(record: CalibrationRecord) -> list[str]:
@@ -636,11 +638,11 @@ def markdown_lines(record: CalibrationRecord) -> list[str]:
         if p.at_bound:
             errors = "not defined (on its bound) | not defined"
         else:
-            errors = f"{_fmt(p.stderr, 2) or 'not constrained'} | {_fmt(p.stderr_scaled, 2)}"
+            errors = f"{_cell(p.stderr, 2) or 'not constrained'} | {_cell(p.stderr_scaled, 2)}"
         lines.append(f"| {name} | {p.value:.4g}{' (on its bound)' if p.at_bound else ''} | {errors} | {p.start:.4g} |")
     if len(record.fitted) > 1:
         lines += ["", "Correlation of the fitted parameters: " + "; ".join(
-            f"{a}–{b} {_fmt(record.correlation[i][j], 2) or 'undefined'}" for i, a in enumerate(record.fitted)
+            f"{a}–{b} {_cell(record.correlation[i][j], 2) or 'undefined'}" for i, a in enumerate(record.fitted)
             for j, b in enumerate(record.fitted) if j > i) + "."]
     R = np.array([c.dem_correlation for c in record.cases], dtype=float)
     pairs = [(i, j) for i in range(len(record.observables)) for j in range(i + 1, len(record.observables))]
@@ -658,8 +660,8 @@ def markdown_lines(record: CalibrationRecord) -> list[str]:
         cells = []
         for k in record.observables:
             n = c.numbers[k]
-            cells += [f"{n.dem:.4g} ± {n.dem_stderr:.2g}", f"{_fmt(n.theory)} ± {_fmt(n.theory_band, 2)}",
-                      _fmt(n.pull, 2), f"{_fmt(n.loo_theory)} ± {_fmt(n.loo_band, 2)}", _fmt(n.loo_pull, 2)]
+            cells += [f"{n.dem:.4g} ± {n.dem_stderr:.2g}", f"{_cell(n.theory)} ± {_cell(n.theory_band, 2)}",
+                      _cell(n.pull, 2), f"{_cell(n.loo_theory)} ± {_cell(n.loo_band, 2)}", _cell(n.loo_pull, 2)]
         mark = "" if c.solution == "full" else f" ({c.solution})"
         if c.loo_solution != "full":
             mark += f" (left out: {c.loo_solution})"
@@ -719,7 +721,7 @@ def _cases_figure(record: CalibrationRecord, directory: Path) -> str:
         ax.set_xlabel(f"theory {LABELS[k]}")
         ax.set_ylabel(f"DEM {LABELS[k]}")
         ax.legend(fontsize=7)
-    fig.suptitle(f"{record.campaign}: fitted {', '.join(record.fitted)}; chi2/dof = {_fmt(record.chi2_per_dof, 3)}")
+    fig.suptitle(f"{record.campaign}: fitted {', '.join(record.fitted)}; chi2/dof = {_cell(record.chi2_per_dof, 3)}")
     return save_figure(fig, directory / "calibration_cases.png")
 
 

@@ -24,6 +24,7 @@ from surfaceflow.infra.errors import InvalidParameter
 from ..judging.prediction import full_solution, solution_numbers_and_profiles, theory_parameters
 from ..judging.resolution import in_window
 from ..judging.theory_numbers import full_numbers
+from ..markdown import fmt
 from ..profiles.coarse_grain import CoarseGrainResults
 from ..records import ClosuresRecord, ComparisonReport, CompensationRecord, CompensationVariant
 
@@ -118,9 +119,6 @@ def compensation_study(results: CoarseGrainResults, report: ComparisonReport,
 
 def markdown_lines(record: CompensationRecord) -> list[str]:
     """The report's section on compensation."""
-    def fmt(x):
-        return "—" if x is None else f"{x:.4g}"
-
     lines = ["## Is the agreement a compensation of errors?", "",
              "The theory with one assumption replaced by the DEM's own measurement, judged with the right theory's "
              "windows (within / outside).", "",

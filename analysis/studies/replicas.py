@@ -29,6 +29,7 @@ from surfaceflow.infra.files import write_text_atomic
 
 from ..campaigns.campaign import case_state, run_campaign
 from ..judging.compare import compare
+from ..markdown import fmt
 from ..profiles.coarse_grain import read_profiles
 from ..records import ComparisonReport, ReplicaNumber, ReplicaSummary
 from .closures import closure_tests
@@ -96,9 +97,6 @@ def summarise(scene: Scene, replicas: int, root) -> ReplicaSummary:
 
 def markdown(summary: ReplicaSummary) -> str:
     """replicas.md: the verdict counts, then the numbers' and inputs' replica statistics."""
-    def fmt(x, digits=4):
-        return "—" if x is None else f"{x:.{digits}g}"
-
     lines = [f"# Replicas of scene `{summary.scene}`", "", summary.summary + ".", "",
              "| verdict | counts across replicas |", "|---|---|"]
     lines += [f"| {name} | " + ", ".join(f"{v}: {n}" for v, n in sorted(counts.items())) + " |"

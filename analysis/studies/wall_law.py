@@ -43,6 +43,7 @@ from ..judging.compare import (
     theory_inputs,
 )
 from ..judging.theory_numbers import full_numbers
+from ..markdown import fmt
 from ..profiles.coarse_grain import CoarseGrainResults, read_profiles
 from ..profiles.observables import measure
 from ..records import CampaignWallLawRecord, WallLawComparison, WallLawFit, WallLawRecord
@@ -334,8 +335,8 @@ def campaign_markdown_lines(record: CampaignWallLawRecord) -> list[str]:
         agree = [sum(c.verdict == "agree" for c in side) for side in (case.constant, case.law)]
         totals = [totals[0] + agree[0], totals[1] + agree[1], totals[2] + len(case.constant)]
         lines.append(f"| {label} | {f.xi_0:.3g} ± {f.xi_0_stderr:.2g} | {f.n:.3g} ± {f.n_stderr:.2g} | "
-                     f"{f.chi2_per_dof:.3g} | {_fmt_opt(record.chi2_per_dof[label])} | {_fmt_opt(q[0] and q[0].dem)} | "
-                     f"{_fmt_opt(q[0] and q[0].theory)} | {q[0].verdict if q[0] else '—'} | {_fmt_opt(q[1] and q[1].theory)} | "
+                     f"{f.chi2_per_dof:.3g} | {fmt(record.chi2_per_dof[label], 2)} | {fmt(q[0] and q[0].dem, 2)} | "
+                     f"{fmt(q[0] and q[0].theory, 2)} | {q[0].verdict if q[0] else '—'} | {fmt(q[1] and q[1].theory, 2)} | "
                      f"{q[1].verdict if q[1] else '—'} | {agree[0]}, {agree[1]} of {len(case.constant)} |")
     lines += ["", f"In all: {totals[0]} of {totals[2]} numbers agree with the constant μ_w, {totals[1]} with the pooled "
                   "law (holdup, q, surface velocity and depths of every case)."]
@@ -364,10 +365,6 @@ def write_wall_law(record: WallLawRecord, directory) -> list[str]:
     return [WALL_LAW_FILE, "wall_law.png"]
 
 
-def _fmt_opt(x) -> str:
-    return "—" if x is None else f"{x:.2g}"
-
-
 def markdown_lines(record: WallLawRecord) -> list[str]:
     """The wall-law section of a report."""
     fit = record.fit
@@ -377,17 +374,14 @@ def markdown_lines(record: WallLawRecord) -> list[str]:
     lines += [f"τ_w/σ_w = μ_max [1 − exp(−(ξ/ξ₀)^n)], ξ = u/T^½, μ_max = {fit.mu_max:g}: ξ₀ = {fit.xi_0:.3g} ± "
               f"{fit.xi_0_stderr:.2g}, n = {fit.n:.3g} ± {fit.n_stderr:.2g} (correlation {fit.correlation:.2f}), "
               f"χ²/dof = {fit.chi2_per_dof:.2g} ({fit.message}; against the contact points' slip over T^½ "
-              f"instead, χ²/dof = {_fmt_opt(fit.slip_chi2_per_dof)}); K = ∫σ_w/∫σ_yy = {fit.janssen:.3g} puts it on the "
+              f"instead, χ²/dof = {fmt(fit.slip_chi2_per_dof, 2)}); K = ∫σ_w/∫σ_yy = {fit.janssen:.3g} puts it on the "
               "theory's p (`wall_law.json`, `wall_law.png`).", "",
               "| quantity | DEM | ± | theory, constant μ_w | ± | verdict | theory, wall law | ± | verdict |",
               "|---|---|---|---|---|---|---|---|---|"]
 
-    def f(x, digits=4):
-        return "—" if x is None else f"{x:.{digits}g}"
-
     for c, w in zip(record.constant, record.law):
-        lines.append(f"| {c.name} | {f(c.dem)} | {f(c.dem_stderr, 2)} | {f(c.theory)} | {f(c.theory_band, 2)} | "
-                     f"{c.verdict} | {f(w.theory)} | {f(w.theory_band, 2)} | {w.verdict} |")
+        lines.append(f"| {c.name} | {fmt(c.dem)} | {fmt(c.dem_stderr, 2)} | {fmt(c.theory)} | {fmt(c.theory_band, 2)} | "
+                     f"{c.verdict} | {fmt(w.theory)} | {fmt(w.theory_band, 2)} | {w.verdict} |")
     for label, message in (("constant", record.constant_message), ("law", record.law_message)):
         if message:
             lines.append(f"\n{label}: {message}")
