@@ -2,7 +2,7 @@
 they say together.
 
 The replicas are the campaign :func:`dem_cases.campaign.replica_campaign` (the scene with N consecutive
-seeds, the first its own), run by the campaign runner (:func:`analysis.campaign.run_campaign`: resumable,
+seeds, the first its own), run by the campaign runner (:func:`analysis.campaigns.campaign.run_campaign`: resumable,
 one verify per case) into ``DIR/<seed-k>-<hash>/``. The combined record ``DIR/replicas.json`` (and
 ``replicas.md``) holds, over the replicas done:
 
@@ -27,12 +27,13 @@ from dem_cases.scene import Scene
 from liggghts_inputs.collisions import COLLISIONS_FILE, CollisionRecord
 from surfaceflow.infra.files import write_text_atomic
 
-from .campaign import case_state, run_campaign
+from ..campaigns.campaign import case_state, run_campaign
+from ..judging.compare import compare
+from ..markdown import fmt
+from ..profiles.coarse_grain import read_profiles
+from ..records import ComparisonReport, ReplicaNumber, ReplicaSummary
 from .closures import closure_tests
-from .coarse_grain import read_profiles
-from .compare import compare
 from .compensation import COMPENSATION_FILE, compensation_study
-from .records import ComparisonReport, ReplicaNumber, ReplicaSummary
 
 REPLICAS_FILE = "replicas.json"
 NUMBERS = ("holdup", "flow_rate", "surface_velocity", "depth_nu=0.5", "depth_nu=0.1", "depth_paper")
@@ -96,9 +97,6 @@ def summarise(scene: Scene, replicas: int, root) -> ReplicaSummary:
 
 def markdown(summary: ReplicaSummary) -> str:
     """replicas.md: the verdict counts, then the numbers' and inputs' replica statistics."""
-    def fmt(x, digits=4):
-        return "—" if x is None else f"{x:.{digits}g}"
-
     lines = [f"# Replicas of scene `{summary.scene}`", "", summary.summary + ".", "",
              "| verdict | counts across replicas |", "|---|---|"]
     lines += [f"| {name} | " + ", ".join(f"{v}: {n}" for v, n in sorted(counts.items())) + " |"
