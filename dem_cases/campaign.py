@@ -30,6 +30,7 @@ from importlib import resources
 from pathlib import Path
 
 from surfaceflow.infra.errors import InputError
+from surfaceflow.infra.files import parse_toml
 
 from . import builtin_scene_names, builtin_scene_text
 from .scene import NAME_PATTERN, SCHEMA, Scene, _nearest, scene_from_mapping
@@ -198,8 +199,4 @@ def campaign_text(name_or_path: str) -> str:
 def load_campaign(name_or_path) -> Campaign:
     """A built-in campaign by name, or a campaign TOML file by path."""
     text = campaign_text(str(name_or_path))
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"campaign {str(name_or_path)!r}: malformed TOML: {exc}") from None
-    return campaign_from_mapping(data)
+    return campaign_from_mapping(parse_toml(text, f"campaign {str(name_or_path)!r}"))

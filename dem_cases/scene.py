@@ -17,11 +17,10 @@ import hashlib
 import json
 import math
 import re
-import tomllib
 from dataclasses import dataclass
-from pathlib import Path
 
 from surfaceflow.infra.errors import InputError
+from surfaceflow.infra.files import read_toml
 from surfaceflow.parameters import RANGES as THEORY_RANGES
 
 from .states import check_compatible, load_state
@@ -355,16 +354,7 @@ def _check_consistency(v: dict) -> None:
 
 def load_scene(path) -> Scene:
     """Read and validate a scene TOML file."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"scene file {str(path)!r}: cannot read ({exc.__class__.__name__})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"scene file {str(path)!r}: malformed TOML: {exc}") from None
-    return scene_from_mapping(data)
+    return scene_from_mapping(read_toml(path, "scene file"))
 
 
 def _toml_value(value) -> str:

@@ -30,7 +30,6 @@ import json
 import math
 import re
 import struct
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,7 +41,7 @@ from dem_cases.units import STANDARD_GRAVITY, DemUnits
 from liggghts_inputs.records import RunRecord
 from liggghts_inputs.render import CONTACT_COLUMNS, WALL_FORCE_COLUMNS
 from surfaceflow.infra.errors import InputError
-from surfaceflow.infra.files import atomic_path
+from surfaceflow.infra.files import atomic_path, read_toml
 from surfaceflow.infra.records import Record
 
 from .readers import BinaryDumpReader, ChainedReader, Snapshot, TextDumpReader
@@ -195,13 +194,19 @@ def _table(data: dict, name: str, keys, required: bool, what: str, parent: str =
     return value
 
 
-def _string(table: dict, where: str, key: str, required: bool, what: str, choices=()) -> str | None:
+def _lookup(table: dict, where: str, key: str, required: bool, what: str):
+    """(the field's dotted name, its value, or None where it is absent); a required field that is absent is
+    refused naming it (TOML has no null, so None means absent)."""
     dotted = f"{where}.{key}"
-    if key not in table:
-        if required:
-            raise InputError(f"{dotted} is required: {what}", field=dotted)
+    if key not in table and required:
+        raise InputError(f"{dotted} is required: {what}", field=dotted)
+    return dotted, table.get(key)
+
+
+def _string(table: dict, where: str, key: str, required: bool, what: str, choices=()) -> str | None:
+    dotted, value = _lookup(table, where, key, required, what)
+    if value is None:
         return None
-    value = table[key]
     if choices and value not in choices:
         raise InputError(f"{dotted}={value!r}: expected one of {', '.join(repr(c) for c in choices)}", field=dotted)
     if not isinstance(value, str) or not value.strip() or any(c.isspace() for c in value):
@@ -232,12 +237,9 @@ class _Numbers:
 
     def __call__(self, table: dict, where: str, key: str, quantity: str | None, low=None, high=None,
                  low_open=False, high_open=False, required=False, what: str = "") -> float | None:
-        dotted = f"{where}.{key}"
-        if key not in table:
-            if required:
-                raise InputError(f"{dotted} is required: {what}", field=dotted)
+        dotted, value = _lookup(table, where, key, required, what)
+        if value is None:
             return None
-        value = table[key]
         factor = UNIT_FACTORS[self.units][quantity] if quantity else 1.0
         label = f" {UNIT_LABELS[self.units].get(quantity, '')}".rstrip() if quantity else ""
         lo = None if low is None else low / factor
@@ -521,14 +523,7 @@ def parse_description(data: dict, default_name: str = "user_run") -> UserRun:
 def load_description(path) -> UserRun:
     """Read and check a description file (:func:`parse_description`)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"description file {str(path)!r}: cannot read ({exc.__class__.__name__})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"description file {str(path)!r}: malformed TOML: {' '.join(str(exc).split())}") from None
+    data = read_toml(path, "description file")
     stem = re.sub(r"[^A-Za-z0-9_-]", "_", path.stem).lstrip("_-")[:64] or "user_run"
     return parse_description(data, stem)
 

@@ -45,13 +45,9 @@ def _cmd_ingest_user_run(args) -> int:
 
     description, dumps = (args.description, args.run_dir) if args.description else (args.run_dir, None)
     report = ingest_user_run(description, args.output, dumps=dumps)
-    for problem in report.problems:
-        print(f"surfaceflow: warning: {problem}", file=sys.stderr)
     for note in report.notes:
         print(f"surfaceflow: note: {note}", file=sys.stderr)
-    print(f"wrote {args.output}: {report.frames} snapshots of {report.particles} particles, "
-          f"{report.contacts} contacts (a run the suite did not write, as {description} describes it)")
-    return 0
+    return _ingested(report, args.output, f" (a run the suite did not write, as {description} describes it)")
 
 
 def _cmd_ingest(args) -> int:
@@ -59,11 +55,14 @@ def _cmd_ingest(args) -> int:
 
     if args.description is not None or Path(args.run_dir).suffix == ".toml":  # a user run
         return _cmd_ingest_user_run(args)
-    report = ingest_run(args.run_dir, args.output)
+    return _ingested(ingest_run(args.run_dir, args.output), args.output)
+
+
+def _ingested(report, output, what: str = "") -> int:
+    """The lines of an ingest: its problems as warnings, then what it wrote."""
     for problem in report.problems:
         print(f"surfaceflow: warning: {problem}", file=sys.stderr)
-    print(f"wrote {args.output}: {report.frames} snapshots of {report.particles} particles, "
-          f"{report.contacts} contacts")
+    print(f"wrote {output}: {report.frames} snapshots of {report.particles} particles, {report.contacts} contacts{what}")
     return 0
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import tomllib
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -105,3 +106,22 @@ def refuse_links(directory, names) -> None:
         if path.is_symlink():
             raise InputError(f"{path}: is a symbolic link (to {os.readlink(path)}); surfaceflow writes only regular "
                              "files inside the run directory")
+
+
+def parse_toml(text: str, what: str) -> dict:
+    """``text`` parsed as TOML, or one ``InputError`` line naming ``what`` (e.g. "scene file 'x.toml'")."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{what}: malformed TOML: {' '.join(str(exc).split())}") from None
+
+
+def read_toml(path, what: str) -> dict:
+    """The TOML file ``path`` parsed (:func:`parse_toml`), or one ``InputError`` line naming ``what`` and the
+    path when it cannot be read."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{what} {str(path)!r}: cannot read ({exc.__class__.__name__})") from None
+    return parse_toml(text, f"{what} {str(path)!r}")
