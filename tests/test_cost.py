@@ -147,3 +147,13 @@ def test_bad_options_are_one_line_exit_2(tmp_path, args, field):
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and field in result.stderr and "Traceback" not in result.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_every_variant_of_a_chunked_scene_is_one_stage_of_fixed_length(tmp_path):
+    from analysis.cost.study import CostStudy
+    from dem_cases import get_scene
+    scene = get_scene("glass")  # flows in chunks until steady for min_steady_window
+    assert scene["numerics.max_flow_time"] is not None and scene["numerics.min_steady_window"] is not None
+    variant = CostStudy(scene, tmp_path)._variant(5e6, 0.1)
+    assert variant["numerics.max_flow_time"] is None and variant["numerics.min_steady_window"] is None
+    assert variant["numerics.flow_time"] == scene["numerics.flow_time"] and variant["material.youngs_modulus"] == 5e6

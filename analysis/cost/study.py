@@ -101,9 +101,10 @@ class CostStudy:
     # -- DEM numerics ---------------------------------------------------------------------------
     def _fixed_length(self) -> dict:
         """The scene as data, its flow one stage of flow_time: a cost is priced on runs of known length,
-        never on chunks that stop when the flow happens to be steady (numerics.max_flow_time dropped)."""
+        never on chunks that stop when the flow happens to be steady (numerics.max_flow_time and the chunks'
+        stopping rules dropped)."""
         data = self.scene.as_dict()
-        for key in ("max_flow_time", "target_stderr"):
+        for key in ("max_flow_time", "target_stderr", "min_steady_window"):
             data["numerics"].pop(key, None)
         return data
 
