@@ -281,3 +281,13 @@ def test_a_measured_wall_friction_outside_the_theorys_range_is_a_finding_not_a_r
     assert "the walls carry no shear" in pred.error and "--mu-w" not in pred.error
     given = predict({**inputs, "mu_w": Parameter(-1e-4, "given")}, 0.5, 10.0)
     assert given.error == "mu_w=-0.0001 is out of range: allowed [1e-06, 1e+06]"
+
+
+def test_the_comparison_report_round_trips():
+    # here, beside the case it round-trips, so that the module's cached comparison serves it
+    from analysis.records import ComparisonReport
+    report = built_to_agree()
+    back = ComparisonReport.from_json(report.to_json())
+    assert back.to_dict() == report.to_dict()
+    assert back.comparison("holdup").verdict == report.comparison("holdup").verdict
+    assert back.walls.effective_friction.theory == report.walls.effective_friction.theory

@@ -11,7 +11,7 @@ from synthetic import profiles_meta
 from test_store_readers import small_run
 
 from analysis.particles.store import ingest_run
-from analysis.records import ComparisonReport, ProfilesMeta
+from analysis.records import ProfilesMeta
 from dem_cases import get_scene
 from liggghts_inputs.records import DriftRecord, RunRecord, StageRecord, SteadyState
 from surfaceflow.infra.errors import InputError
@@ -43,16 +43,6 @@ def test_the_profiles_metadata_round_trips():
     meta = profiles_meta(get_scene("smoke"))
     back = ProfilesMeta.from_json(meta.to_json())
     assert back == meta and back.scene.name == "smoke" and back.run.scene_name == "smoke"
-
-
-def test_the_comparison_report_round_trips():
-    from test_compare import built_to_agree
-
-    report = built_to_agree()
-    back = ComparisonReport.from_json(report.to_json())
-    assert back.to_dict() == report.to_dict()
-    assert back.comparison("holdup").verdict == report.comparison("holdup").verdict
-    assert back.walls.effective_friction.theory == report.walls.effective_friction.theory
 
 
 def test_non_finite_numbers_are_written_as_null():
