@@ -210,6 +210,17 @@ class BinaryDumpReader:
                                {c: np.ascontiguousarray(table[:, i]) for i, c in enumerate(self.columns)})
 
 
+def snapshot_at(snapshots, step: int):
+    """The snapshot of ``step`` from an iterator of snapshots in increasing step (those before it are consumed
+    and skipped), or None where the iterator passes ``step`` or ends without it."""
+    for snap in snapshots:
+        if snap.step == step:
+            return snap
+        if snap.step > step:
+            return None
+    return None
+
+
 def prefetch(iterable, depth: int = 2):
     """Iterate ``iterable`` in a background thread, ``depth`` items ahead.
 

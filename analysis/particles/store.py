@@ -48,7 +48,15 @@ from surfaceflow.infra import VERSION
 from surfaceflow.infra.errors import InputError
 from surfaceflow.infra.files import atomic_path
 
-from .readers import BinaryDumpReader, ChainedReader, Snapshot, TextDumpReader, prefetch, read_chained_wall_forces
+from .readers import (
+    BinaryDumpReader,
+    ChainedReader,
+    Snapshot,
+    TextDumpReader,
+    prefetch,
+    read_chained_wall_forces,
+    snapshot_at,
+)
 
 LAYOUT_VERSION = 3  # 2: run_json is a typed RunRecord (liggghts_inputs.records); 3: user runs (elements,
 #                      contact fields and angular_velocity beside wall forces may be absent)
@@ -219,22 +227,13 @@ def write_frames(h5: h5py.File, snapshots, contact_snapshots, dt: float, z_perio
         _append(step, snap.step)
         _append(time, (snap.step - origin_step) * dt)
         if contacts is not None:
-            csnap = _matching_contacts(contact_iter, snap.step, report)
+            csnap = snapshot_at(contact_iter, snap.step)
             if csnap is None:
                 raise missing_contacts(snap.step)
             contacts.append(csnap, (snap.step - origin_step) * dt)
         report.frames += 1
     if contacts is not None:
         report.contacts = contacts.total
-
-
-def _matching_contacts(contact_iter, step: int, report: IngestReport):
-    for csnap in contact_iter:
-        if csnap.step == step:
-            return csnap
-        if csnap.step > step:
-            return None
-    return None
 
 
 def _write_metadata(h5: h5py.File, record: RunRecord, run_dir: Path) -> None:

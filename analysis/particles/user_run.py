@@ -44,7 +44,7 @@ from surfaceflow.infra.errors import InputError
 from surfaceflow.infra.files import atomic_path, read_toml
 from surfaceflow.infra.records import Record
 
-from .readers import BinaryDumpReader, ChainedReader, Snapshot, TextDumpReader
+from .readers import BinaryDumpReader, ChainedReader, Snapshot, TextDumpReader, snapshot_at
 from .store import IngestReport, write_frames, write_provenance
 
 #: the version of the description file this surfaceflow reads (its optional top-level ``version``)
@@ -561,16 +561,6 @@ def dump_files(base: Path, pattern: str, dotted: str, binary: bool) -> list[Path
     return sorted(paths, key=lambda p: (math.inf if steps[p] is None else steps[p], _natural(p)))
 
 
-def _matching(iterator, step: int):
-    """The snapshot of ``step`` from an iterator of increasing steps (those before it skipped), or None."""
-    for snap in iterator:
-        if snap.step == step:
-            return snap
-        if snap.step > step:
-            return None
-    return None
-
-
 @dataclass
 class UserIngestReport(IngestReport):
     """:class:`IngestReport` with ``notes``: what the store lacks because the dumps did, and how the run was read."""
@@ -707,7 +697,7 @@ class _Translator:
         """The wall-force columns of the wall dumps' snapshot of ``step``, row for row with ``ids`` (zero where a
         particle is not in it)."""
         walls = self.walls
-        snap = _matching(wall_iter, step)
+        snap = snapshot_at(wall_iter, step)
         if snap is None:
             raise InputError(f"walls.pattern={walls.pattern!r}: no wall-force snapshot of step {step}, which the "
                              "particle dumps have: dump both at the same steps", field="walls.pattern")
