@@ -49,7 +49,7 @@ from ..criteria import (
 )
 from ..profiles.coarse_grain import CoarseGrainResults
 from ..profiles.kernels import Kernel
-from ..profiles.observables import creep_beds, depth_name, integral_above, measure
+from ..profiles.observables import creep_beds, depth_name, integral_above, measure, sliding_layer
 from ..records import (
     Comparison,
     ComparisonReport,
@@ -189,16 +189,14 @@ def _alpha(dem: dict, errors: dict) -> Parameter:
 
 
 def sliding_numbers(results: CoarseGrainResults, dem: dict, tan_theta: float, W: float, k: float) -> tuple[dict, dict]:
-    """(values, errors) of the sliding layer's base y_k and wall friction (:func:`analysis.profiles.observables.measure`
-    with the theory's ``k``): from the time-averaged profiles, each with the standard error of its ``B``
-    block values, std/√B on B − 1 degrees of freedom (they need k, which the time series are not made
-    with)."""
-    keys = ("sliding_base", "wall_friction_sliding", "coulomb_friction_sliding")
-    at = measure(results.y, results.fields, tan_theta, W, bed=dem.get("bed"), dense_top=k)
+    """(values, errors) of the sliding layer's base y_k and wall friction
+    (:func:`analysis.profiles.observables.sliding_layer` with the theory's ``k``): from the time-averaged
+    profiles, each with the standard error of its ``B`` block values, std/√B on B − 1 degrees of freedom
+    (they need k, which the time series are not made with)."""
+    values = sliding_layer(results.y, results.fields, dem["bed"], dem["surface"], k)
     blocks = per_block_numbers(results, tan_theta, W, dense_top=k)
-    values, errors = {}, {}
-    for key in keys:
-        values[key] = at.get(key)
+    errors = {}
+    for key in values:
         per_block = np.array([np.nan if b.get(key) is None else b[key] for b in blocks], float)
         if values[key] is not None and per_block.size > 1 and np.all(np.isfinite(per_block)):
             errors[key] = BlockedError(values[key], float(per_block.std(ddof=1) / math.sqrt(per_block.size)),
@@ -231,9 +229,9 @@ def _wall_friction(results: CoarseGrainResults, dem: dict, errors: dict, e: Para
         on_p, where = values["wall_friction_sliding"], f"above y_k = {values['sliding_base']:.3g} d, where s/p = k = {k:.3g}"
         coulomb = values["coulomb_friction_sliding"]
         se = errs["wall_friction_sliding"].stderr if "wall_friction_sliding" in errs else 0.0
-        sides = [measure(results.y, results.fields, tan_theta, W, bed=dem.get("bed"),
-                         dense_top=float(critical_stress_ratio(min(max(e.value + sign * (e.uncertainty or 0.0), 0.0), 1.0))))
-                 .get("wall_friction_sliding") for sign in (-1, 1)]
+        sides = [sliding_layer(results.y, results.fields, dem["bed"], dem["surface"],
+                               float(critical_stress_ratio(min(max(e.value + sign * (e.uncertainty or 0.0), 0.0), 1.0))))
+                 ["wall_friction_sliding"] for sign in (-1, 1)]
         level = _half_spread(sides)
     parts = {"statistical": se, "normal stress (sigma_w for sigma_yy)": _half_spread([on_p, coulomb]),
              "sliding-layer base (k at e +- sigma_e)": level}

@@ -114,6 +114,20 @@ def sliding_layer_base(y, ratio, y0, y_s, k):
     return float(y[i - 1] + (y[i] - y[i - 1]) * (k - r0) / (r1 - r0))
 
 
+def sliding_layer(y, fields, y0, y_s, k) -> dict[str, float | None]:
+    """The sliding layer of one profile set (bed ``y0``, free surface ``y_s``, the theory's ``k``): its base
+    ``sliding_base`` y_k (:func:`sliding_layer_base`), and above it the wall friction on p,
+    ``wall_friction_sliding`` = ∫τ_w/∫σ_yy, and the Coulomb coefficient ``coulomb_friction_sliding`` =
+    ∫τ_w/∫σ_w (None where there is no y_k)."""
+    y_k = sliding_layer_base(y, np.nan_to_num(fields["stress_ratio"]), y0, y_s, k)
+    if y_k is None:
+        return {"sliding_base": None, "wall_friction_sliding": None, "coulomb_friction_sliding": None}
+    p, normal = integral_above(y, fields["stress_yy"], y_k), integral_above(y, fields["wall_normal_stress"], y_k)
+    tau = integral_above(y, fields["wall_shear_stress"], y_k)
+    return {"sliding_base": y_k, "wall_friction_sliding": tau / p if p > 0 else None,
+            "coulomb_friction_sliding": tau / normal if normal > 0 else None}
+
+
 def measure(y, fields, tan_theta, W, bed: float | None = None, dense_top: float | None = None):
     """Every DEM number of one profile set (the time average or one block); ``bed`` replaces the bed y_0
     of the convention (module docstring) by another height; with ``dense_top`` (the theory's k) the
@@ -149,13 +163,7 @@ def measure(y, fields, tan_theta, W, bed: float | None = None, dense_top: float 
         out["wall_friction_on_p"] = wall / p_integral if p_integral > 0 else None
         out["janssen_ratio"] = normal / p_integral if p_integral > 0 else None
         if dense_top is not None:
-            y_k = sliding_layer_base(y, ratio, y0, y_s, dense_top)
-            out["sliding_base"] = y_k
-            top_p = integral_above(y, fields["stress_yy"], y_k) if y_k is not None else 0.0
-            top_w = integral_above(y, fields["wall_normal_stress"], y_k) if y_k is not None else 0.0
-            top_tau = integral_above(y, fields["wall_shear_stress"], y_k) if y_k is not None else 0.0
-            out["wall_friction_sliding"] = top_tau / top_p if top_p > 0 else None
-            out["coulomb_friction_sliding"] = top_tau / top_w if top_w > 0 else None
+            out.update(sliding_layer(y, fields, y0, y_s, dense_top))
         # the share of the weight above the bed the walls carry (their y-force; cos θ ∫ν dy is the weight)
         cos = 1.0 / math.sqrt(1 + tan_theta ** 2)
         out["wall_weight_share"] = (2.0 / W) * integral_above(y, fields["wall_shear_stress_y"], y0) / (
