@@ -216,6 +216,8 @@ def run_collisions(scene: Scene, out_dir) -> CollisionRecord:
 
 
 COLLISIONS_FILE = "collisions.json"
+#: the directory of the collisions beside a verify's profiles (``DIR/collide/collisions.json``)
+COLLIDE_DIR = "collide"
 
 
 def collision_figure(record: CollisionRecord):
@@ -241,3 +243,13 @@ def collision_figure(record: CollisionRecord):
         ax.set_title(f"{kind} impacts: e_n = {s['normal_restitution']:.3f}", fontsize=9)
         ax.legend(fontsize=7)
     return fig
+
+
+def collision_record(profiles, collisions=None) -> CollisionRecord | None:
+    """The collision record for studying a profile file on its own (compare, closures, wall-law and a replica
+    judged again map e as verify did): the file ``collisions`` names, or else verify's
+    ``collide/collisions.json`` beside the profiles, or None where there is none."""
+    path = Path(collisions) if collisions else Path(profiles).parent / COLLIDE_DIR / COLLISIONS_FILE
+    if collisions is None and not path.exists():
+        return None
+    return CollisionRecord.read(path)

@@ -19,7 +19,7 @@ import h5py
 import numpy as np
 
 from dem_cases.scene import Scene
-from liggghts_inputs.collisions import COLLISIONS_FILE, CollisionRecord, run_collisions
+from liggghts_inputs.collisions import COLLIDE_DIR, COLLISIONS_FILE, CollisionRecord, run_collisions
 from liggghts_inputs.records import RunRecord
 from liggghts_inputs.run import RUN_FILE, check_ranks, run_scene, sha256_text
 from surfaceflow.infra import VERSION
@@ -40,19 +40,6 @@ STAGES = ("collide", "run", "ingest", "coarse-grain", "compare")
 
 
 #: verify's directory, inside its output, of the collision runs of the scene's particles
-COLLIDE_DIR = "collide"
-
-
-def collision_record(profiles, collisions=None) -> CollisionRecord | None:
-    """The collision record for studying a profile file on its own (compare, closures, wall-law map e as
-    :func:`verify` did): the file ``collisions`` names, or else verify's ``collide/collisions.json`` beside
-    the profiles, or None where there is none."""
-    path = Path(collisions) if collisions else Path(profiles).parent / COLLIDE_DIR / COLLISIONS_FILE
-    if collisions is None and not path.exists():
-        return None
-    return CollisionRecord.read(path)
-
-
 def _file_key(path: Path) -> str:
     st = path.stat()
     return f"{st.st_size}:{st.st_mtime_ns}"

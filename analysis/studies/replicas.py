@@ -24,7 +24,7 @@ from scipy.stats import chi2
 
 from dem_cases.campaign import replica_campaign
 from dem_cases.scene import Scene
-from liggghts_inputs.collisions import COLLISIONS_FILE, CollisionRecord
+from liggghts_inputs.collisions import collision_record
 from surfaceflow.infra.files import write_text_atomic
 
 from ..campaigns.campaign import case_state, run_campaign
@@ -143,10 +143,9 @@ def rejudge(scene: Scene, replicas: int, root) -> ReplicaSummary:
         directory = root / case.directory
         if case_state(case, root)["state"] != "done":
             continue
-        collisions = directory / "collide" / COLLISIONS_FILE
         results = read_profiles(directory / "profiles.h5")
         old = ComparisonReport.read(directory / "report.json")
-        report = compare(results, collisions=CollisionRecord.read(collisions) if collisions.exists() else None)
+        report = compare(results, collisions=collision_record(directory / "profiles.h5"))
         report = report.replace(stages=old.stages, run=old.run, versions=old.versions)
         report.write(directory / "report.json")
         table_one = closure_tests(results, report.parameters["e"], report.parameters["c"].value)

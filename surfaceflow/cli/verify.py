@@ -86,8 +86,9 @@ def _print_study(args, record, written: list[str], lines: list[str]) -> int:
 def _cmd_compare(args) -> int:
     from analysis.judging.compare import check_inputs, compare
     from analysis.pipeline.report import write_report
-    from analysis.pipeline.verify import collision_record, summary_lines
+    from analysis.pipeline.verify import summary_lines
     from analysis.profiles.coarse_grain import read_profiles
+    from liggghts_inputs.collisions import collision_record
 
     check_inputs(**_given_theory(args))
     report = compare(read_profiles(args.profiles), **_given_theory(args),
@@ -103,9 +104,9 @@ def _cmd_compare(args) -> int:
 
 def _cmd_closures(args) -> int:
     from analysis.judging.compare import check_inputs
-    from analysis.pipeline.verify import collision_record
     from analysis.profiles.coarse_grain import read_profiles
     from analysis.studies.closures import closures, markdown_lines, write_closures
+    from liggghts_inputs.collisions import collision_record
 
     check_inputs(e=args.e, c=args.c, e_mapping=args.e_mapping)
     record = closures(read_profiles(args.profiles), args.e, args.c, args.e_mapping,
@@ -115,9 +116,9 @@ def _cmd_closures(args) -> int:
 
 def _cmd_wall_law(args) -> int:
     from analysis.judging.compare import check_inputs
-    from analysis.pipeline.verify import collision_record
     from analysis.profiles.coarse_grain import read_profiles
     from analysis.studies.wall_law import markdown_lines, wall_law_study, write_wall_law
+    from liggghts_inputs.collisions import collision_record
 
     check_inputs(e=args.e, e_mapping=args.e_mapping)
     record = wall_law_study(read_profiles(args.profiles), args.e, args.e_mapping,
