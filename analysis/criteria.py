@@ -15,6 +15,10 @@ highest point below it where u = ``CREEP_FRACTION`` × the surface velocity; α 
 below the surface: the theory solved at the α of the extreme beds, against the DEM measured from them,
 gives the band's bed-definition term (:func:`analysis.judging.compare.bed_definition_term`).
 
+A height is ordered (a crystal or sliding layers rather than the theory's disordered fluid) where its
+Steinhardt q₆ reaches ``ORDERED_Q6`` or its bed-normal layering Λ_y reaches ``ORDERED_LAYERING``
+(:mod:`analysis.profiles.order`).
+
 The DEM error of a number is its blocked standard error combined with ``REALISATION_SPREAD``, the scatter
 between independent realisations that one run's time series cannot see (docs/decisions/0007).
 """
@@ -45,3 +49,9 @@ DEFAULT_RESOLUTION_TARGET = 0.10
 REALISATION_SPREAD = 0.0065
 REALISATION_SPREAD_ALPHA = 0.0050
 REALISATION_DOF = 3
+#: q₆ of an ordered height: above the disordered control's 0.36–0.44 (neighbours within 1.4 d; the top of
+#: that range where the pile thins), below HCP's 0.485 and FCC's 0.575
+ORDERED_Q6 = 0.45
+#: Λ_y of an ordered height: the centres' density oscillates by √0.1 ≈ 30 % of its mean across y (the control's
+#: flowing layer: Λ_y ≤ 0.003; a plane of centres: 1)
+ORDERED_LAYERING = 0.1

@@ -261,6 +261,26 @@ class Ladder(Record):
 
 
 @dataclass(frozen=True)
+class OrderSummary(Record):
+    """Local order in the flowing layer (:func:`analysis.profiles.order.order_summary`): the largest
+    q₆, Λ_y and Λ_z over its independent points with their standard errors, the heights (d) where it is
+    ordered (q₆ ≥ ``q6_threshold`` or Λ_y ≥ ``layering_threshold``) as [start, end] intervals of the
+    profile grid, and a sentence."""
+
+    ordered: bool
+    layers: list[list[float]]
+    q6_max: float | None
+    q6_max_stderr: float | None
+    layering_y_max: float | None
+    layering_y_max_stderr: float | None
+    layering_z_max: float | None
+    layering_z_max_stderr: float | None
+    q6_threshold: float
+    layering_threshold: float
+    message: str
+
+
+@dataclass(frozen=True)
 class ComparisonReport(Record):
     """``report.json``: DEM profiles against the theory (written by :func:`analysis.judging.compare.compare`,
     drawn by :mod:`analysis.pipeline.report`). ``steady_state`` is the trend test of the averaging window; when it
@@ -285,6 +305,7 @@ class ComparisonReport(Record):
     momentum_balance: MomentumBalance
     joint: JointTest | None = None
     ladder: Ladder | None = None
+    order: OrderSummary | None = None
     stages: dict | None = None
     run: dict | None = None
     versions: dict | None = None
@@ -303,7 +324,9 @@ class ClosureTest(Record):
     ``coefficient`` the weighted mean of DEM / Table I with its standard error; ``rms_misfit`` the rms of
     DEM / Table I − 1 and ``ratio_range`` its smallest and largest value (a trend with ν shows there, not in
     the mean); ``fraction_within`` of the points where DEM and Table I agree; ``fit`` the relation's
-    own fitted constants (the singularity of G, c of L); the arrays (one per counted point) that figures draw."""
+    own fitted constants (the singularity of G, c of L); ``ordered`` of the points lie in ordered layers
+    (:func:`analysis.profiles.order.ordered_heights`: there the relation is tested on a crystal, not a
+    fluid; None for profiles without the order fields); the arrays (one per counted point) that figures draw."""
 
     name: str
     formula: str
@@ -326,6 +349,7 @@ class ClosureTest(Record):
     dem_stderr: list[float | None]
     theory: list[float | None]
     theory_band: list[float | None]
+    ordered: int | None = None
 
 
 @dataclass(frozen=True)

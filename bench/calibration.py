@@ -23,7 +23,7 @@ GOAL_S = 60.0
 
 
 def measured(W, tan_theta):
-    """Inputs shaped like the campaign's measured ones (docs/campaigns/scaling: α ≈ 0.18, μ_w 0.19–0.23
+    """Inputs shaped like the campaign's measured ones (docs/campaigns/scaling-confounded: α ≈ 0.18, μ_w 0.19–0.23
     rising with W and tan θ)."""
     return {"e": Parameter(0.9, "mapped", 0.005), "alpha": Parameter(0.18, "measured", 0.01),
             "c": Parameter(0.5, "the paper's", 0.0),

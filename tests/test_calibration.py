@@ -274,7 +274,7 @@ def test_the_full_solution_solves_every_steady_stored_scaling_case_at_the_corner
     # the calibration's fit moves e and c far from the measured inputs; a hole there would stall it, so the
     # flowing corners of its reach (e 0.85 and 0.96, c on its bounds) are solved without a warm start, as
     # `theory_numbers_at` solves them (directly from the analytical guess, else swept in tan θ)
-    root = Path(__file__).parents[1] / "docs" / "campaigns" / "scaling"
+    root = Path(__file__).parents[1] / "docs" / "campaigns" / "scaling-confounded"
     cases, _ = campaign_cases(load_campaign(root / "campaign.toml"), root)
     assert len(cases) == 8  # all nine but W = 6 at tan θ = 0.45, which drifts
     for case in cases:

@@ -50,6 +50,7 @@ from ..criteria import (
 from ..profiles.coarse_grain import CoarseGrainResults
 from ..profiles.kernels import Kernel
 from ..profiles.observables import creep_beds, depth_name, integral_above, measure, sliding_layer
+from ..profiles.order import order_summary
 from ..records import (
     Comparison,
     ComparisonReport,
@@ -511,6 +512,16 @@ def _unless_drifting(report: ComparisonReport) -> ComparisonReport:
                           joint=hold(report.joint) if report.joint is not None else None)
 
 
+def _order(results: CoarseGrainResults, dem: dict):
+    """The order of the flowing layer (bed to free surface, independent points); None without a bed or
+    without the order fields."""
+    if dem.get("bed") is None:
+        return None
+    y = results.y
+    flowing = (y > dem["bed"]) & (y < dem["surface"]) & independent_points(y, results.meta)
+    return order_summary(y, results.fields, results.stderr, flowing)
+
+
 def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None, e_mapping: str = DEFAULT_MAPPING,
             collisions: CollisionRecord | None = None, wrong_theories: bool = True) -> ComparisonReport:
     """The comparison of coarse-grained DEM profiles with the theory (``e``, ``alpha``, ``c``, ``mu_w``
@@ -545,7 +556,7 @@ def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None, 
         theory_scene=scene_theory, comparisons=_integrated(dem, errors, theory, scene_theory, target, steady),
         profiles=_profiles(results, dem, theory, tan_theta, W, target),
         walls=_walls(results, dem, errors, scene.wall_friction, target, steady),
-        momentum_balance=_momentum_balance(dem, errors))
+        momentum_balance=_momentum_balance(dem, errors), order=_order(results, dem))
     members = joint_members(results, dem, errors, {q.name: q for q in report.profiles},
                             {name: field for name, field, _ in PROFILES})
     setting = (JointSetting(results, dem, members, theory, tan_theta, W)

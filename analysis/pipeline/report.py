@@ -148,6 +148,12 @@ def markdown(report: ComparisonReport, closures: ClosuresRecord | None = None, w
     lines += ["", "## Profiles (flowing layer, y above the bed y₀)", "", "| profile | points | within bounds | verdict |",
               "|---|---|---|---|"]
     lines += [f"| {q.name} | {q.points} | {fmt(q.fraction_within, 2)} | {q.verdict} |" for q in report.profiles]
+    if report.order is not None:
+        o = report.order
+        lines += ["", f"**Order** (Steinhardt q₆, layering Λ_y across y and Λ_z across the gap; analysis.profiles.order): "
+                      f"{o.message}. Largest in the flowing layer: q₆ {fmt(o.q6_max)} ± {fmt(o.q6_max_stderr, 2)}, "
+                      f"Λ_y {fmt(o.layering_y_max)} ± {fmt(o.layering_y_max_stderr, 2)}, "
+                      f"Λ_z {fmt(o.layering_z_max)} ± {fmt(o.layering_z_max_stderr, 2)}."]
     lines += ["", *_resolution_lines(report)]
     walls = report.walls
     if walls:

@@ -24,6 +24,8 @@ Definitions (A = L·W is the area of the x–z cross-section, w_ik the kernel we
   ``wall_shear_stress`` τ_w = −Σ_i F^w_x φ_ik / (2L), both walls averaged, the force on the particles;
   ``wall_friction`` = τ_w/σ_w; ``wall_slip_velocity`` = the mass-weighted u of the particles touching a
   wall.
+* local order (:mod:`analysis.profiles.order`): ``steinhardt_q6``, the bed-normal ``layering_y`` and,
+  with sidewalls, the wall-normal ``layering_z``.
 
 Time averages are ratios of averaged sums. Standard errors come from block averaging: the frames from
 ``t_start`` are cut into blocks of b consecutive frames, b = ⌈2 τ/Δt⌉ with τ the integrated
@@ -48,8 +50,8 @@ from surfaceflow.infra.timeseries import integrated_autocorrelation_time
 
 from ..particles.store import ParticleStore
 from ..records import ProfilesMeta
-from . import binning
-from .kernels import DEFAULT_KERNEL, DEFAULT_WIDTH, Kernel, accumulate, interpolate
+from . import binning, order
+from .kernels import DEFAULT_KERNEL, DEFAULT_WIDTH, Kernel, accumulate, centre_weights, interpolate
 from .observables import measure
 
 #: Per-frame sums accumulated on the grid (the primitives every field is derived from).
@@ -83,6 +85,7 @@ FIELD_UNITS = {  # field → quantity of its SI scale (DemUnits)
     "wall_slip_velocity": "velocity", "wall_contact_slip_velocity": "velocity", "wall_shear_stress_y": "stress",
     "wall_contact_stress_zz": "stress", "stress_zz_with_walls": "stress",
     "kinetic_energy_flux": "energy_flux", "contact_energy_flux": "energy_flux", "energy_flux": "energy_flux",
+    **{name: None for name in order.FIELDS},
 }
 
 
@@ -146,6 +149,8 @@ def derive_fields(s: dict, area: float, length: float) -> dict:
         if "contact_flux" in s:
             out["contact_energy_flux"] = s["contact_flux"] / area
             out["energy_flux"] = out["kinetic_energy_flux"] + out["contact_energy_flux"]
+    if "layer_y_power" in s:
+        out.update(order.order_fields(s))
     return out
 
 
@@ -184,7 +189,8 @@ LONG_NAMES = {
     "wall_contact_stress_zz": "zz stress of the particle-wall contacts (branch from the centre to the wall)",
     "stress_zz_with_walls": "stress zz with the particle-wall contacts",
     "kinetic_energy_flux": "kinetic y-flux of fluctuation energy", "contact_energy_flux":
-        "collisional y-flux of fluctuation energy", "energy_flux": "y-flux of fluctuation energy Q (positive upward)"}
+        "collisional y-flux of fluctuation energy", "energy_flux": "y-flux of fluctuation energy Q (positive upward)",
+    **order.LONG_NAMES}
 
 
 def _cf(quantity, long_name: str, units: DemUnits) -> dict:
@@ -311,13 +317,8 @@ class CoarseGrainer:
 
     @staticmethod
     def point_weights(kernel: Kernel, y):
-        """(index, weight) of point quantities at heights y (..., N): the kernel's, or for heaviside
-        1/(2w) in the bin of the point."""
-        if kernel.name != "heaviside":
-            return kernel.point_weights(y)
-        k = np.floor((y - kernel.y[0]) / kernel.spacing + 0.5).astype(np.int64)[..., None]
-        inside = (k >= 0) & (k < kernel.y.size)
-        return np.where(inside, k, 0), np.where(inside, 1.0 / kernel.spacing, 0.0)
+        """(index, weight) of point quantities at heights y (..., N): :func:`kernels.centre_weights`."""
+        return centre_weights(kernel, y)
 
     @staticmethod
     def accumulate_wall_contacts(kernel: Kernel, position, radius, velocity, angular_velocity, lo, hi,
@@ -504,7 +505,8 @@ class CoarseGrainer:
     def _second_pass(self, mean_velocity: np.ndarray) -> dict:
         """Kinetic, contact and wall sums per frame, (frames, n), about ``mean_velocity``."""
         has_contacts = self.store.has_contacts
-        names = PASS2 + FLUX[:1 + has_contacts] + (WALL + WALL_CONTACT if self._has_walls else ())
+        names = (PASS2 + FLUX[:1 + has_contacts] + (WALL + WALL_CONTACT if self._has_walls else ()) + order.ORDER
+                 + (order.WALL_ORDER if not self._z_periodic else ()))
         walls = ["wall_force_lo", "wall_force_hi"] if self._has_walls else []
         # a user run may have wall forces without ω: the contact points' slip is then not measured (NaN)
         spin = self._has_walls and "angular_velocity" in self.store.elements
@@ -520,6 +522,8 @@ class CoarseGrainer:
                 self._kernel, fr["position"], fr["radius"], fr["velocity"], mean_velocity, contacts=contacts,
                 walls=(fr["wall_force_lo"], fr["wall_force_hi"]) if self._has_walls else None, fluctuation=fluctuation)
             sums.update(self.accumulate_kinetic_flux(self._kernel, fr["position"], fr["radius"], fluctuation))
+            sums.update(order.accumulate_order(self._kernel, fr["position"], fr["radius"], self._length,
+                                               None if self._z_periodic else self._width_z))
             if self._has_walls:
                 sums.update(self.accumulate_wall_contacts(self._kernel, fr["position"], fr["radius"], fr["velocity"],
                                                           fr["angular_velocity"] if spin else

@@ -155,6 +155,16 @@ class Kernel:
         return k, w
 
 
+def centre_weights(kernel: Kernel, y):
+    """(index, weight) of point quantities at heights y (..., N): the kernel's point weights, or for
+    heaviside 1/(2w) in the bin of the point."""
+    if kernel.name != "heaviside":
+        return kernel.point_weights(y)
+    k = np.floor((y - kernel.y[0]) / kernel.spacing + 0.5).astype(np.int64)[..., None]
+    inside = (k >= 0) & (k < kernel.y.size)
+    return np.where(inside, k, 0), np.where(inside, 1.0 / kernel.spacing, 0.0)
+
+
 def accumulate(index, weight, values, n_points: int, frame=None, n_frames: int | None = None) -> np.ndarray:
     """Sums on the grid, frame by frame, of K fields, sharing one flattened index.
 

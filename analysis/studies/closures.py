@@ -62,6 +62,7 @@ from ..criteria import PROFILE_FRACTION, THEORY_Z
 from ..judging.compare import DEFAULT_MAPPING, independent_points, particle_restitution, steady_window, student_factor
 from ..profiles.coarse_grain import CoarseGrainResults
 from ..profiles.observables import measure
+from ..profiles.order import ordered_heights
 from ..records import ClosuresRecord, ClosureTest, Parameter
 
 #: the relations tested, with what is measured and what Table I gives
@@ -171,6 +172,7 @@ def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = N
     shifted = ((_table_one(results.fields, y, min(e.value + de, 1.0), c), _table_one(results.fields, y, e.value - de, c))
                if de > 0 else None)
     flowing = (y > dem["bed"]) & (y < dem["surface"]) & independent_points(y, results.meta)
+    crystal = ordered_heights(results.fields)
     nu, T = results.fields["volume_fraction"], results.fields["granular_temperature"]
     t = student_factor(results.meta.blocks - 1)
     relations = {}
@@ -200,9 +202,11 @@ def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = N
             fraction_within=fraction, verdict=verdict,
             nu_range=[float(nu[ok].min()), float(nu[ok].max())] if points else [None, None],
             T_range=[float(T[ok].min()), float(T[ok].max())] if points else [None, None],
-            fit=_fit(name, central, replicates, ok, nu), note=_note(name, points, int(outside.sum())),
+            fit=_fit(name, central, replicates, ok, nu),
+            note=_note(name, points, int(outside.sum()), None if crystal is None else int(np.sum(crystal & ok))),
             y=y[ok].tolist(), nu=nu[ok].tolist(), dem=measured[ok].tolist(),
-            dem_stderr=(ratio_err * np.abs(theory))[ok].tolist(), theory=theory[ok].tolist(), theory_band=band[ok].tolist())
+            dem_stderr=(ratio_err * np.abs(theory))[ok].tolist(), theory=theory[ok].tolist(), theory_band=band[ok].tolist(),
+            ordered=None if crystal is None else int(np.sum(crystal & ok)))
     return ClosuresRecord(
         scene=scene.name, scene_hash=scene.scene_hash(), e=e,
         c=Parameter(c, "the paper's reference value" if c == TheoryParameters().c else "given"),
@@ -263,11 +267,13 @@ def _garzo_dufty_fit(central: dict, replicates: list[dict], ok) -> dict:
     return {"garzo_dufty": a, "garzo_dufty_stderr": float(_jackknife_stderr(jack[:, None])[0])}
 
 
-def _note(name: str, points: int, outside: int) -> str:
+def _note(name: str, points: int, outside: int, ordered: int | None) -> str:
     where = "flowing-layer points with nu > 0.49 (the dense layer)" if name in DENSE_ONLY else "flowing-layer points"
     text = f"{points} independent {where}"
     if outside:
         text += f"; {outside} more at nu >= {NU_SINGULAR:g}, where Table I's G is undefined"
+    if ordered:
+        text += f"; {ordered} of them in ordered layers, where Table I is tested on a crystal, not a fluid"
     return text
 
 
@@ -314,7 +320,7 @@ def markdown_lines(record: ClosuresRecord) -> list[str]:
         misfit = "—" if test.rms_misfit is None else f"{test.rms_misfit:.2g}"
         lines.append(f"| {test.name} | {test.measured_as} | {test.formula} | {coefficient} | {misfit} | {fraction} | "
                      f"{span} | {fit} | {test.verdict} |")
-        if test.outside_range:
+        if test.outside_range or test.ordered:
             lines.append(f"| | {test.note} | | | | | | | |")
     lines += [""] + [f"Not tested: {k} — {v}." for k, v in record.untested.items()] + [""]
     return lines
