@@ -105,8 +105,19 @@ def _largest_e_with_dense_layer(alpha: float) -> float:
     return brentq(lambda e: float(critical_stress_ratio(e)) - alpha, 1e-12, 1.0 - 1e-15)
 
 
+class NoDenseLayer(InvalidParameter):
+    """k(e) ≤ α: no dense layer (Eq. 13). Refused as ``e`` out of range for the given α (the user's wording,
+    the e that a dense layer needs); ``alpha`` and ``k`` say which stress ratios met, so that a caller whose α
+    was measured can name α instead (:func:`analysis.judging.origins.not_applicable`)."""
+
+    def __init__(self, e: float, alpha: float, k: float, allowed: str):
+        super().__init__("e", e, allowed, f"k(e)={k:.4g} <= alpha: spheres too elastic for a dense layer to exist")
+        self.alpha = alpha
+        self.k = k
+
+
 def check_dense_layer_exists(params: TheoryParameters) -> float:
-    """Return k(e), or raise if k ≤ α: then the dense layer has no extent (Eq. 13)."""
+    """Return k(e), or raise :class:`NoDenseLayer` if k ≤ α: then the dense layer has no extent (Eq. 13)."""
     k = float(critical_stress_ratio(params.e))
     if k <= params.alpha:
         if params.alpha < float(critical_stress_ratio(1e-12)):
@@ -114,9 +125,7 @@ def check_dense_layer_exists(params: TheoryParameters) -> float:
             allowed = f"(0, {e_max:.4g}) for alpha={params.alpha:g}"
         else:
             allowed = f"none for alpha={params.alpha:g}"
-        raise InvalidParameter(
-            "e", params.e, allowed,
-            f"k(e)={k:.4g} <= alpha: spheres too elastic for a dense layer to exist")
+        raise NoDenseLayer(params.e, params.alpha, k, allowed)
     return k
 
 

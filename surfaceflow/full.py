@@ -24,10 +24,12 @@ from typing import NamedTuple
 import numpy as np
 from scipy.integrate import cumulative_trapezoid, solve_bvp
 
+from surfaceflow.infra.errors import InvalidParameter
+
 from . import constitutive as ct
 from .analytical import DEPTH_LEVELS, NU_DENSE, as_tan_theta, depth_key, solve_analytical, stopping_angle
 from .constitutive import G_DENSE_COEFFICIENT, NU_SINGULAR, NU_SWITCH
-from .parameters import RANGES, TheoryParameters
+from .parameters import TheoryParameters, internal_parameters
 from .wall_law import WallFrictionLaw
 
 #: Bed pressure below which a converged solution is the trivial one (no flowing layer: a thousandth of a
@@ -314,6 +316,8 @@ def dense_top(p, y, u, ratio) -> tuple[int, float, float, float]:
 #: A depth scale W/μ_w (W = 57 at μ_w = 0.3) from which every angle converges by
 #: continuation in tan θ; deeper cases are reached from it by continuation in W (:func:`continue_in_width`).
 REFERENCE_DEPTH_SCALE = 190.0
+#: the name of the sweep's step to the reference depth scale, in the message where it would leave W's range
+SHALLOW_START = f"shallow start of the sweep, W = {REFERENCE_DEPTH_SCALE:g} mu_w"
 
 
 def _scaled_guess(sol: FullSolution, factor: float) -> FullSolution:
@@ -350,7 +354,11 @@ def continue_in_width(params: TheoryParameters, tan_theta: float, start: FullSol
     steps of W (:func:`_march` in ln W), each from the previous solution scaled by :func:`_scaled_guess`.
     Fails (status 5) when ``max_solves`` are spent before reaching W."""
     now, target = math.log(start_width), math.log(params.W)
-    sol, reached, _ = _march(lambda x, guess: solve_full(replace(params, W=math.exp(x)), tan_theta, guess=guess,
+
+    def gap(x):  # exp(log W) rounds: the steps stay between the two gaps, both in W's range
+        return min(max(math.exp(x), min(start_width, params.W)), max(start_width, params.W))
+
+    sol, reached, _ = _march(lambda x, guess: solve_full(replace(params, W=gap(x)), tan_theta, guess=guess,
                                                          **options),
                              now, target, start, (target - now) / 4.0, max_solves,
                              lambda sol, x0, x1: _scaled_guess(sol, math.exp(x1 - x0)))
@@ -385,23 +393,24 @@ def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **opt
     one; a failed step is retried by adaptive continuation in tan θ (:func:`_march`, at most
     ``max_solves`` solves per angle). Where that fails and the layer is deeper than the reference set's
     (W/μ_w > ``REFERENCE_DEPTH_SCALE``, walls on), the same angles are swept at the reference depth
-    scale and each failed case is continued from there in W (:func:`continue_in_width`). A case that
+    scale and each failed case is continued from there in W (:func:`continue_in_width`); where that scale's W
+    would leave W's range (μ_w below 1/``REFERENCE_DEPTH_SCALE``), the step is not taken and each failed case's
+    message names it (``SHALLOW_START``, refused as an internal step, never as the user's W). A case that
     still fails is returned with its status and message."""
     results = _sweep_in_angle(params, tan_thetas, max_solves, **options)
     failed = [i for i, sol in enumerate(results) if not sol.success]
     shallow_width = REFERENCE_DEPTH_SCALE * params.mu_w
-    if failed and options.get("wall_friction", True) and shallow_width < RANGES["W"][0]:
-        # the reference depth's W would leave W's range: this step is not taken, and the result says so
-        why = (f"no continuation from the reference depth scale: its W = {REFERENCE_DEPTH_SCALE:g} mu_w = "
-               f"{shallow_width:.3g} is below W's range [{RANGES['W'][0]:g}, {RANGES['W'][1]:g}]")
-        for i in failed:
-            results[i] = replace(results[i], message=f"{results[i].message}; {why}")
-    elif failed and options.get("wall_friction", True) and params.W > shallow_width * 1.01:
+    if failed and options.get("wall_friction", True) and params.W > shallow_width * 1.01:
+        try:
+            shallow_params = internal_parameters(params, SHALLOW_START, W=shallow_width)
+        except InvalidParameter as exc:  # the reference depth's W leaves W's range: the step is not taken, and said so
+            for i in failed:
+                results[i] = replace(results[i], message=f"{results[i].message}; not continued in W: {exc}")
+            return results
         # every angle up to the last failed one, so that the shallow sweep continues in tan θ too
         last = max(float(tan_thetas[i]) for i in failed)
         upto = [i for i in range(len(tan_thetas)) if float(tan_thetas[i]) <= last]
-        shallow = dict(zip(upto, _sweep_in_angle(replace(params, W=shallow_width), [tan_thetas[i] for i in upto],
-                                                  max_solves, **options)))
+        shallow = dict(zip(upto, _sweep_in_angle(shallow_params, [tan_thetas[i] for i in upto], max_solves, **options)))
         for i in failed:
             start = shallow[i]
             if not start.success:

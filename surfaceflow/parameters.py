@@ -5,9 +5,9 @@ message names the parameter, the value received and the allowed range.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
-from surfaceflow.infra.errors import check_real
+from surfaceflow.infra.errors import INTERNAL, InvalidParameter, check_real
 
 #: Closed ranges of the inputs besides e ∈ (0, 1) (α is bounded above by k(e) where the solution needs it):
 #: the gap holds a sphere, and beyond the other ends the analytical solution leaves double precision
@@ -54,3 +54,32 @@ class TheoryParameters:
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+def internal_parameters(params: TheoryParameters, step: str, **changes) -> TheoryParameters:
+    """``params`` with ``changes`` made by a step of the library (a sweep's start, a continuation, a shifted
+    theory), validated as every parameter set is.
+
+    Parameters
+    ----------
+    params : TheoryParameters
+        The set the step starts from.
+    step : str
+        What the step is, as a message names it ("shallow start of the sweep").
+    **changes
+        The fields the step changes.
+
+    Returns
+    -------
+    TheoryParameters
+
+    Raises
+    ------
+    InvalidParameter
+        Of origin ``INTERNAL`` naming ``step``, where a changed value leaves ``RANGES``: the user never gave
+        that value, so the refusal never names it as their input.
+    """
+    try:
+        return replace(params, **changes)
+    except InvalidParameter as exc:
+        raise exc.of(INTERNAL, step) from None

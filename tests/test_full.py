@@ -313,7 +313,9 @@ def test_a_sweep_whose_reference_depth_would_leave_ws_range_says_so_in_its_statu
     from surfaceflow.cli import main
     # W/mu_w = 1e12: the shallow start W = 190 mu_w = 1.9e-4 would be below W's range
     sol = sweep_full(TheoryParameters(W=1e6, mu_w=1e-6), [0.9])[0]
-    assert not sol.success and "its W = 190 mu_w = 0.00019 is below W's range [1, 1e+06]" in sol.message
+    step = "internal step 'shallow start of the sweep, W = 190 mu_w': W = 0.00019 is outside the theory's range [1, 1e+06]"
+    assert not sol.success and step in sol.message and "W=" not in sol.message
     assert main(["predict", "--method", "full", "--W", "1e6", "--mu-w", "1e-6", "--tan-theta", "0.9"]) == 0
     out = capsys.readouterr()
-    assert "tan_theta = 0.9000: not solved (status" in out.out and "below W's range" in out.out and not out.err
+    assert "tan_theta = 0.9000: not solved (status" in out.out and step in out.out and not out.err
+    assert "--W=" not in out.out

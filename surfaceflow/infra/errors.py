@@ -3,6 +3,13 @@
 Every check raises :class:`InvalidParameter` (an :class:`InputError`, a ``ValueError``) whose one-line
 message names the field, the value received and the allowed range. Fields are the library's names
 (``width``, ``t_start``, ``np_ranks``); the command line translates them into its flags.
+
+A value outside its range is worded by where it came from, in one place (:func:`out_of_range`): the user's
+own input (``INPUT``: a flag or an argument, "mu_w=-1 is out of range: allowed [...]", the only wording the
+command line turns into a flag), a field of the user's scene (``SCENE``), a value measured in the DEM or
+mapped from its particles (``MEASURED``: a finding about the flow, not a mistake) or a value a step of the
+library built (``INTERNAL``: the step is named). :meth:`InvalidParameter.of` words the same refusal for
+another origin (docs/decisions/0024-measured-inputs-outside-the-range.md).
 """
 from __future__ import annotations
 
@@ -21,15 +28,81 @@ class InputError(ValueError):
         super().__init__(message)
 
 
-class InvalidParameter(InputError):
-    """A parameter outside its valid range; ``name`` is the parameter's name."""
+#: the origins of a value checked against a range (module docstring)
+INPUT, SCENE, MEASURED, INTERNAL = "input", "scene", "measured", "internal"
+ORIGINS = (INPUT, SCENE, MEASURED, INTERNAL)
+#: how a message about a value the user did not type writes the theory's names
+SYMBOLS = {"mu_w": "μ_w", "alpha": "α", "delta": "δ", "beta0": "β₀", "tan_theta": "tan θ"}
 
-    def __init__(self, name: str, value, allowed: str, why: str = ""):
+
+def out_of_range(name: str, value, allowed: str, why: str = "", origin: str = INPUT, source: str = "") -> str:
+    """The one line saying that ``name`` = ``value`` lies outside ``allowed``, worded for its ``origin``.
+
+    Parameters
+    ----------
+    name : str
+        The library's name of the value (``mu_w``, ``W``).
+    value
+        The value received (a number, or a description such as ``"1 - e^2 = 1.2"``).
+    allowed : str
+        The allowed range, e.g. ``"[1e-06, 1e+06]"``.
+    why : str
+        What the refusal means, appended (in brackets for the user's input, after a colon otherwise).
+    origin : str
+        One of ``ORIGINS``.
+    source : str
+        For ``SCENE`` the scene key the value is (``sidewalls.friction``); for ``MEASURED`` how it was obtained
+        (``measured``, ``mapped``; default ``measured``); for ``INTERNAL`` the step that built it.
+
+    Returns
+    -------
+    str
+        ``INPUT``: ``"mu_w=-1 is out of range: allowed [1e-06, 1e+06]"``, starting with ``name`` so that the
+        command line can put its flag there; ``SCENE``: ``"the scene's sidewalls.friction = 1e-07 (the theory's
+        μ_w) is outside the theory's range [...]"``; ``MEASURED``: ``"the measured μ_w = -0.000112 is outside the
+        theory's range [...]: <why>"``; ``INTERNAL``: ``"internal step 'shallow start of the sweep': W = 0.00019
+        is outside the theory's range [...]"``. Only the first names the field as the user's.
+    """
+    if origin not in ORIGINS:
+        raise ValueError(f"origin {origin!r}: one of {', '.join(ORIGINS)}")
+    if origin == INPUT:
+        text = f"{name}={value!r} is out of range: allowed {allowed}"
+        return f"{text} ({why})" if why else text
+    shown = f"{value:.3g}" if isinstance(value, (int, float)) and not isinstance(value, bool) else str(value)
+    symbol = SYMBOLS.get(name, name)
+    head = {SCENE: f"the scene's {source} = {shown} (the theory's {symbol})",
+            MEASURED: f"the {source or 'measured'} {symbol} = {shown}",
+            INTERNAL: f"internal step '{source}': {symbol} = {shown}"}[origin]
+    text = f"{head} is outside the theory's range {allowed}"
+    return f"{text}: {why}" if why else text
+
+
+class InvalidParameter(InputError):
+    """A parameter outside its valid range; ``name`` is the parameter's name, ``origin`` where its value came
+    from (one of ``ORIGINS``, default the user's ``INPUT``) and ``source`` what :func:`out_of_range` names
+    for that origin. Only a refusal of the user's input carries ``field`` (the name), so only it is ever
+    printed with a flag."""
+
+    def __init__(self, name: str, value, allowed: str, why: str = "", origin: str = INPUT, source: str = ""):
         self.name = name
         self.value = value
         self.allowed = allowed
-        text = f"{name}={value!r} is out of range: allowed {allowed}"
-        super().__init__(f"{text} ({why})" if why else text, field=name)
+        self.why = why
+        self.origin = origin
+        self.source = source
+        super().__init__(out_of_range(name, value, allowed, why, origin, source),
+                         field=name if origin == INPUT else None)
+
+    def of(self, origin: str, source: str = "", why: str | None = None) -> InvalidParameter:
+        """The same refusal for a value of ``origin`` (``source`` and ``why`` as in :func:`out_of_range`;
+        ``why`` None keeps this one's).
+
+        Returns
+        -------
+        InvalidParameter
+            A plain :class:`InvalidParameter` with this one's name, value and allowed range.
+        """
+        return InvalidParameter(self.name, self.value, self.allowed, self.why if why is None else why, origin, source)
 
 
 def check_real(name: str, value, low: float | None = None, high: float | None = None,
