@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
 
-from surfaceflow.infra.errors import INTERNAL, InvalidParameter, check_real
+from surfaceflow.infra.errors import InvalidParameter, check_real
 
 #: Closed ranges of the inputs besides e ∈ (0, 1) (α is bounded above by k(e) where the solution needs it):
 #: the gap holds a sphere, and beyond the other ends the analytical solution leaves double precision
@@ -82,4 +82,4 @@ def internal_parameters(params: TheoryParameters, step: str, **changes) -> Theor
     try:
         return replace(params, **changes)
     except InvalidParameter as exc:
-        raise exc.of(INTERNAL, step) from None
+        raise exc.in_step(step) from None

@@ -46,7 +46,7 @@ from dem_cases.scene import Scene, scene_from_mapping
 from liggghts_inputs.records import RunRecord
 from liggghts_inputs.run import RUN_FILE
 from surfaceflow.analytical import check_dense_layer_exists, solve_analytical, stopping_angle
-from surfaceflow.infra.errors import InputError, check_real
+from surfaceflow.infra.errors import InputError, InvalidParameter, check_real
 from surfaceflow.infra.files import directory_lock, refuse_links
 from surfaceflow.infra.records import plain_json
 from surfaceflow.infra.timeseries import averaging_time_errors
@@ -54,6 +54,7 @@ from surfaceflow.parameters import TheoryParameters
 
 from ..criteria import COST_TOLERANCE, SIGMAS
 from ..judging.compare import dem_numbers, per_block_numbers
+from ..judging.origins import not_applicable
 from ..judging.theory_numbers import analytical_numbers, full_numbers
 from ..particles.store import ParticleStore
 from ..pipeline.verify import verify
@@ -270,8 +271,8 @@ class CostStudy:
             params = TheoryParameters(e=par["e"], alpha=par["alpha"], c=par["c"], mu_w=par["mu_w"],
                                       W=self.scene["sidewalls.gap"])
             check_dense_layer_exists(params)
-        except InputError as exc:  # e.g. a measured α ≥ k(e): the theory does not apply
-            return {"family": "theory", "rows": [], "error": str(exc)}
+        except InvalidParameter as exc:  # e.g. a measured α ≥ k(e): the theory does not apply
+            return {"family": "theory", "rows": [], "error": not_applicable(base_report.parameters, exc)}
         analytical, seconds = _timed(lambda: solve_analytical(params, [tan]), repeat=20)
         a_numbers = analytical_numbers(analytical)
         fulls = {}

@@ -29,7 +29,7 @@ from liggghts_inputs.collisions import CollisionRecord
 from liggghts_inputs.records import SteadyState
 from liggghts_inputs.steady import window_state
 from surfaceflow import DEPTH_LEVELS
-from surfaceflow.analytical import critical_stress_ratio
+from surfaceflow.analytical import check_dense_layer_exists, critical_stress_ratio
 from surfaceflow.infra.errors import InvalidParameter, check_real
 from surfaceflow.infra.timeseries import BlockedError, blocked_stderr, with_extra_variance
 from surfaceflow.parameters import TheoryParameters, check_input
@@ -64,6 +64,7 @@ from ..records import (
 )
 from .joint import JointSetting, joint_members, joint_report
 from .ladder import ladder
+from .origins import mapping_refusal
 from .prediction import PROFILE_FIELDS, predict, solution_numbers_and_profiles, theory_parameters, with_band_term
 from .resolution import (
     INCONCLUSIVE,
@@ -150,7 +151,7 @@ def mapped_restitution(scene, mapping: str, collisions: CollisionRecord | None) 
     try:
         value = effective_restitution(mapping, e_n, mu, beta0)
     except InvalidParameter as exc:
-        return Parameter(None, f"mapping '{mapping}' does not apply: {exc}")
+        return Parameter(None, f"mapping '{mapping}' does not apply: {mapping_refusal(exc)}")
     if mapping == "seed" and mu == 0.0:
         how = ("beta0 = -1 for frictionless contacts" + (f" (surfaceflow collide measured {measured:.3f})"
                                                          if measured is not None else ""))
@@ -557,7 +558,9 @@ def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None, 
 
 
 def check_inputs(e=None, alpha=None, c=None, mu_w=None, e_mapping: str = DEFAULT_MAPPING) -> None:
-    """Validate given theory parameters up front (one-line errors naming the parameter)."""
+    """Validate given theory parameters up front (one-line errors naming the parameter): each in its range,
+    and a given e and α together leaving a dense layer (k(e) > α). A measured or mapped input outside the
+    theory's range is no error of the user's: the report says so (:mod:`analysis.judging.origins`)."""
     if e_mapping not in MAPPINGS:
         raise InvalidParameter("e_mapping", e_mapping, "one of " + ", ".join(MAPPINGS))
     if e is not None:
@@ -565,3 +568,5 @@ def check_inputs(e=None, alpha=None, c=None, mu_w=None, e_mapping: str = DEFAULT
     for name, value in (("alpha", alpha), ("c", c), ("mu_w", mu_w)):
         if value is not None:
             check_input(name, value)
+    if e is not None and alpha is not None:
+        check_dense_layer_exists(TheoryParameters(e=e, alpha=alpha))

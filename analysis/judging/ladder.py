@@ -13,13 +13,14 @@ window, so a sharp verdict must catch it. ``Ladder.tells`` gives, per input, the
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.stats import chi2
 
 from surfaceflow.infra.errors import InvalidParameter
 from surfaceflow.mu_i import MuIRheology
+from surfaceflow.parameters import internal_parameters
 
 from ..criteria import CONFIDENCE
 from ..records import Comparison, Ladder, Prediction, Rung
@@ -100,17 +101,21 @@ def ladder(theory: Prediction, comparisons: list[Comparison], joint, tan_theta: 
             name, change = "mu(I)", "the mu(I) comparator: Jop et al. (2005), glass-bead constants, the measured mu_w"
             try:
                 numbers = _mu_i_numbers(theory.inputs["mu_w"].value, W, tan_theta)
-            except (InvalidParameter, ValueError) as exc:
+            except InvalidParameter as exc:
+                out.append(_unsolved(name, change, str(exc.in_step("the ladder's mu(I) comparator"))))
+                continue
+            except ValueError as exc:
                 out.append(_unsolved(name, change, str(exc)))
                 continue
             note = "no profiles: the joint test is on the numbers alone"
         else:
             name, change = rung.name, ", ".join(f"{k} = {v:.4g}" for k, v in rung.change.items()) or rung.name
+            step = f"the ladder's rung {name}"
             try:
-                params = replace(theory_parameters(theory.inputs, W), **rung.change)
+                params = internal_parameters(theory_parameters(theory.inputs, W), step, **rung.change)
                 numbers, solution, prof, note = solution_numbers_and_profiles(params, tan_theta, rung.options, start)
-            except InvalidParameter as exc:
-                out.append(_unsolved(name, change, str(exc)))
+            except InvalidParameter as exc:  # the rung leaves the theory's range: its own step, not the user's input
+                out.append(_unsolved(name, change, str(exc.in_step(step))))
                 continue
             if solution == "full":
                 profiles_y, profiles = prof["y"], prof

@@ -29,6 +29,7 @@ from surfaceflow.infra.errors import InvalidParameter
 from surfaceflow.parameters import TheoryParameters
 
 from ..records import Parameter, Prediction
+from .origins import not_applicable
 from .theory_numbers import analytical_numbers, full_numbers
 
 #: the inputs a band is propagated from, in TheoryParameters' names
@@ -107,21 +108,6 @@ def solution_numbers_and_profiles(params: TheoryParameters, tan_theta: float, op
     return numbers, solution, profiles, message
 
 
-#: what a measured input outside the theory's range means for the flow
-OUTSIDE = {"mu_w": "the walls carry no shear where they slide, so the theory's wall term does not apply",
-           "alpha": "the bed carries no shear, so the theory's bed condition does not apply"}
-
-
-def _not_applicable(inputs: dict[str, Parameter], exc: InvalidParameter) -> str:
-    """The reason no theory was solved: a measured input outside the theory's ranges is a finding about the
-    flow, named as such; any other refusal is the refusal's own message."""
-    given = inputs.get(exc.name)
-    if given is None or not given.source.startswith("measured") or not isinstance(exc.value, (int, float)):
-        return str(exc)
-    return (f"the measured {exc.name} = {exc.value:.3g} is outside the theory's range {exc.allowed}: "
-            + OUTSIDE.get(exc.name, "the theory does not apply to this flow"))
-
-
 def predict(inputs: dict[str, Parameter], tan_theta: float, W: float, full: bool = True) -> Prediction:
     """The prediction and its band for ``inputs`` (e, alpha, c, mu_w as :class:`Parameter`)."""
     try:
@@ -130,7 +116,7 @@ def predict(inputs: dict[str, Parameter], tan_theta: float, W: float, full: bool
         sol = solve_analytical(params, [tan_theta])
     except InvalidParameter as exc:
         return Prediction(inputs=inputs, solution="none", numbers={}, band={}, analytical={},
-                          error=_not_applicable(inputs, exc))
+                          error=not_applicable(inputs, exc))
     terms, profile_terms, incomplete = _band(params, inputs, tan_theta, solution == "full", numbers, profiles, central)
     if central is not None:
         fine = _discretisation(params, tan_theta, numbers, profiles, central)

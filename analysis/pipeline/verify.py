@@ -27,8 +27,9 @@ from surfaceflow.infra.errors import InputError
 from surfaceflow.infra.files import directory_lock, refuse_links, write_text_atomic
 
 from ..judging.compare import check_inputs, compare
+from ..markdown import fmt
 from ..particles.store import ParticleStore, ingest_run
-from ..profiles.coarse_grain import CoarseGrainer, check_settings, read_profiles, write_profiles
+from ..profiles.coarse_grain import CoarseGrainer, CoarseGrainResults, check_settings, read_profiles, write_profiles
 from ..profiles.kernels import DEFAULT_KERNEL
 from ..records import ComparisonReport, ProfilesMeta
 from ..studies.closures import RELATIONS, closure_tests, write_closures
@@ -144,35 +145,63 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
              "steady": record.steady.to_dict() if record.steady else None, "particles": record.particles},
         versions={"surfaceflow": VERSION, "liggghts": record.liggghts_version, "python": platform.python_version(),
                   "numpy": np.__version__, "h5py": h5py.__version__, "platform": platform.platform()})
+    written = studies_and_report(results, report, out, collisions, progress)
+    with ParticleStore(store_path) as store:
+        written += flow_figures(results, store, out)
+    progress(f"[{len(STAGES)}/{len(STAGES)}] compare: wrote " + ", ".join(written))
+    return report
+
+
+def studies_and_report(results: CoarseGrainResults, report: ComparisonReport, out: Path,
+                       collisions: CollisionRecord | None, progress) -> list[str]:
+    """The compare stage after the comparison: Table I height by height, the wall law and the compensation study
+    of one run's coarse-grained ``results``, and the report with their sections, written into ``out``.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+        The profiles ``report`` compared.
+    report : ComparisonReport
+        :func:`analysis.judging.compare.compare` of ``results``.
+    out : Path
+        The verify directory.
+    collisions : CollisionRecord or None
+        The scene's binary collisions (β₀ for the mapping of e).
+    progress : callable
+        Takes one line of progress.
+
+    Returns
+    -------
+    list of str
+        The files written (report.json and report.md first). A theory that does not apply to the measured
+        inputs (:mod:`analysis.judging.origins`) stops no study: each says why it has no theory.
+    """
+    n = len(STAGES)
     try:
         table_one = closure_tests(results, report.parameters["e"], report.parameters["c"].value)
         written = write_closures(table_one, out)
     except InputError as exc:  # no e or no flowing layer: the report says why the closures are missing
         table_one, written = None, []
-        progress(f"[{len(STAGES)}/{len(STAGES)}] compare: no closures ({exc})")
+        progress(f"[{n}/{n}] compare: no closures ({exc})")
     law = wall_law_study(results, e=report.parameters["e"].value, collisions=collisions)
     written += write_wall_law(law, out)
     compensation = compensation_study(results, report, table_one)
     if compensation is not None:
         compensation.write(out / COMPENSATION_FILE)
         written.append(COMPENSATION_FILE)
-        progress(f"[{len(STAGES)}/{len(STAGES)}] compare: compensation? {compensation.answer}")
+        progress(f"[{n}/{n}] compare: compensation? {compensation.answer}")
     if table_one is not None and table_one.steady != "steady":
-        progress(f"[{len(STAGES)}/{len(STAGES)}] compare: Table I height by height: not steady, no verdict")
+        progress(f"[{n}/{n}] compare: Table I height by height: not steady, no verdict")
     elif table_one is not None:
         agree = [name for name, test in table_one.relations.items() if test.verdict == "agree"]
-        progress(f"[{len(STAGES)}/{len(STAGES)}] compare: Table I height by height: {len(agree)} of "
+        progress(f"[{n}/{n}] compare: Table I height by height: {len(agree)} of "
                  f"{len(table_one.relations)} relations agree" + (f" ({', '.join(agree)})" if agree else ""))
     q = {c.name: c for c in law.law}.get("flow_rate")
-    progress(f"[{len(STAGES)}/{len(STAGES)}] compare: wall law: "
+    progress(f"[{n}/{n}] compare: wall law: "
              + (f"xi_0 = {law.fit.xi_0:.3g}, n = {law.fit.n:.3g}; flow rate with it {q.theory:.4g} "
                 f"({q.verdict})" if law.fit.success and q is not None and q.theory is not None else law.law_message
                 or law.fit.message))
-    written = write_report(report, out, table_one, law, compensation) + written
-    with ParticleStore(store_path) as store:
-        written += flow_figures(results, store, out)
-    progress(f"[{len(STAGES)}/{len(STAGES)}] compare: wrote " + ", ".join(written))
-    return report
+    return write_report(report, out, table_one, law, compensation) + written
 
 
 def summary_lines(report: ComparisonReport) -> list[str]:
@@ -192,7 +221,8 @@ def summary_lines(report: ComparisonReport) -> list[str]:
     lines += [f"{q.name:>18}: {q.verdict}{window(q)}" for q in report.profiles]
     if report.walls:
         ef = report.walls.effective_friction
-        lines.append(f"{'wall friction':>18}: effective {ef.dem:.3g} vs mu_w {ef.theory:.3g} -> {ef.verdict}")
+        lines.append(f"{'wall friction':>18}: effective {fmt(ef.dem, 3, 'none')} vs mu_w {fmt(ef.theory, 3)} -> "
+                     f"{ef.verdict}")
     lines.append(f"{'momentum balance':>18}: {report.momentum_balance.verdict}")
     if report.joint is not None and report.joint.statistic is not None:
         j = report.joint

@@ -58,6 +58,7 @@ from surfaceflow.parameters import TheoryParameters
 from ..campaigns.campaign import case_state, machine_cores
 from ..criteria import CONFIDENCE
 from ..judging.compare import student_factor
+from ..judging.origins import outside_range
 from ..judging.prediction import theory_numbers_at
 from ..markdown import fmt
 from ..profiles.coarse_grain import read_profiles
@@ -147,6 +148,10 @@ def campaign_cases(campaign: Campaign, root, fit=DEFAULT_FIT) -> tuple[list[Case
         unmeasured = [k for k, p in inputs.items() if p is None or p.value is None]
         if [k for k in unmeasured if k not in fit]:
             excluded[case.label] = f"no measured {', '.join(k for k in unmeasured if k not in fit)}"
+            continue
+        outside = outside_range(inputs, [k for k in INPUTS if k not in fit])
+        if outside is not None:  # a measured input the theory cannot take: the case's finding, named
+            excluded[case.label] = outside
             continue
         reference = TheoryParameters()
         inputs.update({k: Parameter(getattr(reference, k), "not measured: the theory's reference value, to start from")

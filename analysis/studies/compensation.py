@@ -21,12 +21,13 @@ import numpy as np
 from surfaceflow.full import solve_with_wall_stress
 from surfaceflow.infra.errors import InvalidParameter
 
+from ..judging.origins import not_applicable
 from ..judging.prediction import full_solution, solution_numbers_and_profiles, theory_parameters
 from ..judging.resolution import in_window
 from ..judging.theory_numbers import full_numbers
 from ..markdown import fmt
 from ..profiles.coarse_grain import CoarseGrainResults
-from ..records import ClosuresRecord, ComparisonReport, CompensationRecord, CompensationVariant
+from ..records import ClosuresRecord, ComparisonReport, CompensationRecord, CompensationVariant, Parameter
 
 NUMBERS = ("holdup", "flow_rate", "surface_velocity")
 COMPENSATION_FILE = "compensation.json"
@@ -86,10 +87,11 @@ def compensation_study(results: CoarseGrainResults, report: ComparisonReport,
         variants.append(_variant("c from the dissipation", "no fitted c", None, report,
                                  "the closures fitted no c (no points with L > 1)"))
     else:
+        fitted = {**report.theory.inputs, "c": Parameter(float(c), "measured: fitted to the DEM's dissipation")}
         try:
             numbers, solution, _, message = solution_numbers_and_profiles(replace(params, c=float(c)), tan_theta)
-        except InvalidParameter as exc:
-            numbers, solution, message = None, "none", str(exc)
+        except InvalidParameter as exc:  # a fitted c outside the theory's range is a finding, worded as measured
+            numbers, solution, message = None, "none", not_applicable(fitted, exc)
         variants.append(_variant("c from the dissipation", f"c = {c:.3g} (fitted to the DEM's dissipation)",
                                  numbers if solution == "full" else None, report, message))
     right = {c.name: c.verdict for c in report.comparisons if c.name in NUMBERS}

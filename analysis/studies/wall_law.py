@@ -30,7 +30,7 @@ from surfaceflow.full import solve_full, solve_with_wall_law
 from surfaceflow.infra.errors import InputError, InvalidParameter
 from surfaceflow.infra.files import write_text_atomic
 from surfaceflow.infra.plotting import new_figure, save_figure
-from surfaceflow.parameters import TheoryParameters
+from surfaceflow.parameters import TheoryParameters, internal_parameters
 from surfaceflow.wall_law import WallFrictionLaw, mobilised_fraction
 
 from ..judging.compare import (
@@ -42,6 +42,7 @@ from ..judging.compare import (
     steady_window,
     theory_inputs,
 )
+from ..judging.origins import not_applicable
 from ..judging.theory_numbers import full_numbers
 from ..markdown import fmt
 from ..profiles.coarse_grain import CoarseGrainResults, read_profiles
@@ -137,7 +138,11 @@ def _numbers_and_band(params, tan_theta, law, start, shifts: dict):
             continue
         sides = []
         for sign in (1.0, -1.0):
-            p, lw = shift(params, law, sign * sigma)
+            try:
+                p, lw = shift(params, law, sign * sigma)
+            except InvalidParameter:  # the shifted input leaves the theory's range (e.g. mu_w - sigma <= 0)
+                sides.append(None)
+                continue
             shifted = _solve(p, tan_theta, lw, sol)
             sides.append(full_numbers(shifted) if shifted.success else None)
         if None in sides:
@@ -145,7 +150,8 @@ def _numbers_and_band(params, tan_theta, law, start, shifts: dict):
             continue
         for k in squares:
             squares[k] += (0.5 * (sides[0][k] - sides[1][k])) ** 2
-    message = "" if not incomplete else "band without " + ", ".join(incomplete) + " (a shifted solve failed)"
+    message = "" if not incomplete else ("band without " + ", ".join(incomplete)
+                                         + " (a shifted solve failed or left the theory's range)")
     return central, {k: math.sqrt(v) for k, v in squares.items()}, message, sol
 
 
@@ -184,7 +190,7 @@ def wall_law_study(results: CoarseGrainResults, e=None, e_mapping: str = DEFAULT
                                   mu_w=inputs["mu_w"].value, W=W)
         solve_analytical(params, [tan_theta])  # refuses the inputs the theory does not apply to (k <= alpha)
     except InvalidParameter as exc:  # a measured input outside the theory's ranges is a finding, not the user's fault
-        why = f"the theory does not apply to the measured inputs: {exc}"
+        why = f"the theory does not apply: {not_applicable(inputs, exc)}"
         return WallLawRecord(scene=scene.name, scene_hash=scene.scene_hash(), steady=steady, fit=fit, inputs=inputs,
                              constant=[], law=[], constant_message=why, law_message=why)
     shape = law_fit if law_fit is not None else fit
@@ -192,10 +198,10 @@ def wall_law_study(results: CoarseGrainResults, e=None, e_mapping: str = DEFAULT
     source = law_source if law_fit is not None else "fitted on this case"
 
     def alpha(p, lw, d):
-        return replace(p, alpha=p.alpha + d), lw
+        return internal_parameters(p, "the wall-law study's band", alpha=p.alpha + d), lw
 
     def mu_w(p, lw, d):
-        return replace(p, mu_w=p.mu_w + d), lw
+        return internal_parameters(p, "the wall-law study's band", mu_w=p.mu_w + d), lw
 
     def along(direction):
         def shift(p, lw, d):

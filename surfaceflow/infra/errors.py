@@ -104,6 +104,11 @@ class InvalidParameter(InputError):
         """
         return InvalidParameter(self.name, self.value, self.allowed, self.why if why is None else why, origin, source)
 
+    def in_step(self, step: str) -> InvalidParameter:
+        """This refusal as that of a value the library's step ``step`` built (``INTERNAL``); one already worded
+        for another origin than the user's input is returned as it is."""
+        return self.of(INTERNAL, step) if self.origin == INPUT else self
+
 
 def check_real(name: str, value, low: float | None = None, high: float | None = None,
                low_open: bool = True, high_open: bool = True) -> float:
