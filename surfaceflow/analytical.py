@@ -111,7 +111,7 @@ class NoDenseLayer(InvalidParameter):
     was measured can name α instead (:func:`analysis.judging.origins.not_applicable`)."""
 
     def __init__(self, e: float, alpha: float, k: float, allowed: str):
-        super().__init__("e", e, allowed, f"k(e)={k:.4g} <= alpha: spheres too elastic for a dense layer to exist")
+        super().__init__("e", e, allowed, f"k(e) = {k:.4g} <= alpha: spheres too elastic for a dense layer to exist")
         self.alpha = alpha
         self.k = k
 
@@ -122,9 +122,9 @@ def check_dense_layer_exists(params: TheoryParameters) -> float:
     if k <= params.alpha:
         if params.alpha < float(critical_stress_ratio(1e-12)):
             e_max = _largest_e_with_dense_layer(params.alpha)
-            allowed = f"(0, {e_max:.4g}) for alpha={params.alpha:g}"
+            allowed = f"(0, {e_max:.4g}) at alpha = {params.alpha:g}"
         else:
-            allowed = f"none for alpha={params.alpha:g}"
+            allowed = f"none at alpha = {params.alpha:g}"
         raise NoDenseLayer(params.e, params.alpha, k, allowed)
     return k
 

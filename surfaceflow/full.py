@@ -393,7 +393,8 @@ def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **opt
     one; a failed step is retried by adaptive continuation in tan θ (:func:`_march`, at most
     ``max_solves`` solves per angle). Where that fails and the layer is deeper than the reference set's
     (W/μ_w > ``REFERENCE_DEPTH_SCALE``, walls on), the same angles are swept at the reference depth
-    scale and each failed case is continued from there in W (:func:`continue_in_width`); where that scale's W
+    scale and each failed case is continued from there in W (:func:`continue_in_width`, at most ``max_solves``
+    solves too); where that scale's W
     would leave W's range (μ_w below 1/``REFERENCE_DEPTH_SCALE``), the step is not taken and each failed case's
     message names it (``SHALLOW_START``, refused as an internal step, never as the user's W). A case that
     still fails is returned with its status and message."""
@@ -417,7 +418,7 @@ def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **opt
                 results[i] = replace(results[i], message=f"{results[i].message}; at W = {shallow_width:g} too: "
                                                          f"{start.message}")
                 continue
-            deep = continue_in_width(params, float(tan_thetas[i]), start, shallow_width, **options)
+            deep = continue_in_width(params, float(tan_thetas[i]), start, shallow_width, max_solves, **options)
             results[i] = deep if deep.success else replace(
                 results[i], message=f"{results[i].message}; {deep.message}")
     return results

@@ -32,18 +32,21 @@ def analytical_prediction(params: TheoryParameters, tan_theta) -> dict:
             "tan_theta_stop": float(stopping_angle(params)), "solutions": rows}
 
 
-def full_prediction(params: TheoryParameters, tan_theta, density_gradient_flux: bool = False, wall_law=None) -> dict:
+def full_prediction(params: TheoryParameters, tan_theta, density_gradient_flux: bool = False, wall_law=None,
+                    **options) -> dict:
     """The analytical keys from the full solution (H: top of the dense algebraic layer, where L reaches 1;
     h: the paper's depth applied to it), with status and message per angle and the profiles; no_flow
     below the analytical stopping angle (Eq. 24); ``"effects"`` records the optional Garzó–Dufty flux and
     wall-friction law (:class:`surfaceflow.wall_law.WallFrictionLaw`; each angle's law solution continued
-    from its constant-μ_w one)."""
+    from its constant-μ_w one). ``options`` go to the sweep and the wall law's continuation
+    (:func:`surfaceflow.full.sweep_full`, :func:`surfaceflow.full.solve_with_wall_law`: ``tol``, ``max_nodes``,
+    ``max_solves``); the defaults are theirs."""
     result = analytical_prediction(params, tan_theta)
     flowing = [i for i, row in enumerate(result["solutions"]) if row["regime"] != "no_flow"]
     angles = [result["solutions"][i]["tan_theta"] for i in flowing]
-    sols = sweep_full(params, angles, density_gradient_flux=density_gradient_flux)
+    sols = sweep_full(params, angles, density_gradient_flux=density_gradient_flux, **options)
     if wall_law is not None:
-        sols = [solve_with_wall_law(params, t, wall_law, sol, density_gradient_flux=density_gradient_flux)
+        sols = [solve_with_wall_law(params, t, wall_law, sol, density_gradient_flux=density_gradient_flux, **options)
                 if sol.success else sol for t, sol in zip(angles, sols)]
     for row in result["solutions"]:
         row.update({k: 0.0 for k in NUMBERS}, G_bar=None, status=0, message="below the stopping angle",

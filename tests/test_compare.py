@@ -277,7 +277,7 @@ def test_a_measured_wall_friction_outside_the_theorys_range_is_a_finding_not_a_r
     inputs = {"e": Parameter(0.9, "given"), "alpha": Parameter(0.17, "given"), "c": Parameter(0.5, "given"),
               "mu_w": Parameter(-1e-4, "measured: integral of tau_w over integral of sigma_yy")}
     pred = predict(inputs, 0.5, 10.0)
-    assert pred.solution == "none" and pred.error.startswith("the measured mu_w = -0.0001 is outside the theory's range")
+    assert pred.solution == "none" and pred.error.startswith("the measured μ_w = -0.0001 is outside the theory's range")
     assert "the walls carry no shear" in pred.error and "--mu-w" not in pred.error
     given = predict({**inputs, "mu_w": Parameter(-1e-4, "given")}, 0.5, 10.0)
     assert given.error == "mu_w=-0.0001 is out of range: allowed [1e-06, 1e+06]"

@@ -21,9 +21,10 @@ SOURCES = (("given", INPUT, ""), ("measured", MEASURED, "measured"), ("mapping",
 #: the scene key of each value compare takes from the scene
 SCENE_KEYS = {"mu_w": "sidewalls.friction", "W": "sidewalls.gap", "tan_theta": "inclination.tan_theta",
               "e_n": "material.restitution", "friction": "material.friction"}
-#: what a measured input outside the theory's range means for the flow
-MEANING = {"mu_w": "the walls carry no shear where they slide, so the theory's wall term does not apply",
-           "alpha": "the bed carries no shear, so the theory's bed condition does not apply"}
+#: what a measured input below the theory's range means for the flow (any other: the theory does not apply)
+BELOW = {"mu_w": "the walls carry no shear where they slide, so the theory's wall term does not apply",
+         "alpha": "the bed carries no shear, so the theory's bed condition does not apply"}
+ELSE = "the theory does not apply to this flow"
 NO_DENSE_LAYER = ("the bed's stress ratio reaches the top of the dense layer's, k(e): no dense layer exists, so the "
                   "theory does not apply")
 #: the origin of each value the restitution mapping checks (:func:`surfaceflow.restitution.effective_restitution`)
@@ -95,8 +96,11 @@ def not_applicable(inputs: dict[str, Parameter], exc: InvalidParameter) -> str:
     where, source = origin(exc.name, given)
     if where == INPUT:
         return str(exc)
-    why = MEANING.get(exc.name, "the theory does not apply to this flow") if where == MEASURED else exc.why
-    return str(exc.of(where, source, why))
+    if where != MEASURED:
+        return str(exc.of(where, source))
+    low = RANGES.get(exc.name, (None,))[0]
+    below = low is not None and isinstance(exc.value, (int, float)) and exc.value < low
+    return str(exc.of(where, source, BELOW.get(exc.name, ELSE) if below else ELSE))
 
 
 def _no_dense_layer(inputs: dict[str, Parameter], exc: NoDenseLayer) -> str:
