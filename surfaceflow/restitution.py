@@ -45,7 +45,7 @@ def effective_restitution(mapping: str, e_n: float, friction: float, beta0: floa
         e = e_n - 1.5 * friction * math.exp(-3.0 * friction)
         if not 0.0 < e < 1.0:
             raise InvalidParameter("e", e, "(0, 1) from the mapping 'chialvo-sundaresan'",
-                                   f"e_n={e_n:g} and friction={friction:g} dissipate more than it can describe")
+                                   f"e_n = {e_n:g} and friction = {friction:g} give e = {e:.3g}")
         return e
     if beta0 is None:
         raise InvalidParameter("beta0", None, "a measured tangential restitution in [-1, 1] for the mapping 'seed'",
@@ -54,7 +54,7 @@ def effective_restitution(mapping: str, e_n: float, friction: float, beta0: floa
     loss = seed_dissipation(e_n, beta0)
     if loss > 0.25:
         raise InvalidParameter("e", f"1 - e^2 = {4 * loss:.3f}", "a solution of the mapping 'seed' (1 - e^2 <= 1)",
-                               f"e_n={e_n:g} with beta0={beta0:.3g} dissipates more than a collision can; the "
+                               f"e_n = {e_n:g} with beta0 = {beta0:.3g} dissipates more than a collision can; the "
                                "seed's equation has no solution for beta0 in [%.3g, %.3g]" % no_solution_interval(e_n))
     return math.sqrt(1.0 - 4.0 * loss)
 

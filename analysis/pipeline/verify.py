@@ -26,7 +26,7 @@ from surfaceflow.infra import VERSION
 from surfaceflow.infra.errors import InputError
 from surfaceflow.infra.files import directory_lock, refuse_links, write_text_atomic
 
-from ..judging.compare import check_inputs, compare
+from ..judging.compare import DEFAULT_MAPPING, check_inputs, compare
 from ..markdown import fmt
 from ..particles.store import ParticleStore, ingest_run
 from ..profiles.coarse_grain import CoarseGrainer, CoarseGrainResults, check_settings, read_profiles, write_profiles
@@ -145,7 +145,8 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
              "steady": record.steady.to_dict() if record.steady else None, "particles": record.particles},
         versions={"surfaceflow": VERSION, "liggghts": record.liggghts_version, "python": platform.python_version(),
                   "numpy": np.__version__, "h5py": h5py.__version__, "platform": platform.platform()})
-    written = studies_and_report(results, report, out, collisions, progress)
+    written = studies_and_report(results, report, out, collisions, progress, theory.get("e"),
+                                 theory.get("e_mapping", DEFAULT_MAPPING))
     with ParticleStore(store_path) as store:
         written += flow_figures(results, store, out)
     progress(f"[{len(STAGES)}/{len(STAGES)}] compare: wrote " + ", ".join(written))
@@ -153,7 +154,8 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
 
 
 def studies_and_report(results: CoarseGrainResults, report: ComparisonReport, out: Path,
-                       collisions: CollisionRecord | None, progress) -> list[str]:
+                       collisions: CollisionRecord | None, progress, e=None,
+                       e_mapping: str = DEFAULT_MAPPING) -> list[str]:
     """The compare stage after the comparison: Table I height by height, the wall law and the compensation study
     of one run's coarse-grained ``results``, and the report with their sections, written into ``out``.
 
@@ -169,6 +171,9 @@ def studies_and_report(results: CoarseGrainResults, report: ComparisonReport, ou
         The scene's binary collisions (β₀ for the mapping of e).
     progress : callable
         Takes one line of progress.
+    e, e_mapping
+        The user's e (None: mapped) and mapping, as ``report`` was compared with; the wall law's theory takes
+        them as the comparison did.
 
     Returns
     -------
@@ -183,7 +188,7 @@ def studies_and_report(results: CoarseGrainResults, report: ComparisonReport, ou
     except InputError as exc:  # no e or no flowing layer: the report says why the closures are missing
         table_one, written = None, []
         progress(f"[{n}/{n}] compare: no closures ({exc})")
-    law = wall_law_study(results, e=report.parameters["e"].value, collisions=collisions)
+    law = wall_law_study(results, e=e, e_mapping=e_mapping, collisions=collisions)
     written += write_wall_law(law, out)
     compensation = compensation_study(results, report, table_one)
     if compensation is not None:

@@ -60,6 +60,7 @@ from surfaceflow.parameters import TheoryParameters
 
 from ..criteria import PROFILE_FRACTION, THEORY_Z
 from ..judging.compare import DEFAULT_MAPPING, independent_points, particle_restitution, steady_window, student_factor
+from ..judging.origins import outside_range
 from ..profiles.coarse_grain import CoarseGrainResults
 from ..profiles.observables import measure
 from ..records import ClosuresRecord, ClosureTest, Parameter
@@ -151,9 +152,13 @@ def weighted_mean(values, stderr) -> tuple[float | None, float | None]:
 
 def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = None) -> ClosuresRecord:
     """Table I against ``results`` with the theory's e (a :class:`Parameter`, its uncertainty giving
-    Table I's band) and c (default: the paper's)."""
+    Table I's band) and c (default: the paper's). An e outside the theory's (0, 1), as a mapping may give it
+    (elastic spheres map to e = 1), is refused worded by its origin (:mod:`analysis.judging.origins`)."""
     if e.value is None:
         raise InputError(f"e: no effective restitution ({e.source}); give e explicitly", field="e")
+    outside = outside_range({"e": e}, ("e",))
+    if outside is not None:
+        raise InputError(f"e: {outside}; give e explicitly", field="e")
     c = TheoryParameters().c if c is None else float(c)
     if results.meta.blocks < 3 or not all(k in results.blocks for k in FIELDS):
         raise InputError(f"{results.meta.source}: the closures need per-block profiles of {', '.join(FIELDS)} in "
