@@ -22,6 +22,9 @@ from dem_cases import scene_from_mapping
 from liggghts_inputs.collisions import COLLIDE_DIR, COLLISIONS_FILE, CollisionRecord
 from liggghts_inputs.run import RUN_FILE, sha256_text
 from surfaceflow.cli import main
+from surfaceflow.cli.parser import in_flags
+from surfaceflow.infra.errors import INTERNAL, MEASURED, SCENE, InvalidParameter
+from surfaceflow.parameters import TheoryParameters, internal_parameters
 
 DATA = Path(__file__).parent / "data"
 COLLISIONS = CollisionRecord.read(DATA / "default_collisions.json")
@@ -176,3 +179,23 @@ def test_compare_on_walls_that_carry_no_shear_writes_its_report_exit_0(tmp_path,
     assert main(["compare", str(out / "profiles.h5"), "-o", str(tmp_path / "bad"), "--e", "0.98", "--alpha", "0.2"]) == 2
     assert capsys.readouterr().err.startswith("surfaceflow: error: --e=0.98 is out of range: allowed (0, ")
     assert not (tmp_path / "bad").exists()
+
+
+def test_one_wording_by_origin_and_only_the_users_input_becomes_a_flag():
+    flags = {"mu_w": "--mu-w", "W": "--W"}
+    mine = InvalidParameter("mu_w", -1e-4, "[1e-06, 1e+06]")
+    assert in_flags(mine, flags) == "--mu-w=-0.0001 is out of range: allowed [1e-06, 1e+06]"
+    for origin, source, text in (
+            (SCENE, "sidewalls.friction", "the scene's sidewalls.friction = -0.0001 (the theory's μ_w) is outside the "
+                                          "theory's range [1e-06, 1e+06]"),
+            (MEASURED, "", "the measured μ_w = -0.0001 is outside the theory's range [1e-06, 1e+06]"),
+            (INTERNAL, "a step", "internal step 'a step': μ_w = -0.0001 is outside the theory's range [1e-06, 1e+06]")):
+        other = mine.of(origin, source)
+        assert str(other) == text and other.field is None and in_flags(other, flags) == text
+    assert mine.in_step("a step").in_step("another step").source == "a step"  # worded once, by the first step
+    with pytest.raises(InvalidParameter) as refused:
+        internal_parameters(TheoryParameters(mu_w=1e-6), "shallow start", W=1.9e-4)
+    assert str(refused.value) == "internal step 'shallow start': W = 0.00019 is outside the theory's range [1, 1e+06]"
+    assert in_flags(refused.value, flags) == str(refused.value)
+    with pytest.raises(ValueError, match="origin 'flag'"):
+        mine.of("flag")

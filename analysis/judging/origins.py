@@ -41,7 +41,7 @@ def origin(name: str, parameter: Parameter | None) -> tuple[str, str]:
         The input's name in :class:`surfaceflow.parameters.TheoryParameters`.
     parameter : Parameter or None
         The input with its source; None for a value compare takes from the scene without a ``Parameter``
-        (W, tan θ).
+        (W, tan θ: the keys of ``SCENE_KEYS``; any other name is the caller's own argument).
 
     Returns
     -------
@@ -51,7 +51,7 @@ def origin(name: str, parameter: Parameter | None) -> tuple[str, str]:
         scene's as such; any other source (a reference value, a fit) is the library's own step, named by it.
     """
     if parameter is None:
-        return SCENE, SCENE_KEYS.get(name, name)
+        return (SCENE, SCENE_KEYS[name]) if name in SCENE_KEYS else (INPUT, "")
     for start, where, source in SOURCES:
         if parameter.source.startswith(start):
             return where, SCENE_KEYS.get(name, name) if where == SCENE else source
