@@ -394,10 +394,9 @@ def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **opt
     ``max_solves`` solves per angle). Where that fails and the layer is deeper than the reference set's
     (W/μ_w > ``REFERENCE_DEPTH_SCALE``, walls on), the same angles are swept at the reference depth
     scale and each failed case is continued from there in W (:func:`continue_in_width`, at most ``max_solves``
-    solves too); where that scale's W
-    would leave W's range (μ_w below 1/``REFERENCE_DEPTH_SCALE``), the step is not taken and each failed case's
-    message names it (``SHALLOW_START``, refused as an internal step, never as the user's W). A case that
-    still fails is returned with its status and message."""
+    solves too); where that scale's W would leave W's range (μ_w below 1/``REFERENCE_DEPTH_SCALE``), the step
+    is not taken and each failed case's message names it (``SHALLOW_START``, refused as an internal step,
+    never as the user's W). A case that still fails is returned with its status and message."""
     results = _sweep_in_angle(params, tan_thetas, max_solves, **options)
     failed = [i for i, sol in enumerate(results) if not sol.success]
     shallow_width = REFERENCE_DEPTH_SCALE * params.mu_w
