@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import argparse
 
+import record
+
 from analysis.records import Parameter
 from analysis.studies.calibration import calibrate, theory_cases
 from dem_cases.campaign import load_campaign
@@ -33,22 +35,37 @@ def measured(W, tan_theta):
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--workers", type=int, default=2)
+    record.add_arguments(ap)
     args = ap.parse_args()
     cases = theory_cases(GRID, measured, TRUTH)
     runs = {}
     for workers in (1, args.workers):
-        record = calibrate(cases, workers=workers, campaign="control")
-        runs[workers] = record
-        found = ", ".join(f"{k} = {p.value:.4f} ± {p.stderr:.2g}" for k, p in record.parameters.items())
-        print(f"{workers} worker(s): {record.wall_time_s:.1f} s, {record.solves} full solutions "
-              f"({record.wall_time_s / record.solves * workers:.3f} s per solution per worker), "
-              f"{record.iterations} iterations; {found}; chi2/dof = {record.chi2_per_dof:.2g}")
+        fit = calibrate(cases, workers=workers, campaign="control")
+        runs[workers] = fit
+        found = ", ".join(f"{k} = {p.value:.4f} ± {p.stderr:.2g}" for k, p in fit.parameters.items())
+        print(f"{workers} worker(s): {fit.wall_time_s:.1f} s, {fit.solves} full solutions "
+              f"({fit.wall_time_s / fit.solves * workers:.3f} s per solution per worker), "
+              f"{fit.iterations} iterations; {found}; chi2/dof = {fit.chi2_per_dof:.2g}")
     serial, parallel = runs[1], runs[args.workers]
     print(f"1 worker / {args.workers} workers: {serial.wall_time_s / parallel.wall_time_s:.2f}x; "
           f"{args.workers} workers / goal ({GOAL_S:g} s): {parallel.wall_time_s / GOAL_S:.2f}")
     # converged to within sqrt(CHI2_RESOLUTION) = 0.1 sigma, twice for the nonlinearity (as the tests)
     ok = all(abs(r.parameters[k].value - v) < 0.2 * r.parameters[k].stderr for r in runs.values() for k, v in TRUTH.items())
     print("both fits give back e and c" if ok else "a fit missed e or c")
+    if not args.no_record:
+        metrics = {}
+        for workers, r in ((1, serial), (args.workers, parallel)):
+            at = f"{workers} worker{'s' if workers > 1 else ''}"
+            metrics |= {f"{at}: wall time": (r.wall_time_s, "s"), f"{at}: full solutions": (r.solves, ""),
+                         f"{at}: per solution per worker": (r.wall_time_s / r.solves * workers, "s"),
+                         f"{at}: iterations": (r.iterations, "")}
+        metrics |= {f"1 worker / {args.workers} workers": (serial.wall_time_s / parallel.wall_time_s, "×"),
+                     f"{args.workers} workers / goal ({GOAL_S:g} s)": (parallel.wall_time_s / GOAL_S, ""),
+                     **{f"{args.workers} workers: {k}": (f"{p.value:.4f} ± {p.stderr:.2g}", "")
+                        for k, p in parallel.parameters.items()},
+                     f"{args.workers} workers: chi2/dof": (parallel.chi2_per_dof, ""),
+                     "both fits give back e and c": (ok, "")}
+        record.write("calibration", metrics)
 
 
 if __name__ == "__main__":

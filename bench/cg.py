@@ -26,6 +26,7 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
+import record
 
 from analysis.particles.store import ParticleStore, ingest_run
 from analysis.profiles.coarse_grain import BATCH, CoarseGrainer
@@ -158,6 +159,7 @@ def main() -> None:
     ap.add_argument("--work", default=None)
     ap.add_argument("--flow-time", type=float, default=30.0)
     ap.add_argument("--interval", type=float, default=0.25)
+    record.add_arguments(ap)
     args = ap.parse_args()
     work = Path(args.work or tempfile.mkdtemp(prefix="bench_cg_"))
     runs = make_runs(work, args.flow_time, args.interval)
@@ -198,6 +200,22 @@ def main() -> None:
     print(f"contact stress: {contacts / 1e6:.2f} M contacts/s")
     print("peak memory (ingest + coarse-grain): "
           + ", ".join(f"{n} snapshots {mib:.0f} MiB" for n, mib in memory.items()))
+    if not args.no_record:
+        record.write("cg", {
+            "snapshots": (report.frames, ""), "particles": (report.particles, ""), "contacts": (report.contacts, ""),
+            "text ingestion": (ours_text, "MB/s"),
+            "numpy.loadtxt, same files": (base_text, "MB/s"),
+            "text ingestion / numpy.loadtxt": (ours_text / base_text, "×"),
+            "binary ingestion": (ours_bin, "MB/s"),
+            "raw file read": (raw, "MB/s"),
+            "binary ingestion / raw file read": (ours_bin / raw, ""),
+            "coarse-graining, bins (both passes, one core)": (binned, "particle-snapshots/s"),
+            "coarse-graining, gauss (both passes, one core)": (gauss, "particle-snapshots/s"),
+            "numpy floor (one bincount a snapshot)": (floor, "particle-snapshots/s"),
+            "numpy floor / bins": (floor / binned, "×"),
+            "contact stress": (contacts, "contacts/s"),
+            **{f"peak memory, {n} snapshots": (mib, "MiB") for n, mib in memory.items()},
+        })
 
 
 if __name__ == "__main__":

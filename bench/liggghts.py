@@ -18,6 +18,8 @@ import tempfile
 import tomllib
 from pathlib import Path
 
+import record
+
 from dem_cases import builtin_scene_text, scene_from_mapping
 from liggghts_inputs.render import render
 from liggghts_inputs.run import run_rendered
@@ -44,11 +46,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--flow-time", type=float, default=20.0)
     ap.add_argument("--out", default=None, help="working directory (default: a temporary one)")
+    record.add_arguments(ap)
     args = ap.parse_args()
     out = Path(args.out or tempfile.mkdtemp(prefix="bench_liggghts_"))
     full = scene_with(args.flow_time)
     thermo_only = scene_with(args.flow_time, snapshots=False, contacts=False, wall_forces=False)
-    print(f"default scene: {render(full).plan.pile.particles} particles, flow stage of {args.flow_time:g} (d/g)^1/2;"
+    particles = render(full).plan.pile.particles
+    print(f"default scene: {particles} particles, flow stage of {args.flow_time:g} (d/g)^1/2;"
           f" working in {out}")
 
     rates = {"full, 2 ranks": flow_rate(full, out, 2)}
@@ -68,6 +72,15 @@ def main() -> None:
     print(f"output cost (1 - full/thermo-only): {100 * cost2:.1f}% on 2 ranks, {100 * cost1:.1f}% on 1 rank")
     print(f"2 ranks / 1 rank (thermo only): {rates['thermo only, 2 ranks'] / rates['thermo only, 1 rank']:.2f}x;"
           f" (full outputs): {rates['full, 2 ranks'] / rates['full, 1 rank']:.2f}x")
+    if not args.no_record:
+        record.write("liggghts", {
+            "particles": (particles, ""),
+            **{name: (rate, "atom-steps/s") for name, rate in rates.items()},
+            "output cost, 2 ranks": (100 * cost2, "%"),
+            "output cost, 1 rank": (100 * cost1, "%"),
+            "2 ranks / 1 rank, thermo only": (rates["thermo only, 2 ranks"] / rates["thermo only, 1 rank"], "×"),
+            "2 ranks / 1 rank, full outputs": (rates["full, 2 ranks"] / rates["full, 1 rank"], "×"),
+        })
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import record
 
 from analysis.judging.compare import STEADY_OBSERVABLES
 from analysis.particles.store import ParticleStore, ingest_run
@@ -50,6 +51,7 @@ def main() -> None:
                         help="start of the first window, (d/g)^1/2 (e.g. where the run's steady window began)")
     parser.add_argument("--out", default=None, help="where the particle store goes (default: a temporary directory)")
     parser.add_argument("--thermo", action="store_true", help="judge the thermo series (a run without snapshots)")
+    record.add_arguments(parser)
     args = parser.parse_args()
     out = Path(args.out or tempfile.mkdtemp(prefix="steady-windows-"))
     out.mkdir(parents=True, exist_ok=True)
@@ -80,6 +82,16 @@ def main() -> None:
         print(f"{r['window'][0]:6.0f}-{r['window'][1]:<6.0f} {r['verdict']:>9} " + " ".join(cells))
     (out / "steady_windows.json").write_text(json.dumps(rows, indent=1))
     print(f"wrote {out}/steady_windows.json")
+    if not args.no_record:  # each window's verdict and its largest drift (of the observables printed)
+        measured = {}
+        for r in rows:
+            window = f"window {r['window'][0]:.0f}-{r['window'][1]:.0f}"
+            measured[f"{window}: verdict"] = (r["verdict"], "")
+            if r["drift"]:
+                name, (relative, stderr) = max(r["drift"].items(), key=lambda kv: abs(kv[1][0]))
+                measured[f"{window}: largest drift ({name})"] = (f"{100 * relative:+.2f} ± {100 * stderr:.2f}", "%")
+        source = "thermo" if args.thermo else "snapshots"
+        record.write(f"steady_windows, {args.run_dir} ({source}, {args.window:g} (d/g)^½ windows)", measured)
 
 
 if __name__ == "__main__":

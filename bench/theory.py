@@ -12,6 +12,7 @@ import math
 import time
 
 import numpy as np
+import record
 
 from surfaceflow.analytical import critical_stress_ratio, solve_analytical, stopping_angle
 from surfaceflow.constitutive import viscosity_function_dense
@@ -45,6 +46,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=1_000_000)
     ap.add_argument("--n-scalar", type=int, default=20_000)
     ap.add_argument("--repeat", type=int, default=5)
+    record.add_arguments(ap)
     args = ap.parse_args()
     p = TheoryParameters()
     rng = np.random.default_rng(0)
@@ -84,6 +86,15 @@ def main() -> None:
     print(f"ratio vectorised/scalar: {vector_rate / scalar_rate:.1f}x")
     print(f"full solution (tol 1e-4): one case {single:.2f} s ({1 / single:.2f} cases/s); a sweep of "
           f"{sweep_angles.size} angles by continuation {swept:.1f} s")
+    if not args.no_record:
+        record.write("theory", {
+            "vectorised analytical solution": (vector_rate, "angles/s"),
+            "scalar loop": (scalar_rate, "angles/s"),
+            "vectorised / scalar": (vector_rate / scalar_rate, "×"),
+            "full solution, one case": (single, "s"),
+            "full solution, one case (rate)": (1 / single, "cases/s"),
+            f"full solution, sweep of {sweep_angles.size} angles": (swept, "s"),
+        })
 
 
 if __name__ == "__main__":
