@@ -179,17 +179,20 @@ def section(rows: list[Row]) -> str:
     return "\n".join(lines + [row.line() for row in rows]) + "\n\n"
 
 
-def insert(rows: list[Row], new: Row, keep: int = KEEP) -> list[Row]:
-    """``rows`` with ``new`` in: before the rows of its key (of which only the newest ``keep`` stay), else
-    after the last row of its benchmark and metric, else after the last of its benchmark, else at the end."""
+def insert(rows: list[Row], new: Row, keep: int = KEEP, after: str | None = None) -> list[Row]:
+    """``rows`` with ``new`` in: before the rows of its key (of which only the newest ``keep`` stay); else
+    after the last row of its benchmark and metric (another machine's); else after the last row of the
+    metric ``after`` of its benchmark (the one before it in the same measurement); else after the last row
+    of its benchmark; else at the end."""
     rows = list(rows)
     same = [i for i, r in enumerate(rows) if r.key == new.key]
     if same:
         position = same[0]
     else:
         metric = [i for i, r in enumerate(rows) if r.key[:2] == new.key[:2]]
+        previous = [i for i, r in enumerate(rows) if (r.benchmark, r.metric) == (new.benchmark, after)]
         benchmark = [i for i, r in enumerate(rows) if r.benchmark == new.benchmark]
-        position = (metric or benchmark or [len(rows) - 1])[-1] + 1
+        position = (metric or previous or benchmark or [len(rows) - 1])[-1] + 1
     rows.insert(position, new)
     same = [i for i, r in enumerate(rows) if r.key == new.key]
     for i in reversed(same[keep:]):
@@ -198,11 +201,13 @@ def insert(rows: list[Row], new: Row, keep: int = KEEP) -> list[Row]:
 
 
 def update(text: str, new_rows: list[Row], keep: int = KEEP) -> str:
-    """``text`` with ``new_rows`` in its table (the section created when missing); nothing outside the
-    markers changes."""
+    """``text`` with ``new_rows`` (one measurement, in its order) in its table (the section created when
+    missing); nothing outside the markers changes."""
     head, rows, tail = split(text)
+    after = None
     for row in new_rows:
-        rows = insert(rows, row, keep)
+        rows = insert(rows, row, keep, after[1] if after is not None and after[0] == row.benchmark else None)
+        after = (row.benchmark, row.metric)
     return head + section(rows) + tail
 
 

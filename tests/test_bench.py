@@ -103,6 +103,24 @@ def test_a_new_metric_follows_its_benchmark_and_a_new_benchmark_goes_last(tmp_pa
         line("calibration", "2 workers: wall time", "39.44", "s")) + PROSE_AFTER).encode()
 
 
+def test_a_new_metric_follows_the_one_before_it_in_the_same_measurement(tmp_path):
+    first = [line("calibration", "1 worker: wall time", "141.7", "s", load="shared"),
+             line("calibration", "2 workers: wall time", "76.6", "s", load="shared"),
+             line("calibration", "2 workers / goal (60 s)", "1.28", "", load="shared")]
+    doc = doc_with(tmp_path, *first)
+    record.write("calibration", {"1 worker: wall time": (71.3, "s"), "1 worker: iterations": (4, ""),
+                                 "2 workers: wall time": (39.4, "s"), "2 workers: iterations": (4, ""),
+                                 "2 workers / goal (60 s)": (0.657, ""), "both fits give back e and c": (True, "")},
+                 table=doc, **WHERE)
+    assert read_bytes(doc) == (PROSE_BEFORE + section(
+        line("calibration", "1 worker: wall time", "71.3", "s"), first[0],
+        line("calibration", "1 worker: iterations", "4", ""),
+        line("calibration", "2 workers: wall time", "39.4", "s"), first[1],
+        line("calibration", "2 workers: iterations", "4", ""),
+        line("calibration", "2 workers / goal (60 s)", "0.657", ""), first[2],
+        line("calibration", "both fits give back e and c", "yes", "")) + PROSE_AFTER).encode()
+
+
 def test_the_file_is_replaced_whole_or_not_at_all(tmp_path, monkeypatch):
     doc = doc_with(tmp_path, *OTHERS)
     before, inode = read_bytes(doc), doc.stat().st_ino
