@@ -4,6 +4,7 @@ markers stays, the section is created when missing, the file is replaced whole o
 import ast
 import importlib.util
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -225,3 +226,12 @@ def test_every_bench_script_records_what_it_measures(script):
              and isinstance(n.func, ast.Attribute) and isinstance(n.func.value, ast.Name)}
     assert "record" in imports and {"record.write", "record.add_arguments"} <= calls, script.name
 
+
+def test_the_benchmarks_page_has_one_table_and_prose_without_commits():
+    text = (ROOT / "docs" / "benchmarks.md").read_text(encoding="utf-8")
+    head, rows, tail = record.split(text)
+    assert rows and record.BEGIN in head and tail.startswith(record.END)
+    assert record.update(text, []) == text  # the table is as the writer writes it
+    prose = head.removesuffix(record.BEGIN) + tail
+    hashes = [w for w in re.findall(r"\b[0-9a-f]{7,40}\b", prose) if re.search(r"[a-f]", w) and re.search(r"\d", w)]
+    assert hashes == []
