@@ -447,7 +447,7 @@ class FittedParameter(Record):
 class CalibratedNumber(Record):
     """One DEM number of one case against the calibrated theory (band from the parameters' covariance and
     the case's measured inputs; pull = (DEM − theory)/σ_r with σ_r² = σ_DEM² + σ_in² − the fit's leverage
-    on this number, :func:`analysis.studies.calibration.residual_pulls`) and against its leave-one-case-out
+    on this number, :func:`analysis.studies.calibration_fit.residual_pulls`) and against its leave-one-case-out
     prediction (``loo_*``: the theory refitted without this case, pull over √(σ_DEM² + band²))."""
 
     dem: float

@@ -1,7 +1,7 @@
 """The time of a campaign calibration against the one-minute goal, and on 1 worker against 2.
 
 Run: .venv/bin/python bench/calibration.py [--workers 2]
-Builds the calibration's control campaign (:func:`analysis.studies.calibration.theory_cases`): the nine cases
+Builds the calibration's control campaign (:func:`analysis.studies.calibration_cases.theory_cases`): the nine cases
 of the built-in `scaling` campaign's grid (W and tan θ read from it), their DEM numbers the full
 solution's own at e = 0.89, c = 0.55 (the fit to its first done cases) with inputs shaped like the campaign's measured α and μ_w (1 %
 errors), and fits e and c to it from e = 0.9, c = 0.5 (the mapped and the paper's values) — once on one
@@ -14,7 +14,8 @@ from __future__ import annotations
 import argparse
 
 from analysis.records import Parameter
-from analysis.studies.calibration import calibrate, theory_cases
+from analysis.studies.calibration import calibrate
+from analysis.studies.calibration_cases import theory_cases
 from dem_cases.campaign import load_campaign
 
 GRID = [(float(c.scene["sidewalls.gap"]), float(c.scene.tan_theta)) for c in load_campaign("scaling").cases]

@@ -91,7 +91,7 @@ def profiles_meta(scene, **changes):
 def campaign_directory(root, campaign_text: str, cases=None, drifting_label=None):
     """A campaign directory whose cases are done, each with a real ``report.json`` (the comparison of the
     stored `default` profiles) whose tan θ, measured inputs and DEM holdup, q and depth are replaced by
-    those of ``cases`` (:class:`analysis.studies.calibration.CaseData`, in the campaign's case order; None keeps
+    those of ``cases`` (:class:`analysis.studies.calibration_cases.CaseData`, in the campaign's case order; None keeps
     the template's), with the template's profiles.h5; the case labelled ``drifting_label`` gets a drifting
     window. Returns ``root``."""
     import shutil

@@ -17,17 +17,18 @@ from synthetic import campaign_directory
 from analysis.judging.prediction import theory_numbers_at
 from analysis.profiles.coarse_grain import read_profiles
 from analysis.records import CalibrationRecord, Parameter
-from analysis.studies.calibration import (
-    BOUNDS,
-    CaseData,
-    calibrate,
-    campaign_cases,
-    check_fit,
-    steady_cases,
-    theory_cases,
+from analysis.studies.calibration import calibrate
+from analysis.studies.calibration_cases import CaseData, campaign_cases, check_fit, steady_cases, theory_cases
+from analysis.studies.calibration_fit import (
+    CHI2_RESOLUTION,
+    fit_inputs,
+    leave_one_out,
+    meaning,
+    residual_pulls,
     trends,
     whitening,
 )
+from analysis.studies.calibration_model import BOUNDS
 from dem_cases.campaign import campaign_from_mapping, load_campaign
 from surfaceflow.infra.errors import InputError, InvalidParameter
 from surfaceflow.infra.timeseries import blocked_correlation
@@ -156,7 +157,6 @@ def test_in_sample_pulls_divide_by_the_residuals_own_variance_the_hat_matrix():
     cov = np.linalg.inv(X.T @ Wt @ X)
     fit = X @ cov @ X.T @ Wt @ d
     h = np.diag(X @ cov @ X.T @ Wt)
-    from analysis.studies.calibration import residual_pulls
     pulls = residual_pulls(d[:, None], fit[:, None], sigma[:, None], np.zeros((7, 1)), X[:, None, :], cov)
     np.testing.assert_allclose(pulls[:, 0], (d - fit) / (sigma * np.sqrt(1.0 - h)), rtol=1e-12)
     assert np.sum(h) == pytest.approx(2.0)  # the leverages add up to the parameters fitted
@@ -199,31 +199,31 @@ def linear_campaign(outlier=0.0):
 
 
 def test_the_fit_of_a_linear_theory_is_its_least_squares_solution_and_a_wrong_jacobian_stalls():
-    from analysis.studies.calibration import CHI2_RESOLUTION, _levenberg_marquardt
     X, dem, err = linear_campaign(outlier=3.0)
     white = whitening(err, np.zeros((6, 3, 1)))
     exact = np.linalg.lstsq(X.reshape(-1, 2), dem.reshape(-1), rcond=None)[0]
     start = np.array([0.5, 0.5])
     model = LinearTheory(X)
     f0, names, _ = model.at(start)
-    theta, *_, outcome, _, _ = _levenberg_marquardt(model, start, f0, names, model.jacobian(start, f0, names), dem, white)
-    assert outcome == "converged"
+    fit = fit_inputs(model, start, f0, names, model.jacobian(start, f0, names), dem, white)
+    theta = fit.theta
+    assert fit.outcome == "converged" and fit.iterations > 0 and fit.at_bound == (False, False)
     # converged means the linearised χ² cannot fall by CHI2_RESOLUTION more: exact for a linear theory
     H = X.reshape(-1, 2).T @ X.reshape(-1, 2)
     assert (theta - exact) @ H @ (theta - exact) < CHI2_RESOLUTION
     # every step the wrong Jacobian proposes raises χ²: no step is found, and that is not convergence
     wrong = LinearTheory(X, jacobian_sign=-1.0)
-    *_, outcome, _, remaining = _levenberg_marquardt(wrong, start, f0, names, wrong.jacobian(start, f0, names), dem, white)
-    assert outcome == "stalled" and remaining > 1.0
+    stalled = fit_inputs(wrong, start, f0, names, wrong.jacobian(start, f0, names), dem, white)
+    assert stalled.outcome == "stalled" and stalled.remaining > 1.0
+    np.testing.assert_array_equal(stalled.theta, start)  # no step was accepted
 
 
 def test_leave_one_out_of_a_linear_theory_is_the_exact_refit_without_the_case_and_exposes_an_outlier():
-    from analysis.studies.calibration import _leave_one_out
     X, dem, err = linear_campaign(outlier=4.0)
     theta = np.linalg.lstsq(X.reshape(-1, 2), dem.reshape(-1), rcond=None)[0]
     model = LinearTheory(X)
     r = dem - X @ theta  # unit errors: whitening is the identity
-    f, band, solutions = _leave_one_out(model, theta, r, X, X, np.zeros((6, 3)))
+    f, band, solutions = leave_one_out(model, theta, r, X, X, np.zeros((6, 3)))
     assert solutions == ["full"] * 6
     for k in range(6):
         keep = np.arange(6) != k
@@ -237,15 +237,13 @@ def test_leave_one_out_of_a_linear_theory_is_the_exact_refit_without_the_case_an
 
 
 def test_what_chi2_means_is_said_only_of_a_fit_that_succeeded_and_a_too_small_chi2_is_named():
-    from analysis.studies.calibration import _meaning
-    assert "consistent with one parameter set" in _meaning(1.0, 0.4, 7)
-    assert "does not explain" in _meaning(3.0, 1e-4, 7)
-    assert "errors are overstated" in _meaning(1e-4, 1.0 - 1e-9, 7)
-    assert _meaning(1.0, 0.4, 7, status=1).startswith("not tested")
+    assert "consistent with one parameter set" in meaning(1.0, 0.4, 7)
+    assert "does not explain" in meaning(3.0, 1e-4, 7)
+    assert "errors are overstated" in meaning(1e-4, 1.0 - 1e-9, 7)
+    assert meaning(1.0, 0.4, 7, status=1).startswith("not tested")
 
 
 def test_a_trend_is_significant_exactly_when_its_slope_exceeds_students_factor_times_its_error():
-    from analysis.studies.calibration import CaseData, trends
     # nine cases, ratios exactly on a line in W (no scatter): slope/stderr = z; t(7) at 97.5 % is 2.365
     cases = [CaseData(str(i), str(i), 0.45 + 0.05 * (i % 3), W, {}, {}) for i, W in enumerate([6.0] * 3 + [10.0] * 3 + [14.0] * 3)]
     W = np.array([c.W for c in cases])
@@ -280,5 +278,5 @@ def test_the_full_solution_solves_every_steady_stored_scaling_case_at_the_corner
     for case in cases:
         inputs = {k: case.inputs[k].value for k in ("alpha", "mu_w")}
         for e, c in itertools.product((0.85, 0.96), BOUNDS["c"]):
-            *_, message, _, solution = theory_numbers_at(TheoryParameters(e=e, c=c, W=case.W, **inputs), case.tan_theta, True)
-            assert solution is not None, f"{case.label} at e={e}, c={c}: {message}"
+            solved = theory_numbers_at(TheoryParameters(e=e, c=c, W=case.W, **inputs), case.tan_theta, True)
+            assert solved.full_solution is not None, f"{case.label} at e={e}, c={c}: {solved.message}"

@@ -23,7 +23,6 @@ import math
 from dataclasses import replace
 
 import numpy as np
-from scipy.stats import t as student_t
 
 from liggghts_inputs.collisions import CollisionRecord
 from liggghts_inputs.records import SteadyState
@@ -64,7 +63,7 @@ from ..records import (
 )
 from .joint import JointSetting, joint_members, joint_report
 from .ladder import ladder
-from .prediction import PROFILE_FIELDS, predict, solution_numbers_and_profiles, theory_parameters, with_band_term
+from .prediction import PROFILE_FIELDS, predict, theory_numbers_at, theory_parameters, with_band_term
 from .resolution import (
     INCONCLUSIVE,
     judged,
@@ -74,6 +73,7 @@ from .resolution import (
     resolution_target,
     theory_variances,
 )
+from .statistics import student_factor
 
 #: The mapping of the particles' (e_n, β₀, μ) to the theory's e unless another is asked for.
 DEFAULT_MAPPING = "seed"
@@ -265,12 +265,13 @@ def bed_definition_term(results: CoarseGrainResults, dem: dict, inputs: dict[str
         try:
             params = theory_parameters({k: (replace(p, value=given[k]) if k in measured else p)
                                         for k, p in inputs.items()}, W)
-            numbers, solution, profiles, _ = solution_numbers_and_profiles(params, tan_theta)
+            solved = theory_numbers_at(params, tan_theta, True)
         except InvalidParameter:
-            solution = "none"
-        if solution != "full":  # the band lacks this term: named, so that no verdict counts it as sharp
+            solved = None
+        # a side unsolved: the band lacks this term, named, so that no verdict counts it as sharp
+        if solved is None or solved.solution != "full":
             return replace(theory, band_incomplete=[*theory.band_incomplete, BED_TERM])
-        sides.append((bed, at, numbers, profiles))
+        sides.append((bed, at, solved.numbers, solved.profiles))
     (lo_bed, lo_dem, lo_th, lo_prof), (hi_bed, hi_dem, hi_th, hi_prof) = sides
     shifts = {}
     for name in theory.numbers:
@@ -305,11 +306,6 @@ def theory_inputs(results: CoarseGrainResults, dem: dict, errors: dict, e=None, 
 
 
 # -- comparisons ---------------------------------------------------------------------------------------
-def student_factor(dof) -> float:
-    """The two-sided Student-t factor of ``CONFIDENCE`` for ``dof`` degrees of freedom (normal if None)."""
-    return float(student_t.ppf(0.5 + CONFIDENCE / 2, dof if dof else 1e9))
-
-
 def integrated_verdict(dem, error: BlockedError | None, theory, band: float = 0.0):
     """(verdict, bound): the DEM's interval and the theory's band overlap at CONFIDENCE, or not."""
     if dem is None or theory is None or not np.isfinite(dem) or not np.isfinite(theory):

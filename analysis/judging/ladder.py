@@ -24,7 +24,7 @@ from surfaceflow.mu_i import MuIRheology
 from ..criteria import CONFIDENCE
 from ..records import Comparison, Ladder, Prediction, Rung
 from .joint import joint_verdict
-from .prediction import full_solution, solution_numbers_and_profiles, theory_parameters
+from .prediction import full_solution, theory_numbers_at, theory_parameters
 from .resolution import in_window
 
 HEADLINE = ("holdup", "flow_rate", "surface_velocity")
@@ -108,14 +108,17 @@ def ladder(theory: Prediction, comparisons: list[Comparison], joint, tan_theta: 
             name, change = rung.name, ", ".join(f"{k} = {v:.4g}" for k, v in rung.change.items()) or rung.name
             try:
                 params = replace(theory_parameters(theory.inputs, W), **rung.change)
-                numbers, solution, prof, note = solution_numbers_and_profiles(params, tan_theta, rung.options, start)
+                # from ``start`` only the direct solve: a bounded cost per rung
+                solved = theory_numbers_at(params, tan_theta, True, guess=start, options=rung.options,
+                                           continuation=start is None)
             except InvalidParameter as exc:
                 out.append(_unsolved(name, change, str(exc)))
                 continue
-            if solution == "full":
-                profiles_y, profiles = prof["y"], prof
+            numbers, note = solved.numbers, solved.message
+            if solved.solution == "full":
+                profiles_y, profiles = solved.profiles["y"], solved.profiles
             else:
-                note = f"the full solution failed, the {solution} one stands in" + (f" ({note})" if note else "")
+                note = f"the full solution failed, the {solved.solution} one stands in" + (f" ({note})" if note else "")
         shift = {k: (numbers[k] / theory.numbers[k] - 1.0 if theory.numbers.get(k) else None) for k in SHIFTED}
         verdicts = {k: VERDICT[in_window(by_name[k].dem, numbers.get(k), by_name[k].bound)] for k in HEADLINE
                     if k in by_name}

@@ -19,16 +19,17 @@ tenth of the collocation tolerance, their change. Each term's signed shift δ_i 
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from surfaceflow.analytical import NO_FLOW, REGIMES, solve_analytical, stopping_angle
-from surfaceflow.full import solve_full, sweep_full
+from surfaceflow.full import FullSolution, solve_full, sweep_full
 from surfaceflow.infra.errors import InvalidParameter
 from surfaceflow.parameters import TheoryParameters
 
 from ..records import Parameter, Prediction
+from .propagation import propagate
 from .theory_numbers import analytical_numbers, full_numbers
 
 #: the inputs a band is propagated from, in TheoryParameters' names
@@ -57,29 +58,69 @@ def _full(params: TheoryParameters, tan_theta: float, guess=None, options=None, 
     return None, f"the full solution did not converge (status {swept.status}: {swept.message})"
 
 
+@dataclass(frozen=True)
+class TheoryNumbers:
+    """The theory at one parameter set and tan θ, without a band: its headline ``numbers``, the ``solution``
+    that gave them ('full' or 'analytical'), its ``profiles`` from the bed up (y, u, nu, T, stress_ratio; empty
+    below the stopping angle), the ``message`` why the analytical solution stands in ('' otherwise), the
+    ``analytical`` numbers beside, and the converged full solution (``full_solution``; None where the analytical
+    one was used)."""
+
+    numbers: dict
+    solution: str
+    profiles: dict
+    message: str
+    analytical: dict
+    full_solution: FullSolution | None = None
+
+
 def theory_numbers_at(params: TheoryParameters, tan_theta: float, full: bool, guess=None, options=None,
-                      continuation: bool = True):
-    """The theory's headline numbers at one parameter set and tan θ, without a band: (numbers, solution
-    name, profiles from the bed up, message, analytical numbers, full solution or None). With ``full`` the
-    full boundary-value solution (``guess`` and ``options`` to it, by continuation in tan θ where the direct
-    solve fails); the analytical solution stands in where the full one fails, and below the stopping angle
-    (Eq. 24) every number is 0. Raises InvalidParameter where the theory does not apply."""
+                      continuation: bool = True) -> TheoryNumbers:
+    """The theory's headline numbers at one parameter set and tan θ, without a band.
+
+    Parameters
+    ----------
+    params : TheoryParameters
+        The theory's inputs.
+    tan_theta : float
+        The inclination.
+    full : bool
+        Solve the full boundary-value solution (the analytical one stands in where it fails); False: the
+        analytical solution only.
+    guess : FullSolution, optional
+        A neighbouring full solution to start from.
+    options : dict, optional
+        Passed to :func:`surfaceflow.full.solve_full` (e.g. ``correlation_length=False``, ``tol``).
+    continuation : bool
+        Where the direct solve fails, continue in tan θ from near the stopping angle (False: a bounded cost
+        per solve).
+
+    Returns
+    -------
+    TheoryNumbers
+        Below the stopping angle (Eq. 24) every number is 0 and the solution analytical.
+
+    Raises
+    ------
+    InvalidParameter
+        Where the theory does not apply to ``params`` (e.g. k(e) ≤ α).
+    """
     sol = solve_analytical(params, [tan_theta])
     analytical = analytical_numbers(sol)
     if sol.regime[0] == NO_FLOW:
-        return ({k: 0.0 for k in analytical}, "analytical", {}, "below the stopping angle (Eq. 24): no flow", analytical,
-                None)
+        return TheoryNumbers({k: 0.0 for k in analytical}, "analytical", {}, "below the stopping angle (Eq. 24): no flow",
+                             analytical)
     message = ""
     if full:
         fs, message = _full(params, tan_theta, guess, options, continuation)
         if fs is not None:
             p = fs.profiles
             order = np.argsort(p["y"])  # the solution runs from the surface down
-            return (full_numbers(fs), "full", {k: p[k][order] for k in ("y", "u", "nu", "T", "stress_ratio")}, "",
-                    analytical, fs)
+            return TheoryNumbers(full_numbers(fs), "full", {k: p[k][order] for k in ("y", "u", "nu", "T", "stress_ratio")},
+                                 "", analytical, fs)
     prof = sol.profiles(n_dense=400, n_diffuse=100)
     profiles = {"y": prof.y[0], "u": prof.u[0], "nu": prof.nu[0], "T": prof.T[0], "stress_ratio": prof.stress_ratio[0]}
-    return analytical, "analytical", profiles, message, analytical, None
+    return TheoryNumbers(analytical, "analytical", profiles, message, analytical)
 
 
 def theory_parameters(inputs: dict[str, Parameter], W: float) -> TheoryParameters:
@@ -95,16 +136,6 @@ def full_solution(params: TheoryParameters, tan_theta: float):
     """The converged full solution at tan θ (by continuation from near the stopping angle where the direct
     solve fails), or None."""
     return _full(params, tan_theta)[0]
-
-
-def solution_numbers_and_profiles(params: TheoryParameters, tan_theta: float, options=None, guess=None):
-    """(numbers, solution name, profiles from the bed up, message) of one solve without a band: the full
-    solution (``options`` to :func:`surfaceflow.full.solve_full`), the analytical one standing in where it
-    fails (raises InvalidParameter where the theory does not apply). With ``guess`` (a neighbouring
-    FullSolution) only the direct solve from it is tried, no continuation: a bounded cost per solve."""
-    numbers, solution, profiles, message, _, _ = theory_numbers_at(params, tan_theta, True, guess=guess, options=options,
-                                                          continuation=guess is None)
-    return numbers, solution, profiles, message
 
 
 #: what a measured input outside the theory's range means for the flow
@@ -126,14 +157,15 @@ def predict(inputs: dict[str, Parameter], tan_theta: float, W: float, full: bool
     """The prediction and its band for ``inputs`` (e, alpha, c, mu_w as :class:`Parameter`)."""
     try:
         params = theory_parameters(inputs, W)
-        numbers, solution, profiles, message, analytical, central = theory_numbers_at(params, tan_theta, full)
+        at = theory_numbers_at(params, tan_theta, full)
         sol = solve_analytical(params, [tan_theta])
     except InvalidParameter as exc:
         return Prediction(inputs=inputs, solution="none", numbers={}, band={}, analytical={},
                           error=_not_applicable(inputs, exc))
-    terms, profile_terms, incomplete = _band(params, inputs, tan_theta, solution == "full", numbers, profiles, central)
-    if central is not None:
-        fine = _discretisation(params, tan_theta, numbers, profiles, central)
+    numbers, profiles = at.numbers, at.profiles
+    terms, profile_terms, incomplete = _band(params, inputs, tan_theta, at)
+    if at.full_solution is not None:
+        fine = _discretisation(params, tan_theta, numbers, profiles, at.full_solution)
         if fine is not None:
             terms[DISCRETISATION], profile_terms[DISCRETISATION] = fine
     band = {k: math.sqrt(sum(t[k] ** 2 for t in terms.values())) for k in numbers}
@@ -142,8 +174,8 @@ def predict(inputs: dict[str, Parameter], tan_theta: float, W: float, full: bool
         profile_band = {k: np.sqrt(sum((np.nan_to_num(t[k]) ** 2 for t in profile_terms.values()),
                                        np.zeros(len(profiles["y"])))) for k in PROFILE_FIELDS}
     shifts = {f"{k}_shift_{name}": v[k] for name, v in profile_terms.items() for k in PROFILE_FIELDS}
-    return Prediction(inputs=inputs, solution=solution, numbers=numbers, band=band, analytical=analytical,
-                      regime=REGIMES[sol.regime[0]], k=float(sol.k), message=message, band_incomplete=incomplete,
+    return Prediction(inputs=inputs, solution=at.solution, numbers=numbers, band=band, analytical=at.analytical,
+                      regime=REGIMES[sol.regime[0]], k=float(sol.k), message=at.message, band_incomplete=incomplete,
                       profiles={**profiles, **{f"{k}_band": v for k, v in profile_band.items()}, **shifts},
                       band_terms=terms)
 
@@ -182,34 +214,30 @@ def _on(y, profiles: dict) -> dict:
     return {k: np.interp(y, profiles["y"], profiles[k], left=np.nan, right=np.nan) for k in PROFILE_FIELDS}
 
 
-def _band(params: TheoryParameters, inputs: dict[str, Parameter], tan_theta: float, full: bool, central: dict,
-          central_profiles: dict, guess):
-    """(signed shift σ_i ∂f/∂x_i of each number per input, the same of each profile on the central y, inputs
-    whose ± solves failed)."""
-    y = central_profiles.get("y")
-    terms, profile_terms, incomplete = {}, {}, []
-    for name in UNCERTAIN:
-        sigma = inputs[name].uncertainty
-        if not sigma:
-            continue
-        sides = []
-        for sign in (1.0, -1.0):
-            try:
-                shifted = replace(params, **{name: getattr(params, name) + sign * sigma})
-                numbers, solution, profiles, *_ = theory_numbers_at(shifted, tan_theta, full, guess)
-            except InvalidParameter:
-                numbers, solution = None, None
-            ok = numbers is not None and solution == ("full" if full else "analytical")
-            sides.append((numbers, _on(y, profiles) if y is not None and profiles else None) if ok else None)
-        # one side failed: the one-sided difference from the centre stands for σ f′ (both failed: nothing)
-        weight = 0.5
-        if None in sides:
-            incomplete.append(name)
-            here = (central, _on(y, central_profiles) if y is not None else None)
-            weight = 1.0 if sides.count(None) == 1 else 0.0
-            sides = [s if s is not None else here for s in sides]
-        (plus, plus_p), (minus, minus_p) = sides
-        terms[name] = {k: weight * (plus[k] - minus[k]) for k in central}
-        if plus_p is not None and minus_p is not None:
-            profile_terms[name] = {k: weight * (plus_p[k] - minus_p[k]) for k in PROFILE_FIELDS}
-    return terms, profile_terms, incomplete
+def _band(params: TheoryParameters, inputs: dict[str, Parameter], tan_theta: float, at: TheoryNumbers):
+    """(signed shift σ_i ∂f/∂x_i of each number per input of ``UNCERTAIN``, the same of each profile on the
+    central y, the inputs whose shift is one-sided or missing), by :func:`analysis.judging.propagation.propagate`
+    about ``at``: a side counts where the same solution (full or analytical) solves it."""
+    y = at.profiles.get("y")
+
+    def evaluate(name, delta):
+        try:
+            shifted = theory_numbers_at(replace(params, **{name: getattr(params, name) + delta}), tan_theta,
+                                        at.solution == "full", at.full_solution)
+        except InvalidParameter:
+            return None
+        if shifted.solution != at.solution:
+            return None
+        profiles = _on(y, shifted.profiles) if y is not None and shifted.profiles else {}
+        return {**shifted.numbers, **{PROFILE + k: v for k, v in profiles.items()}}
+
+    central = {**at.numbers, **({PROFILE + k: v for k, v in _on(y, at.profiles).items()} if y is not None else {})}
+    result = propagate(evaluate, {name: inputs[name].uncertainty for name in UNCERTAIN}, central)
+    terms = {name: {k: shift[k] for k in at.numbers} for name, shift in result.shifts.items()}
+    profile_terms = {name: {k: shift[PROFILE + k] for k in PROFILE_FIELDS} for name, shift in result.shifts.items()
+                     if all(PROFILE + k in shift for k in PROFILE_FIELDS)}
+    return terms, profile_terms, [name for name in UNCERTAIN if name in result.incomplete]
+
+
+#: the prefix of a profile field among the outputs propagated beside the numbers
+PROFILE = "profile:"

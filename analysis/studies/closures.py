@@ -32,8 +32,9 @@ over the profiles' blocks (the derivative u' taken on each replicate); Table I's
 (a central difference). A point agrees when |ratio − 1| ≤ t σ + z σ_band (t the Student factor at
 ``CONFIDENCE`` for blocks − 1 degrees of freedom, z = ``THEORY_Z``); a relation agrees when at least
 ``PROFILE_FRACTION`` of its points do — the profile rule of :mod:`analysis.judging.compare`. Coefficients and fits
-are weighted means (weights 1/σ²) whose standard error is inflated by the Birge ratio √(χ²/dof) when it
-exceeds 1 (the scatter about the mean is then larger than the points' errors).
+are weighted means (weights 1/σ², :func:`analysis.judging.statistics.weighted_mean`) whose standard error is
+inflated by the Birge ratio √(χ²/dof) when it exceeds 1 (the scatter about the mean is then larger than the
+points' errors).
 """
 from __future__ import annotations
 
@@ -59,7 +60,8 @@ from surfaceflow.infra.plotting import new_figure, save_figure
 from surfaceflow.parameters import TheoryParameters
 
 from ..criteria import PROFILE_FRACTION, THEORY_Z
-from ..judging.compare import DEFAULT_MAPPING, independent_points, particle_restitution, steady_window, student_factor
+from ..judging.compare import DEFAULT_MAPPING, independent_points, particle_restitution, steady_window
+from ..judging.statistics import student_factor, weighted_mean
 from ..profiles.coarse_grain import CoarseGrainResults
 from ..profiles.observables import measure
 from ..records import ClosuresRecord, ClosureTest, Parameter
@@ -133,20 +135,11 @@ def _jackknife_stderr(values: np.ndarray) -> np.ndarray:
         return np.sqrt((n - 1) / n * np.sum((values - values.mean(axis=0)) ** 2, axis=0))
 
 
-def weighted_mean(values, stderr) -> tuple[float | None, float | None]:
-    """The 1/σ²-weighted mean of ``values`` and its standard error, inflated by the Birge ratio
-    √(χ²/(n − 1)) when that exceeds 1; (None, None) without points."""
-    values, stderr = np.asarray(values, float), np.asarray(stderr, float)
-    ok = np.isfinite(values) & np.isfinite(stderr) & (stderr > 0)
-    if not ok.any():
-        return None, None
-    w = 1.0 / stderr[ok] ** 2
-    mean = float(np.sum(w * values[ok]) / np.sum(w))
-    error = float(1.0 / np.sqrt(np.sum(w)))
-    if ok.sum() > 1:
-        birge = float(np.sqrt(np.sum(w * (values[ok] - mean) ** 2) / (ok.sum() - 1)))
-        error *= max(1.0, birge)
-    return mean, error
+def _mean(values, stderr) -> tuple[float | None, float | None]:
+    """(the weighted mean of the points with a value and an error, its Birge-inflated standard error):
+    :func:`analysis.judging.statistics.weighted_mean`; (None, None) without points."""
+    fit = weighted_mean(values, stderr)
+    return (None, None) if fit is None else (float(fit.coefficients[0]), float(fit.stderr[0]))
 
 
 def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = None) -> ClosuresRecord:
@@ -191,7 +184,7 @@ def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = N
         fraction = float(np.sum(within & ok) / points) if points else None
         verdict = ("not comparable" if not points else "not steady" if not steady.steady else
                    "agree" if fraction >= PROFILE_FRACTION else "disagree")
-        coefficient, coefficient_err = weighted_mean(ratio[ok], ratio_err[ok])
+        coefficient, coefficient_err = _mean(ratio[ok], ratio_err[ok])
         relations[name] = ClosureTest(
             name=name, formula=formula, measured_as=measured_as, points=points, outside_range=int(outside.sum()),
             coefficient=coefficient, coefficient_stderr=coefficient_err,
@@ -237,7 +230,7 @@ def _fit(name: str, central: dict, replicates: list[dict], ok, nu) -> dict:
         return {}
     values = central[key][0]
     errors = _jackknife_stderr(np.array([r[key][0] for r in replicates]))
-    mean, error = weighted_mean(values[use], errors[use])
+    mean, error = _mean(values[use], errors[use])
     fit = {key: mean, f"{key}_stderr": error, "points": float(use.sum())}
     if name == "energy_flux":
         fit.update(_garzo_dufty_fit(central, replicates, ok))

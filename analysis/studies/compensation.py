@@ -21,7 +21,7 @@ import numpy as np
 from surfaceflow.full import solve_with_wall_stress
 from surfaceflow.infra.errors import InvalidParameter
 
-from ..judging.prediction import full_solution, solution_numbers_and_profiles, theory_parameters
+from ..judging.prediction import full_solution, theory_numbers_at, theory_parameters
 from ..judging.resolution import in_window
 from ..judging.theory_numbers import full_numbers
 from ..markdown import fmt
@@ -87,7 +87,8 @@ def compensation_study(results: CoarseGrainResults, report: ComparisonReport,
                                  "the closures fitted no c (no points with L > 1)"))
     else:
         try:
-            numbers, solution, _, message = solution_numbers_and_profiles(replace(params, c=float(c)), tan_theta)
+            solved = theory_numbers_at(replace(params, c=float(c)), tan_theta, True)
+            numbers, solution, message = solved.numbers, solved.solution, solved.message
         except InvalidParameter as exc:
             numbers, solution, message = None, "none", str(exc)
         variants.append(_variant("c from the dissipation", f"c = {c:.3g} (fitted to the DEM's dissipation)",

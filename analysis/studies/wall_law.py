@@ -42,23 +42,26 @@ from ..judging.compare import (
     steady_window,
     theory_inputs,
 )
+from ..judging.propagation import propagate
+from ..judging.statistics import variance_inflation
 from ..judging.theory_numbers import full_numbers
 from ..markdown import fmt
 from ..profiles.coarse_grain import CoarseGrainResults, read_profiles
 from ..profiles.observables import measure
 from ..records import CampaignWallLawRecord, WallLawComparison, WallLawFit, WallLawRecord
-from .calibration import excluded_lines, excluded_summary, steady_cases
+from .calibration_cases import excluded_lines, excluded_summary, steady_cases
 
 WALL_LAW_FILE = "wall_law.json"
 
 
 def _fit(x, y, s):
-    """((ξ₀, n), covariance inflated by the Birge ratio, χ²/dof) of the mobilised fraction y ± s against x."""
+    """((ξ₀, n), their covariance inflated by the Birge ratio, χ²/dof) of the mobilised fraction y ± s against x:
+    the inflation :func:`analysis.judging.statistics.variance_inflation`'s, χ²/dof NaN without degrees of freedom."""
     (xi_0, n), cov = curve_fit(mobilised_fraction, x, y, p0=(float(np.median(x)), 1.0), sigma=s, absolute_sigma=True,
                                bounds=((1e-6, 0.05), (1e4, 20.0)))
     dof = x.size - 2
-    chi2 = float(np.sum(((y - mobilised_fraction(x, xi_0, n)) / s) ** 2)) / dof if dof > 0 else math.nan
-    return (xi_0, n), (cov * max(1.0, chi2) if math.isfinite(chi2) else cov), chi2
+    chi2 = float(np.sum(((y - mobilised_fraction(x, xi_0, n)) / s) ** 2))
+    return (xi_0, n), cov * variance_inflation(chi2, dof), chi2 / dof if dof > 0 else math.nan
 
 
 def fit_wall_law(results: CoarseGrainResults) -> WallLawFit:
@@ -124,29 +127,22 @@ def law_shape_axes(xi_0_stderr: float, n_stderr: float, correlation: float) -> l
 
 
 def _numbers_and_band(params, tan_theta, law, start, shifts: dict):
-    """(numbers, band, message) of one theory; ``shifts``: name → (σ, function(params, law, sign) →
-    (params, law)) of the inputs its band propagates (central differences; a failed side counts as 0)."""
+    """(numbers, band, message, solution) of one theory; ``shifts``: name → (σ, function(params, law, delta) →
+    (params, law)) of the inputs its band propagates (:func:`analysis.judging.propagation.propagate`: central
+    differences, one-sided where a shifted solve fails on one side; an input failing on both is named in the
+    message). Without a converged central solution: (None, {}, why, None)."""
     sol = _solve(params, tan_theta, law, start)
     if not sol.success:
         return None, {}, f"the full solution did not converge (status {sol.status}: {sol.message})", None
     central = full_numbers(sol)
-    squares = {k: 0.0 for k in central}
-    incomplete = []
-    for name, (sigma, shift) in shifts.items():
-        if not sigma:
-            continue
-        sides = []
-        for sign in (1.0, -1.0):
-            p, lw = shift(params, law, sign * sigma)
-            shifted = _solve(p, tan_theta, lw, sol)
-            sides.append(full_numbers(shifted) if shifted.success else None)
-        if None in sides:
-            incomplete.append(name)
-            continue
-        for k in squares:
-            squares[k] += (0.5 * (sides[0][k] - sides[1][k])) ** 2
-    message = "" if not incomplete else "band without " + ", ".join(incomplete) + " (a shifted solve failed)"
-    return central, {k: math.sqrt(v) for k, v in squares.items()}, message, sol
+
+    def evaluate(name, delta):
+        p, lw = shifts[name][1](params, law, delta)
+        shifted = _solve(p, tan_theta, lw, sol)
+        return full_numbers(shifted) if shifted.success else None
+
+    band = propagate(evaluate, {name: sigma for name, (sigma, _) in shifts.items()}, central)
+    return central, band.band(central), band.message, sol
 
 
 def _comparisons(dem: dict, errors: dict, numbers: dict | None, band: dict) -> list[WallLawComparison]:

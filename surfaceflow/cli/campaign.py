@@ -121,7 +121,9 @@ def _cmd_summary(args) -> int:
 
 def _cmd_calibrate(args) -> int:
     from analysis.campaigns.campaign import load_campaign_directory
-    from analysis.studies.calibration import calibrate, campaign_cases, check_fit, write_calibration
+    from analysis.studies.calibration import calibrate
+    from analysis.studies.calibration_cases import campaign_cases, check_fit
+    from analysis.studies.calibration_report import write_calibration
     from surfaceflow.infra.errors import check_positive_int
 
     fit = check_fit([name.strip() for name in args.fit.split(",")])
