@@ -433,8 +433,9 @@ class CampaignWallLawRecord(Record):
 @dataclass(frozen=True)
 class FittedParameter(Record):
     """One input fitted to a campaign (:mod:`analysis.studies.calibration`): its value, its standard error from the
-    covariance (the errors as stated) and scaled by √(χ²/dof) when above 1, where the fit started, and
-    whether it ended on its bound."""
+    covariance (the stated errors, and the fitted model error where there is one), without a model error also
+    scaled by √(χ²/dof) when above 1 (``stderr_scaled``; None with a fitted model error, which takes the
+    misfit's place), where the fit started, and whether it ended on its bound."""
 
     value: float
     stderr: float | None
@@ -444,9 +445,21 @@ class FittedParameter(Record):
 
 
 @dataclass(frozen=True)
+class ModelError(Record):
+    """The theory's fractional model error of one observable over a campaign
+    (:mod:`analysis.studies.model_error`): ε (``value``: the theory is good to that fraction of the number),
+    its 68.3 % profile-likelihood interval [``lower``, ``upper``], and the p-value of ε = 0 (``p_zero``)."""
+
+    value: float
+    lower: float
+    upper: float
+    p_zero: float
+
+
+@dataclass(frozen=True)
 class CalibratedNumber(Record):
-    """One DEM number of one case against the calibrated theory (band from the parameters' covariance and
-    the case's measured inputs; pull = (DEM − theory)/σ_r with σ_r² = σ_DEM² + σ_in² − the fit's leverage
+    """One DEM number of one case against the calibrated theory (band from the parameters' covariance, the
+    case's measured inputs and the model error where fitted; pull = (DEM − theory)/σ_r with σ_r² = σ_DEM² + σ_in² − the fit's leverage
     on this number, :func:`analysis.studies.calibration_fit.residual_pulls`) and against its leave-one-case-out
     prediction (``loo_*``: the theory refitted without this case, pull over √(σ_DEM² + band²))."""
 
@@ -497,10 +510,12 @@ class CalibrationRecord(Record):
     """``calibration.json``: one set of the theory's inputs for every steady case of a campaign
     (:mod:`analysis.studies.calibration`). status: 0 converged; 1 not converged; 2 the full solution failed at the
     fit for some case; 3 a parameter on its bound; 4 the numbers do not constrain every parameter (its
-    errors null)."""
+    errors null). ``model_error``: per observable, the fitted fractional model error (empty where none was
+    fitted); χ², ``dof`` and the p-value with it, ``chi2_stated`` with the stated errors alone at the same fit;
+    ``passes``: the times the covariance (and the model error) was evaluated and the inputs fitted again."""
 
     LAYOUT = "surfaceflow.calibration"
-    LAYOUT_VERSION = 2  # 2: each case's loo_solution and dem_correlation
+    LAYOUT_VERSION = 3  # 2: each case's loo_solution and dem_correlation; 3: model_error, chi2_stated, passes
 
     campaign: str
     success: bool
@@ -512,7 +527,9 @@ class CalibrationRecord(Record):
     parameters: dict[str, FittedParameter]
     covariance: list[list[float | None]]
     correlation: list[list[float | None]]
+    model_error: dict[str, ModelError]
     chi2: float
+    chi2_stated: float
     dof: int
     chi2_per_dof: float | None
     p_value: float | None
@@ -521,6 +538,7 @@ class CalibrationRecord(Record):
     excluded: dict[str, str]
     trends: list[Trend]
     iterations: int
+    passes: int
     solves: int
     workers: int
     wall_time_s: float

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.stats import norm
 from synthetic import campaign_directory
 
 from analysis.judging.prediction import theory_numbers_at
@@ -69,12 +70,54 @@ def test_a_flow_rate_that_grows_with_the_gap_beyond_the_theory_is_caught_as_a_tr
     still = replace(synthetic_cases()[0], label="below the stopping angle", tan_theta=0.3)  # the theory: no flow
     record = calibrate([*synthetic_cases(0.05), still], workers=2, campaign="planted")
     assert list(record.excluded) == ["below the stopping angle"] and "does not solve it" in record.excluded[still.label]
-    assert record.p_value < 0.05 and "does not explain" in record.meaning
+    # the q the theory misses is a model error of q (its ε is not zero), and it is structured: a trend in W
+    assert record.model_error["flow_rate"].p_zero < 0.05 and record.model_error["flow_rate"].lower > 0
+    assert record.chi2_stated / record.dof > 10 * record.chi2_per_dof
     by = {(t.observable, t.variable): t for t in record.trends}
     assert by["flow_rate", "W"].significant and by["flow_rate", "W"].change > 0
     assert not by["flow_rate", "tan_theta"].significant
     # the widest cases, predicted by the others, fall short of their DEM q
     assert all(c.numbers["flow_rate"].loo_pull > 0 for c in record.cases if c.W == 10.0)
+
+
+#: the planted fractional model error of each number: lognormal factors exp(ε z) on the theory's own numbers
+PLANTED = {"holdup": 0.0, "flow_rate": 0.10, "depth_paper": 0.05}
+PLANTED_GRID = [(W, t) for W in (6.0, 9.0, 12.0) for t in (0.6, 0.7)]
+
+
+def planted_factors(seed=11):
+    """factor(W, tan θ, name) = exp(ε_name z): z the normal quantiles of the grid's cases in an order drawn with
+    ``seed``, scaled to unit rms, so that ε is each number's rms log-discrepancy exactly (a random draw of six
+    would scatter its own rms by a third of ε)."""
+    rng = np.random.default_rng(seed)
+    z = norm.ppf((np.arange(len(PLANTED_GRID)) + 0.5) / len(PLANTED_GRID))
+    z /= np.sqrt(np.mean(z ** 2))
+    factors = {(W, t, k): math.exp(eps * zi) for k, eps in PLANTED.items()
+               for (W, t), zi in zip(PLANTED_GRID, rng.permutation(z))}
+    return lambda W, t, name: factors[W, t, name]
+
+
+def exact_inputs(W, tan_theta=None):
+    """Measured inputs without uncertainty (the model error is then the only variance besides the DEM's), the
+    fitted ones' start near TRUTH."""
+    return {"e": Parameter(0.71, "mapped"), "alpha": Parameter(0.23, "measured"), "c": Parameter(0.58, "the paper's"),
+            "mu_w": Parameter(0.2 + 0.002 * W, "measured")}
+
+
+def test_a_planted_model_error_is_recovered_with_the_inputs_and_an_absent_one_is_consistent_with_zero():
+    cases = theory_cases(PLANTED_GRID, exact_inputs, TRUTH, 0.01, planted_factors())
+    record = calibrate(cases, workers=1, campaign="model error")
+    assert record.success and record.status == 0, record.message
+    for name, planted in PLANTED.items():
+        error = record.model_error[name]
+        assert error.lower <= planted <= error.upper, (name, error)
+    assert record.model_error["holdup"].lower == 0.0 and record.model_error["holdup"].p_zero > 0.05
+    assert record.model_error["flow_rate"].p_zero < 1e-6 and record.model_error["depth_paper"].p_zero < 1e-6
+    for name, value in TRUTH.items():  # within the errors the model error gives them (no Birge scaling)
+        p = record.parameters[name]
+        assert p.stderr_scaled is None and abs(p.value - value) < 2 * p.stderr, (name, p)
+    # with the stated 1 % errors alone the 10 % and 5 % discrepancies are far beyond χ²'s reach
+    assert record.chi2_stated / record.dof > 10 and record.p_value > 0.05
 
 
 def test_one_input_moving_all_three_numbers_is_one_correlated_error_not_three():
@@ -106,10 +149,13 @@ def test_bad_requests_are_one_line():
 
 def test_a_campaign_made_by_the_theory_gives_back_its_parameters_through_the_cli_without_its_drifting_case(tmp_path):
     campaign = campaign_directory(tmp_path / "c", CAMPAIGN, synthetic_cases(), drifting_label="gap-10_tan_theta-0p7")
-    out = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "calibrate", str(campaign), "--fit", "e,c"],
-                         capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "calibrate", str(campaign), "--fit", "e,c",
+                          "--no-model-error"], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     record = CalibrationRecord.read(campaign / "calibration.json")
+    # without a model error the stated errors alone, and the inputs' errors scaled by the Birge ratio beside them
+    assert record.model_error == {} and record.chi2 == record.chi2_stated
+    assert all(p.stderr_scaled == p.stderr for p in record.parameters.values())  # χ²/dof < 1: no scaling
     assert list(record.excluded) == ["gap-10_tan_theta-0p7"] and "not steady" in record.excluded["gap-10_tan_theta-0p7"]
     assert record.success and record.status == 0, record.message
     for name, value in TRUTH.items():  # converged to within sqrt(CHI2_RESOLUTION) = 0.1 sigma, twice for the nonlinearity

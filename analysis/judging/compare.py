@@ -251,8 +251,27 @@ def bed_definition_term(results: CoarseGrainResults, dem: dict, inputs: dict[str
     with it (μ_w is measured above the sliding layer's base, which no bed moves). The theory is solved at
     the α of the shallowest and the deepest creep bed (:func:`analysis.profiles.observables.creep_beds` and y_0) and the DEM
     measured from each; the term is half the change of theory − DEM between them (on the profiles, half
-    the change of the theory's profile placed on the DEM's grid). A given α stays fixed; with α not
-    measured, or a side that fails, ``theory`` is returned unchanged."""
+    the change of the theory's profile placed on the DEM's grid). A given α stays fixed.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+        The profiles.
+    dem : dict
+        Their DEM numbers (:func:`analysis.profiles.observables.measure`).
+    inputs : dict
+        The theory's inputs (:class:`Parameter`).
+    theory : Prediction
+        The theory at ``inputs``.
+    tan_theta, W : float
+        The inclination and the gap.
+
+    Returns
+    -------
+    Prediction
+        With the term; ``theory`` unchanged where α is not measured, and with the term named in
+        ``band_incomplete`` where a side's full solution fails.
+    """
     measured = [k for k in ("alpha",) if inputs[k].source.startswith("measured") and inputs[k].value]
     beds = {k: v for k, v in creep_beds(results.y, results.fields).items() if v is not None}
     if not measured or theory.solution != "full" or not beds or dem.get("bed") is None:

@@ -75,9 +75,24 @@ VERDICT = {True: "agree", False: "disagree", None: "not comparable"}
 
 
 def ladder(theory: Prediction, comparisons: list[Comparison], joint, tan_theta: float, W: float) -> Ladder | None:
-    """The ladder of wrong theories around ``theory`` (the right one, with its band terms), judged with its
-    windows (the ``comparisons``' bounds) and its joint test (``joint``, :class:`analysis.judging.joint.JointSetting`,
-    or None)."""
+    """The ladder of wrong theories around the right one, judged with its windows and its joint test.
+
+    Parameters
+    ----------
+    theory : Prediction
+        The right theory, with its band terms.
+    comparisons : list of Comparison
+        Its verdicts, whose bounds are the windows.
+    joint : JointSetting or None
+        Its joint test (:class:`analysis.judging.joint.JointSetting`).
+    tan_theta, W : float
+        The case's inclination and gap.
+
+    Returns
+    -------
+    Ladder or None
+        None where the right theory was not solved.
+    """
     if theory.solution == "none":
         return None
     by_name = {c.name: c for c in comparisons}

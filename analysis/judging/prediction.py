@@ -154,7 +154,25 @@ def _not_applicable(inputs: dict[str, Parameter], exc: InvalidParameter) -> str:
 
 
 def predict(inputs: dict[str, Parameter], tan_theta: float, W: float, full: bool = True) -> Prediction:
-    """The prediction and its band for ``inputs`` (e, alpha, c, mu_w as :class:`Parameter`)."""
+    """The prediction and its band (module docstring).
+
+    Parameters
+    ----------
+    inputs : dict
+        e, alpha, c, mu_w as :class:`Parameter` (their uncertainties give the band).
+    tan_theta : float
+        The inclination.
+    W : float
+        The gap between the sidewalls, in d.
+    full : bool
+        The full solution as the comparator (False: the analytical one).
+
+    Returns
+    -------
+    Prediction
+        Solution 'none' with the reason in ``error`` where the theory does not apply to the inputs (a measured
+        input outside its range named as a finding about the flow).
+    """
     try:
         params = theory_parameters(inputs, W)
         at = theory_numbers_at(params, tan_theta, full)

@@ -139,14 +139,41 @@ class _Numbers:
 
 
 def scene_range(section: str, key: str) -> dict:
-    """The range of a scene field (``dem_cases.scene.SCHEMA``), for the same quantity in a description."""
+    """The range of a scene field, for the same quantity in a description.
+
+    Parameters
+    ----------
+    section, key : str
+        The field of ``dem_cases.scene.SCHEMA``.
+
+    Returns
+    -------
+    dict
+        ``low``, ``high``, ``low_open``, ``high_open``, as :class:`_Numbers` takes them.
+    """
     spec = SCHEMA[section][key]
     return {"low": spec.low, "high": spec.high, "low_open": spec.low_open, "high_open": spec.high_open}
 
 
 def axis(value, dotted: str) -> np.ndarray:
-    """"+x", "-z", "y" → the unit vector of that axis of the user's frame (refused in one line naming
-    ``dotted`` otherwise)."""
+    """The unit vector of one of the user's axes.
+
+    Parameters
+    ----------
+    value : str
+        The axis with an optional sign: "+x", "-z", "y".
+    dotted : str
+        The description's field that gave it.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+
+    Raises
+    ------
+    InputError
+        Naming ``dotted``, where ``value`` is no axis.
+    """
     if not isinstance(value, str) or not re.fullmatch(r"[+-]?[xyz]", value):
         raise InputError(f"{dotted}={value!r}: expected one of the user's axes with a sign, e.g. \"+x\", \"-z\"",
                          field=dotted)

@@ -277,5 +277,19 @@ class Translator:
 
 
 def read_dumps(paths, binary: bool, columns):
-    """One reader of the dump files ``paths`` in order (binary ones of the dump command's ``columns``)."""
+    """One reader of several dump files in order.
+
+    Parameters
+    ----------
+    paths : iterable of Path
+        The files, in order (:func:`dump_files`).
+    binary : bool
+        Binary dumps rather than text.
+    columns : sequence of str
+        A binary dump's columns, in order (unused for text dumps, which name theirs).
+
+    Returns
+    -------
+    ChainedReader
+    """
     return ChainedReader(BinaryDumpReader(p, columns) if binary else TextDumpReader(p) for p in paths)

@@ -128,9 +128,37 @@ def ingest_user_run(description, output, dumps=None) -> UserIngestReport:
 
 def synthesised_run(run: UserRun, translator: Translator, particles: int, times: np.ndarray, description: Path,
                     file_columns: list, has_contacts: bool) -> tuple:
-    """(scene, run record, unknown scene fields) of a user run: the scene in the suite's units (lengths in d,
-    times in (d/g)^½) with the description's material and geometry; its material fields the description does
-    not give are the scene's defaults, listed as unknown (compare does not map e from them)."""
+    """The scene and run record a user run is stored with.
+
+    The scene is in the suite's units (lengths in d, times in (d/g)^½) with the description's material and
+    geometry; its material fields the description does not give are the scene's defaults, listed as unknown
+    (compare does not map e from them).
+
+    Parameters
+    ----------
+    run : UserRun
+        The description.
+    translator : Translator
+        The translation of the dumps, begun (its diameter, period and gap).
+    particles : int
+        The particles stored.
+    times : ndarray
+        The stored snapshots' times, SI.
+    description : Path
+        The description file.
+    file_columns : list of str
+        The particle dumps' columns.
+    has_contacts : bool
+        Contacts were stored.
+
+    Returns
+    -------
+    scene : Scene
+    record : RunRecord
+        Completed, without a steady-state test.
+    unknown : list of str
+        The scene fields the description does not fix.
+    """
     mat = run.material
     d, g = translator.diameter, run.gravity * run.factor("acceleration")
     units = DemUnits(d, mat.density * run.factor("density"), g)

@@ -191,10 +191,32 @@ def check_fit(fit) -> tuple[str, ...]:
 
 
 def excluded_summary(excluded: dict[str, str]) -> str:
-    """The excluded cases and why, in one parenthesis for a one-line error ('' when none)."""
+    """The excluded cases and why, in one parenthesis for a one-line error.
+
+    Parameters
+    ----------
+    excluded : dict
+        Label → why.
+
+    Returns
+    -------
+    str
+        '' when none.
+    """
     return f" ({'; '.join(f'{k}: {v}' for k, v in excluded.items())})" if excluded else ""
 
 
 def excluded_lines(excluded: dict[str, str]) -> list[str]:
-    """The markdown list of a campaign study's excluded cases and why (none: no lines)."""
+    """The markdown list of a campaign study's excluded cases and why.
+
+    Parameters
+    ----------
+    excluded : dict
+        Label → why.
+
+    Returns
+    -------
+    list of str
+        No lines when none.
+    """
     return ["", "Excluded cases:", "", *[f"- {k}: {v}" for k, v in excluded.items()]] if excluded else []

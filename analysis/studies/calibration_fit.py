@@ -31,12 +31,34 @@ TREND_VARIABLES = ("W", "tan_theta")
 LOW_TAIL = 0.01
 
 
-def whitening(dem_err, G, correlation=None):
+def base_covariance(dem_err, G, correlation=None) -> np.ndarray:
+    """Per case the covariance of its numbers from the DEM and its measured inputs, C⁰ = D R D + G Gᵀ.
+
+    Parameters
+    ----------
+    dem_err : ndarray, shape (cases, observables)
+        σ_DEM, the diagonal of D.
+    G : ndarray, shape (cases, observables, inputs)
+        The measured inputs' signed shifts
+        (:meth:`~analysis.studies.calibration_model.CampaignModel.input_shifts`).
+    correlation : ndarray, shape (cases, observables, observables), optional
+        R, the DEM numbers' correlation; None: the identity.
+
+    Returns
+    -------
+    ndarray, shape (cases, observables, observables)
+    """
+    cases, n = dem_err.shape
+    R = np.broadcast_to(np.eye(n), (cases, n, n)) if correlation is None else np.asarray(correlation, dtype=float)
+    return np.einsum("co,cop,cp->cop", dem_err, R, dem_err) + np.einsum("com,cpm->cop", G, G)
+
+
+def whitening(dem_err, G, correlation=None, model_variance=None):
     """Per case the inverse Cholesky factor of the covariance of its numbers.
 
-    C = D R D + G Gᵀ, with D = diag(σ_DEM), R the DEM numbers' correlation and G the measured
-    inputs' shifts (:meth:`~analysis.studies.calibration_model.CampaignModel.input_shifts`): residuals and
-    Jacobian rows multiplied by it are independent with unit variance.
+    C = D R D + G Gᵀ (:func:`base_covariance`) + diag(model_variance), the last the model error's
+    (ε_k s_ik)² (:mod:`analysis.studies.model_error`): residuals and Jacobian rows multiplied by it are
+    independent with unit variance.
 
     Parameters
     ----------
@@ -46,36 +68,72 @@ def whitening(dem_err, G, correlation=None):
         The measured inputs' signed shifts.
     correlation : ndarray, shape (cases, observables, observables), optional
         R; None: the identity.
+    model_variance : ndarray, shape (cases, observables), optional
+        The model error's variance of each number; None: no model error.
 
     Returns
     -------
     ndarray, shape (cases, observables, observables)
         L⁻¹ with C = L Lᵀ.
     """
-    cases, n = dem_err.shape
-    R = np.broadcast_to(np.eye(n), (cases, n, n)) if correlation is None else np.asarray(correlation, dtype=float)
-    C = np.einsum("co,cop,cp->cop", dem_err, R, dem_err) + np.einsum("com,cpm->cop", G, G)
+    C = base_covariance(dem_err, G, correlation)
+    if model_variance is not None:
+        C = C + np.einsum("co,op->cop", model_variance, np.eye(dem_err.shape[1]))
     return np.linalg.inv(np.linalg.cholesky(C))
 
 
 def residuals(f, dem, white):
-    """Whitened residuals (cases × observables) of the data ``dem`` about the theory ``f``, and χ²; a NaN
-    theory makes its case's rows NaN (not counted in χ²: a trial point with one is never accepted)."""
+    """The whitened residuals of the data about the theory, and χ².
+
+    Parameters
+    ----------
+    f, dem : ndarray, shape (cases, observables)
+        The theory's numbers and the DEM's.
+    white : ndarray, shape (cases, observables, observables)
+        :func:`whitening`.
+
+    Returns
+    -------
+    r : ndarray, shape (cases, observables)
+        L⁻¹(DEM − f); a NaN theory makes its case's rows NaN.
+    chi2 : float
+        Σ r² over the finite rows (a trial point with a NaN row is never accepted).
+    """
     r = np.einsum("cpo,co->cp", white, dem - f)
     return r, float(np.sum(np.where(np.isfinite(r), r, 0.0) ** 2))
 
 
 def usable(A, r):
-    """The rows (numbers) of the weighted Jacobian ``A`` (cases × obs × fitted) and residuals ``r`` that are
-    finite, flattened."""
+    """The rows (numbers) of the whitened Jacobian and residuals that are finite.
+
+    Parameters
+    ----------
+    A : ndarray, shape (cases, observables, fitted)
+    r : ndarray, shape (cases, observables)
+
+    Returns
+    -------
+    A, r : ndarray
+        Flattened to (rows, fitted) and (rows,), the rows with a NaN in either left out.
+    """
     A, r = A.reshape(-1, A.shape[-1]), r.reshape(-1)
     ok = np.isfinite(r) & np.all(np.isfinite(A), axis=1)
     return A[ok], r[ok]
 
 
 def covariance(A: np.ndarray) -> np.ndarray:
-    """(AᵀA)⁻¹ of the usable rows of the weighted Jacobian ``A``; NaN where the rows do not constrain every
-    parameter (fewer rows than parameters, or a singular AᵀA)."""
+    """The fitted inputs' covariance (AᵀA)⁻¹ from the usable rows of the whitened Jacobian.
+
+    Parameters
+    ----------
+    A : ndarray, shape (..., fitted)
+
+    Returns
+    -------
+    ndarray, shape (fitted, fitted)
+        NaN where the rows do not constrain every parameter (fewer rows than parameters, or a singular AᵀA):
+        the calibration then reports them unconstrained (status 4).
+    """
     rows = A.reshape(-1, A.shape[-1])
     rows = rows[np.all(np.isfinite(rows), axis=1)]
     n = A.shape[-1]
@@ -224,11 +282,28 @@ def fit_inputs(model, theta, f, solutions, J, dem, white) -> InputFit:
 
 
 def residual_pulls(dem, theory, dem_err, var_in, J, cov) -> np.ndarray:
-    """In-sample pulls (DEM − theory)/σ_r, (cases, observables), with σ_r² = σ_DEM² + σ_in² − (J C Jᵀ)_jj
-    the residual's own variance: the fit pulls the theory towards the data it was fitted to, by the
-    leverage (J C Jᵀ)_jj of that number (for a linear fit with errors σ alone, σ² h_ii with h the hat
-    matrix), so a residual scatters less than σ_DEM² + σ_in²; NaN where that variance is not positive.
-    J (cases, observables, fitted), C the fitted parameters' covariance, σ_in² the measured inputs' share."""
+    """In-sample pulls (DEM − theory)/σ_r with σ_r² = σ_DEM² + σ_in² − (J C Jᵀ)_jj, the residual's own variance.
+
+    The fit pulls the theory towards the data it was fitted to, by the leverage (J C Jᵀ)_jj of that number (for
+    a linear fit with errors σ alone, σ² h_ii with h the hat matrix), so a residual scatters less than
+    σ_DEM² + σ_in².
+
+    Parameters
+    ----------
+    dem, theory, dem_err : ndarray, shape (cases, observables)
+        The DEM's numbers, the calibrated theory's and σ_DEM.
+    var_in : ndarray, shape (cases, observables)
+        σ_in², the measured inputs' share of each number's variance (and the model error's, where fitted).
+    J : ndarray, shape (cases, observables, fitted)
+        The Jacobian.
+    cov : ndarray, shape (fitted, fitted)
+        C, the fitted inputs' covariance.
+
+    Returns
+    -------
+    ndarray, shape (cases, observables)
+        NaN where σ_r² is not positive.
+    """
     leverage = np.einsum("cof,fg,cog->co", J, cov, J)
     variance = dem_err ** 2 + var_in - leverage
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -250,7 +325,8 @@ def leave_one_out(model, theta, r, A, J, var_in):
     J : ndarray
         The Jacobian, not whitened.
     var_in : ndarray, shape (cases, observables)
-        The variance of each number from the case's measured inputs.
+        The variance of each number from the case's measured inputs (and the model error, where fitted: a
+        prediction of a case is uncertain by it too).
 
     Returns
     -------
@@ -328,7 +404,7 @@ def fit_status(outcome: str, fallback: list[str], parameters: dict, iterations: 
     Parameters
     ----------
     outcome : str
-        :attr:`InputFit.outcome`.
+        :attr:`InputFit.outcome`, or 'passes' where the inputs still moved after the calibration's last pass.
     fallback : list of str
         The cases not solved by the full solution at the fit.
     parameters : dict
@@ -356,8 +432,9 @@ def fit_status(outcome: str, fallback: list[str], parameters: dict, iterations: 
                    f"solution's{partial}")
     distance = f"the linearised minimum {math.sqrt(remaining):.2g} (scaled) sigma away" if math.isfinite(remaining) else ""
     if outcome not in ("converged", "resolution"):
-        return 1, (f"not converged: {'no step lowers chi2, ' + distance if outcome == 'stalled' else 'evaluations spent'}"
-                   f" after {iterations} iterations{partial}")
+        why = {"stalled": "no step lowers chi2, " + distance,
+               "passes": "the inputs still moved when the covariance was evaluated again for the last time"}
+        return 1, f"not converged: {why.get(outcome, 'evaluations spent')} after {iterations} iterations{partial}"
     if at_bound:
         return 3, f"converged on the bound of {', '.join(at_bound)}: its error is not defined{partial}"
     if outcome == "resolution":
@@ -366,7 +443,8 @@ def fit_status(outcome: str, fallback: list[str], parameters: dict, iterations: 
     return 0, f"converged in {iterations} iterations{partial}"
 
 
-def meaning(chi2_per_dof: float | None, p_value: float | None, dof: int, status: int = 0) -> str:
+def meaning(chi2_per_dof: float | None, p_value: float | None, dof: int, status: int = 0,
+            model_error: bool = False) -> str:
     """What χ²/dof and its p-value say, for a fit of ``status`` (only a converged fit, 0 or 3, is tested).
 
     Parameters
@@ -377,6 +455,9 @@ def meaning(chi2_per_dof: float | None, p_value: float | None, dof: int, status:
         Its degrees of freedom.
     status : int
         :func:`fit_status`'s.
+    model_error : bool
+        The errors include a fitted model error (χ² is then near its degrees of freedom by construction, and
+        what the cases say of the theory is the model error's size).
 
     Returns
     -------
@@ -389,10 +470,11 @@ def meaning(chi2_per_dof: float | None, p_value: float | None, dof: int, status:
     if p_value is None:
         return f"no degrees of freedom left ({dof}): the fit cannot be tested"
     stated = f"chi2/dof = {chi2_per_dof:.3g} on {dof} degrees of freedom (p = {p_value:.2g})"
+    errors = "the stated errors and the fitted model error" if model_error else "the stated errors"
     if p_value < 1 - CONFIDENCE:
-        return (f"{stated}: one parameter set does not explain every case within the stated errors; the pulls "
+        return (f"{stated}: one parameter set does not explain every case within {errors}; the pulls "
                 "and trends say where")
     if p_value > 1 - LOW_TAIL:
-        return (f"{stated}: the cases scatter less about one parameter set than their stated errors allow: the "
+        return (f"{stated}: the cases scatter less about one parameter set than {errors} allow: the "
                 "errors are overstated or correlated, and the test is weak")
-    return f"{stated}: the cases are consistent with one parameter set within the stated errors"
+    return f"{stated}: the cases are consistent with one parameter set within {errors}"

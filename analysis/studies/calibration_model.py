@@ -56,18 +56,53 @@ def solve_points(task):
 
 
 def step(name: str, value: float) -> float:
-    """The forward-difference step of ``name`` at ``value``, stepping inward at the upper bound."""
+    """The forward-difference step of a fitted input.
+
+    Parameters
+    ----------
+    name : str
+        The input (a key of ``STEPS``).
+    value : float
+        Where it is.
+
+    Returns
+    -------
+    float
+        ``STEPS[name]`` × max(1, |value|), negative (inward) where the step would leave ``BOUNDS``.
+    """
     h = STEPS[name] * max(1.0, abs(value))
     return -h if value + h > BOUNDS[name][1] else h
 
 
 def as_array(rows) -> np.ndarray:
-    """Rows of observables (None: not solved) as an array, NaN where not solved."""
+    """Rows of observables as one array.
+
+    Parameters
+    ----------
+    rows : iterable
+        Per case the ``OBSERVABLES``' values, or None where not solved.
+
+    Returns
+    -------
+    ndarray, shape (rows, observables)
+        NaN where not solved.
+    """
     return np.array([[np.nan] * len(OBSERVABLES) if r is None else r for r in rows], dtype=float)
 
 
 def clip(theta, fit) -> np.ndarray:
-    """``theta`` (the fitted inputs ``fit``, in order) moved into ``BOUNDS``."""
+    """The fitted inputs moved into ``BOUNDS``.
+
+    Parameters
+    ----------
+    theta : array_like
+        The values of the inputs ``fit``, in order.
+    fit : sequence of str
+
+    Returns
+    -------
+    ndarray
+    """
     return np.array([min(max(x, BOUNDS[n][0]), BOUNDS[n][1]) for x, n in zip(theta, fit)])
 
 

@@ -25,20 +25,63 @@ def _cell(x, digits: int = 4) -> str:
     return fmt(x if x is not None and np.isfinite(x) else None, digits, missing="")
 
 
+def model_error_sentence(record: CalibrationRecord) -> str:
+    """What the fitted model error says: how good the theory is for each observable across the campaign.
+
+    Parameters
+    ----------
+    record : CalibrationRecord
+
+    Returns
+    -------
+    str
+        One sentence with each ε, its 68.3 % interval and the test of ε = 0; '' where none was fitted.
+    """
+    if not record.model_error:
+        return ""
+    parts = [f"its {LABELS[k]} to {100 * e.value:.3g} % ({100 * e.lower:.2g}–{100 * e.upper:.2g} %; ε = 0 "
+             f"{'rejected' if e.p_zero < 1 - CONFIDENCE else 'not rejected'}, p = {e.p_zero:.2g})"
+             for k, e in record.model_error.items()]
+    return f"Across campaign {record.campaign} the theory is good to a fraction: " + ", ".join(parts) + \
+        " (the fitted model error, 68.3 % profile-likelihood intervals)"
+
+
 def markdown_lines(record: CalibrationRecord) -> list[str]:
-    """calibration.md: the fit, its χ², each case against it and against its leave-one-out prediction."""
+    """calibration.md.
+
+    Parameters
+    ----------
+    record : CalibrationRecord
+
+    Returns
+    -------
+    list of str
+        The lines: the fit, its χ² and the model error, each case against it and against its leave-one-out
+        prediction, the trends, the excluded cases.
+    """
     lines = [f"# Calibration of campaign {record.campaign}", "",
              f"{record.message}. Fitted to every case at once: {', '.join(record.fitted)}; measured per case: "
              f"{', '.join(record.measured)}; {len(record.cases)} case(s), numbers {', '.join(record.observables)} "
-             f"({record.solves} full solutions on {record.workers} worker(s) in {record.wall_time_s:.1f} s).", "",
-             f"**{record.meaning}.**", "",
-             "| parameter | value | ± (errors as stated) | ± (scaled by √(χ²/dof) where above 1) | start |",
-             "|---|---|---|---|---|"]
+             f"({record.solves} full solutions on {record.workers} worker(s) in {record.wall_time_s:.1f} s, "
+             f"{record.passes} pass(es) of the covariance).", "",
+             f"**{record.meaning}.**", ""]
+    if record.model_error:
+        dof = record.dof
+        lines += [f"**{model_error_sentence(record)}.** With the stated errors alone χ²/dof would be "
+                  f"{_cell(record.chi2_stated / dof if dof > 0 else None, 3) or 'undefined'} at this fit.", "",
+                  "| observable | model error ε | 68.3 % interval | p (ε = 0) |", "|---|---|---|---|"]
+        lines += [f"| {LABELS[k]} | {e.value:.3g} | {e.lower:.3g}–{e.upper:.3g} | {e.p_zero:.2g} |"
+                  for k, e in record.model_error.items()]
+        lines += ["", "| parameter | value | ± (the stated errors and the model error) | start |", "|---|---|---|---|"]
+    else:
+        lines += ["| parameter | value | ± (errors as stated) | ± (scaled by √(χ²/dof) where above 1) | start |",
+                  "|---|---|---|---|---|"]
     for name, p in record.parameters.items():
         if p.at_bound:
-            errors = "not defined (on its bound) | not defined"
+            errors = "not defined (on its bound)" + ("" if record.model_error else " | not defined")
         else:
-            errors = f"{_cell(p.stderr, 2) or 'not constrained'} | {_cell(p.stderr_scaled, 2)}"
+            errors = f"{_cell(p.stderr, 2) or 'not constrained'}" + (
+                "" if record.model_error else f" | {_cell(p.stderr_scaled, 2)}")
         lines.append(f"| {name} | {p.value:.4g}{' (on its bound)' if p.at_bound else ''} | {errors} | {p.start:.4g} |")
     if len(record.fitted) > 1:
         lines += ["", "Correlation of the fitted parameters: " + "; ".join(
@@ -52,7 +95,7 @@ def markdown_lines(record: CalibrationRecord) -> list[str]:
                   f"({R[:, i, j].min():.2f} to {R[:, i, j].max():.2f})" for i, j in pairs) + "."]
     lines += ["", "Each case: DEM ± σ, the calibrated theory ± band (pull), and the case predicted by the fit to "
               "the others (pull; that fit linearised: one Gauss–Newton step from the fit to all, exact for a "
-              "linear model).", "",
+              "linear model)" + ("; the bands include the model error." if record.model_error else "."), "",
               "| case | W | tan θ | " + " | ".join(f"{LABELS[k]} DEM | theory | pull | left out | pull"
                                                    for k in record.observables) + " |",
               "|---|---|---|" + "---|" * (5 * len(record.observables))]
@@ -81,7 +124,19 @@ def markdown_lines(record: CalibrationRecord) -> list[str]:
 
 
 def write_calibration(record: CalibrationRecord, directory) -> list[str]:
-    """calibration.json, calibration.md and the figures in ``directory`` (atomically); the names written."""
+    """calibration.json, calibration.md and the figures, atomically.
+
+    Parameters
+    ----------
+    record : CalibrationRecord
+    directory : path
+        Made where missing.
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     record.write(directory / CALIBRATION_FILE)

@@ -143,8 +143,26 @@ def _mean(values, stderr) -> tuple[float | None, float | None]:
 
 
 def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = None) -> ClosuresRecord:
-    """Table I against ``results`` with the theory's e (a :class:`Parameter`, its uncertainty giving
-    Table I's band) and c (default: the paper's)."""
+    """Table I against a set of profiles, relation by relation (module docstring).
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+        The profiles, with per-block fields in at least three blocks.
+    e : Parameter
+        The theory's e; its uncertainty gives Table I's band.
+    c : float, optional
+        The correlation length's coefficient (default: the paper's).
+
+    Returns
+    -------
+    ClosuresRecord
+
+    Raises
+    ------
+    InputError
+        Without e, without the blocks the jackknife needs, or without a flowing layer.
+    """
     if e.value is None:
         raise InputError(f"e: no effective restitution ({e.source}); give e explicitly", field="e")
     c = TheoryParameters().c if c is None else float(c)

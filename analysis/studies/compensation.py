@@ -60,8 +60,22 @@ def _variant(name: str, change: str, numbers: dict | None, report: ComparisonRep
 
 def compensation_study(results: CoarseGrainResults, report: ComparisonReport,
                        closures: ClosuresRecord | None) -> CompensationRecord | None:
-    """The two variants of the module docstring against the right theory's windows (None where the report
-    has no full solution or no bed)."""
+    """The two variants of the module docstring against the right theory's windows.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+        The case's profiles (their wall forces give the measured wall stress).
+    report : ComparisonReport
+        Its comparison, with the right theory.
+    closures : ClosuresRecord or None
+        Its closures (the fitted c of the dissipation).
+
+    Returns
+    -------
+    CompensationRecord or None
+        None where the report has no full solution or no bed.
+    """
     bed, surface = report.measured["bed"].value, report.measured["surface"].value
     if report.theory.solution != "full" or bed is None or surface is None:
         return None

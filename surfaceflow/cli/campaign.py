@@ -41,6 +41,9 @@ def add_commands(commands: Parser) -> None:
                            help="inputs fitted as one value for all cases, of e, c, alpha, mu_w (default e,c; the "
                                 "others keep each case's measured value)")
     calibrate.add_argument("--workers", type=int, default=None, help="processes solving cases (default: the cores)")
+    calibrate.add_argument("--no-model-error", action="store_true",
+                           help="fit no model error: the stated errors alone, the inputs' errors also scaled by "
+                                "sqrt(chi2/dof)")
     calibrate.add_argument("-o", "--output", default=None, help="directory for the results (default: the campaign's)")
     calibrate.set_defaults(func=_cmd_calibrate)
     wall = campaign.add_command("wall-law", "one sidewall friction law fitted to every steady case, and each "
@@ -131,13 +134,17 @@ def _cmd_calibrate(args) -> int:
         check_positive_int("workers", args.workers)
     campaign = load_campaign_directory(args.directory)
     cases, excluded = campaign_cases(campaign, Path(args.directory), fit)
-    record = calibrate(cases, fit, args.workers, campaign.name, excluded)
+    record = calibrate(cases, fit, args.workers, campaign.name, excluded, model_error=not args.no_model_error)
     output = args.output or args.directory
     written = write_calibration(record, output)
     for name, p in record.parameters.items():
-        print(f"{name} = {p.value:.3f} " + (f"± {p.stderr:.2g} (scaled ± {p.stderr_scaled:.2g})" if p.stderr is not None
+        scaled = f" (scaled ± {p.stderr_scaled:.2g})" if p.stderr_scaled is not None else ""
+        print(f"{name} = {p.value:.3f} " + (f"± {p.stderr:.2g}{scaled}" if p.stderr is not None
                                              else "(not constrained by the cases)")
               + (" on its bound" if p.at_bound else ""))
+    for name, e in record.model_error.items():
+        print(f"model error of {name}: {100 * e.value:.3g} % (68.3 % interval {100 * e.lower:.2g}-{100 * e.upper:.2g} %, "
+              f"p of none = {e.p_zero:.2g})")
     print(f"{record.meaning}; {len(record.cases)} case(s), {len(record.excluded)} excluded; {record.message}; "
           f"{record.solves} full solutions in {record.wall_time_s:.1f} s")
     for t in record.trends:
