@@ -14,7 +14,7 @@ from ..criteria import CONFIDENCE
 from ..judging.statistics import student_factor, weighted_least_squares
 from ..records import Trend
 from .calibration_cases import OBSERVABLES, CaseData
-from .calibration_model import BOUNDS, STEPS, clip, step
+from .calibration_model import BOUNDS, STEPS, as_array, clip, step
 
 #: the fit's budget: evaluations of every case (accepted steps and rejected trials)
 MAX_EVALUATIONS = 60
@@ -346,7 +346,7 @@ def leave_one_out(model, theta, r, A, J, var_in):
         refits.append((clip(theta + shift, model.fit) if np.all(np.isfinite(shift)) else None, cov_k))
     numbers, names, _ = model.evaluate([[model.values(c, theta if t is None else t)]
                                         for c, (t, _) in zip(model.cases, refits)])
-    f = np.array([[np.nan] * len(OBSERVABLES) if n[0] is None else n[0] for n in numbers], dtype=float)
+    f = as_array([n[0] for n in numbers])
     band = np.array([np.sqrt(np.einsum("of,fg,og->o", J[k], cov_k, J[k]) + var_in[k])
                      for k, (_, cov_k) in enumerate(refits)])
     solutions = ["unconstrained" if t is None else n[0] for (t, _), n in zip(refits, names)]
