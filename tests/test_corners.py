@@ -18,7 +18,7 @@ import pytest
 from analysis.judging.ladder import ladder
 from analysis.judging.prediction import predict
 from analysis.records import Comparison, Parameter
-from analysis.studies.calibration import campaign_cases
+from analysis.studies.calibration_cases import campaign_cases
 from dem_cases.campaign import load_campaign
 from surfaceflow.analytical import TAN_THETA_MAX, critical_stress_ratio, stopping_angle
 from surfaceflow.cli import main
@@ -209,7 +209,7 @@ def test_the_ladders_rungs_that_leave_the_range_are_unsolved_steps_not_the_users
 
 def test_a_calibration_case_with_a_measured_input_outside_the_range_is_excluded_with_the_finding(tmp_path):
     root = tmp_path / "scaling"
-    shutil.copytree(Path(__file__).parents[1] / "docs" / "campaigns" / "scaling", root)
+    shutil.copytree(Path(__file__).parents[1] / "docs" / "campaigns" / "scaling-confounded", root)
     campaign = load_campaign(root / "campaign.toml")
     planted = campaign.cases[4]
     path = root / planted.directory / "report.json"

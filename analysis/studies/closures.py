@@ -32,8 +32,9 @@ over the profiles' blocks (the derivative u' taken on each replicate); Table I's
 (a central difference). A point agrees when |ratio − 1| ≤ t σ + z σ_band (t the Student factor at
 ``CONFIDENCE`` for blocks − 1 degrees of freedom, z = ``THEORY_Z``); a relation agrees when at least
 ``PROFILE_FRACTION`` of its points do — the profile rule of :mod:`analysis.judging.compare`. Coefficients and fits
-are weighted means (weights 1/σ²) whose standard error is inflated by the Birge ratio √(χ²/dof) when it
-exceeds 1 (the scatter about the mean is then larger than the points' errors).
+are weighted means (weights 1/σ², :func:`analysis.judging.statistics.weighted_mean`) whose standard error is
+inflated by the Birge ratio √(χ²/dof) when it exceeds 1 (the scatter about the mean is then larger than the
+points' errors).
 """
 from __future__ import annotations
 
@@ -59,8 +60,9 @@ from surfaceflow.infra.plotting import new_figure, save_figure
 from surfaceflow.parameters import TheoryParameters
 
 from ..criteria import PROFILE_FRACTION, THEORY_Z
-from ..judging.compare import DEFAULT_MAPPING, independent_points, particle_restitution, steady_window, student_factor
+from ..judging.compare import DEFAULT_MAPPING, independent_points, particle_restitution, steady_window
 from ..judging.origins import outside_range
+from ..judging.statistics import student_factor, weighted_mean
 from ..profiles.coarse_grain import CoarseGrainResults
 from ..profiles.observables import measure
 from ..profiles.order import ordered_heights
@@ -135,26 +137,36 @@ def _jackknife_stderr(values: np.ndarray) -> np.ndarray:
         return np.sqrt((n - 1) / n * np.sum((values - values.mean(axis=0)) ** 2, axis=0))
 
 
-def weighted_mean(values, stderr) -> tuple[float | None, float | None]:
-    """The 1/σ²-weighted mean of ``values`` and its standard error, inflated by the Birge ratio
-    √(χ²/(n − 1)) when that exceeds 1; (None, None) without points."""
-    values, stderr = np.asarray(values, float), np.asarray(stderr, float)
-    ok = np.isfinite(values) & np.isfinite(stderr) & (stderr > 0)
-    if not ok.any():
-        return None, None
-    w = 1.0 / stderr[ok] ** 2
-    mean = float(np.sum(w * values[ok]) / np.sum(w))
-    error = float(1.0 / np.sqrt(np.sum(w)))
-    if ok.sum() > 1:
-        birge = float(np.sqrt(np.sum(w * (values[ok] - mean) ** 2) / (ok.sum() - 1)))
-        error *= max(1.0, birge)
-    return mean, error
+def _mean(values, stderr) -> tuple[float | None, float | None]:
+    """(the weighted mean of the points with a value and an error, its Birge-inflated standard error):
+    :func:`analysis.judging.statistics.weighted_mean`; (None, None) without points."""
+    fit = weighted_mean(values, stderr)
+    return (None, None) if fit is None else (float(fit.coefficients[0]), float(fit.stderr[0]))
 
 
 def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = None) -> ClosuresRecord:
-    """Table I against ``results`` with the theory's e (a :class:`Parameter`, its uncertainty giving
-    Table I's band) and c (default: the paper's). An e outside the theory's (0, 1), as a mapping may give it
-    (elastic spheres map to e = 1), is refused worded by its origin (:mod:`analysis.judging.origins`)."""
+    """Table I against a set of profiles, relation by relation (module docstring).
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+        The profiles, with per-block fields in at least three blocks.
+    e : Parameter
+        The theory's e; its uncertainty gives Table I's band.
+    c : float, optional
+        The correlation length's coefficient (default: the paper's).
+
+    Returns
+    -------
+    ClosuresRecord
+
+    Raises
+    ------
+    InputError
+        Without e, without the blocks the jackknife needs, or without a flowing layer; an e outside the
+        theory's (0, 1), as a mapping may give it (elastic spheres map to e = 1), worded by its origin
+        (:mod:`analysis.judging.origins`).
+    """
     if e.value is None:
         raise InputError(f"e: no effective restitution ({e.source}); give e explicitly", field="e")
     outside = outside_range({"e": e}, ("e",))
@@ -198,7 +210,7 @@ def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = N
         fraction = float(np.sum(within & ok) / points) if points else None
         verdict = ("not comparable" if not points else "not steady" if not steady.steady else
                    "agree" if fraction >= PROFILE_FRACTION else "disagree")
-        coefficient, coefficient_err = weighted_mean(ratio[ok], ratio_err[ok])
+        coefficient, coefficient_err = _mean(ratio[ok], ratio_err[ok])
         relations[name] = ClosureTest(
             name=name, formula=formula, measured_as=measured_as, points=points, outside_range=int(outside.sum()),
             coefficient=coefficient, coefficient_stderr=coefficient_err,
@@ -246,7 +258,7 @@ def _fit(name: str, central: dict, replicates: list[dict], ok, nu) -> dict:
         return {}
     values = central[key][0]
     errors = _jackknife_stderr(np.array([r[key][0] for r in replicates]))
-    mean, error = weighted_mean(values[use], errors[use])
+    mean, error = _mean(values[use], errors[use])
     fit = {key: mean, f"{key}_stderr": error, "points": float(use.sum())}
     if name == "energy_flux":
         fit.update(_garzo_dufty_fit(central, replicates, ok))

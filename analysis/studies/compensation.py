@@ -22,7 +22,7 @@ from surfaceflow.full import solve_with_wall_stress
 from surfaceflow.infra.errors import InvalidParameter
 
 from ..judging.origins import not_applicable
-from ..judging.prediction import full_solution, solution_numbers_and_profiles, theory_parameters
+from ..judging.prediction import full_solution, theory_numbers_at, theory_parameters
 from ..judging.resolution import in_window
 from ..judging.theory_numbers import full_numbers
 from ..markdown import fmt
@@ -61,8 +61,22 @@ def _variant(name: str, change: str, numbers: dict | None, report: ComparisonRep
 
 def compensation_study(results: CoarseGrainResults, report: ComparisonReport,
                        closures: ClosuresRecord | None) -> CompensationRecord | None:
-    """The two variants of the module docstring against the right theory's windows (None where the report
-    has no full solution or no bed)."""
+    """The two variants of the module docstring against the right theory's windows.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+        The case's profiles (their wall forces give the measured wall stress).
+    report : ComparisonReport
+        Its comparison, with the right theory.
+    closures : ClosuresRecord or None
+        Its closures (the fitted c of the dissipation).
+
+    Returns
+    -------
+    CompensationRecord or None
+        None where the report has no full solution or no bed.
+    """
     bed, surface = report.measured["bed"].value, report.measured["surface"].value
     if report.theory.solution != "full" or bed is None or surface is None:
         return None
@@ -89,7 +103,8 @@ def compensation_study(results: CoarseGrainResults, report: ComparisonReport,
     else:
         fitted = {**report.theory.inputs, "c": Parameter(float(c), "measured: fitted to the DEM's dissipation")}
         try:
-            numbers, solution, _, message = solution_numbers_and_profiles(replace(params, c=float(c)), tan_theta)
+            solved = theory_numbers_at(replace(params, c=float(c)), tan_theta, True)
+            numbers, solution, message = solved.numbers, solved.solution, solved.message
         except InvalidParameter as exc:  # a fitted c outside the theory's range is a finding, worded as measured
             numbers, solution, message = None, "none", not_applicable(fitted, exc)
         variants.append(_variant("c from the dissipation", f"c = {c:.3g} (fitted to the DEM's dissipation)",
