@@ -150,3 +150,10 @@ def test_predict_full_gives_the_same_keys_plus_profiles():
         assert s["status"] == 0 and {"H", "h", "p_0", "p_H", "u_H", "q_H", "q"} <= set(s)
         assert len(s["profiles"]["y"]) == len(s["profiles"]["u"]) > 10
     assert result["solutions"][2]["q"] > result["solutions"][1]["q"] > 0
+
+
+def test_the_campaign_help_names_every_built_in_campaign():
+    from dem_cases.campaign import builtin_campaign_names
+    from surfaceflow.cli.campaign import BUILTIN_HELP
+
+    assert BUILTIN_HELP == f"a built-in campaign name ({', '.join(sorted(builtin_campaign_names()))}) or a campaign TOML file"

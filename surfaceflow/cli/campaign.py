@@ -6,14 +6,19 @@ from pathlib import Path
 from .parser import Parser
 
 
+#: the built-in campaigns (dem_cases/builtin/campaigns; tests/test_cli.py checks the list), named here
+#: without importing dem_cases, which the command line's start-up does not pay for
+BUILTIN_HELP = "a built-in campaign name (friction-angle, scaling) or a campaign TOML file"
+
+
 def add_commands(commands: Parser) -> None:
     campaign = commands.add_command("campaign", "sweeps of scenes: plan, run, status")
     campaign.add_commands("campaign_command")
     plan = campaign.add_command("plan", "list the cases of a campaign with their cost before anything runs")
-    plan.add_argument("file", help="a built-in campaign name (scaling) or a campaign TOML file")
+    plan.add_argument("file", help=BUILTIN_HELP)
     plan.set_defaults(func=_cmd_plan)
     run = campaign.add_command("run", "run the cases not done yet (verify per case)")
-    run.add_argument("file", help="a built-in campaign name (scaling) or a campaign TOML file")
+    run.add_argument("file", help=BUILTIN_HELP)
     run.add_argument("-o", "--output", required=True, help="campaign directory")
     run.add_argument("--jobs", type=int, default=None,
                      help="cases at a time (default: fill the machine's cores, one rank per case)")
