@@ -13,7 +13,7 @@ Conventions of the DEM measurement: the free surface is where ν = ``SURFACE_NU`
 highest point below it where u = ``CREEP_FRACTION`` × the surface velocity; α is also read at the beds of
 ``BED_FRACTIONS`` and at the bed where the shear rate falls to ``SHEAR_BED_FRACTION`` of its largest value
 below the surface: the theory solved at the α of the extreme beds, against the DEM measured from them,
-gives the band's bed-definition term (:func:`analysis.judging.compare.bed_definition_term`).
+gives the band's bed-definition term (:func:`analysis.judging.measured.bed_definition_term`).
 
 A height is ordered (a crystal or sliding layers rather than the theory's disordered fluid) where its
 Steinhardt q₆ reaches ``ORDERED_Q6`` or its bed-normal layering Λ_y reaches ``ORDERED_LAYERING``

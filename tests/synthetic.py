@@ -99,7 +99,7 @@ def campaign_directory(root, campaign_text: str, cases=None, drifting_label=None
     from pathlib import Path
 
     from analysis.judging.compare import compare
-    from analysis.profiles.coarse_grain import read_profiles
+    from analysis.profiles.profile_file import read_profiles
     from dem_cases.campaign import campaign_from_mapping
     from liggghts_inputs.collisions import CollisionRecord
 

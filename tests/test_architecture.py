@@ -1,7 +1,7 @@
 """The import graph reads one way: surfaceflow.infra below everything; the theory (the rest of
 surfaceflow) on it; scenes → inputs → analysis above the theory; the command line (surfaceflow.cli) on
 top, imported by nobody but ``surfaceflow/__main__.py``. Inside analysis the rooms read one way too, over
-the shared ``analysis.criteria``, ``analysis.records`` and ``analysis.markdown``. The distribution installs only the four
+the shared ``analysis.criteria``, ``analysis.records``, ``analysis.study_records`` and ``analysis.markdown``. The distribution installs only the four
 top-level packages."""
 import ast
 import subprocess
@@ -28,7 +28,7 @@ ALLOWED = {
 ROOMS = ["analysis.particles", "analysis.profiles", "analysis.judging", "analysis.campaigns", "analysis.studies",
          "analysis.pipeline", "analysis.cost"]
 #: the modules of analysis every room may import; they import no room
-SHARED = {"analysis.criteria", "analysis.markdown", "analysis.records"}
+SHARED = {"analysis.criteria", "analysis.markdown", "analysis.records", "analysis.study_records"}
 #: what surfaceflow.infra may import besides the standard library
 INFRA_THIRD_PARTY = {"numpy", "scipy", "h5py", "matplotlib"}
 

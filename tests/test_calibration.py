@@ -16,8 +16,8 @@ from scipy.stats import norm
 from synthetic import campaign_directory
 
 from analysis.judging.prediction import theory_numbers_at
-from analysis.profiles.coarse_grain import read_profiles
-from analysis.records import CalibrationRecord, Parameter
+from analysis.profiles.profile_file import read_profiles
+from analysis.records import Parameter
 from analysis.studies.calibration import calibrate
 from analysis.studies.calibration_cases import CaseData, campaign_cases, check_fit, steady_cases, theory_cases
 from analysis.studies.calibration_fit import (
@@ -30,6 +30,7 @@ from analysis.studies.calibration_fit import (
     whitening,
 )
 from analysis.studies.calibration_model import BOUNDS
+from analysis.study_records import CalibrationRecord
 from dem_cases.campaign import campaign_from_mapping, load_campaign
 from surfaceflow.infra.errors import InputError, InvalidParameter
 from surfaceflow.infra.timeseries import blocked_correlation

@@ -15,9 +15,11 @@ from scipy.ndimage import gaussian_filter1d
 from synthetic import profiles_meta
 
 from analysis.criteria import SURFACE_NU
-from analysis.profiles.coarse_grain import CoarseGrainResults, read_profiles
-from analysis.records import ClosuresRecord, Parameter
+from analysis.profiles.coarse_grain import CoarseGrainResults
+from analysis.profiles.profile_file import read_profiles
+from analysis.records import Parameter
 from analysis.studies.closures import RELATIONS, closure_tests, energy_balance_shear_rate, write_closures
+from analysis.study_records import ClosuresRecord
 from dem_cases import builtin_scene_text, scene_from_mapping
 from liggghts_inputs.collisions import CollisionRecord
 from surfaceflow.constitutive import (
@@ -173,7 +175,7 @@ def test_the_energy_balance_shear_rate_closes_the_balance_with_its_correlation_l
 def real():
     res = read_profiles(DATA / "frictional_profiles.h5")
     collisions = CollisionRecord.read(DATA / "frictional_collisions.json")
-    from analysis.judging.compare import mapped_restitution
+    from analysis.judging.measured import mapped_restitution
     return closure_tests(res, mapped_restitution(res.meta.scene, "seed", collisions))
 
 

@@ -72,7 +72,7 @@ def test_the_command_prints_the_summary(tmp_path):
     ("glass", 0.61, 0.005),
 ])
 def test_the_built_in_materials_map_to_the_effective_restitution_their_scenes_state(tmp_path, name, e, spread):
-    from analysis.judging.compare import mapped_restitution
+    from analysis.judging.measured import mapped_restitution
     from dem_cases import get_scene
 
     scene = get_scene(name)

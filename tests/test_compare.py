@@ -11,8 +11,10 @@ import pytest
 from synthetic import profiles_meta
 
 from analysis.criteria import REALISATION_DOF, REALISATION_SPREAD
-from analysis.judging.compare import compare, per_block_numbers
-from analysis.profiles.coarse_grain import CoarseGrainResults, read_profiles
+from analysis.judging.compare import compare
+from analysis.judging.measured import per_block_numbers
+from analysis.profiles.coarse_grain import CoarseGrainResults
+from analysis.profiles.profile_file import read_profiles
 from analysis.records import Parameter
 from dem_cases import builtin_scene_text, scene_from_mapping
 from liggghts_inputs.collisions import CollisionRecord

@@ -13,7 +13,7 @@ from scipy.signal import lfilter
 from test_compare import TAN, W, theory_results
 
 from analysis.cost.errors import HEADLINE, acceptable, setting_errors
-from analysis.judging.compare import dem_numbers
+from analysis.judging.measured import dem_numbers
 from surfaceflow.infra.timeseries import averaging_time_errors
 
 

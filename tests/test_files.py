@@ -6,7 +6,8 @@ import xarray as xr
 from synthetic import write_run
 
 from analysis.particles.store import ParticleStore, ingest_run
-from analysis.profiles.coarse_grain import CoarseGrainer, write_profiles
+from analysis.profiles.coarse_grain import CoarseGrainer
+from analysis.profiles.profile_file import write_profiles
 
 
 @pytest.fixture(scope="module")

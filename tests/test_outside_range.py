@@ -15,9 +15,11 @@ from synthetic import write_run
 import analysis.pipeline.verify as pipeline
 from analysis.judging.compare import compare
 from analysis.particles.store import ParticleStore, ingest_run
-from analysis.profiles.coarse_grain import CoarseGrainResults, read_profiles, write_profiles
+from analysis.profiles.coarse_grain import CoarseGrainResults
 from analysis.profiles.kernels import DEFAULT_KERNEL
-from analysis.records import ComparisonReport, ProfilesMeta, WallLawRecord
+from analysis.profiles.profile_file import read_profiles, write_profiles
+from analysis.records import ComparisonReport, ProfilesMeta
+from analysis.study_records import WallLawRecord
 from dem_cases import scene_from_mapping
 from liggghts_inputs.collisions import COLLIDE_DIR, COLLISIONS_FILE, CollisionRecord
 from liggghts_inputs.run import RUN_FILE, sha256_text

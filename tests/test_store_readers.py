@@ -113,7 +113,7 @@ def test_stores_that_are_not_ours_or_from_the_future_are_refused(tmp_path):
 
 
 def test_profile_files_that_are_not_ours_are_refused(tmp_path):
-    from analysis.profiles.coarse_grain import read_profiles
+    from analysis.profiles.profile_file import read_profiles
     (tmp_path / "x.h5").write_text("text")
     with pytest.raises(InputError, match="not an HDF5 file"):
         read_profiles(tmp_path / "x.h5")

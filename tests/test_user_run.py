@@ -10,12 +10,13 @@ import h5py
 import numpy as np
 import pytest
 
-from analysis.judging.compare import particle_restitution
+from analysis.judging.measured import particle_restitution
 from analysis.particles.store import ParticleStore
 from analysis.particles.user_description import load_description
 from analysis.particles.user_records import UserRun
 from analysis.particles.user_run import ingest_user_run
-from analysis.profiles.coarse_grain import CoarseGrainer, read_profiles, write_profiles
+from analysis.profiles.coarse_grain import CoarseGrainer
+from analysis.profiles.profile_file import read_profiles, write_profiles
 from dem_cases.scene import scene_from_mapping
 from surfaceflow.cli import main
 from surfaceflow.infra.errors import InputError

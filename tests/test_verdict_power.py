@@ -113,7 +113,7 @@ def test_verify_replicas_runs_each_seed_in_liggghts_and_counts_the_verdicts(tmp_
     import subprocess
     import sys
 
-    from analysis.records import ReplicaSummary
+    from analysis.study_records import ReplicaSummary
 
     out = tmp_path / "replicas"
     done = subprocess.run([sys.executable, "-m", "surfaceflow", "verify", "--quick", "--replicas", "2", "-o", str(out)],

@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 from synthetic import campaign_directory, profiles_meta
 
-from analysis.profiles.coarse_grain import CoarseGrainResults, read_profiles
-from analysis.records import CampaignWallLawRecord, WallLawFit, WallLawRecord
+from analysis.profiles.coarse_grain import CoarseGrainResults
+from analysis.profiles.profile_file import read_profiles
 from analysis.studies.wall_law import chi2_per_point, fit_wall_law, pooled_fit, wall_law_study, write_wall_law
+from analysis.study_records import CampaignWallLawRecord, WallLawFit, WallLawRecord
 from dem_cases import builtin_scene_text, scene_from_mapping
 from surfaceflow.full import solve_full, solve_with_wall_law
 from surfaceflow.infra.errors import InvalidParameter

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from ..judging.compare import dem_numbers, per_block_numbers
+from ..judging.measured import dem_numbers, per_block_numbers
 from ..profiles.coarse_grain import CoarseGrainResults
 
 HEADLINE = ("holdup", "flow_rate", "surface_velocity")

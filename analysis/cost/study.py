@@ -53,12 +53,13 @@ from surfaceflow.infra.timeseries import averaging_time_errors
 from surfaceflow.parameters import TheoryParameters
 
 from ..criteria import COST_TOLERANCE, SIGMAS
-from ..judging.compare import dem_numbers, per_block_numbers
+from ..judging.measured import dem_numbers, per_block_numbers
 from ..judging.origins import not_applicable
 from ..judging.theory_numbers import analytical_numbers, full_numbers
 from ..particles.store import ParticleStore
 from ..pipeline.verify import verify
-from ..profiles.coarse_grain import CoarseGrainer, read_profiles
+from ..profiles.coarse_grain import CoarseGrainer
+from ..profiles.profile_file import read_profiles
 from ..records import ComparisonReport
 from .errors import HEADLINE, PROFILES, acceptable, number_errors, setting_errors
 from .output import OUTPUTS, write_cost

@@ -10,10 +10,11 @@ from surfaceflow.infra.plotting import new_figure, save_figure
 
 from ..judging.resolution import averaging_for
 from ..markdown import fmt
-from ..records import ClosuresRecord, ComparisonReport, CompensationRecord, WallLawRecord
+from ..records import ComparisonReport
 from ..studies.closures import markdown_lines as closure_lines
 from ..studies.compensation import markdown_lines as compensation_lines
 from ..studies.wall_law import markdown_lines as wall_law_lines
+from ..study_records import ClosuresRecord, CompensationRecord, WallLawRecord
 
 
 def _steady_lines(steady) -> list[str]:

@@ -26,11 +26,13 @@ from surfaceflow.infra import VERSION
 from surfaceflow.infra.errors import InputError
 from surfaceflow.infra.files import directory_lock, refuse_links, write_text_atomic
 
-from ..judging.compare import DEFAULT_MAPPING, check_inputs, compare
+from ..judging.compare import compare
+from ..judging.measured import DEFAULT_MAPPING, check_inputs
 from ..markdown import fmt
 from ..particles.store import ParticleStore, ingest_run
-from ..profiles.coarse_grain import CoarseGrainer, CoarseGrainResults, check_settings, read_profiles, write_profiles
+from ..profiles.coarse_grain import CoarseGrainer, CoarseGrainResults, check_settings
 from ..profiles.kernels import DEFAULT_KERNEL
+from ..profiles.profile_file import read_profiles, write_profiles
 from ..records import ComparisonReport, ProfilesMeta
 from ..studies.closures import RELATIONS, closure_tests, write_closures
 from ..studies.compensation import COMPENSATION_FILE, compensation_study

@@ -66,7 +66,8 @@ from scipy.stats import chi2 as chi2_distribution
 from surfaceflow.infra.errors import InputError
 
 from ..campaigns.campaign import machine_cores
-from ..records import CalibratedCase, CalibratedNumber, CalibrationRecord, FittedParameter, ModelError, Parameter
+from ..records import Parameter
+from ..study_records import CalibratedCase, CalibratedNumber, CalibrationRecord, FittedParameter, ModelError
 from .calibration_cases import DEFAULT_FIT, INPUTS, OBSERVABLES, CaseData, check_fit, excluded_summary
 from .calibration_fit import (
     InputFit,

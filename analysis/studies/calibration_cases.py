@@ -16,7 +16,7 @@ from surfaceflow.parameters import TheoryParameters
 from ..campaigns.campaign import case_state
 from ..judging.origins import outside_range
 from ..judging.prediction import theory_numbers_at
-from ..profiles.coarse_grain import read_profiles
+from ..profiles.profile_file import read_profiles
 from ..records import ComparisonReport, Parameter
 
 #: the inputs that may be fitted, in TheoryParameters' names

@@ -12,7 +12,7 @@ from scipy.optimize import least_squares
 
 from ..criteria import CONFIDENCE
 from ..judging.statistics import student_factor, weighted_least_squares
-from ..records import Trend
+from ..study_records import Trend
 from .calibration_cases import OBSERVABLES, CaseData
 from .calibration_model import BOUNDS, STEPS, as_array, clip, step
 

@@ -11,7 +11,7 @@ from surfaceflow.infra.plotting import new_figure, save_figure
 
 from ..criteria import CONFIDENCE
 from ..markdown import fmt
-from ..records import CalibrationRecord
+from ..study_records import CalibrationRecord
 from .calibration_cases import excluded_lines
 
 CALIBRATION_FILE = "calibration.json"

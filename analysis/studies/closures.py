@@ -60,13 +60,15 @@ from surfaceflow.infra.plotting import new_figure, save_figure
 from surfaceflow.parameters import TheoryParameters
 
 from ..criteria import PROFILE_FRACTION, THEORY_Z
-from ..judging.compare import DEFAULT_MAPPING, independent_points, particle_restitution, steady_window
+from ..judging.compare import independent_points, steady_window
+from ..judging.measured import DEFAULT_MAPPING, particle_restitution
 from ..judging.origins import outside_range
 from ..judging.statistics import student_factor, weighted_mean
 from ..profiles.coarse_grain import CoarseGrainResults
 from ..profiles.observables import measure
 from ..profiles.order import ordered_heights
-from ..records import ClosuresRecord, ClosureTest, Parameter
+from ..records import Parameter
+from ..study_records import ClosuresRecord, ClosureTest
 
 #: the relations tested, with what is measured and what Table I gives
 RELATIONS = {

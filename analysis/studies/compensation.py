@@ -27,7 +27,8 @@ from ..judging.resolution import in_window
 from ..judging.theory_numbers import full_numbers
 from ..markdown import fmt
 from ..profiles.coarse_grain import CoarseGrainResults
-from ..records import ClosuresRecord, ComparisonReport, CompensationRecord, CompensationVariant, Parameter
+from ..records import ComparisonReport, Parameter
+from ..study_records import ClosuresRecord, CompensationRecord, CompensationVariant
 
 NUMBERS = ("holdup", "flow_rate", "surface_velocity")
 COMPENSATION_FILE = "compensation.json"

@@ -30,8 +30,9 @@ from surfaceflow.infra.files import write_text_atomic
 from ..campaigns.campaign import case_state, run_campaign
 from ..judging.compare import compare
 from ..markdown import fmt
-from ..profiles.coarse_grain import read_profiles
-from ..records import ComparisonReport, ReplicaNumber, ReplicaSummary
+from ..profiles.profile_file import read_profiles
+from ..records import ComparisonReport
+from ..study_records import ReplicaNumber, ReplicaSummary
 from .closures import closure_tests
 from .compensation import COMPENSATION_FILE, compensation_study
 

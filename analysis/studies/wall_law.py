@@ -33,23 +33,17 @@ from surfaceflow.infra.plotting import new_figure, save_figure
 from surfaceflow.parameters import TheoryParameters, internal_parameters
 from surfaceflow.wall_law import WallFrictionLaw, mobilised_fraction
 
-from ..judging.compare import (
-    COMPARED,
-    DEFAULT_MAPPING,
-    independent_points,
-    integrated_verdict,
-    series_errors,
-    steady_window,
-    theory_inputs,
-)
+from ..judging.compare import independent_points, integrated_verdict, steady_window
+from ..judging.measured import COMPARED, DEFAULT_MAPPING, series_errors, theory_inputs
 from ..judging.origins import not_applicable
 from ..judging.propagation import propagate
 from ..judging.statistics import variance_inflation
 from ..judging.theory_numbers import full_numbers
 from ..markdown import fmt
-from ..profiles.coarse_grain import CoarseGrainResults, read_profiles
+from ..profiles.coarse_grain import CoarseGrainResults
 from ..profiles.observables import measure
-from ..records import CampaignWallLawRecord, WallLawComparison, WallLawFit, WallLawRecord
+from ..profiles.profile_file import read_profiles
+from ..study_records import CampaignWallLawRecord, WallLawComparison, WallLawFit, WallLawRecord
 from .calibration_cases import excluded_lines, excluded_summary, steady_cases
 
 WALL_LAW_FILE = "wall_law.json"

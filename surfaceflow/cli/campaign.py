@@ -5,7 +5,6 @@ from pathlib import Path
 
 from .parser import Parser
 
-
 #: the built-in campaigns (dem_cases/builtin/campaigns; tests/test_cli.py checks the list), named here
 #: without importing dem_cases, which the command line's start-up does not pay for
 BUILTIN_HELP = "a built-in campaign name (friction-angle, scaling) or a campaign TOML file"

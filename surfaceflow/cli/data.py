@@ -78,7 +78,8 @@ def _cmd_export(args) -> int:
 
 def _cmd_coarse_grain(args) -> int:
     from analysis.particles.store import ParticleStore
-    from analysis.profiles.coarse_grain import CoarseGrainer, write_profiles
+    from analysis.profiles.coarse_grain import CoarseGrainer
+    from analysis.profiles.profile_file import write_profiles
 
     with ParticleStore(args.store) as store:
         results = CoarseGrainer(store, args.kernel, args.width, args.t_start).run().results

@@ -84,10 +84,11 @@ def _print_study(args, record, written: list[str], lines: list[str]) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from analysis.judging.compare import check_inputs, compare
+    from analysis.judging.compare import compare
+    from analysis.judging.measured import check_inputs
     from analysis.pipeline.report import write_report
     from analysis.pipeline.verify import summary_lines
-    from analysis.profiles.coarse_grain import read_profiles
+    from analysis.profiles.profile_file import read_profiles
     from liggghts_inputs.collisions import collision_record
 
     check_inputs(**_given_theory(args))
@@ -103,8 +104,8 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_closures(args) -> int:
-    from analysis.judging.compare import check_inputs
-    from analysis.profiles.coarse_grain import read_profiles
+    from analysis.judging.measured import check_inputs
+    from analysis.profiles.profile_file import read_profiles
     from analysis.studies.closures import closures, markdown_lines, write_closures
     from liggghts_inputs.collisions import collision_record
 
@@ -115,8 +116,8 @@ def _cmd_closures(args) -> int:
 
 
 def _cmd_wall_law(args) -> int:
-    from analysis.judging.compare import check_inputs
-    from analysis.profiles.coarse_grain import read_profiles
+    from analysis.judging.measured import check_inputs
+    from analysis.profiles.profile_file import read_profiles
     from analysis.studies.wall_law import markdown_lines, wall_law_study, write_wall_law
     from liggghts_inputs.collisions import collision_record
 
@@ -145,7 +146,7 @@ def _cmd_verify(args) -> int:
 def _verify_replicas(args, scene) -> int:
     """``verify --replicas N``: the replicas are verified as the scene is, so no setting of the theory or
     the coarse-graining may be given; exit status 1 unless every replica is done."""
-    from analysis.judging.compare import DEFAULT_MAPPING
+    from analysis.judging.measured import DEFAULT_MAPPING
     from analysis.studies.replicas import summary_lines, verify_replicas
     from dem_cases.campaign import replica_campaign
 
