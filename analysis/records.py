@@ -29,7 +29,7 @@ class ProfilesMeta(Record):
     snapshots per point of the observables' time series."""
 
     LAYOUT = "surfaceflow.profiles"
-    LAYOUT_VERSION = 3  # 3: the energy flux; verify coarse-grains again a store profiled by an older layout
+    LAYOUT_VERSION = 4  # 3: the energy flux; 4: the local order; verify coarse-grains again a store profiled by an older layout
 
     kernel: str
     width: float

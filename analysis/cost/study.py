@@ -161,7 +161,7 @@ class CostStudy:
         """(snapshot interval, first time, {headline name: (n,) per-frame values, or why there are none})."""
         tan, W = self.scene.tan_theta, self.scene["sidewalls.gap"]
         with ParticleStore(store_path) as store:
-            frames = CoarseGrainer(store, t_start=t_start, block_snapshots=1).run().results
+            frames = CoarseGrainer(store, t_start=t_start, block_snapshots=1, order=False).run().results
         per_frame = per_block_numbers(frames, tan, W)
         series = {}
         for name in HEADLINE:
@@ -236,10 +236,10 @@ class CostStudy:
         finest = min((s for s in settings if s[0] == "heaviside"), key=lambda s: s[1])
         results = {}
         with ParticleStore(store_path) as store:
-            CoarseGrainer(store, *finest).run()  # compiles the numba sums before anything is timed
+            CoarseGrainer(store, *finest, order=False).run()  # compiles the numba sums before anything is timed
             for kernel, width in settings:
                 start = time.process_time()
-                res = CoarseGrainer(store, kernel, width).run().results
+                res = CoarseGrainer(store, kernel, width, order=False).run().results
                 results[(kernel, width)] = (res, time.process_time() - start)
         ref, _ = results[finest]
         rows = []

@@ -228,12 +228,15 @@ class CoarseGrainer:
     t_start : first time averaged, in (d/g)^½ of the flow stage (default: when the run became steady,
     or 0 if it never did); block_snapshots : frames per block (default ⌈2τ/Δt⌉; 1 gives each
     snapshot's own fields in ``results.blocks``, the time series the averaging-time study needs —
-    their std/√blocks then underestimates the error of correlated frames).
+    their std/√blocks then underestimates the error of correlated frames); order : measure the local order
+    (:mod:`analysis.profiles.order`, default True; a study that coarse-grains one store many times for
+    other fields leaves it out).
     """
 
     def __init__(self, store: ParticleStore, kernel: str = DEFAULT_KERNEL, width: float | None = None,
-                 t_start: float | None = None, block_snapshots: int | None = None):
+                 t_start: float | None = None, block_snapshots: int | None = None, order: bool = True):
         self.store = store
+        self.order = bool(order)
         self.units = store.units
         self.kernel_name = kernel
         self.width = check_settings(kernel, width, t_start)
@@ -461,8 +464,8 @@ class CoarseGrainer:
     def _second_pass(self, mean_velocity: np.ndarray) -> dict:
         """Kinetic, contact and wall sums per frame, (frames, n), about ``mean_velocity``."""
         has_contacts = self.store.has_contacts
-        names = (PASS2 + FLUX[:1 + has_contacts] + (WALL + WALL_CONTACT if self._has_walls else ()) + order.ORDER
-                 + (order.WALL_ORDER if not self._z_periodic else ()))
+        names = (PASS2 + FLUX[:1 + has_contacts] + (WALL + WALL_CONTACT if self._has_walls else ())
+                 + ((order.ORDER + (order.WALL_ORDER if not self._z_periodic else ())) if self.order else ()))
         walls = ["wall_force_lo", "wall_force_hi"] if self._has_walls else []
         # a user run may have wall forces without ω: the contact points' slip is then not measured (NaN)
         spin = self._has_walls and "angular_velocity" in self.store.elements
@@ -478,8 +481,9 @@ class CoarseGrainer:
                 self._kernel, fr["position"], fr["radius"], fr["velocity"], mean_velocity, contacts=contacts,
                 walls=(fr["wall_force_lo"], fr["wall_force_hi"]) if self._has_walls else None, fluctuation=fluctuation)
             sums.update(self.accumulate_kinetic_flux(self._kernel, fr["position"], fr["radius"], fluctuation))
-            sums.update(order.accumulate_order(self._kernel, fr["position"], fr["radius"], self._length,
-                                               None if self._z_periodic else self._width_z))
+            if self.order:
+                sums.update(order.accumulate_order(self._kernel, fr["position"], fr["radius"], self._length,
+                                                   None if self._z_periodic else self._width_z))
             if self._has_walls:
                 sums.update(self.accumulate_wall_contacts(self._kernel, fr["position"], fr["radius"], fr["velocity"],
                                                           fr["angular_velocity"] if spin else
