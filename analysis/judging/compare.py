@@ -74,7 +74,28 @@ NOT_STEADY = "not steady"
 
 
 def integrated_verdict(dem, error: BlockedError | None, theory, band: float = 0.0):
-    """(verdict, bound): the DEM's interval and the theory's band overlap at CONFIDENCE, or not."""
+    """The verdict on one integrated number: the DEM's interval and the theory's band overlap at CONFIDENCE, or not.
+
+    Parameters
+    ----------
+    dem : float or None
+        The DEM's value.
+    error : BlockedError or None
+        The DEM's blocked error; its part of the bound is t σ (Student factor at ``error.dof`` times ``error.stderr``),
+        zero without one.
+    theory : float or None
+        The theory's value.
+    band : float, optional
+        The theory's band σ_theory; its part of the bound is ``THEORY_Z * band``.
+
+    Returns
+    -------
+    verdict : str
+        ``"agree"`` when ``|dem - theory| <= bound``, ``"disagree"`` otherwise, ``"not comparable"`` when either value
+        is missing or not finite.
+    bound : float or None
+        t σ_DEM + z σ_theory; None when not comparable.
+    """
     if dem is None or theory is None or not np.isfinite(dem) or not np.isfinite(theory):
         return "not comparable", None
     statistical = student_factor(error.dof) * error.stderr if error is not None else 0.0
@@ -84,9 +105,31 @@ def integrated_verdict(dem, error: BlockedError | None, theory, band: float = 0.
 
 def number_resolution(name: str, bound, error: BlockedError | None, theory_value, target: float,
                       steady: SteadyState | None, theory: Prediction | None = None) -> Resolution:
-    """The resolution of the verdict on the integrated number ``name`` against ``theory_value``
-    (:mod:`analysis.judging.resolution`): the DEM's part t σ from ``error``, the drift the window's steady-state test
-    could miss, and, with a ``theory`` (a :class:`Prediction`), its band's terms and failed terms."""
+    """The resolution of the verdict on the integrated number ``name`` against ``theory_value``.
+
+    See :mod:`analysis.judging.resolution`.
+
+    Parameters
+    ----------
+    name : str
+        The integrated number.
+    bound : float or None
+        The verdict's bound.
+    error : BlockedError or None
+        The DEM's blocked error; its part is t σ.
+    theory_value : float or None
+        The theory's value.
+    target : float
+        The resolution target.
+    steady : SteadyState or None
+        The window's steady-state test; gives the drift it could miss.
+    theory : Prediction, optional
+        With one, its band's terms and failed terms enter the resolution.
+
+    Returns
+    -------
+    Resolution
+    """
     statistical = student_factor(error.dof) * error.stderr if error is not None else 0.0
     variances = (theory_variances(theory, {term: shifts.get(name) for term, shifts in theory.band_terms.items()})
                  if theory is not None else {})
@@ -122,8 +165,22 @@ def _integrated(dem: dict, errors: dict, theory: Prediction, scene_theory: Predi
 
 
 def independent_points(y, meta) -> np.ndarray:
-    """(n,) bool: one grid point per kernel support (2 × its half-extent), the points a profile verdict
-    counts; neighbours closer than that share particles and are not independent."""
+    """The points a profile verdict counts: one grid point per kernel support (2 × its half-extent).
+
+    Neighbours closer than that share particles and are not independent.
+
+    Parameters
+    ----------
+    y : array_like, shape (n,)
+        The grid.
+    meta : object
+        The profile's metadata (``kernel``, ``width``, ``grid_spacing``).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,), bool
+        True at the independent points.
+    """
     kernel = Kernel(meta.kernel, meta.width, 0.0, 1.0)
     stride = max(1, int(round(2 * kernel.support / meta.grid_spacing)))
     out = np.zeros(len(y), dtype=bool)
@@ -164,8 +221,22 @@ PROFILES = (("velocity", "velocity_x", "u"), ("volume_fraction", "volume_fractio
 
 
 def theory_on_grid(theory: Prediction, above: np.ndarray, key: str) -> np.ndarray:
-    """The theory's profile ``key`` (or its band, ``<key>_band``, or a term's shift, ``<key>_shift_<term>``) at
-    heights ``above`` the bed (NaN outside the solution's layer)."""
+    """The theory's profile ``key`` at heights ``above`` the bed.
+
+    Parameters
+    ----------
+    theory : Prediction
+        The theory's prediction.
+    above : numpy.ndarray
+        Heights above the bed.
+    key : str
+        The profile, or its band (``<key>_band``), or a term's shift (``<key>_shift_<term>``).
+
+    Returns
+    -------
+    numpy.ndarray
+        The profile interpolated at ``above``; NaN outside the solution's layer.
+    """
     prof = theory.profiles
     return np.interp(above, prof["y"], prof[key], left=np.nan, right=np.nan)
 
@@ -247,8 +318,18 @@ def _momentum_balance(dem: dict, errors: dict) -> MomentumBalance:
 
 
 def steady_window(results: CoarseGrainResults) -> SteadyState:
-    """The trend test (:func:`liggghts_inputs.steady.window_state`) of the averaging window on the
-    observables the verdict uses (``STEADY_OBSERVABLES`` that the run has)."""
+    """The trend test of the averaging window on the observables the verdict uses.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+        The run's coarse-grained results; the ``STEADY_OBSERVABLES`` it has (and that are finite) are tested.
+
+    Returns
+    -------
+    SteadyState
+        From :func:`liggghts_inputs.steady.window_state`, at the scene's ``numerics.steady_tolerance``.
+    """
     series = results.series
     tested = {k: series[k] for k in STEADY_OBSERVABLES if k in series and np.all(np.isfinite(series[k]))}
     return window_state(series["time"], tested, tolerance=results.meta.scene["numerics.steady_tolerance"])
@@ -286,11 +367,26 @@ def _order(results: CoarseGrainResults, dem: dict):
 
 def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None, e_mapping: str = DEFAULT_MAPPING,
             collisions: CollisionRecord | None = None, wrong_theories: bool = True) -> ComparisonReport:
-    """The comparison of coarse-grained DEM profiles with the theory (``e``, ``alpha``, ``c``, ``mu_w``
-    replace the mapped or measured inputs; ``e_mapping`` names the mapping of the particles'
-    restitution and friction to the theory's e, with β₀ from ``collisions`` for "seed"). The ladder of
-    wrong theories (:mod:`analysis.judging.ladder`, twelve more solves) is tried unless ``wrong_theories`` is False
-    (a study that reads only the verdicts, such as a calibration's cases)."""
+    """The comparison of coarse-grained DEM profiles with the theory.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+        The run's coarse-grained results.
+    e, alpha, c, mu_w : float, optional
+        Replace the mapped or measured inputs.
+    e_mapping : str, optional
+        Names the mapping of the particles' restitution and friction to the theory's e.
+    collisions : CollisionRecord, optional
+        Gives β₀ for the "seed" mapping.
+    wrong_theories : bool, optional
+        The ladder of wrong theories (:mod:`analysis.judging.ladder`, twelve more solves) is tried unless False
+        (a study that reads only the verdicts, such as a calibration's cases).
+
+    Returns
+    -------
+    ComparisonReport
+    """
     scene = results.meta.scene
     tan_theta, W = scene.tan_theta, scene["sidewalls.gap"]
     dem = measure(results.y, results.fields, tan_theta, W)

@@ -34,8 +34,20 @@ JOINT_PROFILES = ()
 
 
 def student_variance(stderr: np.ndarray, dof) -> np.ndarray:
-    """σ² ν/(ν − 2): the variance of a Student-t error with ν degrees of freedom (σ² for ν ≤ 2 or None,
-    where it has none)."""
+    """The variance of a Student-t error with ν degrees of freedom, σ² ν/(ν − 2).
+
+    Parameters
+    ----------
+    stderr : array_like
+        σ.
+    dof : array_like or None
+        ν.
+
+    Returns
+    -------
+    numpy.ndarray
+        σ² ν/(ν − 2); σ² for ν ≤ 2 or None, where it has none.
+    """
     stderr = np.asarray(stderr, float)
     dof = np.asarray(dof if dof is not None else 0, float)
     factor = np.where(dof > 2, dof / np.maximum(dof - 2, 1e-300), 1.0)
@@ -43,8 +55,22 @@ def student_variance(stderr: np.ndarray, dof) -> np.ndarray:
 
 
 def chi_square(residual: np.ndarray, dem_variance: np.ndarray, shifts: np.ndarray) -> float:
-    """rᵀ (diag(dem_variance) + Sᵀ S)⁻¹ r for ``shifts`` S of shape (terms, members); inf where the
-    covariance is singular or a residual is not finite."""
+    """The statistic rᵀ (diag(dem_variance) + Sᵀ S)⁻¹ r.
+
+    Parameters
+    ----------
+    residual : numpy.ndarray, shape (members,)
+        r.
+    dem_variance : numpy.ndarray, shape (members,)
+        The diagonal of C_DEM.
+    shifts : numpy.ndarray, shape (terms, members)
+        S, the theory's shifts.
+
+    Returns
+    -------
+    float
+        χ²; inf where the covariance is singular or a residual is not finite.
+    """
     if not np.all(np.isfinite(residual)):
         return float("inf")
     cov = np.diag(dem_variance) + shifts.T @ shifts
@@ -55,16 +81,55 @@ def chi_square(residual: np.ndarray, dem_variance: np.ndarray, shifts: np.ndarra
 
 
 def joint_verdict(statistic: float, dof: int) -> tuple[float, str]:
-    """(p-value, verdict) of χ² = ``statistic`` with ``dof`` degrees of freedom."""
+    """The p-value and verdict of χ² = ``statistic`` with ``dof`` degrees of freedom.
+
+    Parameters
+    ----------
+    statistic : float
+        χ².
+    dof : int
+        Degrees of freedom.
+
+    Returns
+    -------
+    p_value : float
+    verdict : str
+        ``"agree"`` when p ≥ 1 − CONFIDENCE, else ``"disagree"``.
+    """
     p = float(chi2.sf(statistic, dof))
     return p, ("agree" if p >= 1.0 - CONFIDENCE else "disagree")
 
 
 def joint_test(members: list[str], residual, dem_variance, shifts, marginal: dict[str, int], note: str = "",
                statistic: float | None = None, fitted: int = 0, bed_offset: float | None = None) -> JointTest:
-    """The :class:`JointTest` of ``members`` (names), with r, C_DEM's diagonal and the theory's shifts
-    (terms, members), or the ``statistic`` already minimised over ``fitted`` nuisance parameters (the bed
-    placement ``bed_offset``); an empty or non-finite set gives ``not comparable``."""
+    """The :class:`JointTest` of ``members``.
+
+    Parameters
+    ----------
+    members : list of str
+        The members' names.
+    residual : array_like, shape (members,)
+        r.
+    dem_variance : array_like, shape (members,)
+        C_DEM's diagonal.
+    shifts : array_like, shape (terms, members)
+        The theory's shifts.
+    marginal : dict of str to int
+        The counts of the members' own verdicts.
+    note : str, optional
+    statistic : float, optional
+        The statistic already minimised over ``fitted`` nuisance parameters; computed from r, C_DEM and the shifts
+        if None.
+    fitted : int, optional
+        Nuisance parameters fitted (taken off the degrees of freedom).
+    bed_offset : float, optional
+        The bed placement fitted.
+
+    Returns
+    -------
+    JointTest
+        ``not comparable`` for an empty or non-finite set.
+    """
     residual, dem_variance, shifts = (np.asarray(a, float) for a in (residual, dem_variance, shifts))
     finite = np.isfinite(residual).all() and np.isfinite(dem_variance).all() and np.isfinite(shifts).all()
     dof = len(members) - fitted
@@ -99,9 +164,25 @@ class MemberSet:
 
     def theory(self, numbers: dict, profile_y: np.ndarray | None, profiles: dict[str, np.ndarray],
                offset: float = 0.0) -> np.ndarray:
-        """A theory's values on the members: ``numbers`` by name, ``profiles`` (theory key → values on the
-        theory's heights ``profile_y`` above its bed, that bed placed ``offset`` above the DEM's) at the
-        members' points, held at their end values beyond the theory's layer (NaN where one is missing)."""
+        """A theory's values on the members.
+
+        Parameters
+        ----------
+        numbers : dict
+            The theory's numbers, by name.
+        profile_y : numpy.ndarray or None
+            The theory's heights above its bed.
+        profiles : dict of str to numpy.ndarray
+            Theory key → values on ``profile_y``; taken at the members' points, held at their end values beyond the
+            theory's layer.
+        offset : float, optional
+            The theory's bed is placed ``offset`` above the DEM's.
+
+        Returns
+        -------
+        numpy.ndarray, shape (members,)
+            NaN where a value is missing.
+        """
         out = [np.nan if numbers.get(k) is None else numbers[k] for k in self.numbers]
         for key, index in self.points.items():
             if profile_y is None or key not in profiles:
@@ -116,10 +197,26 @@ PLACEMENTS = 41
 
 
 def profiled_chi_square(chi2_at, bounds: tuple[float, float]) -> tuple[float, float]:
-    """(min over the bed placement δ of χ²(δ), the δ that gives it), δ in ``bounds``: where the theory's bed
-    (u = 0) lies in the DEM's creeping bed is not observable, so it is a nuisance parameter profiled out
-    (one degree of freedom less). A grid of ``PLACEMENTS`` values, then scipy's bounded scalar minimiser
-    about the best (χ²(δ) may have several minima)."""
+    """The minimum over the bed placement δ of χ²(δ), and the δ that gives it.
+
+    Where the theory's bed (u = 0) lies in the DEM's creeping bed is not observable, so it is a nuisance parameter
+    profiled out (one degree of freedom less). A grid of ``PLACEMENTS`` values, then scipy's bounded scalar
+    minimiser about the best (χ²(δ) may have several minima).
+
+    Parameters
+    ----------
+    chi2_at : callable
+        δ → χ²(δ).
+    bounds : tuple of float
+        The range of δ.
+
+    Returns
+    -------
+    statistic : float
+        The minimum; inf if no δ on the grid gives a finite χ².
+    offset : float
+        The δ that gives it (NaN when none does).
+    """
     from scipy.optimize import minimize_scalar
 
     grid = np.linspace(*bounds, PLACEMENTS)
@@ -135,9 +232,28 @@ def profiled_chi_square(chi2_at, bounds: tuple[float, float]) -> tuple[float, fl
 
 
 def joint_members(results, dem: dict, errors: dict, by_name: dict, field_of: dict) -> MemberSet | None:
-    """The members of the joint test: the ``JOINT_NUMBERS`` that have a DEM value and error, and the
-    ``JOINT_PROFILES`` at the points their verdicts (``by_name``: profile comparisons; ``field_of``: their DEM
-    fields) counted."""
+    """The members of the joint test.
+
+    The ``JOINT_NUMBERS`` that have a DEM value and error, and the ``JOINT_PROFILES`` at the points their verdicts
+    counted.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+    dem : dict
+        The DEM's numbers.
+    errors : dict
+        Their blocked errors.
+    by_name : dict
+        The profile comparisons, by name.
+    field_of : dict
+        Their DEM fields, by name.
+
+    Returns
+    -------
+    MemberSet or None
+        None without a DEM bed.
+    """
     if dem.get("bed") is None:
         return None
     numbers = [k for k in JOINT_NUMBERS if dem.get(k) is not None and k in errors]
@@ -150,8 +266,19 @@ def joint_members(results, dem: dict, errors: dict, by_name: dict, field_of: dic
 
 
 def theory_shifts(members: MemberSet, theory: Prediction, offset: float = 0.0) -> np.ndarray:
-    """(terms, members): each band term's signed shift of the theory on the members (its bed ``offset``
-    above the DEM's)."""
+    """Each band term's signed shift of the theory on the members.
+
+    Parameters
+    ----------
+    members : MemberSet
+    theory : Prediction
+    offset : float, optional
+        The theory's bed is placed ``offset`` above the DEM's.
+
+    Returns
+    -------
+    numpy.ndarray, shape (terms, members)
+    """
     rows = [members.theory(shifts, theory.profiles.get("y"),
                            {key: theory.profiles[f"{key}_shift_{term}"] for _, key in JOINT_PROFILES
                             if f"{key}_shift_{term}" in theory.profiles}, offset)
@@ -174,14 +301,45 @@ class JointSetting:
         self.n = len(members.numbers)
 
     def dem_at(self, offset: float) -> np.ndarray:
+        """The DEM's values on the members with the bed moved by ``offset``.
+
+        Parameters
+        ----------
+        offset : float
+            Added to the DEM's bed.
+
+        Returns
+        -------
+        numpy.ndarray, shape (members,)
+            The numbers re-measured with that bed (NaN where undefined), the profile points as they are.
+        """
         at = measure(self.results.y, self.results.fields, self.tan_theta, self.W, bed=self.dem["bed"] + offset)
         values = self.members.dem.copy()
         values[:self.n] = [np.nan if at.get(k) is None else at[k] for k in self.members.numbers]
         return values
 
     def chi2(self, numbers: dict, profile_y=None, profiles=None) -> tuple[float, float, int]:
-        """(χ², the bed offset, members used) of a theory (its ``numbers`` and, if given, its ``profiles``
-        from its bed up at ``profile_y``): with profiles over every member, without over the numbers alone."""
+        """χ², the bed offset and the members used, of a theory.
+
+        Parameters
+        ----------
+        numbers : dict
+            The theory's numbers.
+        profile_y : numpy.ndarray, optional
+            The theory's heights from its bed up; with it, the test is over every member, without over the
+            numbers alone.
+        profiles : dict, optional
+            The theory's profiles at ``profile_y``.
+
+        Returns
+        -------
+        statistic : float
+            χ² minimised over the bed placement (:func:`profiled_chi_square`).
+        offset : float
+            The bed offset.
+        used : int
+            Members used.
+        """
         keep = np.ones(len(self.members.names), bool)
         if profile_y is None:
             keep[self.n:] = False
@@ -198,8 +356,19 @@ class JointSetting:
 
 
 def joint_report(setting: JointSetting | None, verdicts: dict[str, str]) -> JointTest | None:
-    """The :class:`JointTest` of the right theory of ``setting`` (None without one), with the counts of the
-    report's own ``verdicts`` (by name) of its members beside it."""
+    """The :class:`JointTest` of the right theory of ``setting``.
+
+    Parameters
+    ----------
+    setting : JointSetting or None
+    verdicts : dict of str to str
+        The report's own verdicts, by name; the counts of its members' verdicts are put beside the test.
+
+    Returns
+    -------
+    JointTest or None
+        None without a setting.
+    """
     if setting is None:
         return None
     theory, members = setting.theory, setting.members

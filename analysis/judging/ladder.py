@@ -44,7 +44,18 @@ class WrongTheory:
 
 
 def rungs(inputs) -> list[WrongTheory]:
-    """The ladder's rungs for the right theory's ``inputs`` (values of e, c, μ_w)."""
+    """The ladder's rungs for the right theory's ``inputs``.
+
+    Parameters
+    ----------
+    inputs : dict of str to Parameter
+        Values of e, c, μ_w.
+
+    Returns
+    -------
+    list of WrongTheory
+        e ± 0.02 and ± 0.05, c × 1.5 and × 2, μ_w ± 5 % and ± 10 %, and L = 1.
+    """
     e, c, mu_w = (inputs[k].value for k in ("e", "c", "mu_w"))
     out = [WrongTheory(f"e {'+' if d > 0 else '-'} {abs(d):g}", "e", f"{abs(d):g}", {"e": e + d}, {})
            for d in (0.02, -0.02, 0.05, -0.05)]

@@ -35,16 +35,42 @@ COMPARED = ("holdup", "flow_rate", "surface_velocity", *[f"depth_nu={v:g}" for v
 
 
 def per_block_numbers(results: CoarseGrainResults, tan_theta: float, W: float, dense_top: float | None = None) -> list[dict]:
-    """The DEM numbers of :func:`measure` for each block of ``results`` (one dict per block)."""
+    """The DEM numbers of :func:`measure` for each block of ``results``.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+    tan_theta : float
+        Slope.
+    W : float
+        Sidewall gap.
+    dense_top : float, optional
+        Passed to :func:`measure`.
+
+    Returns
+    -------
+    list of dict
+        One dict per block.
+    """
     return [measure(results.y, {k: v[b] for k, v in results.blocks.items()}, tan_theta, W, dense_top=dense_top)
             for b in range(next(iter(results.blocks.values())).shape[0])]
 
 
 def series_errors(results: CoarseGrainResults) -> dict[str, BlockedError]:
-    """The standard error of each DEM number from its own time series (``results.series``) by
-    blocking, read on the Flyvbjerg–Petersen plateau: a slow number (the bed, the wall-friction
-    integral) gets the longer blocks it needs; the compared numbers and α with the scatter between
-    realisations added (``REALISATION_SPREAD``). Numbers undefined somewhere in the window have none."""
+    """The standard error of each DEM number from its own time series (``results.series``) by blocking.
+
+    Read on the Flyvbjerg–Petersen plateau: a slow number (the bed, the wall-friction integral) gets the longer
+    blocks it needs; the compared numbers and α with the scatter between realisations added (``REALISATION_SPREAD``).
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+
+    Returns
+    -------
+    dict of str to BlockedError
+        Numbers undefined somewhere in the window have none.
+    """
     errors = {k: blocked_stderr(v) for k, v in results.series.items()
               if k != "time" and v.size >= 2 and np.all(np.isfinite(v))}
     for key, error in errors.items():
@@ -58,14 +84,41 @@ def series_errors(results: CoarseGrainResults) -> dict[str, BlockedError]:
 
 
 def dem_numbers(results: CoarseGrainResults, tan_theta: float, W: float) -> tuple[dict, dict]:
-    """(values, standard errors) of every DEM number: the number of the time-averaged profiles, and
-    the blocked standard error of its time series (:func:`series_errors`; None where it has none)."""
+    """The values and standard errors of every DEM number.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+    tan_theta : float
+        Slope.
+    W : float
+        Sidewall gap.
+
+    Returns
+    -------
+    values : dict
+        The number of the time-averaged profiles.
+    stderr : dict
+        The blocked standard error of its time series (:func:`series_errors`; None where it has none).
+    """
     dem = measure(results.y, results.fields, tan_theta, W)
     errors = series_errors(results)
     return dem, {k: errors[k].stderr if k in errors else None for k in dem}
 
 
 def measurement(value, error: BlockedError | None) -> Measurement:
+    """The :class:`Measurement` of ``value`` with its blocked ``error``.
+
+    Parameters
+    ----------
+    value : float or None
+    error : BlockedError or None
+        Without one, the measurement has no error ("undefined in part of the window").
+
+    Returns
+    -------
+    Measurement
+    """
     if error is None:
         return Measurement(value=value, stderr=None, dof=None, block_snapshots=None, note="no error: undefined in "
                            "part of the window")
@@ -88,10 +141,23 @@ def _mapped(mapping: str, e_n: float, mu: float, beta0):
 
 
 def mapped_restitution(scene, mapping: str, collisions: CollisionRecord | None) -> Parameter:
-    """The theory's e for the scene's particles by ``mapping`` (:mod:`surfaceflow.restitution`), with
-    β₀ of the particle–particle impacts of ``collisions`` for "seed"; its source says how. Its
-    uncertainty is half the range of the mappings that apply (0 if only one does). A mapping outside
-    its range gives the value None and the reason as the source."""
+    """The theory's e for the scene's particles by ``mapping`` (:mod:`surfaceflow.restitution`).
+
+    Its uncertainty is half the range of the mappings that apply (0 if only one does).
+
+    Parameters
+    ----------
+    scene : Scene
+    mapping : str
+        The mapping's name.
+    collisions : CollisionRecord or None
+        Gives β₀ of the particle–particle impacts for "seed".
+
+    Returns
+    -------
+    Parameter
+        Its source says how; a mapping outside its range gives the value None and the reason as the source.
+    """
     e_n, mu = scene["material.restitution"], scene["material.friction"]
     measured = collisions.beta0("pair") if collisions is not None else None
     # Without friction the contact has no tangential force, so beta0 = -1 exactly; what collide measures
@@ -118,9 +184,20 @@ def mapped_restitution(scene, mapping: str, collisions: CollisionRecord | None) 
 
 
 def particle_restitution(meta, mapping: str, collisions: CollisionRecord | None) -> Parameter:
-    """:func:`mapped_restitution` of the scene of profiles ``meta`` (:class:`ProfilesMeta`), unless the run is one
-    the suite did not write whose description gave no restitution or friction (``plan["unknown"]``,
-    :mod:`analysis.particles.user_run`): then no value, and the reason."""
+    """:func:`mapped_restitution` of the scene of profiles ``meta``.
+
+    Parameters
+    ----------
+    meta : ProfilesMeta
+    mapping : str
+    collisions : CollisionRecord or None
+
+    Returns
+    -------
+    Parameter
+        No value, and the reason, when the run is one the suite did not write whose description gave no restitution
+        or friction (``plan["unknown"]``, :mod:`analysis.particles.user_run`).
+    """
     unknown = [k for k in ("material.restitution", "material.friction") if k in meta.run.plan.get("unknown", ())]
     if unknown:
         return Parameter(None, f"not mapped: the description of this run gives no {' and '.join(unknown)}; give e")
@@ -139,10 +216,27 @@ def _alpha(dem: dict, errors: dict) -> Parameter:
 
 
 def sliding_numbers(results: CoarseGrainResults, dem: dict, tan_theta: float, W: float, k: float) -> tuple[dict, dict]:
-    """(values, errors) of the sliding layer's base y_k and wall friction
-    (:func:`analysis.profiles.observables.sliding_layer` with the theory's ``k``): from the time-averaged
-    profiles, each with the standard error of its ``B`` block values, std/√B on B − 1 degrees of freedom
-    (they need k, which the time series are not made with)."""
+    """The values and errors of the sliding layer's base y_k and wall friction.
+
+    From :func:`analysis.profiles.observables.sliding_layer` with the theory's ``k`` on the time-averaged profiles,
+    each with the standard error of its ``B`` block values, std/√B on B − 1 degrees of freedom (they need k, which the
+    time series are not made with).
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+    dem : dict
+        The DEM's numbers (its bed and surface).
+    tan_theta : float
+    W : float
+    k : float
+        The theory's k.
+
+    Returns
+    -------
+    values : dict
+    errors : dict of str to BlockedError
+    """
     values = sliding_layer(results.y, results.fields, dem["bed"], dem["surface"], k)
     blocks = per_block_numbers(results, tan_theta, W, dense_top=k)
     errors = {}
@@ -256,10 +350,30 @@ def bed_definition_term(results: CoarseGrainResults, dem: dict, inputs: dict[str
 
 def theory_inputs(results: CoarseGrainResults, dem: dict, errors: dict, e=None, alpha=None, c=None, mu_w=None,
                   e_mapping: str = DEFAULT_MAPPING, collisions: CollisionRecord | None = None) -> dict[str, Parameter]:
-    """The theory's e, α, c and μ_w for a DEM case (``results``, its numbers ``dem`` and their ``errors``),
-    each given (exact) or from its source with its uncertainty: e mapped, α (s/p at the bed) and μ_w
-    (:func:`_wall_friction`: ∫τ_w/∫σ_yy where the walls slide) measured, c the paper's. The sliding layer's
-    numbers join ``dem`` and ``errors``."""
+    """The theory's e, α, c and μ_w for a DEM case.
+
+    Each given (exact) or from its source with its uncertainty: e mapped, α (s/p at the bed) and μ_w
+    (:func:`_wall_friction`: ∫τ_w/∫σ_yy where the walls slide) measured, c the paper's. The sliding layer's numbers
+    join ``dem`` and ``errors`` (both updated in place).
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+    dem : dict
+        The case's numbers.
+    errors : dict
+        Their errors.
+    e, alpha, c, mu_w : float, optional
+        Given values.
+    e_mapping : str, optional
+        The restitution mapping.
+    collisions : CollisionRecord, optional
+        β₀ for the "seed" mapping.
+
+    Returns
+    -------
+    dict of str to Parameter
+    """
     scene = results.meta.scene
     chosen = {"e": Parameter(float(e), "given") if e is not None else particle_restitution(results.meta, e_mapping,
                                                                                              collisions),
@@ -276,9 +390,23 @@ def theory_inputs(results: CoarseGrainResults, dem: dict, errors: dict, e=None, 
 
 # -- comparisons ---------------------------------------------------------------------------------------
 def check_inputs(e=None, alpha=None, c=None, mu_w=None, e_mapping: str = DEFAULT_MAPPING) -> None:
-    """Validate given theory parameters up front (one-line errors naming the parameter): each in its range,
-    and a given e and α together leaving a dense layer (k(e) > α). A measured or mapped input outside the
-    theory's range is no error of the user's: the report says so (:mod:`analysis.judging.origins`)."""
+    """Validate given theory parameters up front (one-line errors naming the parameter).
+
+    Each in its range, and a given e and α together leaving a dense layer (k(e) > α). A measured or mapped input
+    outside the theory's range is no error of the user's: the report says so (:mod:`analysis.judging.origins`).
+
+    Parameters
+    ----------
+    e, alpha, c, mu_w : float, optional
+        Given theory parameters.
+    e_mapping : str, optional
+        Must be one of ``MAPPINGS``.
+
+    Raises
+    ------
+    InvalidParameter
+        For an unknown mapping, a parameter out of its range, or e and α leaving no dense layer.
+    """
     if e_mapping not in MAPPINGS:
         raise InvalidParameter("e_mapping", e_mapping, "one of " + ", ".join(MAPPINGS))
     if e is not None:

@@ -119,8 +119,20 @@ def _no_dense_layer(inputs: dict[str, Parameter], exc: NoDenseLayer) -> str:
 
 
 def outside_range(inputs: dict[str, Parameter], names=("e", "alpha", "c", "mu_w")) -> str | None:
-    """Why one of the inputs ``names`` has no value or one outside its own range, worded by its origin
-    (:func:`not_applicable`); None when each is inside (α ≥ k(e) is a relation of two inputs, not checked)."""
+    """Why one of the inputs ``names`` has no value or one outside its own range.
+
+    Worded by its origin (:func:`not_applicable`); α ≥ k(e) is a relation of two inputs, not checked.
+
+    Parameters
+    ----------
+    inputs : dict of str to Parameter
+    names : sequence of str, optional
+
+    Returns
+    -------
+    str or None
+        None when each is inside.
+    """
     for name in names:
         value = inputs[name].value
         try:
@@ -136,8 +148,19 @@ def outside_range(inputs: dict[str, Parameter], names=("e", "alpha", "c", "mu_w"
 
 
 def mapping_refusal(exc: InvalidParameter) -> str:
-    """The restitution mapping's refusal (:func:`surfaceflow.restitution.effective_restitution`) as compare
-    met it: the mapped e, the measured β₀ or the scene's material by origin; a missing β₀ as missing."""
+    """The restitution mapping's refusal as compare met it.
+
+    From :func:`surfaceflow.restitution.effective_restitution`: the mapped e, the measured β₀ or the scene's material by
+    origin; a missing β₀ as missing.
+
+    Parameters
+    ----------
+    exc : InvalidParameter
+
+    Returns
+    -------
+    str
+    """
     where, source = MAPPING_ORIGINS.get(exc.name, (INPUT, ""))
     if where == INPUT:
         return str(exc)

@@ -125,7 +125,24 @@ def theory_numbers_at(params: TheoryParameters, tan_theta: float, full: bool, gu
 
 
 def theory_parameters(inputs: dict[str, Parameter], W: float) -> TheoryParameters:
-    """The theory's parameters from the inputs' values (raises InvalidParameter naming a missing one)."""
+    """The theory's parameters from the inputs' values.
+
+    Parameters
+    ----------
+    inputs : dict of str to Parameter
+        The theory's e, α, c and μ_w.
+    W : float
+        Sidewall gap.
+
+    Returns
+    -------
+    TheoryParameters
+
+    Raises
+    ------
+    InvalidParameter
+        Naming a missing e, α or μ_w (with its source).
+    """
     value = {k: p.value for k, p in inputs.items()}
     for name in ("e", "alpha", "mu_w"):
         if value[name] is None:
@@ -134,8 +151,19 @@ def theory_parameters(inputs: dict[str, Parameter], W: float) -> TheoryParameter
 
 
 def full_solution(params: TheoryParameters, tan_theta: float):
-    """The converged full solution at tan θ (by continuation from near the stopping angle where the direct
-    solve fails), or None."""
+    """The converged full solution at tan θ, or None.
+
+    By continuation from near the stopping angle where the direct solve fails.
+
+    Parameters
+    ----------
+    params : TheoryParameters
+    tan_theta : float
+
+    Returns
+    -------
+    FullSolution or None
+    """
     return _full(params, tan_theta)[0]
 
 
@@ -187,8 +215,22 @@ def predict(inputs: dict[str, Parameter], tan_theta: float, W: float, full: bool
 
 
 def with_band_term(prediction: Prediction, name: str, shifts: dict, profile_shifts: dict) -> Prediction:
-    """``prediction`` with one more term of its band: signed ``shifts`` of its numbers and ``profile_shifts``
-    of its profiles (on its own y), the band recombined in quadrature."""
+    """``prediction`` with one more term of its band, the band recombined in quadrature.
+
+    Parameters
+    ----------
+    prediction : Prediction
+    name : str
+        The term's name.
+    shifts : dict
+        Signed shifts of its numbers.
+    profile_shifts : dict of str to numpy.ndarray
+        Signed shifts of its profiles (on its own y), one per ``PROFILE_FIELDS``.
+
+    Returns
+    -------
+    Prediction
+    """
     terms = {**prediction.band_terms, name: shifts}
     band = {k: math.sqrt(sum(t.get(k, 0.0) ** 2 for t in terms.values())) for k in prediction.numbers}
     profiles = dict(prediction.profiles)

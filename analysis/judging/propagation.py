@@ -48,7 +48,17 @@ class Propagation:
         return "band " + "; ".join(parts) if parts else ""
 
     def band(self, outputs) -> dict[str, float]:
-        """√Σ_i δ_i² of each of ``outputs`` (scalar outputs), over the inputs that have a shift of it."""
+        """√Σ_i δ_i² of each of ``outputs``, over the inputs that have a shift of it.
+
+        Parameters
+        ----------
+        outputs : iterable of str
+            Scalar outputs.
+
+        Returns
+        -------
+        dict of str to float
+        """
         return {k: math.sqrt(sum(t[k] ** 2 for t in self.shifts.values() if k in t)) for k in outputs}
 
 

@@ -28,16 +28,37 @@ DISCRETISATION_TERM = "theory discretisation"
 
 
 def resolution_target(scene) -> float:
-    """The scene's ``numerics.resolution_target``, or ``DEFAULT_RESOLUTION_TARGET`` where it has none."""
+    """The scene's ``numerics.resolution_target``, or ``DEFAULT_RESOLUTION_TARGET`` where it has none.
+
+    Parameters
+    ----------
+    scene : Scene
+
+    Returns
+    -------
+    float
+    """
     target = scene["numerics.resolution_target"]
     return DEFAULT_RESOLUTION_TARGET if target is None else float(target)
 
 
 def theory_variances(theory: Prediction, shifts: dict) -> dict:
-    """The variance z² δ² that each named part of the theory's band adds to a window, from the signed
-    shifts δ of one number (a float) or of a profile (an array, NaN where undefined) per band term: an
-    input's term is split over its ``components`` in proportion to their variances; the discretisation is
-    one part."""
+    """The variance z² δ² that each named part of the theory's band adds to a window.
+
+    An input's term is split over its ``components`` in proportion to their variances; the discretisation is one part.
+
+    Parameters
+    ----------
+    theory : Prediction
+    shifts : dict
+        Per band term, the signed shift δ of one number (a float) or of a profile (an array, NaN where undefined);
+        None entries are skipped.
+
+    Returns
+    -------
+    dict
+        Part name → variance (float or array, as the shifts).
+    """
     out = {}
     for term, delta in shifts.items():
         if delta is None:
@@ -56,10 +77,30 @@ def theory_variances(theory: Prediction, shifts: dict) -> dict:
 
 def resolution(bound: float | None, theory: float | None, statistical: float, variances: dict[str, float],
                target: float, detectable: float | None, incomplete=()) -> Resolution:
-    """The resolution of one verdict: ``bound`` its allowed |DEM − theory|, ``statistical`` the DEM's part
-    of it (t σ_DEM), ``variances`` the theory's parts (:func:`theory_variances`), ``detectable`` the drift
-    the steady-state test could have missed (relative; None where the number is not tested), ``incomplete``
-    the band terms that could not be solved (the window then is a lower bound: not conclusive)."""
+    """The resolution of one verdict.
+
+    Parameters
+    ----------
+    bound : float or None
+        Its allowed |DEM − theory|.
+    theory : float or None
+        The theory's value.
+    statistical : float
+        The DEM's part of the bound (t σ_DEM).
+    variances : dict of str to float
+        The theory's parts (:func:`theory_variances`).
+    target : float
+        The resolution target.
+    detectable : float or None
+        The drift the steady-state test could have missed (relative; None where the number is not tested).
+    incomplete : sequence of str, optional
+        The band terms that could not be solved (the window then is a lower bound: not conclusive).
+
+    Returns
+    -------
+    Resolution
+        Without a window (not conclusive) where there is no bound or no non-zero finite theory value.
+    """
     budget = {DEM_NOISE: float(statistical) ** 2, **{k: float(v) for k, v in variances.items()}}
     total = sum(budget.values())
     shares = {k: v / total for k, v in budget.items()} if total > 0 else {}
@@ -73,8 +114,27 @@ def resolution(bound: float | None, theory: float | None, statistical: float, va
 
 def profile_resolution(bound, theory, counted, statistical, variances: dict[str, np.ndarray],
                        target: float) -> Resolution:
-    """The resolution of a profile verdict: the median over its counted points of bound / |theory|, the
-    budget averaged over those points (``statistical`` and ``variances`` arrays on the same grid)."""
+    """The resolution of a profile verdict.
+
+    The window is the median over its counted points of bound / |theory|, the budget averaged over those points.
+
+    Parameters
+    ----------
+    bound : array_like
+    theory : array_like
+        The theory's profile.
+    counted : array_like of bool
+        The points the verdict counted.
+    statistical : array_like
+        The DEM's part of the bound, on the same grid.
+    variances : dict of str to numpy.ndarray
+        The theory's parts, on the same grid.
+    target : float
+
+    Returns
+    -------
+    Resolution
+    """
     theory = np.asarray(theory, float)
     ok = np.asarray(counted, bool) & np.isfinite(theory) & (theory != 0.0)
     if not ok.any():
@@ -106,9 +166,23 @@ def _resolved(window, target, detectable, shares, dominant, incomplete=()) -> Re
 
 
 def judged(verdict: str, res: Resolution | None, difference: float | None = None) -> str:
-    """The verdict the resolution allows: ``agree`` only where the window is within the target and a missed
-    drift could not hide a disagreement; ``disagree`` unless ``difference`` (|DEM − theory| / |theory|) is within
-    the window widened by the drift the steady-state test could miss; otherwise ``inconclusive``."""
+    """The verdict the resolution allows.
+
+    ``agree`` only where the window is within the target and a missed drift could not hide a disagreement;
+    ``disagree`` unless ``difference`` is within the window widened by the drift the steady-state test could miss;
+    otherwise ``inconclusive``.
+
+    Parameters
+    ----------
+    verdict : str
+    res : Resolution or None
+    difference : float, optional
+        |DEM − theory| / |theory|.
+
+    Returns
+    -------
+    str
+    """
     if res is None or verdict not in ("agree", "disagree"):
         return verdict
     drift = res.detectable_drift is not None and res.window is not None and res.detectable_drift > 0.5 * res.window
@@ -120,32 +194,76 @@ def judged(verdict: str, res: Resolution | None, difference: float | None = None
 
 
 def in_window(dem, theory, bound) -> bool | None:
-    """Whether |DEM − theory| ≤ ``bound``: another theory's number judged with a verdict's window (None where
-    a side or the bound is missing)."""
+    """Whether |DEM − theory| ≤ ``bound``: another theory's number judged with a verdict's window.
+
+    Parameters
+    ----------
+    dem, theory, bound : float or None
+
+    Returns
+    -------
+    bool or None
+        None where a side or the bound is missing.
+    """
     if dem is None or theory is None or bound is None or not np.isfinite(theory):
         return None
     return bool(abs(dem - theory) <= bound)
 
 
 def relative_difference(dem, theory) -> float | None:
-    """|DEM − theory| / |theory| (None where either is missing or the theory is 0)."""
+    """|DEM − theory| / |theory|.
+
+    Parameters
+    ----------
+    dem, theory : float or None
+
+    Returns
+    -------
+    float or None
+        None where either is missing or the theory is 0.
+    """
     if dem is None or theory is None or not np.isfinite(dem) or not np.isfinite(theory) or theory == 0:
         return None
     return float(abs(dem - theory) / abs(theory))
 
 
 def statistical_share(res: Resolution) -> float:
-    """The share of a window's variance that falls as 1/T with the averaging time T: the DEM's noise and each
-    input's statistical part (the definitions' spreads, the mapping and the discretisation stay)."""
+    """The share of a window's variance that falls as 1/T with the averaging time T.
+
+    The DEM's noise and each input's statistical part (the definitions' spreads, the mapping and the discretisation
+    stay).
+
+    Parameters
+    ----------
+    res : Resolution
+
+    Returns
+    -------
+    float
+    """
     return float(sum(v for k, v in res.budget.items() if k == DEM_NOISE or k.endswith(": statistical")))
 
 
 def averaging_for(res: Resolution, averaged: float, window: float) -> float | None:
-    """The averaging time at which the verdict's window would be ``window``, from ``averaged`` (the time it
-    averaged) with the statistical share s of its variance w² falling as 1/T and the rest staying:
-    T = averaged · s w² / (window² − (1 − s) w²); None where the staying part alone is wider than ``window``.
-    The spread between realisations is counted with the DEM's noise, though averaging does not shrink it,
-    so the time is a lower bound."""
+    """The averaging time at which the verdict's window would be ``window``.
+
+    From ``averaged`` with the statistical share s of its variance w² falling as 1/T and the rest staying:
+    T = averaged · s w² / (window² − (1 − s) w²). The spread between realisations is counted with the DEM's noise,
+    though averaging does not shrink it, so the time is a lower bound.
+
+    Parameters
+    ----------
+    res : Resolution
+    averaged : float
+        The time it averaged.
+    window : float
+        The window wanted.
+
+    Returns
+    -------
+    float or None
+        None where the staying part alone is wider than ``window`` or the verdict has no window.
+    """
     if res.window is None:
         return None
     share = statistical_share(res)
