@@ -75,9 +75,21 @@ BASE_ELEMENTS = ["position", "radius", "velocity"]
 
 
 def spanwise_covariance(maps: dict) -> dict:
-    """The mass-weighted covariance across z of the cell velocities of the y–z maps, ab → (..., n):
-    Σ_z M_z (u_a,z − ū_a)(u_b,z − ū_b) / Σ_z M_z with ū the row's mean; what the spanwise variation of
-    the mean velocity (the wall slip makes u depend on z) adds to velocity fluctuations taken about u(y)."""
+    """The mass-weighted covariance across z of the cell velocities of the y–z maps.
+
+    Σ_z M_z (u_a,z − ū_a)(u_b,z − ū_b) / Σ_z M_z with ū the row's mean; what the spanwise variation of the mean
+    velocity (the wall slip makes u depend on z) adds to velocity fluctuations taken about u(y).
+
+    Parameters
+    ----------
+    maps : dict
+        The y–z map sums (``map_mass``, ``map_momentum_<c>``), (..., n, cells).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ab (``xx``, ``yy``, ``zz``, ``xy``) → (..., n); 0 where the row has no mass.
+    """
     m = maps["map_mass"]
     total = m.sum(axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -89,8 +101,20 @@ def spanwise_covariance(maps: dict) -> dict:
 
 
 def map_fields(maps: dict) -> dict:
-    """u and T on the y–z grid from (averaged) map sums: u = momentum / mass, T = (Σ V|v|² / M − |u|²)/3,
-    about the time-mean u(y, z) when the sums are time averages; NaN where no particle was."""
+    """u and T on the y–z grid from (averaged) map sums.
+
+    u = momentum / mass, T = (Σ V|v|² / M − |u|²)/3, about the time-mean u(y, z) when the sums are time averages.
+
+    Parameters
+    ----------
+    maps : dict
+        The map sums (``map_mass``, ``map_momentum_<c>``, ``map_kinetic``).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``velocity_x``, ``granular_temperature`` (NaN where no particle was) and ``mass``.
+    """
     m = maps["map_mass"]
     with np.errstate(divide="ignore", invalid="ignore"):
         u = {c: np.where(m > 0, maps[f"map_momentum_{c}"] / m, np.nan) for c in "xyz"}
@@ -99,10 +123,26 @@ def map_fields(maps: dict) -> dict:
 
 
 def derive_fields(s: dict, area: float, length: float) -> dict:
-    """Fields from (time- or block-) averaged primitive sums, arrays over the grid. With the y–z map
-    sums (``MAP``) in ``s``, the kinetic sums are taken about the local mean velocity u(y, z): the
-    parallel-axis identity Σ m|v − u(y)|² = Σ m|v − u(y, z)|² + Σ_z M_z |u(y, z) − u(y)|² removes the
-    spanwise variation of u from T and the kinetic stress."""
+    """Fields from (time- or block-) averaged primitive sums, arrays over the grid.
+
+    With the y–z map sums (``MAP``) in ``s``, the kinetic sums are taken about the local mean velocity u(y, z): the
+    parallel-axis identity Σ m|v − u(y)|² = Σ m|v − u(y, z)|² + Σ_z M_z |u(y, z) − u(y)|² removes the spanwise
+    variation of u from T and the kinetic stress.
+
+    Parameters
+    ----------
+    s : dict
+        The averaged sums.
+    area : float
+        The cross-section the sums are normalised by (the volume fraction is mass / area).
+    length : float
+        The box's length.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        The fields; NaN where there is no mass.
+    """
     if "map_mass" in s:
         cov = spanwise_covariance(s)
         s = {**s, **{f"kinetic_{ab}": s[f"kinetic_{ab}"] - s["mass"] * cov[ab] for ab in cov}}
@@ -157,8 +197,17 @@ class CoarseGrainResults:
 
 
 def total_kinetic_energy(radius, velocity) -> np.ndarray:
-    """Σ_i ½ V_i |v_i|² per frame (ρ_p = 1, so the mass is the volume), (F,) for radius (F, N) and
-    velocity (F, N, 3)."""
+    """Σ_i ½ V_i |v_i|² per frame (ρ_p = 1, so the mass is the volume).
+
+    Parameters
+    ----------
+    radius : numpy.ndarray, shape (F, N)
+    velocity : numpy.ndarray, shape (F, N, 3)
+
+    Returns
+    -------
+    numpy.ndarray, shape (F,)
+    """
     return 0.5 * np.sum((4.0 * np.pi / 3.0) * radius ** 3 * np.sum(velocity * velocity, axis=-1), axis=-1)
 
 
@@ -168,13 +217,34 @@ MIN_SERIES_POINTS = 20
 
 def observable_series(y, sums: dict, kinetic_energy, time, area: float, length: float, tan_theta: float,
                       W: float) -> tuple[dict, int]:
-    """The DEM numbers of :func:`analysis.profiles.observables.measure` as time series, ({name: (G,)}, m).
+    """The DEM numbers of :func:`analysis.profiles.observables.measure` as time series.
 
-    Each point is the number of the profiles of m consecutive snapshots (their primitive sums averaged,
-    as the time average is); m is the smallest power of two for which every number defined for the
-    whole window is defined at every point (the bed of a single snapshot can be undefined), with at
-    least ``MIN_SERIES_POINTS`` points. ``time`` and ``kinetic_energy`` (Σ ½ m v²) are series too;
-    undefined values are NaN."""
+    Each point is the number of the profiles of m consecutive snapshots (their primitive sums averaged, as the time
+    average is); m is the smallest power of two for which every number defined for the whole window is defined at
+    every point (the bed of a single snapshot can be undefined), with at least ``MIN_SERIES_POINTS`` points.
+
+    Parameters
+    ----------
+    y : numpy.ndarray, shape (n,)
+        The grid.
+    sums : dict
+        Primitive sums per snapshot, (F, n).
+    kinetic_energy : numpy.ndarray, shape (F,)
+        Σ ½ m v².
+    time : numpy.ndarray, shape (F,)
+    area, length : float
+        As for :func:`derive_fields`.
+    tan_theta : float
+    W : float
+        Sidewall gap.
+
+    Returns
+    -------
+    series : dict of str to numpy.ndarray
+        name → (G,); ``time`` and ``kinetic_energy`` are series too; undefined values are NaN.
+    m : int
+        Snapshots per point.
+    """
     frames = time.size
     whole = measure(y, derive_fields({k: v.mean(axis=0) for k, v in sums.items()}, area, length), tan_theta, W)
     wanted = [k for k, v in whole.items() if v is not None]
@@ -195,8 +265,25 @@ def observable_series(y, sums: dict, kinetic_energy, time, area: float, length: 
 
 
 def check_settings(kernel: str, width: float | None, t_start: float | None) -> float:
-    """Refuse a kernel, width or t_start that coarse-graining would refuse, before any work is done;
-    return the width (the kernel's default when None)."""
+    """Refuse a kernel, width or t_start that coarse-graining would refuse, before any work is done.
+
+    Parameters
+    ----------
+    kernel : str
+    width : float or None
+        The kernel's default when None.
+    t_start : float or None
+
+    Returns
+    -------
+    float
+        The width.
+
+    Raises
+    ------
+    InvalidParameter
+        For an unknown kernel, a bad width or a negative or non-finite t_start.
+    """
     width = DEFAULT_WIDTH.get(kernel, 0.5) if width is None else width
     Kernel(kernel, width, 0.0, 1.0)
     if t_start is not None:
@@ -258,8 +345,20 @@ class CoarseGrainer:
 
     @staticmethod
     def accumulate_first_pass(kernel: Kernel, position, radius, velocity) -> dict:
-        """Mass and momentum sums on the grid, (F, n_points) each, for F frames of N particles:
-        position and velocity (F, N, 3), radius (F, N)."""
+        """Mass and momentum sums on the grid for F frames of N particles.
+
+        Parameters
+        ----------
+        kernel : Kernel
+        position : numpy.ndarray, shape (F, N, 3)
+        radius : numpy.ndarray, shape (F, N)
+        velocity : numpy.ndarray, shape (F, N, 3)
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            ``PASS1`` sums, (F, n_points) each.
+        """
         n = kernel.y.size
         if kernel.name == "heaviside":
             sums = np.zeros((4, radius.shape[0], n))
@@ -273,16 +372,42 @@ class CoarseGrainer:
 
     @staticmethod
     def point_weights(kernel: Kernel, y):
-        """(index, weight) of point quantities at heights y (..., N): :func:`kernels.centre_weights`."""
+        """The (index, weight) of point quantities at heights y: :func:`kernels.centre_weights`.
+
+        Parameters
+        ----------
+        kernel : Kernel
+        y : numpy.ndarray, shape (..., N)
+
+        Returns
+        -------
+        index, weight : numpy.ndarray
+        """
         return centre_weights(kernel, y)
 
     @staticmethod
     def accumulate_wall_contacts(kernel: Kernel, position, radius, velocity, angular_velocity, lo, hi,
                                  width_z: float) -> dict:
-        """Sums of ``WALL_CONTACT``, (F, n_points) each: Σ F_z (z_i − z_wall) of the particle–wall contacts
-        (their branch from the particle centre to the wall, compressive positive), Σ F_y of the walls on
-        the particles, and the mass and x-momentum of the contact points of the particles touching a
-        wall, v_x − R ω_y at z = 0 and v_x + R ω_y at z = W."""
+        """Sums of ``WALL_CONTACT``, (F, n_points) each.
+
+        Σ F_z (z_i − z_wall) of the particle–wall contacts (their branch from the particle centre to the wall,
+        compressive positive), Σ F_y of the walls on the particles, and the mass and x-momentum of the contact points of
+        the particles touching a wall, v_x − R ω_y at z = 0 and v_x + R ω_y at z = W.
+
+        Parameters
+        ----------
+        kernel : Kernel
+        position, velocity, angular_velocity : numpy.ndarray, shape (F, N, 3)
+        radius : numpy.ndarray, shape (F, N)
+        lo, hi : numpy.ndarray, shape (F, N, 3)
+            The forces of the z = 0 and z = W walls on the particles.
+        width_z : float
+            W.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+        """
         index, weight = CoarseGrainer.point_weights(kernel, position[..., 1])
         z = position[..., 2]
         on_lo = np.abs(lo).sum(axis=-1) > 0
@@ -297,8 +422,23 @@ class CoarseGrainer:
 
     @staticmethod
     def accumulate_map(kernel: Kernel, position, radius, velocity, width_z: float, cells: int) -> dict:
-        """Mass, momentum and Σ V|v|² on the y–z grid, (F, n_points, cells) each: the kernel's point
-        weights in y (the bin of the centre for heaviside), cells of width_z / cells in z."""
+        """Mass, momentum and Σ V|v|² on the y–z grid.
+
+        The kernel's point weights in y (the bin of the centre for heaviside), cells of width_z / cells in z.
+
+        Parameters
+        ----------
+        kernel : Kernel
+        position, velocity : numpy.ndarray, shape (F, N, 3)
+        radius : numpy.ndarray, shape (F, N)
+        width_z : float
+        cells : int
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            ``MAP`` sums, (F, n_points, cells) each.
+        """
         n = kernel.y.size
         index, weight = CoarseGrainer.point_weights(kernel, position[..., 1])
         cell = np.clip((position[..., 2] / width_z * cells).astype(np.int64), 0, cells - 1)
@@ -314,10 +454,25 @@ class CoarseGrainer:
                                contacts=None, walls=None, fluctuation=None) -> dict:
         """Kinetic, contact (and wall) sums, (F, n_points) each, for F frames.
 
-        mean_velocity (n_points, 3): the time-averaged u on the grid; contacts: dict of rows of all
-        F frames, 'frame' (M,), 'y_i', 'y_j' (M,), 'branch' and 'force' (M, 3); walls: the forces
-        (F, N, 3) of the z = 0 and z = W walls on the particles; fluctuation (F, N, 3): v − u(y_i), when
-        the caller has it already (used by the smooth kernels; the compiled heaviside loop interpolates u itself)."""
+        Parameters
+        ----------
+        kernel : Kernel
+        position, velocity : numpy.ndarray, shape (F, N, 3)
+        radius : numpy.ndarray, shape (F, N)
+        mean_velocity : numpy.ndarray, shape (n_points, 3)
+            The time-averaged u on the grid.
+        contacts : dict, optional
+            Rows of all F frames: 'frame' (M,), 'y_i', 'y_j' (M,), 'branch' and 'force' (M, 3).
+        walls : tuple of numpy.ndarray, optional
+            The forces (F, N, 3) of the z = 0 and z = W walls on the particles.
+        fluctuation : numpy.ndarray, shape (F, N, 3), optional
+            v − u(y_i), when the caller has it already (used by the smooth kernels; the compiled heaviside loop
+            interpolates u itself).
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+        """
         n, F = kernel.y.size, radius.shape[0]
         y = position[..., 1]
         out = CoarseGrainer._contact_sums(kernel, contacts, F)
@@ -349,8 +504,21 @@ class CoarseGrainer:
 
     @staticmethod
     def accumulate_kinetic_flux(kernel: Kernel, position, radius, fluctuation) -> dict:
-        """{'kinetic_flux': Σ_i V_i φ_ik ½|v'_i|² v'_y,i}, (F, n_points), by the particle centres, for
-        fluctuation (F, N, 3) = v − u(y_i)."""
+        """The kinetic flux Σ_i V_i φ_ik ½|v'_i|² v'_y,i by the particle centres.
+
+        Parameters
+        ----------
+        kernel : Kernel
+        position : numpy.ndarray, shape (F, N, 3)
+        radius : numpy.ndarray, shape (F, N)
+        fluctuation : numpy.ndarray, shape (F, N, 3)
+            v − u(y_i).
+
+        Returns
+        -------
+        dict
+            ``{'kinetic_flux': (F, n_points)}``.
+        """
         index, weight = CoarseGrainer.point_weights(kernel, position[..., 1])
         volume = (4.0 * np.pi / 3.0) * radius ** 3
         kinetic = 0.5 * volume * np.sum(fluctuation * fluctuation, axis=-1) * fluctuation[..., 1]
@@ -403,9 +571,16 @@ class CoarseGrainer:
             yield start, min(start + BATCH, int(frames[-1]) + 1)
 
     def run(self) -> "CoarseGrainer":
-        """Prepare (frames, box, kernel), the first pass over the batches (mass and momentum), the
-        second (fluctuations, contacts, walls, about the mean velocity of the first), conclude (block
-        length, fields, standard errors); ``self.results`` holds the outcome."""
+        """Coarse-grain: prepare, first pass, second pass, conclude.
+
+        Prepare (frames, box, kernel), the first pass over the batches (mass and momentum), the second (fluctuations,
+        contacts, walls, about the mean velocity of the first), conclude (block length, fields, standard errors).
+
+        Returns
+        -------
+        CoarseGrainer
+            ``self``; ``self.results`` holds the outcome.
+        """
         self._prepare()
         first = self._first_pass()
         second = self._second_pass(self._mean_velocity(first))

@@ -79,11 +79,25 @@ class Kernel:
         return first, m
 
     def volume_weights(self, y, radius):
-        """(index, weight) of shape (..., N, m) for y and radius of shape (..., N): particle i adds
-        weight[i, j] to point index[i, j], so that ν(y_k) = Σ_i w_ik / A.
+        """Weights such that ν(y_k) = Σ_i w_ik / A: particle i adds weight[i, j] to point index[i, j].
 
         heaviside: w_ik = V(sphere i ∩ bin k) / (2w); smooth: w_ik = V_i φ(y_k − y_i).
-        Indices outside the grid get weight 0 (and index 0)."""
+
+        Parameters
+        ----------
+        y : array_like, shape (..., N)
+        radius : array_like, shape (..., N)
+
+        Returns
+        -------
+        index, weight : numpy.ndarray, shape (..., N, m)
+            Indices outside the grid get weight 0 (and index 0).
+
+        Raises
+        ------
+        ValueError
+            For heaviside (its volume sums are compiled: analysis.profiles.binning).
+        """
         if self.name == "heaviside":
             raise ValueError("heaviside volume sums are compiled: analysis.profiles.binning")
         y = np.asarray(y, dtype=float)
@@ -95,8 +109,21 @@ class Kernel:
         return self._clip(k, w)
 
     def point_weights(self, y):
-        """(index, weight) with weight φ(y_k − y_i) for point quantities (forces on walls); the
-        heaviside form (1/(2w) in the bin of the centre) is compiled in analysis.profiles.binning."""
+        """Weights φ(y_k − y_i) for point quantities (forces on walls).
+
+        Parameters
+        ----------
+        y : array_like, shape (..., N)
+
+        Returns
+        -------
+        index, weight : numpy.ndarray
+
+        Raises
+        ------
+        ValueError
+            For heaviside: its form (1/(2w) in the bin of the centre) is compiled in analysis.profiles.binning.
+        """
         if self.name == "heaviside":
             raise ValueError("heaviside point sums are compiled: analysis.profiles.binning")
         y = np.asarray(y, dtype=float)
@@ -105,8 +132,19 @@ class Kernel:
         return self._clip(k, self.point_value(self.y[0] + k * self.spacing - y[..., None]))
 
     def line_weights(self, ya, yb):
-        """(index, weight): weight = ∫₀¹ φ(y_k − (ya + s(yb − ya))) ds, the share of a branch from
-        ya to yb at point k (the contact-stress line integral)."""
+        """The share of a branch from ya to yb at point k (the contact-stress line integral).
+
+        weight = ∫₀¹ φ(y_k − (ya + s(yb − ya))) ds.
+
+        Parameters
+        ----------
+        ya, yb : array_like
+            The branch's ends.
+
+        Returns
+        -------
+        index, weight : numpy.ndarray
+        """
         ya, yb = np.asarray(ya, dtype=float), np.asarray(yb, dtype=float)
         lo_y, hi_y = np.minimum(ya, yb), np.maximum(ya, yb)
         mid, half = 0.5 * (lo_y + hi_y), 0.5 * (hi_y - lo_y)
@@ -127,7 +165,16 @@ class Kernel:
         return self._clip(k, w)
 
     def point_value(self, r):
-        """φ(r), normalised to ∫φ dr = 1 (smooth kernels)."""
+        """φ(r), normalised to ∫φ dr = 1 (smooth kernels).
+
+        Parameters
+        ----------
+        r : array_like
+
+        Returns
+        -------
+        numpy.ndarray
+        """
         if self.name == "gauss":
             s = self.width
             return np.where(np.abs(r) <= _GAUSS_CUTOFF * s,
@@ -137,7 +184,16 @@ class Kernel:
         return 1.25 / c * (1.0 + 3.0 * q) * (1.0 - q) ** 3
 
     def cumulative(self, r):
-        """Φ(r) = ∫_{-∞}^r φ (smooth kernels)."""
+        """Φ(r) = ∫_{-∞}^r φ (smooth kernels).
+
+        Parameters
+        ----------
+        r : array_like
+
+        Returns
+        -------
+        numpy.ndarray
+        """
         if self.name == "gauss":
             return ndtr(r / self.width)
         q = np.clip(r / self.width, -1.0, 1.0)
@@ -156,8 +212,19 @@ class Kernel:
 
 
 def centre_weights(kernel: Kernel, y):
-    """(index, weight) of point quantities at heights y (..., N): the kernel's point weights, or for
-    heaviside 1/(2w) in the bin of the point."""
+    """The (index, weight) of point quantities at heights y.
+
+    The kernel's point weights, or for heaviside 1/(2w) in the bin of the point.
+
+    Parameters
+    ----------
+    kernel : Kernel
+    y : numpy.ndarray, shape (..., N)
+
+    Returns
+    -------
+    index, weight : numpy.ndarray
+    """
     if kernel.name != "heaviside":
         return kernel.point_weights(y)
     k = np.floor((y - kernel.y[0]) / kernel.spacing + 0.5).astype(np.int64)[..., None]
@@ -168,9 +235,21 @@ def centre_weights(kernel: Kernel, y):
 def accumulate(index, weight, values, n_points: int, frame=None, n_frames: int | None = None) -> np.ndarray:
     """Sums on the grid, frame by frame, of K fields, sharing one flattened index.
 
-    Either index, weight (F, N, m) with values (K, F, N) (particles of F frames), or index, weight
-    (M, m) with ``frame`` (M,) and values (K, M) (rows such as contacts, each of one frame, F =
-    ``n_frames``). Returns (K, F, n_points): Σ weight · value into the point of each index.
+    Either index, weight (F, N, m) with values (K, F, N) (particles of F frames), or index, weight (M, m) with
+    ``frame`` (M,) and values (K, M) (rows such as contacts, each of one frame, F = ``n_frames``).
+
+    Parameters
+    ----------
+    index, weight : numpy.ndarray
+    values : numpy.ndarray
+    n_points : int
+    frame : numpy.ndarray, shape (M,), optional
+    n_frames : int, optional
+
+    Returns
+    -------
+    numpy.ndarray, shape (K, F, n_points)
+        Σ weight · value into the point of each index.
     """
     if frame is None:
         n_frames = index.shape[0]
@@ -186,7 +265,19 @@ def accumulate(index, weight, values, n_points: int, frame=None, n_frames: int |
 
 
 def interpolate(kernel: Kernel, profile: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """profile (n_points, C) linearly interpolated to y (...), constant beyond the ends → (..., C)."""
+    """``profile`` linearly interpolated to y, constant beyond the ends.
+
+    Parameters
+    ----------
+    kernel : Kernel
+        Gives the grid.
+    profile : numpy.ndarray, shape (n_points, C)
+    y : numpy.ndarray, shape (...)
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., C)
+    """
     grid = kernel.y
     s = np.clip((y - grid[0]) / kernel.spacing, 0.0, grid.size - 1.0)
     k = np.minimum(s.astype(np.int64), grid.size - 2) if grid.size > 1 else np.zeros(s.shape, np.int64)

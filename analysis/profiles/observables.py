@@ -28,8 +28,18 @@ from ..criteria import BED_FRACTIONS, CREEP_FRACTION, SHEAR_BED_FRACTION, SURFAC
 
 
 def depth_name(level) -> str:
-    """The report's name of the depth to ν = ``level`` (a number) or to the free surface ("paper"):
-    "depth_" and the theory's key of that depth (``surfaceflow.depth_key``)."""
+    """The report's name of the depth to ν = ``level`` or to the free surface.
+
+    Parameters
+    ----------
+    level : float or str
+        A volume fraction, or "paper" for the free surface.
+
+    Returns
+    -------
+    str
+        "depth_" and the theory's key of that depth (``surfaceflow.depth_key``).
+    """
     return "depth_paper" if level == "paper" else f"depth_{depth_key(level)}"
 
 
@@ -62,8 +72,23 @@ def _bed(y, nu, u, fraction=CREEP_FRACTION):
 
 
 def shear_rate_bed(y, u, y_s, fraction=SHEAR_BED_FRACTION):
-    """The highest y below the height of the largest shear rate du/dy (below the free surface ``y_s``)
-    where du/dy falls to ``fraction`` of that largest value (linear interpolation), or None."""
+    """The shear-rate bed: where du/dy falls to ``fraction`` of its largest value.
+
+    The highest y below the height of the largest shear rate du/dy (below the free surface ``y_s``) where du/dy
+    falls to ``fraction`` of that largest value (linear interpolation).
+
+    Parameters
+    ----------
+    y : numpy.ndarray, shape (n,)
+    u : numpy.ndarray, shape (n,)
+    y_s : float
+        The free surface.
+    fraction : float, optional
+
+    Returns
+    -------
+    float or None
+    """
     rate = np.gradient(u, y)
     below = y < y_s
     if not below.any():
@@ -81,16 +106,41 @@ def shear_rate_bed(y, u, y_s, fraction=SHEAR_BED_FRACTION):
 
 
 def integral_above(y, f, y0) -> float:
-    """∫ f dy from ``y0`` to the top of the profile (the trapezoid rule on 4000 intervals of the profile
-    interpolated linearly, NaN read as 0): the holdup from ν, the weight of the layer above ``y0`` from P_yy,
-    the wall forces from the wall stresses."""
+    """∫ f dy from ``y0`` to the top of the profile.
+
+    The trapezoid rule on 4000 intervals of the profile interpolated linearly, NaN read as 0: the holdup from ν, the
+    weight of the layer above ``y0`` from P_yy, the wall forces from the wall stresses.
+
+    Parameters
+    ----------
+    y : numpy.ndarray, shape (n,)
+    f : numpy.ndarray, shape (n,)
+    y0 : float
+
+    Returns
+    -------
+    float
+    """
     fine = np.linspace(y0, y[-1], 4001)
     return float(np.trapezoid(np.nan_to_num(np.interp(fine, y, f)), fine))
 
 
 def creep_beds(y, fields) -> dict[str, float | None]:
-    """The beds of the other definitions (keys ``bed_<fraction>`` for ``BED_FRACTIONS`` and ``bed_shear``):
-    where u = fraction × u_s, and where du/dy falls to ``SHEAR_BED_FRACTION`` of its largest value."""
+    """The beds of the other definitions.
+
+    Where u = fraction × u_s, and where du/dy falls to ``SHEAR_BED_FRACTION`` of its largest value.
+
+    Parameters
+    ----------
+    y : numpy.ndarray, shape (n,)
+    fields : dict of str to numpy.ndarray
+        The profiles (``volume_fraction``, ``velocity_x``).
+
+    Returns
+    -------
+    dict of str to float or None
+        Keys ``bed_<fraction>`` for ``BED_FRACTIONS`` and ``bed_shear``; empty without a free surface.
+    """
     nu, u = fields["volume_fraction"], np.nan_to_num(fields["velocity_x"])
     y_s = _crossing_from_top(y, nu, SURFACE_NU)
     if y_s is None:
@@ -101,9 +151,27 @@ def creep_beds(y, fields) -> dict[str, float | None]:
 
 
 def sliding_layer_base(y, ratio, y0, y_s, k):
-    """y_k: the lowest height between the bed ``y0`` and the free surface ``y_s`` where the stress ratio
-    ``ratio`` (n,) first reaches ``k`` going up (linear interpolation), or None where it does not there (no
-    diffuse layer; above y_s the ratio of the dilute top is noise)."""
+    """y_k: where the stress ratio first reaches ``k`` going up from the bed.
+
+    The lowest height between the bed ``y0`` and the free surface ``y_s`` where ``ratio`` first reaches ``k``
+    (linear interpolation).
+
+    Parameters
+    ----------
+    y : numpy.ndarray, shape (n,)
+    ratio : numpy.ndarray, shape (n,)
+        The stress ratio.
+    y0 : float
+        The bed.
+    y_s : float
+        The free surface.
+    k : float
+
+    Returns
+    -------
+    float or None
+        None where it does not reach k there (no diffuse layer; above y_s the ratio of the dilute top is noise).
+    """
     above = np.flatnonzero((y > y0) & (y < y_s) & (np.nan_to_num(ratio) >= k))
     if not above.size:
         return None
@@ -115,10 +183,26 @@ def sliding_layer_base(y, ratio, y0, y_s, k):
 
 
 def sliding_layer(y, fields, y0, y_s, k) -> dict[str, float | None]:
-    """The sliding layer of one profile set (bed ``y0``, free surface ``y_s``, the theory's ``k``): its base
-    ``sliding_base`` y_k (:func:`sliding_layer_base`), and above it the wall friction on p,
-    ``wall_friction_sliding`` = ∫τ_w/∫σ_yy, and the Coulomb coefficient ``coulomb_friction_sliding`` =
-    ∫τ_w/∫σ_w (None where there is no y_k)."""
+    """The sliding layer of one profile set.
+
+    Parameters
+    ----------
+    y : numpy.ndarray, shape (n,)
+    fields : dict of str to numpy.ndarray
+    y0 : float
+        The bed.
+    y_s : float
+        The free surface.
+    k : float
+        The theory's k.
+
+    Returns
+    -------
+    dict of str to float or None
+        Its base ``sliding_base`` y_k (:func:`sliding_layer_base`), and above it the wall friction on p,
+        ``wall_friction_sliding`` = ∫τ_w/∫σ_yy, and the Coulomb coefficient ``coulomb_friction_sliding`` = ∫τ_w/∫σ_w
+        (None where there is no y_k).
+    """
     y_k = sliding_layer_base(y, np.nan_to_num(fields["stress_ratio"]), y0, y_s, k)
     if y_k is None:
         return {"sliding_base": None, "wall_friction_sliding": None, "coulomb_friction_sliding": None}
@@ -129,9 +213,25 @@ def sliding_layer(y, fields, y0, y_s, k) -> dict[str, float | None]:
 
 
 def measure(y, fields, tan_theta, W, bed: float | None = None, dense_top: float | None = None):
-    """Every DEM number of one profile set (the time average or one block); ``bed`` replaces the bed y_0
-    of the convention (module docstring) by another height; with ``dense_top`` (the theory's k) the
-    sliding layer's base y_k and its wall friction are measured too."""
+    """Every DEM number of one profile set (the time average or one block).
+
+    Parameters
+    ----------
+    y : numpy.ndarray, shape (n,)
+    fields : dict of str to numpy.ndarray
+    tan_theta : float
+    W : float
+        Sidewall gap.
+    bed : float, optional
+        Replaces the bed y_0 of the convention (module docstring) by another height.
+    dense_top : float, optional
+        The theory's k; with it the sliding layer's base y_k and its wall friction are measured too.
+
+    Returns
+    -------
+    dict
+        Name → value (None where undefined); only bed, surface, surface velocity and flow rate without a bed.
+    """
     nu, u = fields["volume_fraction"], np.nan_to_num(fields["velocity_x"])
     y0, y_s, u_s = _bed(y, nu, u)
     if bed is not None and y_s is not None:

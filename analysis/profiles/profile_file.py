@@ -71,6 +71,13 @@ def write_profiles(results: CoarseGrainResults, store: ParticleStore, path) -> N
     ``/profiles/series/<number>`` (G,) the DEM's numbers as time series against ``/profiles/series/time``
     (a dimension scale), each point ``series_snapshots`` snapshots; ``/profiles/yz/{velocity_x,
     granular_temperature}`` (n, cells) against ``/profiles/y`` and ``/profiles/yz/z``.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+    store : ParticleStore
+        Gives the units (``si_scale``, ``si_unit``).
+    path : str or path-like
     """
     units = store.units
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
@@ -117,8 +124,21 @@ def write_profiles(results: CoarseGrainResults, store: ParticleStore, path) -> N
 
 
 def read_profiles(path) -> CoarseGrainResults:
-    """Read a profile file written by :func:`write_profiles` (refuses other files, other layouts and
-    newer versions, with one line)."""
+    """Read a profile file written by :func:`write_profiles`.
+
+    Parameters
+    ----------
+    path : str or path-like
+
+    Returns
+    -------
+    CoarseGrainResults
+
+    Raises
+    ------
+    InputError
+        With one line, for a file that is not HDF5, not a profile file, of another layout or a newer version.
+    """
     try:
         h5 = h5py.File(path, "r")
     except OSError as exc:
