@@ -29,8 +29,23 @@ FORMATS = {"lammps-dump": "snapshots.dump", "extxyz": "snapshots.xyz"}
 
 
 def frame_selection(store: ParticleStore, frames: str | None) -> np.ndarray:
-    """Frame indices from ``frames``: None (all), "i" or "start:stop[:step]" (Python slice syntax, the
-    end excluded, negative counting from the end)."""
+    """Frame indices from ``frames``.
+
+    Parameters
+    ----------
+    store : ParticleStore
+    frames : str or None
+        None (all), "i" or "start:stop[:step]" (Python slice syntax, the end excluded, negative counting from the end).
+
+    Returns
+    -------
+    numpy.ndarray of int
+
+    Raises
+    ------
+    InputError
+        For a malformed selection or an index out of range.
+    """
     n = store.time.size
     if frames is None:
         return np.arange(n)
@@ -51,7 +66,27 @@ def frame_selection(store: ParticleStore, frames: str | None) -> np.ndarray:
 
 
 def export(store: ParticleStore, directory, fmt: str = "lammps-dump", frames: str | None = None) -> str:
-    """Write the chosen frames of ``store`` into ``directory`` in ``fmt``; return the file name."""
+    """Write the chosen frames of ``store`` into ``directory`` in ``fmt``.
+
+    Parameters
+    ----------
+    store : ParticleStore
+    directory : str or path-like
+    fmt : str, optional
+        One of ``FORMATS``.
+    frames : str, optional
+        As for :func:`frame_selection`.
+
+    Returns
+    -------
+    str
+        The file name.
+
+    Raises
+    ------
+    InputError
+        For an unknown format or a bad frame selection.
+    """
     if fmt not in FORMATS:
         raise InputError(f"format={fmt!r}: expected one of {', '.join(FORMATS)}", field="format")
     chosen = frame_selection(store, frames)

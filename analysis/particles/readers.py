@@ -211,8 +211,20 @@ class BinaryDumpReader:
 
 
 def snapshot_at(snapshots, step: int):
-    """The snapshot of ``step`` from an iterator of snapshots in increasing step (those before it are consumed
-    and skipped), or None where the iterator passes ``step`` or ends without it."""
+    """The snapshot of ``step`` from an iterator of snapshots in increasing step.
+
+    Those before it are consumed and skipped.
+
+    Parameters
+    ----------
+    snapshots : iterator
+    step : int
+
+    Returns
+    -------
+    Snapshot or None
+        None where the iterator passes ``step`` or ends without it.
+    """
     for snap in snapshots:
         if snap.step == step:
             return snap
@@ -224,9 +236,23 @@ def snapshot_at(snapshots, step: int):
 def prefetch(iterable, depth: int = 2):
     """Iterate ``iterable`` in a background thread, ``depth`` items ahead.
 
-    Parsing (pyarrow releases the GIL) then overlaps with what the consumer does with the previous
-    snapshot (HDF5 compression and writes); memory holds at most ``depth`` + 1 snapshots. An exception
-    of the producer is raised in the consumer.
+    Parsing (pyarrow releases the GIL) then overlaps with what the consumer does with the previous snapshot (HDF5
+    compression and writes); memory holds at most ``depth`` + 1 snapshots.
+
+    Parameters
+    ----------
+    iterable : iterable
+    depth : int, optional
+
+    Yields
+    ------
+    object
+        The items of ``iterable``, in order.
+
+    Raises
+    ------
+    Exception
+        An exception of the producer is raised in the consumer.
     """
     items: queue.Queue = queue.Queue(maxsize=depth)
     done = object()
@@ -281,13 +307,32 @@ class ChainedReader:
 
 
 def read_chained_wall_forces(paths) -> dict[str, np.ndarray]:
-    """:func:`read_wall_forces` of each chunk's file, joined, each step once."""
+    """:func:`read_wall_forces` of each chunk's file, joined, each step once.
+
+    Parameters
+    ----------
+    paths : iterable of path-like
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+    """
     return join_on_step((read_wall_forces(path) for path in paths), key="step")
 
 
 def read_wall_forces(path) -> dict[str, np.ndarray]:
-    """The sidewall force file: step, and the total force (x, y, z) of the z = 0 wall (``lo``) and of the
-    z = W wall (``hi``) on the particles, SI. Shape (n_rows,) each; a cut-short last row is dropped."""
+    """Read the sidewall force file.
+
+    Parameters
+    ----------
+    path : str or path-like
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        step, and the total force (x, y, z) of the z = 0 wall (``lo``) and of the z = W wall (``hi``) on the
+        particles, SI. Shape (n_rows,) each; a cut-short last row is dropped.
+    """
     rows = []
     for line in Path(path).read_text(errors="replace").splitlines():
         words = line.split()

@@ -157,7 +157,23 @@ class _ContactWriter:
 
 
 def ingest_run(run_dir, output) -> IngestReport:
-    """Read the dumps of a completed run directory into an H5MD file ``output`` (atomically)."""
+    """Read the dumps of a completed run directory into an H5MD file ``output`` (atomically).
+
+    Parameters
+    ----------
+    run_dir : str or path-like
+    output : str or path-like
+
+    Returns
+    -------
+    IngestReport
+
+    Raises
+    ------
+    InputError
+        Where ``run_dir`` is not a surfaceflow run directory, its run is not completed, or its scene wrote no particle
+        snapshots.
+    """
     run_dir = Path(run_dir)
     record = _completed_run(run_dir)
     plan = record.plan
@@ -187,11 +203,30 @@ def ingest_run(run_dir, output) -> IngestReport:
 
 def write_frames(h5: h5py.File, snapshots, contact_snapshots, dt: float, z_periodic: bool, report: IngestReport,
                  missing_contacts, origin_step: int = 0, contact_names=None, count_changed=None) -> None:
-    """Append the particle snapshots (in the suite's frame and column names, SI) to /particles/all of ``h5``,
-    and with ``contact_snapshots`` each one's contacts (``contact_names``: the datasets, default all) to
-    /contacts/all; the time of a step is (step − ``origin_step``) × ``dt``. ``missing_contacts(step)`` is the
-    error raised when a snapshot has no contacts. A snapshot with another number of particles ends the
-    ingest (a problem in ``report``) unless ``count_changed(step, n, before)`` raises."""
+    """Append the particle snapshots (in the suite's frame and column names, SI) to /particles/all of ``h5``.
+
+    With ``contact_snapshots`` each one's contacts go to /contacts/all. A snapshot with another number of particles
+    ends the ingest (a problem in ``report``) unless ``count_changed(step, n, before)`` raises.
+
+    Parameters
+    ----------
+    h5 : h5py.File
+    snapshots : iterable
+        The particle snapshots.
+    contact_snapshots : iterable or None
+    dt : float
+        The timestep; the time of a step is (step − ``origin_step``) × ``dt``.
+    z_periodic : bool
+    report : IngestReport
+        Collects the problems.
+    missing_contacts : callable
+        ``missing_contacts(step)`` is the error raised when a snapshot has no contacts.
+    origin_step : int, optional
+    contact_names : iterable of str, optional
+        The contact datasets (default all).
+    count_changed : callable, optional
+        ``count_changed(step, n, before)``.
+    """
     particles = h5.create_group("particles/all")
     step = particles.create_dataset("step", (0,), maxshape=(None,), dtype=np.int64, chunks=(1024,))
     time = particles.create_dataset("time", (0,), maxshape=(None,), dtype=np.float64, chunks=(1024,))
@@ -241,7 +276,16 @@ def _write_metadata(h5: h5py.File, record: RunRecord, run_dir: Path) -> None:
 
 
 def write_provenance(h5: h5py.File, record: RunRecord, scene_toml: str, **extra) -> None:
-    """/h5md and /parameters/surfaceflow: the scene, the run record and the units (``extra``: more attributes)."""
+    """Write /h5md and /parameters/surfaceflow: the scene, the run record and the units.
+
+    Parameters
+    ----------
+    h5 : h5py.File
+    record : RunRecord
+    scene_toml : str
+    **extra
+        More attributes.
+    """
     meta = h5.create_group("h5md")
     meta.attrs["version"] = np.array([1, 1], dtype=np.int32)
     meta.create_group("author").attrs["name"] = "surfaceflow"
@@ -300,6 +344,8 @@ class ParticleStore:
         return DemUnits(self.diameter, self.density, self.gravity)
 
     def close(self) -> None:
+        """Close the store's HDF5 file.
+        """
         self.file.close()
 
     def __enter__(self):
@@ -318,8 +364,18 @@ class ParticleStore:
         return [k for k in self.particles if k not in ("step", "time", "box")]
 
     def frames(self, start: int, stop: int, elements) -> dict[str, np.ndarray]:
-        """The arrays of frames start..stop−1 for the named elements (SI), shape (F, N[, 3]),
-        plus 'edges' (F, 3)."""
+        """The arrays of frames start..stop−1 for the named elements (SI).
+
+        Parameters
+        ----------
+        start, stop : int
+        elements : iterable of str
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            Shape (F, N[, 3]) each, plus 'edges' (F, 3).
+        """
         out = {name: self.particles[name]["value"][start:stop] for name in elements}
         out["edges"] = self.particles["box/edges/value"][start:stop]
         return out
@@ -330,7 +386,17 @@ class ParticleStore:
         return "contacts/all" in self.file
 
     def contacts(self, k: int) -> dict[str, np.ndarray] | None:
-        """The contacts of frame k (SI), or None when the run wrote none."""
+        """The contacts of frame k (SI).
+
+        Parameters
+        ----------
+        k : int
+
+        Returns
+        -------
+        dict of str to numpy.ndarray or None
+            None when the run wrote none.
+        """
         if not self.has_contacts:
             return None
         g = self.file["contacts/all"]

@@ -95,11 +95,40 @@ class Translator:
         self.walls = run.walls
 
     def vector(self, data: dict, names, factor: float) -> list[np.ndarray]:
-        """The suite's x, y, z components of the user's vector columns ``names`` (the user's x, y, z)."""
+        """The suite's x, y, z components of the user's vector columns ``names``.
+
+        Parameters
+        ----------
+        data : dict
+            The snapshot's columns.
+        names : sequence of str
+            The user's x, y, z columns.
+        factor : float
+            To SI.
+
+        Returns
+        -------
+        list of numpy.ndarray
+        """
         return [self.signs[a] * data[names[self.axes[a]]] * factor for a in range(3)]
 
     def begin(self, snap: Snapshot, source: str) -> None:
-        """The origin (suite frame, SI), the diameter d, the period L, the gap W from the first snapshot, checked."""
+        """Take the origin, the diameter d, the period L and the gap W from the first snapshot, checked.
+
+        The origin is in the suite's frame, SI.
+
+        Parameters
+        ----------
+        snap : Snapshot
+        source : str
+            Where the snapshot is from, for messages.
+
+        Raises
+        ------
+        InputError
+            Where the snapshot lacks a column the description names, the described gap disagrees with the box, there
+            are too few particles, or the box's length or the gap is outside what the suite allows.
+        """
         run, f = self.run, self.length_si
         self.require(snap, source)
         box = snap.box * f
@@ -142,7 +171,19 @@ class Translator:
                              f"[{gap['low']:g}, {gap['high']:g}] d", field=where)
 
     def require(self, snap: Snapshot, source: str) -> None:
-        """Refuse a snapshot that lacks a column the description names."""
+        """Refuse a snapshot that lacks a column the description names.
+
+        Parameters
+        ----------
+        snap : Snapshot
+        source : str
+            Where the snapshot is from, for the message.
+
+        Raises
+        ------
+        InputError
+            Naming the missing column.
+        """
         have = set(snap.columns)
         names = [("columns." + k, v) for k, v in self.columns.items()]
         if self.walls is not None and self.walls.pattern is None:
@@ -153,8 +194,25 @@ class Translator:
                                  f"{' '.join(snap.columns)})", field=dotted)
 
     def particles(self, snapshots, wall_snapshots=None):
-        """The suite's snapshots of the user's particle ``snapshots`` (with the wall forces of ``wall_snapshots``
-        where they are a dump of their own)."""
+        """The suite's snapshots of the user's particle ``snapshots``.
+
+        Parameters
+        ----------
+        snapshots : iterable of Snapshot
+        wall_snapshots : iterable of Snapshot, optional
+            The wall forces, where they are a dump of their own.
+
+        Yields
+        ------
+        Snapshot
+            In the suite's frame and columns, SI.
+
+        Raises
+        ------
+        InputError
+            Where a snapshot lacks a named column, a particle lies outside the described geometry, or the wall dumps
+            do not match.
+        """
         run, cols, f = self.run, self.columns, self.length_si
         start = run.start_step
         wall_iter = iter(wall_snapshots) if wall_snapshots is not None else None
@@ -191,6 +249,19 @@ class Translator:
             yield Snapshot(snap.step, box, tuple(out), out)
 
     def check_inside(self, pos, step: int) -> None:
+        """Refuse particle centres outside the described walls or below the floor.
+
+        Parameters
+        ----------
+        pos : sequence of numpy.ndarray
+            The suite's x, y, z of the centres.
+        step : int
+
+        Raises
+        ------
+        InputError
+            Where a centre lies outside ``geometry.walls`` or below ``geometry.floor``.
+        """
         run, f = self.run, self.length_si
         tol = GEOMETRY_TOLERANCE * self.width
         if run.geometry.walls is not None and pos[2].size and (pos[2].min() < -tol or pos[2].max() > self.width + tol):
@@ -207,8 +278,25 @@ class Translator:
                              f"the snapshot of step {step} lies below it", field="geometry.floor")
 
     def wall_rows(self, wall_iter, step: int, ids: np.ndarray) -> dict:
-        """The wall-force columns of the wall dumps' snapshot of ``step``, row for row with ``ids`` (zero where a
-        particle is not in it)."""
+        """The wall-force columns of the wall dumps' snapshot of ``step``, row for row with ``ids``.
+
+        Parameters
+        ----------
+        wall_iter : iterator of Snapshot
+        step : int
+        ids : numpy.ndarray
+            The particles' ids.
+
+        Returns
+        -------
+        dict
+            Zero where a particle is not in it.
+
+        Raises
+        ------
+        InputError
+            Where there is no wall-force snapshot of ``step`` or it lacks a named column.
+        """
         walls = self.walls
         snap = snapshot_at(wall_iter, step)
         if snap is None:
@@ -235,7 +323,20 @@ class Translator:
         return out
 
     def wall_forces(self, data: dict, z: np.ndarray) -> dict:
-        """The suite's wall-force columns: the force of the z = 0 and of the z = W wall on each particle."""
+        """The suite's wall-force columns: the force of the z = 0 and of the z = W wall on each particle.
+
+        Parameters
+        ----------
+        data : dict
+            The snapshot's columns.
+        z : numpy.ndarray
+            The suite's z of the centres.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            ``WALL_FORCE_COLUMNS``.
+        """
         walls, factor = self.walls, self.run.factor("force")
         if walls.force:
             both = self.vector(data, walls.force, factor)
@@ -249,7 +350,21 @@ class Translator:
         return dict(zip(WALL_FORCE_COLUMNS, lo + hi))
 
     def contacts(self, snapshots):
-        """The suite's contact snapshots (entries ``c_contacts[k]`` of ``CONTACT_COLUMNS``) of the user's."""
+        """The suite's contact snapshots (entries ``c_contacts[k]`` of ``CONTACT_COLUMNS``) of the user's.
+
+        Parameters
+        ----------
+        snapshots : iterable of Snapshot
+
+        Yields
+        ------
+        Snapshot
+
+        Raises
+        ------
+        InputError
+            Where a contact dump lacks a named entry.
+        """
         run, cols, f = self.run, self.run.contacts.columns, self.length_si
         start = run.start_step
         for snap in snapshots:

@@ -107,5 +107,14 @@ class UserRun(Record):
     contacts: UserContacts | None = None
 
     def factor(self, quantity: str) -> float:
-        """The SI value of one unit of ``quantity`` in this description's units."""
+        """The SI value of one unit of ``quantity`` in this description's units.
+
+        Parameters
+        ----------
+        quantity : str
+
+        Returns
+        -------
+        float
+        """
         return UNIT_FACTORS[self.units][quantity]
