@@ -62,7 +62,19 @@ class ProfilesMeta(Record):
 
     @classmethod
     def from_attributes(cls, attrs, source: str) -> "ProfilesMeta":
-        """From HDF5 attributes (numpy scalars and bytes become Python values)."""
+        """From HDF5 attributes (numpy scalars and bytes become Python values).
+
+        Parameters
+        ----------
+        attrs : mapping
+            The HDF5 attributes.
+        source : str
+            Where they are from, for messages.
+
+        Returns
+        -------
+        ProfilesMeta
+        """
         plain = {k: (v.decode() if isinstance(v, bytes) else v.item() if isinstance(v, np.generic) else v)
                  for k, v in attrs.items()}
         return cls.from_dict(plain, source)
@@ -312,7 +324,27 @@ class ComparisonReport(Record):
     versions: dict | None = None
 
     def comparison(self, name: str) -> Comparison:
+        """The integrated comparison named ``name``.
+
+        Parameters
+        ----------
+        name : str
+
+        Returns
+        -------
+        Comparison
+        """
         return next(c for c in self.comparisons if c.name == name)
 
     def profile(self, name: str) -> ProfileComparison:
+        """The profile comparison named ``name``.
+
+        Parameters
+        ----------
+        name : str
+
+        Returns
+        -------
+        ProfileComparison
+        """
         return next(p for p in self.profiles if p.name == name)

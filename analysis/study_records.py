@@ -95,6 +95,18 @@ class WallLawFit(Record):
 
     @classmethod
     def failed(cls, message: str, mu_max) -> "WallLawFit":
+        """A failed fit.
+
+        Parameters
+        ----------
+        message : str
+            The reason.
+        mu_max : float or None
+
+        Returns
+        -------
+        WallLawFit
+        """
         return cls(success=False, message=message, mu_max=float(mu_max) if mu_max else None)
 
 

@@ -306,6 +306,18 @@ class CostStudy:
 
     # -- the study ------------------------------------------------------------------------------
     def run(self) -> "CostStudy":
+        """Run the study in its directory, locked.
+
+        Returns
+        -------
+        CostStudy
+            ``self``, with ``self.results``.
+
+        Raises
+        ------
+        InputError
+            Where the directory is in use by another process or holds a symbolic link where an output goes.
+        """
         with directory_lock(self.out):
             refuse_links(self.out, list(OUTPUTS))
             self.results = self._run_locked()

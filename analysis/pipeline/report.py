@@ -121,8 +121,20 @@ def _prediction_lines(title: str, th) -> list[str]:
 
 def markdown(report: ComparisonReport, closures: ClosuresRecord | None = None, wall_law: WallLawRecord | None = None,
              compensation: CompensationRecord | None = None) -> str:
-    """report.md: the steady-state lines and headlines first, then the tables (with the sections of
-    ``closures``, ``wall_law`` and ``compensation`` when given)."""
+    """report.md: the steady-state lines and headlines first, then the tables.
+
+    Parameters
+    ----------
+    report : ComparisonReport
+    closures : ClosuresRecord, optional
+    wall_law : WallLawRecord, optional
+    compensation : CompensationRecord, optional
+        Their sections are added when given.
+
+    Returns
+    -------
+    str
+    """
     p = report.parameters
     steady = report.steady_state
     c = report.criteria
@@ -207,6 +219,18 @@ def _as_float(values):
 
 
 def figures(report: ComparisonReport, directory: Path) -> list[str]:
+    """The report's figures in ``directory``.
+
+    Parameters
+    ----------
+    report : ComparisonReport
+    directory : pathlib.Path
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
     profiles = {q.name: q for q in report.profiles}
     written = []
     if profiles:
@@ -266,8 +290,22 @@ def figures(report: ComparisonReport, directory: Path) -> list[str]:
 
 def write_report(report: ComparisonReport, directory, closures: ClosuresRecord | None = None,
                  wall_law: WallLawRecord | None = None, compensation: CompensationRecord | None = None) -> list[str]:
-    """report.json, report.md and the figures in ``directory`` (with ``closures``, ``wall_law`` and
-    ``compensation``: their sections in report.md); returns the names written."""
+    """Write report.json, report.md and the figures in ``directory``.
+
+    Parameters
+    ----------
+    report : ComparisonReport
+    directory : str or path-like
+    closures : ClosuresRecord, optional
+    wall_law : WallLawRecord, optional
+    compensation : CompensationRecord, optional
+        Their sections in report.md.
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     report.write(directory / "report.json")
@@ -276,10 +314,25 @@ def write_report(report: ComparisonReport, directory, closures: ClosuresRecord |
 
 
 def flow_figures(results, store, directory) -> list[str]:
-    """Pictures of the flow itself: the last snapshot of the window (``flow_snapshot.png``: the particles as
-    discs of their radius coloured by downslope velocity, seen through the z = 0 sidewall (those within
-    2 d of it) and in a cross-section (those within 1 d of the middle of the period)), and the y–z maps
-    of u and T (``yz_maps.png``); ``results`` the coarse-grained profiles, ``store`` their particle store."""
+    """Pictures of the flow itself.
+
+    The last snapshot of the window (``flow_snapshot.png``: the particles as discs of their radius coloured by
+    downslope velocity, seen through the z = 0 sidewall (those within 2 d of it) and in a cross-section (those within
+    1 d of the middle of the period)), and the y–z maps of u and T (``yz_maps.png``).
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+        The coarse-grained profiles.
+    store : ParticleStore
+        Their particle store.
+    directory : str or path-like
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
     from matplotlib.collections import EllipseCollection
 
     directory = Path(directory)

@@ -50,7 +50,33 @@ def _file_key(path: Path) -> str:
 
 def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = DEFAULT_KERNEL, width=None, t_start=None,
            theory: dict | None = None, progress=None) -> ComparisonReport:
-    """Run the whole pipeline into ``out_dir``; return the report (also written to files)."""
+    """Run the whole pipeline into ``out_dir``; return the report (also written to files).
+
+    Parameters
+    ----------
+    scene : Scene
+    out_dir : str or path-like
+    np_ranks : int, optional
+    kernel : str, optional
+    width : float, optional
+    t_start : float, optional
+        Coarse-graining settings.
+    theory : dict, optional
+        Given theory parameters (e, alpha, c, mu_w, e_mapping).
+    progress : callable, optional
+        Prints progress (default: to stderr).
+
+    Returns
+    -------
+    ComparisonReport
+
+    Raises
+    ------
+    InvalidParameter
+        For bad theory parameters, ranks or coarse-graining settings, before any work is done.
+    InputError
+        Where ``out_dir`` is in use by another process or holds a symbolic link where an output goes.
+    """
     theory = theory or {}
     progress = progress or _stderr_print
     check_inputs(**theory)
@@ -212,7 +238,16 @@ def studies_and_report(results: CoarseGrainResults, report: ComparisonReport, ou
 
 
 def summary_lines(report: ComparisonReport) -> list[str]:
-    """A few lines for the terminal: whether the window is steady, then the verdicts."""
+    """A few lines for the terminal: whether the window is steady, then the verdicts.
+
+    Parameters
+    ----------
+    report : ComparisonReport
+
+    Returns
+    -------
+    list of str
+    """
     steady = report.steady_state
     lines = [f"{'steady state':>18}: {steady.verdict} ({steady.message})"]
     if report.theory.error:  # why there is no theory to compare with, in one line (e.g. no wall forces: no mu_w)

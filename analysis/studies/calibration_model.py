@@ -118,38 +118,100 @@ class CampaignModel:
         self.incomplete: dict[str, str] = {}
 
     def values(self, case: CaseData, theta) -> dict:
-        """The case's inputs at θ: its measured values, the fitted ones replaced."""
+        """The case's inputs at θ: its measured values, the fitted ones replaced.
+
+        Parameters
+        ----------
+        case : CaseData
+        theta : sequence of float
+            The fitted parameters, in ``self.fit`` order.
+
+        Returns
+        -------
+        dict
+        """
         v = {k: case.inputs[k].value for k in INPUTS}
         v.update(zip(self.fit, (float(x) for x in theta)))
         return v
 
     def evaluate(self, point_sets: list[list[dict]]):
-        """Per case, the numbers and solution names at each of its input sets, and the full solution of
-        each case's first set (for :meth:`adopt`): the three lists of :func:`solve_points`, one entry a case."""
+        """Per case, the numbers and solution names at each of its input sets, and the first set's full solution.
+
+        The full solution of each case's first set is for :meth:`adopt`.
+
+        Parameters
+        ----------
+        point_sets : list of list of dict
+            Per case, its input sets.
+
+        Returns
+        -------
+        numbers, solutions, firsts : list
+            The three lists of :func:`solve_points`, one entry a case.
+        """
         tasks = [(c.W, c.tan_theta, pts, g) for c, pts, g in zip(self.cases, point_sets, self.guesses)]
         self.solves += sum(len(p) for p in point_sets)
         results = list(self.executor.map(solve_points, tasks)) if self.executor else [solve_points(t) for t in tasks]
         return [r[0] for r in results], [r[1] for r in results], [r[2] for r in results]
 
     def restricted(self, keep: list[int]) -> "CampaignModel":
-        """The model of the cases ``keep`` only, with their warm starts and the solves counted so far."""
+        """The model of the cases ``keep`` only, with their warm starts and the solves counted so far.
+
+        Parameters
+        ----------
+        keep : list of int
+            Case indices.
+
+        Returns
+        -------
+        CampaignModel
+        """
         sub = CampaignModel([self.cases[i] for i in keep], self.fit, self.executor)
         sub.guesses, sub.solves = [self.guesses[i] for i in keep], self.solves
         return sub
 
     def adopt(self, firsts) -> None:
-        """Warm-start every case from now on from its solution at an accepted point."""
+        """Warm-start every case from now on from its solution at an accepted point.
+
+        Parameters
+        ----------
+        firsts : sequence
+            Per case, its solution (None keeps the old warm start).
+        """
         self.guesses = [first if first is not None else g for first, g in zip(firsts, self.guesses)]
 
     def at(self, theta):
-        """(f, solution names, solutions): f has shape (cases, observables); NaN where the theory does not
-        apply."""
+        """The model at θ: the numbers, solution names and solutions.
+
+        Parameters
+        ----------
+        theta : sequence of float
+
+        Returns
+        -------
+        f : numpy.ndarray, shape (cases, observables)
+            NaN where the theory does not apply.
+        solutions : list of str
+        firsts : list
+        """
         numbers, solutions, firsts = self.evaluate([[self.values(c, theta)] for c in self.cases])
         return as_array([n[0] for n in numbers]), [s[0] for s in solutions], firsts
 
     def jacobian(self, theta, f0, solutions):
-        """∂f/∂θ, shape (cases, observables, fitted), by forward differences from f0 = f(θ); NaN where the
-        shifted point was not solved by the same solution as f0 (its rows then leave the fit's step)."""
+        """∂f/∂θ by forward differences from f0 = f(θ).
+
+        Parameters
+        ----------
+        theta : sequence of float
+        f0 : numpy.ndarray, shape (cases, observables)
+        solutions : list of str
+            The solution names of f0.
+
+        Returns
+        -------
+        numpy.ndarray, shape (cases, observables, fitted)
+            NaN where the shifted point was not solved by the same solution as f0 (its rows then leave the fit's step).
+        """
         sets = []
         for c in self.cases:
             base = self.values(c, theta)
@@ -164,11 +226,24 @@ class CampaignModel:
         return J
 
     def input_shifts(self, theta, f0, solutions) -> np.ndarray:
-        """G, shape (cases, observables, inputs): column m of a case the signed shift of its numbers by its
-        measured input m's σ_m (``INPUTS`` order; zero for fitted or exact inputs), so that the measured
-        inputs add G Gᵀ to the covariance of the case's numbers. By :func:`analysis.judging.propagation.combine`:
-        a side not solved by the same solution as f0 fails; a case whose band is one-sided or lacks an input is
-        named in ``self.incomplete``."""
+        """G: the signed shift of each case's numbers by each of its measured inputs' σ_m.
+
+        Column m of a case is the shift by its measured input m's σ_m (``INPUTS`` order; zero for fitted or exact
+        inputs), so that the measured inputs add G Gᵀ to the covariance of the case's numbers. By
+        :func:`analysis.judging.propagation.combine`: a side not solved by the same solution as f0 fails; a case whose
+        band is one-sided or lacks an input is named in ``self.incomplete``.
+
+        Parameters
+        ----------
+        theta : sequence of float
+        f0 : numpy.ndarray, shape (cases, observables)
+        solutions : list of str
+            The solution names of f0.
+
+        Returns
+        -------
+        numpy.ndarray, shape (cases, observables, inputs)
+        """
         sigmas = [{k: c.inputs[k].uncertainty for k in INPUTS if k not in self.fit and c.inputs[k].uncertainty}
                   for c in self.cases]
         bases = [self.values(c, theta) for c in self.cases]

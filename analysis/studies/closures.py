@@ -88,8 +88,20 @@ FLUX_FIELD = "energy_flux"
 
 
 def energy_balance_shear_rate(G, e, c):
-    """u'/T^½ at which Table I's production η u'² equals its dissipation Γ, for G (array) and e, c:
-    √[15(1 − e²)/(2J)] where that leaves L = 1, else the root of Eq. (5), [15(1 − e²)/(J c G^{1/3})]^{1/3}."""
+    """u'/T^½ at which Table I's production η u'² equals its dissipation Γ.
+
+    √[15(1 − e²)/(2J)] where that leaves L = 1, else the root of Eq. (5), [15(1 − e²)/(J c G^{1/3})]^{1/3}.
+
+    Parameters
+    ----------
+    G : array_like
+    e : float
+    c : float
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     G = np.asarray(G, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         J = viscosity_function(e, G)
@@ -238,8 +250,23 @@ def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = N
 
 def closures(results: CoarseGrainResults, e: float | None = None, c: float | None = None,
              e_mapping: str = DEFAULT_MAPPING, collisions=None) -> ClosuresRecord:
-    """:func:`closure_tests` with e given (exact) or mapped from the particles as ``compare`` maps it
-    (``e_mapping``, β₀ from ``collisions`` for "seed")."""
+    """:func:`closure_tests` with e given (exact) or mapped from the particles as ``compare`` maps it.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+    e : float, optional
+        Given e (exact).
+    c : float, optional
+    e_mapping : str, optional
+        The mapping of the particles' restitution and friction to e.
+    collisions : CollisionRecord, optional
+        β₀ for "seed".
+
+    Returns
+    -------
+    ClosuresRecord
+    """
     chosen = (Parameter(float(e), "given") if e is not None else
               particle_restitution(results.meta, e_mapping, collisions))
     return closure_tests(results, chosen, c)
@@ -297,8 +324,21 @@ def _note(name: str, points: int, outside: int, ordered: int | None) -> str:
 
 
 def write_closures(record: ClosuresRecord, directory) -> list[str]:
-    """``closures.json`` and one figure per relation (``closure_<name>.png``: DEM and Table I against ν)
-    in ``directory``; returns the names written."""
+    """Write ``closures.json`` and one figure per relation in ``directory``.
+
+    The figures are ``closure_<name>.png``: DEM and Table I against ν.
+
+    Parameters
+    ----------
+    record : ClosuresRecord
+    directory : str or path-like
+        Created if missing.
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     record.write(directory / CLOSURES_FILE)
@@ -322,7 +362,16 @@ def write_closures(record: ClosuresRecord, directory) -> list[str]:
 
 
 def markdown_lines(record: ClosuresRecord) -> list[str]:
-    """The closures section of a report: one row per relation."""
+    """The closures section of a report: one row per relation.
+
+    Parameters
+    ----------
+    record : ClosuresRecord
+
+    Returns
+    -------
+    list of str
+    """
     lines = ["## Table I, height by height", "",
              f"e = {record.e.value:.3f} ({record.e.source}), c = {record.c.value:g}; flowing layer "
              f"{record.bed:.1f} < y < {record.surface:.1f} d, {record.blocks} blocks (`closures.json`, "

@@ -35,8 +35,21 @@ COMPENSATION_FILE = "compensation.json"
 
 
 def measured_friction_on_p(results: CoarseGrainResults, bed: float, surface: float):
-    """μ(p) = τ_w/σ_yy against σ_yy from the flowing layer's heights (bed < y < surface, σ_yy > 0), as a
-    function of p (linear, held at the end values); None without wall forces or points."""
+    """μ(p) = τ_w/σ_yy against σ_yy from the flowing layer's heights, as a function of p.
+
+    From the heights bed < y < surface with σ_yy > 0; linear, held at the end values.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+    bed : float
+    surface : float
+
+    Returns
+    -------
+    callable or None
+        p → μ; None without wall forces or points.
+    """
     f, y = results.fields, results.y
     if "wall_shear_stress" not in f:
         return None
@@ -136,7 +149,16 @@ def compensation_study(results: CoarseGrainResults, report: ComparisonReport,
 
 
 def markdown_lines(record: CompensationRecord) -> list[str]:
-    """The report's section on compensation."""
+    """The report's section on compensation.
+
+    Parameters
+    ----------
+    record : CompensationRecord
+
+    Returns
+    -------
+    list of str
+    """
     lines = ["## Is the agreement a compensation of errors?", "",
              "The theory with one assumption replaced by the DEM's own measurement, judged with the right theory's "
              "windows (within / outside).", "",

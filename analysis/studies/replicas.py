@@ -42,7 +42,21 @@ INPUTS = ("alpha", "mu_w")
 
 
 def replica_number(name: str, values, errors) -> ReplicaNumber:
-    """The replica statistics of one number (``values`` and their standard ``errors``, None where missing)."""
+    """The replica statistics of one number.
+
+    Parameters
+    ----------
+    name : str
+    values : sequence of float or None
+        The replicas' values, None where missing.
+    errors : sequence of float or None
+        Their standard errors, None where missing.
+
+    Returns
+    -------
+    ReplicaNumber
+        Without statistics (and a note) for fewer than two replicas with a value and an error.
+    """
     pairs = [(float(v), float(s)) for v, s in zip(values, errors) if v is not None and s is not None and s > 0]
     base = ReplicaNumber(name=name, values=list(values), stderrs=list(errors), mean=None, replica_sd=None,
                          mean_stderr=None, ratio=None, chi2=None, dof=max(0, len(pairs) - 1), p_value=None)
@@ -67,7 +81,18 @@ def _verdicts(report: ComparisonReport) -> dict[str, str]:
 
 
 def summarise(scene: Scene, replicas: int, root) -> ReplicaSummary:
-    """The combined record of the replicas of ``scene`` done under ``root``."""
+    """The combined record of the replicas of ``scene`` done under ``root``.
+
+    Parameters
+    ----------
+    scene : Scene
+    replicas : int
+    root : str or path-like
+
+    Returns
+    -------
+    ReplicaSummary
+    """
     root = Path(root)
     campaign = replica_campaign(scene, replicas)
     reports = [ComparisonReport.read(root / case.directory / "report.json") for case in campaign.cases
@@ -97,7 +122,16 @@ def summarise(scene: Scene, replicas: int, root) -> ReplicaSummary:
 
 
 def markdown(summary: ReplicaSummary) -> str:
-    """replicas.md: the verdict counts, then the numbers' and inputs' replica statistics."""
+    """replicas.md: the verdict counts, then the numbers' and inputs' replica statistics.
+
+    Parameters
+    ----------
+    summary : ReplicaSummary
+
+    Returns
+    -------
+    str
+    """
     lines = [f"# Replicas of scene `{summary.scene}`", "", summary.summary + ".", "",
              "| verdict | counts across replicas |", "|---|---|"]
     lines += [f"| {name} | " + ", ".join(f"{v}: {n}" for v, n in sorted(counts.items())) + " |"
@@ -112,8 +146,25 @@ def markdown(summary: ReplicaSummary) -> str:
 
 def verify_replicas(scene: Scene, out_dir, replicas: int, np_ranks: int | None = None, jobs: int | None = None,
                     progress=None) -> ReplicaSummary:
-    """Run (or resume) the replicas of ``scene`` under ``out_dir`` and write ``replicas.json`` and
-    ``replicas.md`` beside them; return the combined record."""
+    """Run (or resume) the replicas of ``scene`` under ``out_dir``.
+
+    Writes ``replicas.json`` and ``replicas.md`` beside them.
+
+    Parameters
+    ----------
+    scene : Scene
+    out_dir : str or path-like
+    replicas : int
+    np_ranks : int, optional
+    jobs : int, optional
+    progress : callable, optional
+        Passed to :func:`run_campaign`.
+
+    Returns
+    -------
+    ReplicaSummary
+        The combined record.
+    """
     campaign = replica_campaign(scene, replicas)
     text = f"# {replicas} replicas of scene {scene.name!r}: numerics.seed = " + ", ".join(
         str(c.scene["numerics.seed"]) for c in campaign.cases) + "\n" + scene.to_toml()
@@ -125,7 +176,16 @@ def verify_replicas(scene: Scene, out_dir, replicas: int, np_ranks: int | None =
 
 
 def summary_lines(summary: ReplicaSummary) -> list[str]:
-    """A few lines for the terminal."""
+    """A few lines for the terminal.
+
+    Parameters
+    ----------
+    summary : ReplicaSummary
+
+    Returns
+    -------
+    list of str
+    """
     lines = [summary.summary]
     for n in summary.numbers[:3] + summary.inputs[:2]:
         if n.mean is not None:
@@ -136,9 +196,21 @@ def summary_lines(summary: ReplicaSummary) -> list[str]:
 
 
 def rejudge(scene: Scene, replicas: int, root) -> ReplicaSummary:
-    """Judge the stored ``profiles.h5`` of each replica of ``scene`` done under ``root`` again with this
-    version's comparison (no DEM run; the collisions beside it where stored): rewrite its ``report.json``
-    (keeping the run's stages, run and versions) and ``compensation.json``, then ``replicas.{json,md}``."""
+    """Judge the stored ``profiles.h5`` of each replica of ``scene`` done under ``root`` again.
+
+    With this version's comparison (no DEM run; the collisions beside it where stored): rewrite its ``report.json``
+    (keeping the run's stages, run and versions) and ``compensation.json``, then ``replicas.{json,md}``.
+
+    Parameters
+    ----------
+    scene : Scene
+    replicas : int
+    root : str or path-like
+
+    Returns
+    -------
+    ReplicaSummary
+    """
     root = Path(root)
     for case in replica_campaign(scene, replicas).cases:
         directory = root / case.directory

@@ -60,8 +60,17 @@ def _fit(x, y, s):
 
 
 def fit_wall_law(results: CoarseGrainResults) -> WallLawFit:
-    """The law of the module docstring fitted to one set of profiles (``success`` False, with the reason,
-    where the profiles have no walls or too few points)."""
+    """The law of the module docstring fitted to one set of profiles.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+
+    Returns
+    -------
+    WallLawFit
+        ``success`` False, with the reason, where the profiles have no walls or too few points.
+    """
     scene = results.meta.scene
     mu_max = scene.wall_friction
     f, err = results.fields, results.stderr
@@ -112,10 +121,24 @@ def _solve(params, tan_theta, law: WallFrictionLaw | None, start=None):
 
 
 def law_shape_axes(xi_0_stderr: float, n_stderr: float, correlation: float) -> list[tuple[float, np.ndarray]]:
-    """The principal axes of the covariance C of the law's ξ₀ and n, [(σ_k, unit vector v_k)] with
-    C = Σ_k σ_k² v_k v_kᵀ: shifting along each axis by ±σ_k and adding the squared central differences gives
-    a band gᵀ C g for a response g to first order, the correlation of ξ₀ and n included (shifting each
-    alone would count their shared error twice when they are correlated)."""
+    """The principal axes of the covariance C of the law's ξ₀ and n.
+
+    C = Σ_k σ_k² v_k v_kᵀ: shifting along each axis by ±σ_k and adding the squared central differences gives a band
+    gᵀ C g for a response g to first order, the correlation of ξ₀ and n included (shifting each alone would count
+    their shared error twice when they are correlated).
+
+    Parameters
+    ----------
+    xi_0_stderr : float
+    n_stderr : float
+    correlation : float
+        The correlation of ξ₀ and n.
+
+    Returns
+    -------
+    list of tuple of (float, numpy.ndarray)
+        [(σ_k, unit vector v_k)].
+    """
     c = correlation * xi_0_stderr * n_stderr
     values, vectors = np.linalg.eigh(np.array([[xi_0_stderr ** 2, c], [c, n_stderr ** 2]]))
     return [(float(math.sqrt(max(v, 0.0))), vectors[:, k]) for k, v in enumerate(values)]
@@ -158,9 +181,26 @@ def wall_law_study(results: CoarseGrainResults, e=None, e_mapping: str = DEFAULT
                    collisions=None, law_fit: WallLawFit | None = None, law_source: str = "",
                    own_fit: WallLawFit | None = None) -> WallLawRecord:
     """The law fitted to ``results`` and the theory with the constant μ_w and with the law, against the DEM.
-    ``law_fit`` (e.g. :func:`pooled_fit` of a campaign) gives the law's ξ₀ and n and their errors instead of
-    the case's own fit, named by ``law_source``; μ_max and K stay the case's own. ``own_fit`` is
-    :func:`fit_wall_law` of ``results`` when the caller has made it already."""
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+    e : float, optional
+        Given e.
+    e_mapping : str, optional
+    collisions : CollisionRecord, optional
+    law_fit : WallLawFit, optional
+        (e.g. :func:`pooled_fit` of a campaign) gives the law's ξ₀ and n and their errors instead of the case's own
+        fit; μ_max and K stay the case's own.
+    law_source : str, optional
+        Names ``law_fit``.
+    own_fit : WallLawFit, optional
+        :func:`fit_wall_law` of ``results`` when the caller has made it already.
+
+    Returns
+    -------
+    WallLawRecord
+    """
     scene = results.meta.scene
     tan_theta, W = scene.tan_theta, scene["sidewalls.gap"]
     dem = measure(results.y, results.fields, tan_theta, W)
@@ -217,9 +257,19 @@ def wall_law_study(results: CoarseGrainResults, e=None, e_mapping: str = DEFAULT
 
 
 def pooled_fit(fits: list[WallLawFit]) -> WallLawFit:
-    """One law for several cases: the points (ξ, mobilised fraction ± σ) of every successful fit in
-    ``fits`` fitted at once (:func:`_fit`). ``mu_max`` is the cases' common one (None if they differ; the
-    fractions are each case's own), ``janssen`` None (each case keeps its K)."""
+    """One law for several cases: the points of every successful fit in ``fits`` fitted at once (:func:`_fit`).
+
+    Parameters
+    ----------
+    fits : list of WallLawFit
+        Their points (ξ, mobilised fraction ± σ) are pooled.
+
+    Returns
+    -------
+    WallLawFit
+        ``mu_max`` is the cases' common one (None if they differ; the fractions are each case's own), ``janssen``
+        None (each case keeps its K). Failed where no case has a fitted law.
+    """
     good = [f for f in fits if f.success]
     if not good:
         return WallLawFit.failed("no case with a fitted wall law", None)
@@ -246,7 +296,20 @@ def pooled_fit(fits: list[WallLawFit]) -> WallLawFit:
 
 
 def chi2_per_point(fit: WallLawFit, xi_0: float, n: float) -> float | None:
-    """χ²/N of a case's points under the law (ξ₀, n) fitted elsewhere (no parameter of its own)."""
+    """χ²/N of a case's points under the law (ξ₀, n) fitted elsewhere (no parameter of its own).
+
+    Parameters
+    ----------
+    fit : WallLawFit
+        The case's fit.
+    xi_0 : float
+    n : float
+
+    Returns
+    -------
+    float or None
+        None where the case's fit failed.
+    """
     if not fit.success:
         return None
     y, s = np.asarray(fit.mobilised), np.asarray(fit.mobilised_stderr)
@@ -254,8 +317,20 @@ def chi2_per_point(fit: WallLawFit, xi_0: float, n: float) -> float | None:
 
 
 def campaign_wall_law(campaign, root) -> CampaignWallLawRecord:
-    """One law for every done, steady case of a campaign directory (``profiles.h5`` and ``report.json`` of
-    each), then each case's theory with it (its own μ_max, K and measured inputs, e from its report)."""
+    """One law for every done, steady case of a campaign directory, then each case's theory with it.
+
+    Reads ``profiles.h5`` and ``report.json`` of each case; its theory takes its own μ_max, K and measured inputs,
+    e from its report.
+
+    Parameters
+    ----------
+    campaign : Campaign
+    root : str or path-like
+
+    Returns
+    -------
+    CampaignWallLawRecord
+    """
     root = Path(root)
     chosen, excluded = steady_cases(campaign, root)
     studied = {}
@@ -290,8 +365,20 @@ def campaign_wall_law(campaign, root) -> CampaignWallLawRecord:
 
 
 def write_campaign_wall_law(record: CampaignWallLawRecord, directory) -> list[str]:
-    """campaign_wall_law.json, campaign_wall_law.md and campaign_wall_law.png (every case's points and the
-    pooled law) in ``directory``, atomically."""
+    """Write campaign_wall_law.json, .md and .png in ``directory``, atomically.
+
+    The figure shows every case's points and the pooled law.
+
+    Parameters
+    ----------
+    record : CampaignWallLawRecord
+    directory : str or path-like
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     record.write(directory / "campaign_wall_law.json")
@@ -314,8 +401,19 @@ def write_campaign_wall_law(record: CampaignWallLawRecord, directory) -> list[st
 
 
 def campaign_markdown_lines(record: CampaignWallLawRecord) -> list[str]:
-    """campaign_wall_law.md: the pooled law, each case's own law and χ² under the pooled one, and each case's
-    verdicts with the constant μ_w and with the pooled law."""
+    """campaign_wall_law.md.
+
+    The pooled law, each case's own law and χ² under the pooled one, and each case's verdicts with the constant μ_w
+    and with the pooled law.
+
+    Parameters
+    ----------
+    record : CampaignWallLawRecord
+
+    Returns
+    -------
+    list of str
+    """
     p = record.pooled
     lines = [f"# One sidewall friction law for campaign {record.campaign}", "",
              f"τ_w/σ_w = μ_max [1 − exp(−(ξ/ξ₀)^n)], ξ = u/T^½, {p.message}: ξ₀ = {p.xi_0:.3g} ± {p.xi_0_stderr:.2g}, "
@@ -338,7 +436,18 @@ def campaign_markdown_lines(record: CampaignWallLawRecord) -> list[str]:
 
 
 def write_wall_law(record: WallLawRecord, directory) -> list[str]:
-    """``wall_law.json`` and ``wall_law.png`` (the mobilised friction against ξ with the fitted law)."""
+    """Write ``wall_law.json`` and ``wall_law.png`` (the mobilised friction against ξ with the fitted law).
+
+    Parameters
+    ----------
+    record : WallLawRecord
+    directory : str or path-like
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     record.write(directory / WALL_LAW_FILE)
@@ -360,7 +469,16 @@ def write_wall_law(record: WallLawRecord, directory) -> list[str]:
 
 
 def markdown_lines(record: WallLawRecord) -> list[str]:
-    """The wall-law section of a report."""
+    """The wall-law section of a report.
+
+    Parameters
+    ----------
+    record : WallLawRecord
+
+    Returns
+    -------
+    list of str
+    """
     fit = record.fit
     lines = ["## The sidewall friction law, measured and fed back into the theory", ""]
     if not fit.success:
