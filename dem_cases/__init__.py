@@ -19,18 +19,53 @@ def _builtin_dir():
 
 
 def builtin_scene_names() -> list[str]:
+    """The names of the built-in scenes, sorted.
+
+    Returns
+    -------
+    list of str
+    """
     return sorted(p.name[:-5] for p in _builtin_dir().iterdir() if p.name.endswith(".toml"))
 
 
 def builtin_scene_text(name: str) -> str:
-    """The TOML text of a built-in scene, as shipped (comments included)."""
+    """The TOML text of a built-in scene, as shipped (comments included).
+
+    Parameters
+    ----------
+    name : str
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    InputError
+        For a name that is not a built-in scene.
+    """
     if name not in builtin_scene_names():
         raise InputError(f"scene {name!r}: not a built-in scene (built-in: {', '.join(builtin_scene_names())})")
     return (_builtin_dir() / f"{name}.toml").read_text(encoding="utf-8")
 
 
 def get_scene(name_or_path: str) -> Scene:
-    """A built-in scene by name, or a scene TOML file by path (anything ending in .toml)."""
+    """A built-in scene by name, or a scene TOML file by path (anything ending in .toml).
+
+    Parameters
+    ----------
+    name_or_path : str
+        A name, or a path (ending in .toml or containing "/").
+
+    Returns
+    -------
+    Scene
+
+    Raises
+    ------
+    InputError
+        For a missing file, an unknown name or an invalid scene.
+    """
     if name_or_path.endswith(".toml") or "/" in name_or_path:
         if not Path(name_or_path).is_file():
             raise InputError(f"scene file {name_or_path!r}: no such file")

@@ -62,7 +62,21 @@ def _label_value(value) -> str:
 
 
 def campaign_from_mapping(data: dict) -> Campaign:
-    """Validate a parsed campaign TOML; every fault is one ``InputError`` line naming the key."""
+    """Validate a parsed campaign TOML.
+
+    Parameters
+    ----------
+    data : dict
+
+    Returns
+    -------
+    Campaign
+
+    Raises
+    ------
+    InputError
+        Every fault is one line naming the key.
+    """
     allowed = {"name", "base", "combine", "overrides", "axes", "drop"}
     for key in data:
         if key not in allowed:
@@ -138,14 +152,29 @@ RESPUN = (("material", "youngs_modulus"), ("numerics", "timestep_fraction"), ("n
 
 
 def replica_campaign(scene: Scene, replicas: int) -> Campaign:
-    """``replicas`` independent realisations of ``scene``: the same scene with ``numerics.seed`` = s, s + 1, …
-    (s the scene's own seed), so the packing, the sizes and the velocities start from independent random
-    draws. The first replica is the scene itself (same hash: a plain ``verify`` of it is reused). A scene
-    that starts from a stored pile (``numerics.initial_state``) draws nothing at random, so its replicas are
-    re-spun: each prepares its own pile from rest and flows as the stored pile's recipe did (its stiffness,
-    timestep, settling, chunks and seed, :data:`RESPUN`, from the state's scene), seeds counted from the
-    recipe's, so that the first replica repeats the spin-up of the stored pile itself; a pile whose recipe
-    started from another stored pile is refused.
+    """``replicas`` independent realisations of ``scene``.
+
+    The same scene with ``numerics.seed`` = s, s + 1, … (s the scene's own seed), so the packing, the sizes and the
+    velocities start from independent random draws. The first replica is the scene itself (same hash: a plain
+    ``verify`` of it is reused). A scene that starts from a stored pile (``numerics.initial_state``) draws nothing at
+    random, so its replicas are re-spun: each prepares its own pile from rest and flows as the stored pile's recipe did
+    (its stiffness, timestep, settling, chunks and seed, :data:`RESPUN`, from the state's scene), seeds counted from
+    the recipe's, so that the first replica repeats the spin-up of the stored pile itself.
+
+    Parameters
+    ----------
+    scene : Scene
+    replicas : int
+
+    Returns
+    -------
+    Campaign
+
+    Raises
+    ------
+    InputError
+        For a pile whose recipe started from another stored pile, ``replicas`` out of range, or seeds beyond their
+        range.
     """
     data = scene.as_dict()
     if scene["numerics.initial_state"] is not None:
@@ -179,12 +208,32 @@ def replica_campaign(scene: Scene, replicas: int) -> Campaign:
 
 
 def builtin_campaign_names() -> list[str]:
+    """The names of the built-in campaigns, sorted.
+
+    Returns
+    -------
+    list of str
+    """
     folder = resources.files(__package__) / "builtin" / "campaigns"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
 def campaign_text(name_or_path: str) -> str:
-    """The TOML text of a built-in campaign (by name) or of a campaign file (a path)."""
+    """The TOML text of a built-in campaign (by name) or of a campaign file (a path).
+
+    Parameters
+    ----------
+    name_or_path : str
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    InputError
+        For an unknown built-in name or an unreadable file.
+    """
     if not name_or_path.endswith(".toml") and "/" not in name_or_path:
         if name_or_path not in builtin_campaign_names():
             raise InputError(f"campaign {name_or_path!r}: not a built-in campaign "
@@ -197,6 +246,20 @@ def campaign_text(name_or_path: str) -> str:
 
 
 def load_campaign(name_or_path) -> Campaign:
-    """A built-in campaign by name, or a campaign TOML file by path."""
+    """A built-in campaign by name, or a campaign TOML file by path.
+
+    Parameters
+    ----------
+    name_or_path : str or path-like
+
+    Returns
+    -------
+    Campaign
+
+    Raises
+    ------
+    InputError
+        For an unknown name, an unreadable file, bad TOML or an invalid campaign.
+    """
     text = campaign_text(str(name_or_path))
     return campaign_from_mapping(parse_toml(text, f"campaign {str(name_or_path)!r}"))

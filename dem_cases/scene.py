@@ -44,6 +44,12 @@ class Field:
     doc: str = ""
 
     def allowed(self) -> str:
+        """What the field allows, in words (for messages).
+
+        Returns
+        -------
+        str
+        """
         if self.kind == "bool":
             return "true or false"
         if self.kind == "choice":
@@ -58,7 +64,24 @@ class Field:
         return f"{kind} in {left}{low}, {high}{right}" + (f" {self.unit}" if self.unit else "")
 
     def check(self, where: str, value):
-        """Return the validated value or raise ``InputError`` naming ``where``."""
+        """Validate one value of the field.
+
+        Parameters
+        ----------
+        where : str
+            The dotted key, named in the message.
+        value : object
+
+        Returns
+        -------
+        object
+            The validated value.
+
+        Raises
+        ------
+        InputError
+            Naming ``where``.
+        """
         if self.kind == "bool":
             if not isinstance(value, bool):
                 raise InputError(f"{where}={value!r}: expected {self.allowed()}")
@@ -249,16 +272,33 @@ class Scene:
         return walls["restitution"] if walls["restitution"] is not None else self.values["material"]["restitution"]
 
     def as_dict(self) -> dict:
-        """The scene as plain data (absent optional keys left out), as it would be written in TOML."""
+        """The scene as plain data (absent optional keys left out), as it would be written in TOML.
+
+        Returns
+        -------
+        dict
+        """
         return {"name": self.name, **{s: {k: v for k, v in sec.items() if v is not None}
                                       for s, sec in self.values.items()}}
 
     def scene_hash(self) -> str:
-        """A stable hash of the resolved scene (sorted canonical JSON), 16 hex digits."""
+        """A stable hash of the resolved scene (sorted canonical JSON).
+
+        Returns
+        -------
+        str
+            16 hex digits.
+        """
         text = json.dumps(self.as_dict(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def to_toml(self) -> str:
+        """The scene as TOML text (:func:`dump_toml` of :meth:`as_dict`).
+
+        Returns
+        -------
+        str
+        """
         return dump_toml(self.as_dict())
 
 
@@ -268,7 +308,21 @@ def _nearest(name: str, options, prefix: str = "") -> str:
 
 
 def scene_from_mapping(data: dict) -> Scene:
-    """Validate a parsed TOML mapping into a :class:`Scene`; raise ``InputError`` on the first fault."""
+    """Validate a parsed TOML mapping into a :class:`Scene`.
+
+    Parameters
+    ----------
+    data : dict
+
+    Returns
+    -------
+    Scene
+
+    Raises
+    ------
+    InputError
+        On the first fault.
+    """
     if not isinstance(data, dict):
         raise InputError("scene: expected a TOML table")
     for key in data:
@@ -353,7 +407,21 @@ def _check_consistency(v: dict) -> None:
 
 
 def load_scene(path) -> Scene:
-    """Read and validate a scene TOML file."""
+    """Read and validate a scene TOML file.
+
+    Parameters
+    ----------
+    path : str or path-like
+
+    Returns
+    -------
+    Scene
+
+    Raises
+    ------
+    InputError
+        For an unreadable file, bad TOML or an invalid scene.
+    """
     return scene_from_mapping(read_toml(path, "scene file"))
 
 
@@ -366,7 +434,16 @@ def _toml_value(value) -> str:
 
 
 def dump_toml(data: dict) -> str:
-    """Write a scene mapping (top-level scalars, then one level of tables of scalars) as TOML."""
+    """Write a scene mapping (top-level scalars, then one level of tables of scalars) as TOML.
+
+    Parameters
+    ----------
+    data : dict
+
+    Returns
+    -------
+    str
+    """
     lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
     for section, table in data.items():
         if isinstance(table, dict):

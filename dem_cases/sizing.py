@@ -32,12 +32,42 @@ class PileSize:
 
 
 def sizing_theory(scene) -> TheoryParameters:
+    """The theory's parameters of the scene's ``sizing`` section.
+
+    μ_w is ``sizing.wall_mobilisation`` times the scene's wall friction; W the sidewall gap.
+
+    Parameters
+    ----------
+    scene : Scene
+
+    Returns
+    -------
+    TheoryParameters
+    """
     s = scene.values["sizing"]
     return TheoryParameters(e=s["e"], alpha=s["alpha"], c=s["c"], mu_w=s["wall_mobilisation"] * scene.wall_friction,
                             W=scene["sidewalls.gap"])
 
 
 def size_pile(scene) -> PileSize:
+    """The pile's depth and number of particles.
+
+    Given (``geometry.particles`` or ``geometry.depth``), or from the theory: the base thickness, the analytical
+    flowing depth h at the scene's slope (at least the stopping height) and the bed margin.
+
+    Parameters
+    ----------
+    scene : Scene
+
+    Returns
+    -------
+    PileSize
+
+    Raises
+    ------
+    InputError
+        Where the sizing theory's parameters are out of range (named ``sizing.<key>``).
+    """
     geo = scene.values["geometry"]
     area = geo["length"] * scene["sidewalls.gap"]  # in d²
     per_depth = PILE_PACKING * area / (math.pi / 6.0 * scene.mean_particle_volume)  # particles per d of depth

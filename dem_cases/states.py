@@ -54,11 +54,37 @@ class StateRecord(Record):
 
 
 def state_names(directory: Path | None = None) -> tuple[str, ...]:
-    """The names of the states stored in ``directory`` (default: the built-in ones), sorted."""
+    """The names of the states stored in ``directory`` (default: the built-in ones), sorted.
+
+    Parameters
+    ----------
+    directory : pathlib.Path, optional
+
+    Returns
+    -------
+    tuple of str
+    """
     return tuple(sorted(p.name[: -len(".json")] for p in Path(directory or STATES_DIR).glob("*.json")))
 
 
 def load_state(name: str, directory: Path | None = None) -> StateRecord:
+    """The stored state ``name``.
+
+    Parameters
+    ----------
+    name : str
+    directory : pathlib.Path, optional
+        Default: the built-in states.
+
+    Returns
+    -------
+    StateRecord
+
+    Raises
+    ------
+    InputError
+        Where no state of that name is stored.
+    """
     directory = Path(directory or STATES_DIR)
     path = directory / f"{name}.json"
     if not path.is_file():
@@ -68,7 +94,23 @@ def load_state(name: str, directory: Path | None = None) -> StateRecord:
 
 
 def restart_bytes(state: StateRecord, directory: Path | None = None) -> bytes:
-    """The state's LIGGGHTS restart file, checked against its SHA-256."""
+    """The state's LIGGGHTS restart file, checked against its SHA-256.
+
+    Parameters
+    ----------
+    state : StateRecord
+    directory : pathlib.Path, optional
+        Default: the built-in states.
+
+    Returns
+    -------
+    bytes
+
+    Raises
+    ------
+    InputError
+        Where the file is unreadable or does not match its recorded SHA-256.
+    """
     path = Path(directory or STATES_DIR) / state.restart
     try:
         data = gzip.decompress(path.read_bytes())
@@ -81,8 +123,21 @@ def restart_bytes(state: StateRecord, directory: Path | None = None) -> bytes:
 
 
 def check_compatible(values: dict, state: StateRecord) -> None:
-    """Refuse a scene (``values[section][key]``) that differs from the state's scene outside
-    :data:`MAY_DIFFER`. Keys the state's scene does not have (newer than the state) are not compared."""
+    """Refuse a scene that differs from the state's scene outside :data:`MAY_DIFFER`.
+
+    Keys the state's scene does not have (newer than the state) are not compared.
+
+    Parameters
+    ----------
+    values : dict
+        The scene's ``values[section][key]``.
+    state : StateRecord
+
+    Raises
+    ------
+    InputError
+        Naming the first key that differs.
+    """
     for section, table in values.items():
         if not isinstance(table, dict) or (section, "*") in MAY_DIFFER:
             continue
@@ -97,7 +152,20 @@ def check_compatible(values: dict, state: StateRecord) -> None:
 
 
 def save_state(state: StateRecord, restart: bytes, directory) -> list[str]:
-    """Write ``<name>.restart.gz`` and ``<name>.json`` into ``directory`` atomically; return their names."""
+    """Write ``<name>.restart.gz`` and ``<name>.json`` into ``directory`` atomically.
+
+    Parameters
+    ----------
+    state : StateRecord
+    restart : bytes
+        The LIGGGHTS restart file.
+    directory : str or path-like
+
+    Returns
+    -------
+    list of str
+        Their names.
+    """
     directory = Path(directory)
     with atomic_path(directory / state.restart) as tmp:
         tmp.write_bytes(gzip.compress(restart, mtime=0))

@@ -29,17 +29,59 @@ class DemUnits:
 
     @classmethod
     def of_scene(cls, scene) -> "DemUnits":
+        """The units of a scene: its ``material.diameter`` and ``material.density``.
+
+        Parameters
+        ----------
+        scene : Scene
+
+        Returns
+        -------
+        DemUnits
+        """
         return cls(scene["material.diameter"], scene["material.density"])
 
     def scale(self, quantity: str) -> float:
-        """The SI value of one dimensionless unit of ``quantity`` (a key of the table above)."""
+        """The SI value of one dimensionless unit of ``quantity``.
+
+        Parameters
+        ----------
+        quantity : str
+            A key of the table above.
+
+        Returns
+        -------
+        float
+        """
         a, b, c = _DIMENSIONS[quantity]
         return self.diameter ** a * self.density ** b * self.gravity ** c
 
     def to_si(self, quantity: str, value):
+        """``value`` of ``quantity`` from dimensionless to SI.
+
+        Parameters
+        ----------
+        quantity : str
+        value : float or numpy.ndarray
+
+        Returns
+        -------
+        float or numpy.ndarray
+        """
         return value * self.scale(quantity)
 
     def from_si(self, quantity: str, value):
+        """``value`` of ``quantity`` from SI to dimensionless.
+
+        Parameters
+        ----------
+        quantity : str
+        value : float or numpy.ndarray
+
+        Returns
+        -------
+        float or numpy.ndarray
+        """
         return value / self.scale(quantity)
 
     @property
