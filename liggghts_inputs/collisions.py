@@ -84,6 +84,17 @@ class CollisionRecord(Record):
     notes: list[str] = field(default_factory=list)
 
     def beta0(self, kind: str = "pair") -> float:
+        """The measured β₀ of the ``kind`` impacts.
+
+        Parameters
+        ----------
+        kind : str, optional
+            "pair" or "wall".
+
+        Returns
+        -------
+        float
+        """
         return self.summary[kind]["beta0"]
 
 
@@ -93,8 +104,21 @@ def _impacts(has_walls: bool) -> list[tuple[str, float, float]]:
 
 
 def render_collisions(scene: Scene) -> tuple[str, dict]:
-    """The LIGGGHTS input of every impact of :func:`_impacts`, and its plan (impacts, particle ids,
-    timestep, steps). Positions in SI; the impacts are laid out along y, SPACING d apart."""
+    """The LIGGGHTS input of every impact of :func:`_impacts`, and its plan.
+
+    Positions in SI; the impacts are laid out along y, SPACING d apart.
+
+    Parameters
+    ----------
+    scene : Scene
+
+    Returns
+    -------
+    text : str
+        The LIGGGHTS input.
+    plan : dict
+        Impacts, particle ids, timestep, steps.
+    """
     units = DemUnits.of_scene(scene)
     d, r = units.diameter, 0.5 * units.diameter
     mat = scene.values["material"]
@@ -144,7 +168,19 @@ def render_collisions(scene: Scene) -> tuple[str, dict]:
 
 
 def measure_impacts(state: dict[int, np.ndarray], plan: dict) -> list[Impact]:
-    """The restitutions of every impact from the final state: atom id → (x, y, z, vx, vy, vz, ωx, ωy, ωz), SI."""
+    """The restitutions of every impact from the final state.
+
+    Parameters
+    ----------
+    state : dict of int to numpy.ndarray
+        Atom id → (x, y, z, vx, vy, vz, ωx, ωy, ωz), SI.
+    plan : dict
+        The plan of :func:`render_collisions`.
+
+    Returns
+    -------
+    list of Impact
+    """
     r, v_unit = plan["radius"], plan["velocity_scale"]
     out = []
     for (kind, speed, angle), (i, j) in zip(plan["impacts"], plan["ids"]):
@@ -168,9 +204,22 @@ def measure_impacts(state: dict[int, np.ndarray], plan: dict) -> list[Impact]:
 
 
 def summarise(impacts: list[Impact], restitution: float, friction: float) -> dict:
-    """e_n (mean over the normal impacts), β₀ (mean β with ψ ≤ STICKING_PSI), the sliding friction
-    (median of μ = (1 + β) ψ / ((1 + e_n)(1 + 1/K)) over impacts that slide, β < β₀ − 0.1; None if none
-    does) and the values the scene set."""
+    """The measured restitutions and friction of a set of impacts, and the values the scene set.
+
+    Parameters
+    ----------
+    impacts : list of Impact
+    restitution : float
+        The scene's restitution.
+    friction : float
+        The scene's friction.
+
+    Returns
+    -------
+    dict
+        e_n (mean over the normal impacts), β₀ (mean β with ψ ≤ STICKING_PSI), the sliding friction (median of
+        μ = (1 + β) ψ / ((1 + e_n)(1 + 1/K)) over impacts that slide, β < β₀ − 0.1; None if none does) and ``set``.
+    """
     normal = [i.normal_restitution for i in impacts if i.angle == 0.0]
     e_n = float(np.mean(normal))
     sticking = [i.tangential_restitution for i in impacts if i.tangential_restitution is not None and i.psi <= STICKING_PSI]
@@ -189,8 +238,24 @@ def _final_state(dump_text: str) -> dict[int, np.ndarray]:
 
 
 def run_collisions(scene: Scene, out_dir) -> CollisionRecord:
-    """Render and run the impacts of ``scene`` in ``out_dir`` (serial LIGGGHTS, seconds); write and
-    return ``collisions.json`` (and ``collisions.png``, β against ψ)."""
+    """Render and run the impacts of ``scene`` in ``out_dir`` (serial LIGGGHTS, seconds).
+
+    Writes ``collisions.json`` (and ``collisions.png``, β against ψ).
+
+    Parameters
+    ----------
+    scene : Scene
+    out_dir : str or path-like
+
+    Returns
+    -------
+    CollisionRecord
+
+    Raises
+    ------
+    InputError
+        Where the directory is in use, or the collision run failed.
+    """
     out = Path(out_dir)
     command = liggghts_command(1, "collisions.in", "log.collisions")
     with directory_lock(out):
@@ -221,7 +286,16 @@ COLLIDE_DIR = "collide"
 
 
 def collision_figure(record: CollisionRecord):
-    """β against ψ per kind, with Walton's model from the measured e_n, β₀ and the set friction."""
+    """β against ψ per kind, with Walton's model from the measured e_n, β₀ and the set friction.
+
+    Parameters
+    ----------
+    record : CollisionRecord
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     kinds = list(record.summary)
     fig, axes = new_figure(1, len(kinds), figsize=(5.2 * len(kinds), 4.2), squeeze=False)
     for ax, kind in zip(axes[0], kinds):
@@ -246,9 +320,22 @@ def collision_figure(record: CollisionRecord):
 
 
 def collision_record(profiles, collisions=None) -> CollisionRecord | None:
-    """The collision record for studying a profile file on its own (compare, closures, wall-law and a replica
-    judged again map e as verify did): the file ``collisions`` names, or else verify's
-    ``collide/collisions.json`` beside the profiles, or None where there is none."""
+    """The collision record for studying a profile file on its own.
+
+    Compare, closures, wall-law and a replica judged again map e as verify did: the file ``collisions`` names, or else
+    verify's ``collide/collisions.json`` beside the profiles.
+
+    Parameters
+    ----------
+    profiles : str or path-like
+        The profile file.
+    collisions : str or path-like, optional
+
+    Returns
+    -------
+    CollisionRecord or None
+        None where there is none.
+    """
     path = Path(collisions) if collisions else Path(profiles).parent / COLLIDE_DIR / COLLISIONS_FILE
     if collisions is None and not path.exists():
         return None

@@ -87,6 +87,12 @@ class RunPlan:
         return self.units.scale("time") / self.timestep["timestep"]
 
     def as_dict(self) -> dict:
+        """The plan as plain data (lengths in m, the pile's depths in d).
+
+        Returns
+        -------
+        dict
+        """
         return {"scene": self.scene_name, "scene_hash": self.scene_hash,
                 "diameter": self.units.diameter, "density": self.units.density, "gravity": self.units.gravity,
                 "pile": {"depth_d": self.pile.depth, "particles": self.pile.particles, "source": self.pile.source,
@@ -109,6 +115,19 @@ class RenderedRun:
 
 
 def plan_run(scene: Scene) -> RunPlan:
+    """Resolve a scene into its run plan.
+
+    The pile's size, the box, the stable timestep (of the smallest particles at the first impacts after falling
+    through the insertion region), the steps of each stage and the files written.
+
+    Parameters
+    ----------
+    scene : Scene
+
+    Returns
+    -------
+    RunPlan
+    """
     units = DemUnits.of_scene(scene)
     d = units.diameter
     pile = size_pile(scene)
@@ -159,8 +178,19 @@ def plan_run(scene: Scene) -> RunPlan:
 
 
 def chunk_file(name: str, chunk: int) -> str:
-    """The file of flow chunk ``chunk`` (1, 2, ...) for the first chunk's ``name``: the name itself for
-    chunk 1, the chunk's number before the suffix after it (particles.bin → particles.2.bin)."""
+    """The file of flow chunk ``chunk`` (1, 2, ...) for the first chunk's ``name``.
+
+    The name itself for chunk 1, the chunk's number before the suffix after it (particles.bin → particles.2.bin).
+
+    Parameters
+    ----------
+    name : str
+    chunk : int
+
+    Returns
+    -------
+    str
+    """
     if chunk == 1:
         return name
     stem, dot, suffix = name.rpartition(".")
@@ -172,7 +202,17 @@ SOFT_PARTICLES_BELOW = 5e6
 
 
 def soft_particles(scene: Scene) -> list[str]:
-    """The ``soft_particles yes`` a Young's modulus below ``SOFT_PARTICLES_BELOW`` needs, or nothing."""
+    """The ``soft_particles yes`` a Young's modulus below ``SOFT_PARTICLES_BELOW`` needs, or nothing.
+
+    Parameters
+    ----------
+    scene : Scene
+
+    Returns
+    -------
+    list of str
+        Input lines.
+    """
     return (["# material.youngs_modulus < 5e6 Pa: LIGGGHTS refuses softer particles in SI units unless told",
              "soft_particles yes"] if scene["material.youngs_modulus"] < SOFT_PARTICLES_BELOW else [])
 
@@ -232,8 +272,18 @@ def _materials(scene: Scene) -> list[str]:
 
 
 def contact_model(scene: Scene) -> str:
-    """The pair and wall contact model of ``scene``: Hertz–Mindlin, with CDT rolling friction when any
-    contact resists rolling."""
+    """The pair and wall contact model of ``scene``.
+
+    Hertz–Mindlin, with CDT rolling friction when any contact resists rolling.
+
+    Parameters
+    ----------
+    scene : Scene
+
+    Returns
+    -------
+    str
+    """
     return CONTACT_MODEL + (" rolling_friction cdt" if scene.has_rolling_friction else "")
 
 
@@ -308,6 +358,17 @@ def _particle_templates(scene: Scene, d: float, seed: int) -> list[str]:
 
 
 def render_prepare(scene: Scene, plan: RunPlan) -> str:
+    """The preparation stage's LIGGGHTS input: insert the pile and let it settle under normal gravity.
+
+    Parameters
+    ----------
+    scene : Scene
+    plan : RunPlan
+
+    Returns
+    -------
+    str
+    """
     d = plan.units.diameter
     L, H, W = plan.box
     has_walls = scene["sidewalls.kind"] != "none"
@@ -349,8 +410,22 @@ def render_prepare(scene: Scene, plan: RunPlan) -> str:
 
 
 def render_flow(scene: Scene, plan: RunPlan, chunk: int = 1, steps: int | None = None) -> str:
-    """The flow stage; with ``chunk`` > 1 a continuation (numerics.max_flow_time) of ``steps`` steps from
-    the previous chunk's pile, its step counter kept, its outputs in the chunk's own files."""
+    """The flow stage's LIGGGHTS input.
+
+    Parameters
+    ----------
+    scene : Scene
+    plan : RunPlan
+    chunk : int, optional
+        With ``chunk`` > 1 a continuation (numerics.max_flow_time) from the previous chunk's pile, its step counter
+        kept, its outputs in the chunk's own files.
+    steps : int, optional
+        The continuation's steps.
+
+    Returns
+    -------
+    str
+    """
     out = scene.values["outputs"]
     tan = scene.tan_theta
     sin_t, cos_t = tan / math.sqrt(1 + tan * tan), 1 / math.sqrt(1 + tan * tan)
@@ -409,7 +484,17 @@ def render_flow(scene: Scene, plan: RunPlan, chunk: int = 1, steps: int | None =
 
 
 def render(scene: Scene) -> RenderedRun:
-    """Resolve and render a scene: the run plan and the two inputs."""
+    """Resolve and render a scene: the run plan and the two inputs.
+
+    Parameters
+    ----------
+    scene : Scene
+
+    Returns
+    -------
+    RenderedRun
+        No preparation input where the scene starts from a stored state.
+    """
     plan = plan_run(scene)
     prepare = render_prepare(scene, plan) if plan.initial_state is None else None
     return RenderedRun(plan, prepare, render_flow(scene, plan))

@@ -37,7 +37,23 @@ RUN_FILE = "run.json"
 
 
 def liggghts_command(np_ranks: int, input_file: str, log_file: str) -> list[str]:
-    """The command line of one LIGGGHTS stage: serial, or ``mpirun`` for more than one rank."""
+    """The command line of one LIGGGHTS stage: serial, or ``mpirun`` for more than one rank.
+
+    Parameters
+    ----------
+    np_ranks : int
+    input_file : str
+    log_file : str
+
+    Returns
+    -------
+    list of str
+
+    Raises
+    ------
+    InputError
+        Where LIGGGHTS, or for more than one rank mpirun, is not installed.
+    """
     if shutil.which("liggghts") is None:
         raise InputError(f"LIGGGHTS is not installed (no 'liggghts' on PATH): {INSTALL_HINT}")
     command = ["liggghts", "-in", input_file, "-log", log_file]
@@ -50,6 +66,14 @@ def liggghts_command(np_ranks: int, input_file: str, log_file: str) -> list[str]
 
 
 def write_inputs(rendered: RenderedRun, scene: Scene, out_dir: Path) -> None:
+    """Write ``scene.toml`` and the rendered inputs into ``out_dir`` (created if missing), atomically.
+
+    Parameters
+    ----------
+    rendered : RenderedRun
+    scene : Scene
+    out_dir : pathlib.Path
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out_dir / "scene.toml", scene.to_toml())
     if rendered.prepare is not None:
@@ -135,7 +159,16 @@ def _last_thermo_step(log_path: Path) -> int | None:
 
 
 def sha256_text(text: str) -> str:
-    """The SHA-256 of a text, hex: the fingerprint of an input file."""
+    """The SHA-256 of a text, hex: the fingerprint of an input file.
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    str
+    """
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -155,16 +188,68 @@ def _reusable_preparation(out_dir: Path, rendered: RenderedRun) -> StageRecord |
 
 
 def run_scene(scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -> RunRecord:
-    """Render ``scene`` into ``out_dir``, run both stages in LIGGGHTS, write and return ``run.json``."""
+    """Render ``scene`` into ``out_dir``, run both stages in LIGGGHTS, write and return ``run.json``.
+
+    Parameters
+    ----------
+    scene : Scene
+    out_dir : str or path-like
+    np_ranks : int, optional
+    progress : bool, optional
+
+    Returns
+    -------
+    RunRecord
+
+    Raises
+    ------
+    InputError
+        As :func:`run_rendered`.
+    """
     return run_rendered(render(scene), scene, out_dir, np_ranks, progress)
 
 
 def check_ranks(np_ranks) -> int:
+    """Validate the number of MPI ranks.
+
+    Parameters
+    ----------
+    np_ranks : object
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    InvalidParameter
+        Unless it is an integer ≥ 1.
+    """
     return check_positive_int("np_ranks", np_ranks)
 
 
 def run_rendered(rendered: RenderedRun, scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -> RunRecord:
-    """Run already rendered inputs of ``scene`` (see :func:`run_scene`); one runner per directory."""
+    """Run already rendered inputs of ``scene`` (see :func:`run_scene`); one runner per directory.
+
+    Parameters
+    ----------
+    rendered : RenderedRun
+    scene : Scene
+    out_dir : str or path-like
+    np_ranks : int, optional
+    progress : bool, optional
+
+    Returns
+    -------
+    RunRecord
+
+    Raises
+    ------
+    InvalidParameter
+        For ``np_ranks`` not an integer ≥ 1.
+    InputError
+        Before anything is created, where LIGGGHTS or mpirun is missing; where the directory is in use.
+    """
     check_ranks(np_ranks)
     plan = rendered.plan
     # before anything is created: a missing LIGGGHTS or mpirun is a one-line error
@@ -326,9 +411,27 @@ def _steady_state(table: dict, steps_per_unit: float, tolerance: float) -> Stead
 
 
 def save_final_state(run_dir, name: str, directory) -> list[str]:
-    """Store the flowing pile a completed run saved (``outputs.final_state``) as the initial state
-    ``name`` in ``directory`` (:mod:`dem_cases.states`); its history continues the run's own initial
-    state's. Returns the names written."""
+    """Store the flowing pile a completed run saved as the initial state ``name`` in ``directory``.
+
+    The pile is the one ``outputs.final_state`` saved; the state is stored as :mod:`dem_cases.states` does, its
+    history continuing the run's own initial state's.
+
+    Parameters
+    ----------
+    run_dir : str or path-like
+    name : str
+    directory : str or path-like
+
+    Returns
+    -------
+    list of str
+        The names written.
+
+    Raises
+    ------
+    InputError
+        For a bad name, a run not completed, or a scene that did not save its final state.
+    """
     if not isinstance(name, str) or not NAME_PATTERN.match(name):
         raise InputError(f"name={name!r}: expected a name of letters, digits, '-' and '_' (at most 64)", field="name")
     run_dir = Path(run_dir)

@@ -54,7 +54,21 @@ MIN_WINDOW = MIN_STEADY_FLOW_TIME
 
 def window_state(time, series: dict, tolerance: float = STEADY_TOLERANCE,
                  confidence: float = CONFIDENCE) -> SteadyState:
-    """The trend test of the window time[0]..time[-1] on each series of ``series`` (name → (n,))."""
+    """The trend test of the window time[0]..time[-1] on each series of ``series``.
+
+    Parameters
+    ----------
+    time : array_like, shape (n,)
+    series : dict of str to array_like
+        name → (n,).
+    tolerance : float, optional
+    confidence : float, optional
+        Shared by the series (per series 1 − (1 − confidence)/count).
+
+    Returns
+    -------
+    SteadyState
+    """
     time = np.asarray(time, dtype=float)
     drifts = {name: relative_drift(time, np.asarray(x, dtype=float)) for name, x in series.items()}
     per_test = 1.0 - (1.0 - confidence) / max(len(drifts), 1)
@@ -84,9 +98,21 @@ def window_state(time, series: dict, tolerance: float = STEADY_TOLERANCE,
 
 
 def effective_samples(series: dict) -> float:
-    """The number of effectively independent values in the least informative of ``series`` (name → (n,)):
-    var(x) / SE², SE the blocked standard error of the mean (Chodera, J. Chem. Theory Comput. 12, 1799,
-    2016: N_eff = n / g, g the statistical inefficiency)."""
+    """The number of effectively independent values in the least informative of ``series``.
+
+    var(x) / SE², SE the blocked standard error of the mean (Chodera, J. Chem. Theory Comput. 12, 1799, 2016:
+    N_eff = n / g, g the statistical inefficiency).
+
+    Parameters
+    ----------
+    series : dict of str to numpy.ndarray
+        name → (n,).
+
+    Returns
+    -------
+    float
+        0 without series.
+    """
     counts = []
     for x in series.values():
         error = blocked_stderr(x)
@@ -98,12 +124,30 @@ def effective_samples(series: dict) -> float:
 
 def steady_state(time, series: dict, tolerance: float = STEADY_TOLERANCE, confidence: float = CONFIDENCE,
                  window: float = WINDOW, min_window: float = MIN_WINDOW) -> SteadyState:
-    """The steady window [t₀, end]: among the starts t₀ on a grid of ``window`` that leave at least
-    ``min_window``, the one whose window holds the most effectively independent values
-    (:func:`effective_samples`: a transient kept in the window inflates the statistical inefficiency more than
-    its length adds, so it is cut where it ends, and the mean is then the most precise the run allows) that
-    passes :func:`window_state`, trying the starts in order of that number; if none passes, the drifting
-    state of the most informative window (or of the whole series when it is shorter than ``min_window``)."""
+    """The steady window [t₀, end].
+
+    Among the starts t₀ on a grid of ``window`` that leave at least ``min_window``, the one whose window holds the
+    most effectively independent values (:func:`effective_samples`: a transient kept in the window inflates the
+    statistical inefficiency more than its length adds, so it is cut where it ends, and the mean is then the most
+    precise the run allows) that passes :func:`window_state`, trying the starts in order of that number; if none
+    passes, the drifting state of the most informative window (or of the whole series when it is shorter than
+    ``min_window``).
+
+    Parameters
+    ----------
+    time : array_like, shape (n,)
+    series : dict of str to array_like
+        name → (n,).
+    tolerance : float, optional
+    confidence : float, optional
+    window : float, optional
+        The grid of starts.
+    min_window : float, optional
+
+    Returns
+    -------
+    SteadyState
+    """
     time = np.asarray(time, dtype=float)
     series = {name: np.asarray(x, dtype=float) for name, x in series.items()}
     if time.size < 4 or time[-1] - time[0] < min_window:
@@ -139,8 +183,22 @@ class ChunkDecision(NamedTuple):
 
 
 def relative_precision(time, series: dict, since: float) -> tuple[str, float]:
-    """The least precise of ``series`` over t ≥ ``since`` and its relative standard error of the mean
-    (blocked on its plateau, :func:`surfaceflow.infra.timeseries.blocked_stderr`)."""
+    """The least precise of ``series`` over t ≥ ``since`` and its relative standard error of the mean.
+
+    Blocked on its plateau, :func:`surfaceflow.infra.timeseries.blocked_stderr`.
+
+    Parameters
+    ----------
+    time : array_like, shape (n,)
+    series : dict of str to array_like
+    since : float
+
+    Returns
+    -------
+    name : str
+    relative : float
+        inf for a zero mean.
+    """
     keep = np.asarray(time) >= since - 1e-9
     relative = {}
     for name, x in series.items():
@@ -152,11 +210,31 @@ def relative_precision(time, series: dict, since: float) -> tuple[str, float]:
 
 def chunk_decision(time, series: dict, tolerance: float, target: float | None, flown: float, cap: float,
                    min_chunk: float, chunks: int, min_window: float = MIN_WINDOW) -> ChunkDecision:
-    """numerics.max_flow_time: after ``flown`` (d/g)^½ of flow in ``chunks`` chunks, stop when the flow is
-    steady over a window of at least ``min_window`` (:func:`steady_state`; numerics.min_steady_window) and,
-    with a ``target``, the relative standard error of every series over the steady window is at most it;
-    else continue, unless less than ``min_chunk`` is left of the ``cap``: then a flow that is not steady
-    fails, and a steady one stops, short of its target."""
+    """numerics.max_flow_time: whether to stop, continue or fail after a chunk of flow.
+
+    Stop when the flow is steady over a window of at least ``min_window`` (:func:`steady_state`;
+    numerics.min_steady_window) and, with a ``target``, the relative standard error of every series over the steady
+    window is at most it; else continue, unless less than ``min_chunk`` is left of the ``cap``: then a flow that is
+    not steady fails, and a steady one stops, short of its target.
+
+    Parameters
+    ----------
+    time : array_like
+    series : dict
+    tolerance : float
+    target : float or None
+    flown : float
+        (d/g)^½ of flow so far.
+    cap : float
+    min_chunk : float
+    chunks : int
+        Chunks so far.
+    min_window : float, optional
+
+    Returns
+    -------
+    ChunkDecision
+    """
     steady = steady_state(time, series, tolerance, min_window=min_window)
     worst, relative = relative_precision(time, series, steady.since) if steady.steady else (None, math.inf)
     flow = f"after {flown:.4g} (d/g)^1/2 of flow in {chunks} chunk(s)"

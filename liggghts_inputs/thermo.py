@@ -17,12 +17,31 @@ FAILURE_PATTERNS = (
 
 
 def liggghts_version(text: str) -> str | None:
+    """The LIGGGHTS version a log names, or None.
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    str or None
+    """
     m = VERSION_PATTERN.search(text)
     return m.group(1) if m else None
 
 
 def failure_reason(text: str) -> str | None:
-    """The first failure a log reports, as 'reason: the log line', or None."""
+    """The first failure a log reports, as 'reason: the log line', or None.
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    str or None
+    """
     found = []
     for pattern, reason in FAILURE_PATTERNS:
         m = pattern.search(text)
@@ -34,9 +53,16 @@ def failure_reason(text: str) -> str | None:
 def thermo_table(text: str) -> dict[str, np.ndarray]:
     """Every thermo row of a log as columns keyed by the header names (Step, Atoms, KinEng, ...).
 
-    A header is a line starting with 'Step'; rows are the lines of numbers that follow it. Rows of
-    all runs of a log are concatenated in order; a repeated step (the row each run starts and ends
-    with) is kept once.
+    A header is a line starting with 'Step'; rows are the lines of numbers that follow it. Rows of all runs of a log
+    are concatenated in order; a repeated step (the row each run starts and ends with) is kept once.
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
     """
     columns: list[str] | None = None
     rows: list[list[float]] = []
@@ -65,9 +91,21 @@ def thermo_table(text: str) -> dict[str, np.ndarray]:
 
 
 def join_on_step(tables, key: str = "Step") -> dict[str, np.ndarray]:
-    """Column tables (name → (n,)) of consecutive runs joined in order, each ``key`` once: the rows of a
-    later table whose ``key`` is not past the last one kept are dropped (a continuation from a restart
-    repeats the last step of the run before it)."""
+    """Column tables of consecutive runs joined in order, each ``key`` once.
+
+    The rows of a later table whose ``key`` is not past the last one kept are dropped (a continuation from a restart
+    repeats the last step of the run before it).
+
+    Parameters
+    ----------
+    tables : iterable of dict
+        name → (n,).
+    key : str, optional
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+    """
     tables = list(tables)
     out = tables[0]
     for table in tables[1:]:

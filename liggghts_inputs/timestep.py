@@ -9,15 +9,44 @@ MAX_STABLE_FRACTION = 0.25
 
 
 def rayleigh_time(diameter: float, density: float, youngs_modulus: float, poisson_ratio: float) -> float:
-    """t_R = π r (ρ/G)^½ / (0.1631 ν + 0.8766) with G = Y / (2(1 + ν)), in s."""
+    """The Rayleigh time t_R = π r (ρ/G)^½ / (0.1631 ν + 0.8766) with G = Y / (2(1 + ν)).
+
+    Parameters
+    ----------
+    diameter : float
+    density : float
+    youngs_modulus : float
+    poisson_ratio : float
+
+    Returns
+    -------
+    float
+        In s.
+    """
     shear_modulus = youngs_modulus / (2.0 * (1.0 + poisson_ratio))
     return math.pi * 0.5 * diameter * math.sqrt(density / shear_modulus) / (0.1631 * poisson_ratio + 0.8766)
 
 
 def hertz_time(diameter: float, density: float, youngs_modulus: float, poisson_ratio: float,
                impact_velocity: float) -> float:
-    """Duration of a Hertz collision of two equal spheres at ``impact_velocity`` (m/s), in s:
-    t_H = 2.87 (m_eff² / (r_eff Y_eff² v))^{1/5}, m_eff = m/2, r_eff = r/2, Y_eff = Y / (2(1 − ν²))."""
+    """Duration of a Hertz collision of two equal spheres at ``impact_velocity``.
+
+    t_H = 2.87 (m_eff² / (r_eff Y_eff² v))^{1/5}, m_eff = m/2, r_eff = r/2, Y_eff = Y / (2(1 − ν²)).
+
+    Parameters
+    ----------
+    diameter : float
+    density : float
+    youngs_modulus : float
+    poisson_ratio : float
+    impact_velocity : float
+        m/s.
+
+    Returns
+    -------
+    float
+        In s.
+    """
     r = 0.5 * diameter
     m_eff = 0.5 * density * math.pi * diameter ** 3 / 6.0
     y_eff = youngs_modulus / (2.0 * (1.0 - poisson_ratio ** 2))
@@ -25,7 +54,23 @@ def hertz_time(diameter: float, density: float, youngs_modulus: float, poisson_r
 
 
 def stable_timestep(diameter, density, youngs_modulus, poisson_ratio, impact_velocity, fraction) -> dict:
-    """The timestep ``fraction`` × min(t_R, t_H); refuses fractions above ``MAX_STABLE_FRACTION``."""
+    """The timestep ``fraction`` × min(t_R, t_H).
+
+    Parameters
+    ----------
+    diameter, density, youngs_modulus, poisson_ratio, impact_velocity : float
+    fraction : float
+
+    Returns
+    -------
+    dict
+        ``timestep``, ``rayleigh_time``, ``hertz_time``, ``impact_velocity``, ``fraction``.
+
+    Raises
+    ------
+    ValueError
+        For fractions outside (0, ``MAX_STABLE_FRACTION``].
+    """
     if not 0.0 < fraction <= MAX_STABLE_FRACTION:
         raise ValueError(f"timestep fraction {fraction!r} is unstable: allowed (0, {MAX_STABLE_FRACTION}]")
     t_r = rayleigh_time(diameter, density, youngs_modulus, poisson_ratio)
