@@ -105,8 +105,18 @@ class InvalidParameter(InputError):
         return InvalidParameter(self.name, self.value, self.allowed, self.why if why is None else why, origin, source)
 
     def in_step(self, step: str) -> InvalidParameter:
-        """This refusal as that of a value the library's step ``step`` built (``INTERNAL``); one already worded
-        for another origin than the user's input is returned as it is."""
+        """This refusal as that of a value the library's step ``step`` built (``INTERNAL``).
+
+        One already worded for another origin than the user's input is returned as it is.
+
+        Parameters
+        ----------
+        step : str
+
+        Returns
+        -------
+        InvalidParameter
+        """
         return self.of(INTERNAL, step) if self.origin == INPUT else self
 
 
@@ -114,7 +124,24 @@ def check_real(name: str, value, low: float | None = None, high: float | None = 
                low_open: bool = True, high_open: bool = True) -> float:
     """Return ``value`` as a float if it is finite and inside the interval, else raise.
 
-    ``low``/``high`` of ``None`` mean unbounded; ``*_open`` choose strict inequalities.
+    Parameters
+    ----------
+    name : str
+        The parameter's name, for the message.
+    value : object
+    low, high : float or None, optional
+        The bounds; ``None`` means unbounded.
+    low_open, high_open : bool, optional
+        Choose strict inequalities.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    InvalidParameter
+        For a value that is not a real number, not finite, or outside the interval.
     """
     left = "(" if low_open or low is None else "["
     right = ")" if high_open or high is None else "]"
@@ -133,7 +160,22 @@ def check_real(name: str, value, low: float | None = None, high: float | None = 
 
 
 def check_positive_int(name: str, value) -> int:
-    """Return ``value`` if it is an integer ≥ 1 (a bool is not), else raise."""
+    """Return ``value`` if it is an integer ≥ 1 (a bool is not), else raise.
+
+    Parameters
+    ----------
+    name : str
+    value : object
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    InvalidParameter
+        Unless ``value`` is an integer ≥ 1.
+    """
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise InvalidParameter(name, value, "an integer >= 1")
     return value

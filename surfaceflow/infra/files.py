@@ -35,9 +35,19 @@ def _remove_stale_temporaries(final: Path) -> None:
 def atomic_path(path):
     """Yield a temporary path beside ``path``; rename it onto ``path`` if the block succeeds.
 
-    The temporary file lives in the same directory (so the rename is atomic on POSIX) and is
-    removed if the block raises, so an interrupted write never leaves a half file under the final
-    name and never damages a previous good file.
+    The temporary file lives in the same directory (so the rename is atomic on POSIX) and is removed if the block
+    raises, so an interrupted write never leaves a half file under the final name and never damages a previous good
+    file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The final name; its directory is created if missing.
+
+    Yields
+    ------
+    pathlib.Path
+        The temporary path.
     """
     final = Path(path)
     final.parent.mkdir(parents=True, exist_ok=True)
@@ -52,7 +62,13 @@ def atomic_path(path):
 
 
 def write_text_atomic(path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (temp file, fsync, rename)."""
+    """Write ``text`` to ``path`` atomically (temp file, fsync, rename).
+
+    Parameters
+    ----------
+    path : str or path-like
+    text : str
+    """
     with atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8") as fh:
             fh.write(text)
@@ -64,8 +80,22 @@ def write_text_atomic(path, text: str) -> None:
 def directory_lock(directory):
     """Hold an exclusive lock on ``directory`` (a lock file inside it) for the block.
 
-    A second process asking for the same directory is refused at once with a one-line error; the
-    lock goes with the process that held it, however it ends (flock)."""
+    The lock goes with the process that held it, however it ends (flock).
+
+    Parameters
+    ----------
+    directory : str or path-like
+        Created if missing.
+
+    Yields
+    ------
+    None
+
+    Raises
+    ------
+    InputError
+        At once, with one line, when another process holds the lock.
+    """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     fd = os.open(directory / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
@@ -84,8 +114,18 @@ def directory_lock(directory):
 
 
 def lock_held(directory) -> bool:
-    """Whether another process holds the :func:`directory_lock` of ``directory`` now (a probe: the
-    lock is taken and released at once when free)."""
+    """Whether another process holds the :func:`directory_lock` of ``directory`` now.
+
+    A probe: the lock is taken and released at once when free.
+
+    Parameters
+    ----------
+    directory : str or path-like
+
+    Returns
+    -------
+    bool
+    """
     lock = Path(directory) / LOCK_NAME
     if not lock.exists():
         return False
@@ -100,7 +140,18 @@ def lock_held(directory) -> bool:
 
 
 def refuse_links(directory, names) -> None:
-    """Refuse to write through a symbolic link planted under one of ``names`` in ``directory``."""
+    """Refuse to write through a symbolic link planted under one of ``names`` in ``directory``.
+
+    Parameters
+    ----------
+    directory : str or path-like
+    names : iterable of str
+
+    Raises
+    ------
+    InputError
+        Where one of them is a symbolic link.
+    """
     for name in names:
         path = Path(directory) / name
         if path.is_symlink():
@@ -109,7 +160,23 @@ def refuse_links(directory, names) -> None:
 
 
 def parse_toml(text: str, what: str) -> dict:
-    """``text`` parsed as TOML, or one ``InputError`` line naming ``what`` (e.g. "scene file 'x.toml'")."""
+    """``text`` parsed as TOML.
+
+    Parameters
+    ----------
+    text : str
+    what : str
+        What the text is, for the message (e.g. "scene file 'x.toml'").
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    InputError
+        One line naming ``what``, for malformed TOML.
+    """
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -117,8 +184,23 @@ def parse_toml(text: str, what: str) -> dict:
 
 
 def read_toml(path, what: str) -> dict:
-    """The TOML file ``path`` parsed (:func:`parse_toml`), or one ``InputError`` line naming ``what`` and the
-    path when it cannot be read."""
+    """The TOML file ``path`` parsed (:func:`parse_toml`).
+
+    Parameters
+    ----------
+    path : str or path-like
+    what : str
+        What the file is, for the message.
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    InputError
+        One line naming ``what`` and the path when it cannot be read, or for malformed TOML.
+    """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")

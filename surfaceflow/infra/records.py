@@ -32,14 +32,47 @@ class Record:
     LAYOUT_VERSION: ClassVar[int] = 1
 
     def to_dict(self) -> dict:
-        """The record as plain JSON types, with ``layout`` and ``layout_version`` first."""
+        """The record as plain JSON types, with ``layout`` and ``layout_version`` first.
+
+        Returns
+        -------
+        dict
+        """
         return {"layout": self.LAYOUT, "layout_version": self.LAYOUT_VERSION, **plain_json(self)}
 
     def to_json(self, indent: int | None = 1) -> str:
+        """The record as JSON text (non-finite floats as null).
+
+        Parameters
+        ----------
+        indent : int or None, optional
+
+        Returns
+        -------
+        str
+        """
         return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
     @classmethod
     def from_dict(cls, data, source: str = "record"):
+        """The record of a parsed JSON object.
+
+        Parameters
+        ----------
+        data : object
+        source : str, optional
+            Where it is from, for messages.
+
+        Returns
+        -------
+        Record
+
+        Raises
+        ------
+        InputError
+            For data that is not an object, another layout, a layout version this surfaceflow does not read, or fields
+            that do not fit.
+        """
         if not isinstance(data, dict):
             raise InputError(f"{source}: expected a JSON object of layout {cls.LAYOUT!r}, got {type(data).__name__}")
         layout, version = data.get("layout"), data.get("layout_version")
@@ -53,6 +86,23 @@ class Record:
 
     @classmethod
     def from_json(cls, text: str, source: str = "record"):
+        """The record of JSON text.
+
+        Parameters
+        ----------
+        text : str
+        source : str, optional
+            Where it is from, for messages.
+
+        Returns
+        -------
+        Record
+
+        Raises
+        ------
+        InputError
+            For text that is not JSON, or as :meth:`from_dict`.
+        """
         try:
             data = json.loads(text)
         except ValueError as exc:
@@ -61,7 +111,21 @@ class Record:
 
     @classmethod
     def read(cls, path):
-        """Read a record from a JSON file; a missing or malformed file is one InputError line."""
+        """Read a record from a JSON file.
+
+        Parameters
+        ----------
+        path : str or path-like
+
+        Returns
+        -------
+        Record
+
+        Raises
+        ------
+        InputError
+            One line, for a missing or malformed file.
+        """
         path = Path(path)
         try:
             text = path.read_text()
@@ -70,15 +134,41 @@ class Record:
         return cls.from_json(text, str(path))
 
     def write(self, path) -> None:
-        """Write the record to ``path`` atomically (temporary file + rename)."""
+        """Write the record to ``path`` atomically (temporary file + rename).
+
+        Parameters
+        ----------
+        path : str or path-like
+        """
         write_text_atomic(path, self.to_json() + "\n")
 
     def replace(self, **changes):
+        """A copy of the record with ``changes`` (``dataclasses.replace``).
+
+        Parameters
+        ----------
+        **changes
+            Field name → new value.
+
+        Returns
+        -------
+        Record
+        """
         return dataclasses.replace(self, **changes)
 
 
 def plain_json(x):
-    """``x`` (records, dicts, lists, numpy arrays and scalars) as plain JSON types; non-finite floats become None."""
+    """``x`` as plain JSON types; non-finite floats become None.
+
+    Parameters
+    ----------
+    x : object
+        Records, dicts, lists, numpy arrays and scalars.
+
+    Returns
+    -------
+    object
+    """
     if isinstance(x, Record):
         return {f.name: plain_json(getattr(x, f.name)) for f in dataclasses.fields(x)}
     if isinstance(x, dict):

@@ -29,7 +29,17 @@ HOLDS_FROM = 5.0
 
 
 def integrated_autocorrelation_time(series: np.ndarray) -> float:
-    """τ_int/Δt = 1/2 + Σ_{k≥1} ρ(k), summed up to the smallest window M ≥ 5 τ(M) (Sokal)."""
+    """τ_int/Δt = 1/2 + Σ_{k≥1} ρ(k), summed up to the smallest window M ≥ 5 τ(M) (Sokal).
+
+    Parameters
+    ----------
+    series : numpy.ndarray, shape (n,)
+
+    Returns
+    -------
+    float
+        At least 0.5 (0.5 for fewer than 4 values or no variance).
+    """
     x = np.asarray(series, dtype=float)
     x = x - x.mean()
     n = x.size
@@ -57,8 +67,18 @@ class BlockingLevel:
 
 
 def blocking_levels(series) -> list[BlockingLevel]:
-    """Every level of the pairwise blocking of ``series`` (n,) down to 2 blocks (a trailing odd value
-    is dropped at each level)."""
+    """Every level of the pairwise blocking of ``series`` down to 2 blocks.
+
+    A trailing odd value is dropped at each level.
+
+    Parameters
+    ----------
+    series : array_like, shape (n,)
+
+    Returns
+    -------
+    list of BlockingLevel
+    """
     x = np.asarray(series, dtype=float)
     levels, size = [], 1
     while x.size >= 2:
@@ -84,7 +104,17 @@ class BlockedError:
     note: str = ""
 
     def half_width(self, confidence: float = 0.95) -> float:
-        """Half-width of the two-sided Student-t interval of the mean."""
+        """Half-width of the two-sided Student-t interval of the mean.
+
+        Parameters
+        ----------
+        confidence : float, optional
+
+        Returns
+        -------
+        float
+            inf without degrees of freedom.
+        """
         return float(student_t.ppf(0.5 + confidence / 2, self.dof) * self.stderr) if self.dof > 0 else math.inf
 
 
@@ -101,7 +131,19 @@ def _plateau_level(levels: list[BlockingLevel], min_blocks: int) -> int | None:
 
 
 def blocked_stderr(series, min_blocks: int = MIN_BLOCKS) -> BlockedError:
-    """The standard error of the mean of ``series`` from the plateau of its blocking levels."""
+    """The standard error of the mean of ``series`` from the plateau of its blocking levels.
+
+    Parameters
+    ----------
+    series : array_like, shape (n,)
+    min_blocks : int, optional
+        The fewest blocks a plateau level may have.
+
+    Returns
+    -------
+    BlockedError
+        Without a plateau, the largest error seen (the least biased estimate), with a note of how few blocks it had.
+    """
     x = np.asarray(series, dtype=float)
     mean = float(x.mean())
     levels = blocking_levels(x)
@@ -121,9 +163,26 @@ def blocked_stderr(series, min_blocks: int = MIN_BLOCKS) -> BlockedError:
 
 
 def with_extra_variance(error: BlockedError, extra: float, extra_dof: int, note: str) -> BlockedError:
-    """``error`` with an independent error ``extra`` (a standard deviation with ``extra_dof`` degrees of
-    freedom) added in quadrature: σ = (σ_b² + σ_x²)^½ on the Welch–Satterthwaite degrees of freedom
-    ν = σ⁴ / (σ_b⁴/ν_b + σ_x⁴/ν_x), rounded down (at least 1)."""
+    """``error`` with an independent error ``extra`` added in quadrature.
+
+    σ = (σ_b² + σ_x²)^½ on the Welch–Satterthwaite degrees of freedom ν = σ⁴ / (σ_b⁴/ν_b + σ_x⁴/ν_x), rounded down
+    (at least 1).
+
+    Parameters
+    ----------
+    error : BlockedError
+    extra : float
+        A standard deviation.
+    extra_dof : int
+        Its degrees of freedom.
+    note : str
+        Joined to the error's note.
+
+    Returns
+    -------
+    BlockedError
+        ``error`` itself for ``extra`` ≤ 0 or an infinite error.
+    """
     if extra <= 0 or not math.isfinite(error.stderr):
         return error
     var = error.stderr ** 2 + extra ** 2
@@ -144,17 +203,38 @@ class Drift:
     block_size: int
 
     def threshold(self, confidence: float) -> float:
-        """t·σ: the smallest |drift| that differs from zero at ``confidence`` (two-sided Student t)."""
+        """t·σ: the smallest |drift| that differs from zero at ``confidence`` (two-sided Student t).
+
+        Parameters
+        ----------
+        confidence : float
+
+        Returns
+        -------
+        float
+        """
         if self.stderr == 0.0 or not math.isfinite(self.stderr):
             return self.stderr
         return float(student_t.ppf(0.5 + confidence / 2, max(self.dof, 1)) * self.stderr)
 
 
 def blocked_correlation(series, min_blocks: int = MIN_BLOCKS) -> np.ndarray:
-    """The correlation matrix (k, k) of the means of k series of one window (k arrays of n values): the
-    correlation of their block means, at the largest of the series' own plateau block sizes
+    """The correlation matrix of the means of k series of one window.
+
+    The correlation of their block means, at the largest of the series' own plateau block sizes
     (:func:`blocked_stderr`) so that every series' blocks are independent, and at most n/``min_blocks``.
-    A series without variation correlates with none (0 off the diagonal)."""
+    A series without variation correlates with none (0 off the diagonal).
+
+    Parameters
+    ----------
+    series : sequence of array_like
+        k arrays of n values.
+    min_blocks : int, optional
+
+    Returns
+    -------
+    numpy.ndarray, shape (k, k)
+    """
     x = np.array([np.asarray(s, dtype=float) for s in series])
     size = max(1, min(max(blocked_stderr(s, min_blocks).block_size for s in x), x.shape[1] // min_blocks))
     means = x[:, : x.shape[1] // size * size].reshape(x.shape[0], -1, size).mean(axis=2)
@@ -168,11 +248,23 @@ def blocked_correlation(series, min_blocks: int = MIN_BLOCKS) -> np.ndarray:
 
 
 def relative_drift(time, series, min_blocks: int = MIN_BLOCKS) -> Drift:
-    """The drift of ``series`` (n,) sampled at ``time`` (n,) across the window time[0]..time[-1].
+    """The drift of ``series`` across the window time[0]..time[-1].
 
-    The block size is the plateau's of the detrended series (a drift would otherwise look like a long
-    correlation); the slope is fitted to the block means, which are then nearly independent, and its
-    standard error is the ordinary least-squares one of those B means (dof = B − 2)."""
+    The block size is the plateau's of the detrended series (a drift would otherwise look like a long correlation);
+    the slope is fitted to the block means, which are then nearly independent, and its standard error is the ordinary
+    least-squares one of those B means (dof = B − 2).
+
+    Parameters
+    ----------
+    time : array_like, shape (n,)
+    series : array_like, shape (n,)
+    min_blocks : int, optional
+
+    Returns
+    -------
+    Drift
+        Relative to |mean|; zero for a constant series, a zero mean or an empty span.
+    """
     t, x = np.asarray(time, dtype=float), np.asarray(series, dtype=float)
     mean, span = float(x.mean()), float(t[-1] - t[0])
     if np.ptp(x) == 0.0 or mean == 0.0 or span <= 0.0:
@@ -194,16 +286,30 @@ def relative_drift(time, series, min_blocks: int = MIN_BLOCKS) -> Drift:
 def averaging_time_errors(series: np.ndarray, dt: float, windows, tolerance: float, sigmas: float) -> dict:
     """The standard error of a time average against the averaging time, measured by blocking.
 
-    series : (n,) one number per frame, frames ``dt`` apart; windows : window lengths in frames.
-    For each window length w (t = w·dt): the means of the ⌊n/w⌋ non-overlapping windows, whose scatter
-    std(ddof=1) is the standard error of an average over t (its own uncertainty: SE/√(2(m−1)) for m
-    windows), beside the prediction σ₁ √(2τ/t) that holds for t ≫ τ (σ₁ the scatter of single frames,
-    τ the integrated autocorrelation time). ``slope_past_5tau``: the log–log slope of the measured
-    SE over the windows with t ≥ 5τ (``holds_from_t``, where the prediction is within about 10 % for an
-    exponentially correlated series) and at least 3 windows (−1/2 where the prediction holds);
-    ``t_for_tolerance``: the t at which the predicted ``sigmas`` σ equals ``tolerance`` × |mean|; each
-    window's ``consistent``: the measured SE within 2 sampling standard deviations, predicted/√(2(m−1)),
-    of the prediction.
+    For each window length w (t = w·dt): the means of the ⌊n/w⌋ non-overlapping windows, whose scatter std(ddof=1)
+    is the standard error of an average over t (its own uncertainty: SE/√(2(m−1)) for m windows), beside the
+    prediction σ₁ √(2τ/t) that holds for t ≫ τ (σ₁ the scatter of single frames, τ the integrated autocorrelation
+    time).
+
+    Parameters
+    ----------
+    series : numpy.ndarray, shape (n,)
+        One number per frame.
+    dt : float
+        Frames are ``dt`` apart.
+    windows : iterable of int
+        Window lengths in frames.
+    tolerance : float
+    sigmas : float
+
+    Returns
+    -------
+    dict
+        ``slope_past_5tau``: the log–log slope of the measured SE over the windows with t ≥ 5τ (``holds_from_t``,
+        where the prediction is within about 10 % for an exponentially correlated series) and at least 3 windows
+        (−1/2 where the prediction holds); ``t_for_tolerance``: the t at which the predicted ``sigmas`` σ equals
+        ``tolerance`` × |mean|; each window's ``consistent``: the measured SE within 2 sampling standard deviations,
+        predicted/√(2(m−1)), of the prediction.
     """
     n = series.size
     mean, sigma1 = float(series.mean()), float(series.std(ddof=1))
