@@ -51,6 +51,15 @@ def critical_stress_ratio(e):
     """k, the stress ratio at the top of the dense layer, where L = 1 (Eq. 8).
 
     k = [24 J_H (1 − e) / (5π (1 + e))]^½; it depends on e alone (k(0.6) = 0.580).
+
+    Parameters
+    ----------
+    e : float or array_like
+        Coefficient of restitution.
+
+    Returns
+    -------
+    numpy.ndarray
     """
     e = np.asarray(e, dtype=float)
     return np.sqrt(24.0 * viscosity_function_dense(e) / (5.0 * np.pi) * (1.0 - e) / (1.0 + e))
@@ -66,12 +75,34 @@ def algebraic_G(stress_ratio, e, c):
     """G in the dense algebraic layer as a function of the local s/p: Eq. (7) inverted.
 
     G = [C / (s/p)]⁹ with C = (4 J_H / 5π^½(1+e)) [15(1 − e²)/(J_H c)]^{1/3}.
+
+    Parameters
+    ----------
+    stress_ratio : array_like
+        s/p.
+    e : float
+    c : float
+
+    Returns
+    -------
+    numpy.ndarray
     """
     return (_stress_ratio_coefficient(e, c) / np.asarray(stress_ratio, dtype=float)) ** 9
 
 
 def algebraic_correlation_length(G, e, c):
-    """L in the dense algebraic layer, L = ½ [15(1 − e²) c²/J_H]^{1/3} G^{2/9} (Eq. 6)."""
+    """L in the dense algebraic layer, L = ½ [15(1 − e²) c²/J_H]^{1/3} G^{2/9} (Eq. 6).
+
+    Parameters
+    ----------
+    G : array_like
+    e : float
+    c : float
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     jh = viscosity_function_dense(e)
     return 0.5 * np.cbrt(15.0 * (1.0 - e * e) * c * c / jh) * np.asarray(G, dtype=float) ** (2.0 / 9.0)
 
@@ -80,6 +111,15 @@ def stopping_height(e, alpha):
     """h_stop, the depth below which the energy balance of Eq. (20) cannot hold (Eq. 23).
 
     The positive root of Eq. (22) with h = L₀; a function of e and α only.
+
+    Parameters
+    ----------
+    e : float or array_like
+    alpha : float
+
+    Returns
+    -------
+    numpy.ndarray
     """
     e = np.asarray(e, dtype=float)
     jh = viscosity_function_dense(e)
@@ -91,12 +131,30 @@ def stopping_height(e, alpha):
 
 
 def stopping_angle(params: TheoryParameters):
-    """tan θ_stop = α + μ_w h_stop / W (Eq. 24): it falls towards α as the gap W grows."""
+    """tan θ_stop = α + μ_w h_stop / W (Eq. 24): it falls towards α as the gap W grows.
+
+    Parameters
+    ----------
+    params : TheoryParameters
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     return params.alpha + params.mu_w / params.W * stopping_height(params.e, params.alpha)
 
 
 def depth_key(level: float) -> str:
-    """The key of the depth at volume fraction ``level`` in the depths of either solution: "nu=0.1"."""
+    """The key of the depth at volume fraction ``level`` in the depths of either solution: "nu=0.1".
+
+    Parameters
+    ----------
+    level : float
+
+    Returns
+    -------
+    str
+    """
     return f"nu={level:g}"
 
 
@@ -117,7 +175,22 @@ class NoDenseLayer(InvalidParameter):
 
 
 def check_dense_layer_exists(params: TheoryParameters) -> float:
-    """Return k(e), or raise :class:`NoDenseLayer` if k ≤ α: then the dense layer has no extent (Eq. 13)."""
+    """Return k(e), or raise if k ≤ α: then the dense layer has no extent (Eq. 13).
+
+    Parameters
+    ----------
+    params : TheoryParameters
+
+    Returns
+    -------
+    float
+        k(e).
+
+    Raises
+    ------
+    NoDenseLayer
+        If k ≤ α (an :class:`InvalidParameter`, naming the e allowed at that α).
+    """
     k = float(critical_stress_ratio(params.e))
     if k <= params.alpha:
         if params.alpha < float(critical_stress_ratio(1e-12)):
@@ -135,7 +208,21 @@ TAN_THETA_MAX = 100.0
 
 
 def as_tan_theta(tan_theta) -> np.ndarray:
-    """``tan_theta`` as a 1-d float array, refused (one line) unless every value is in [0, TAN_THETA_MAX]."""
+    """``tan_theta`` as a 1-d float array.
+
+    Parameters
+    ----------
+    tan_theta : float or array_like
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+
+    Raises
+    ------
+    InvalidParameter
+        One line, unless it is at most 1-d and every value is in [0, TAN_THETA_MAX].
+    """
     t = np.atleast_1d(np.asarray(tan_theta, dtype=float))
     if t.ndim != 1:
         raise InvalidParameter("tan_theta", f"array of shape {t.shape}", "a 1-d array of values >= 0")
@@ -175,14 +262,37 @@ class AnalyticalSolution:
         return [REGIMES[r] for r in self.regime]
 
     def depth_at_volume_fraction(self, level: float) -> np.ndarray:
-        """Height where ν falls to ``level`` (0 < level < 0.6): in the linear diffuse layer of the
-        trapezoidal rule, H + (h − H)(1 − level/0.6); h itself when there is no diffuse layer."""
+        """Height where ν falls to ``level``.
+
+        In the linear diffuse layer of the trapezoidal rule, H + (h − H)(1 − level/0.6); h itself when there is no
+        diffuse layer.
+
+        Parameters
+        ----------
+        level : float
+            0 < level < 0.6.
+
+        Returns
+        -------
+        numpy.ndarray
+            One height per angle.
+        """
         return self.H + (self.h - self.H) * (1.0 - level / NU_DENSE)
 
     def depths(self, i: int = 0) -> dict[str, float]:
-        """The depths of angle ``i`` under the keys of ``FullSolution.depths``: ``depth_key(level)``
-        ("nu=0.5", "nu=0.1", "nu=0.01") for each of ``DEPTH_LEVELS`` (:meth:`depth_at_volume_fraction`)
-        and "paper", the paper's h."""
+        """The depths of angle ``i`` under the keys of ``FullSolution.depths``.
+
+        Parameters
+        ----------
+        i : int, optional
+            The angle's index.
+
+        Returns
+        -------
+        dict of str to float
+            ``depth_key(level)`` ("nu=0.5", "nu=0.1", "nu=0.01") for each of ``DEPTH_LEVELS``
+            (:meth:`depth_at_volume_fraction`) and "paper", the paper's h.
+        """
         out = {depth_key(level): float(self.depth_at_volume_fraction(level)[i]) for level in DEPTH_LEVELS}
         out["paper"] = float(self.h[i])
         return out
@@ -193,7 +303,17 @@ class AnalyticalSolution:
         return self.p_0 * np.sqrt(1.0 + self.tan_theta ** 2)
 
     def profiles(self, n_dense: int = 64, n_diffuse: int = 16) -> "AnalyticalProfiles":
-        """Profiles against y that the solution implies; see :func:`analytical_profiles`."""
+        """Profiles against y that the solution implies; see :func:`analytical_profiles`.
+
+        Parameters
+        ----------
+        n_dense : int, optional
+        n_diffuse : int, optional
+
+        Returns
+        -------
+        AnalyticalProfiles
+        """
         return analytical_profiles(self, n_dense, n_diffuse)
 
 
@@ -207,8 +327,21 @@ _OUTPUTS = ("H", "h", "p_H", "p_0", "G_bar", "A", "u_H", "q_H", "q")
 def solve_analytical(params: TheoryParameters, tan_theta) -> AnalyticalSolution:
     """The analytical solution of Eqs. (8)–(18) for every inclination in ``tan_theta``.
 
-    Vectorised over the angles (in cache-sized blocks). Raises :class:`InvalidParameter` for
-    negative or non-finite tan θ and when k(e) ≤ α.
+    Vectorised over the angles (in cache-sized blocks).
+
+    Parameters
+    ----------
+    params : TheoryParameters
+    tan_theta : float or array_like
+
+    Returns
+    -------
+    AnalyticalSolution
+
+    Raises
+    ------
+    InvalidParameter
+        For negative or non-finite tan θ and when k(e) ≤ α.
     """
     k = check_dense_layer_exists(params)
     t = as_tan_theta(tan_theta)
@@ -289,9 +422,26 @@ class AnalyticalProfiles:
 def analytical_profiles(sol: AnalyticalSolution, n_dense: int = 64, n_diffuse: int = 16) -> AnalyticalProfiles:
     """u, p, s/p, T, L against y for every angle of ``sol`` (module docstring: the decisions).
 
-    Dense layer: p from Eq. (12), s/p from Eq. (4) with ν = 0.6, u from Eq. (17), G from Eq. (7),
-    T = p/(4 ν G F) with F = (1+e)/2, L from Eq. (6). Diffuse layer: the linear profiles of the
-    trapezoidal rule. For ``no_flow`` angles every profile is 0.
+    Dense layer: p from Eq. (12), s/p from Eq. (4) with ν = 0.6, u from Eq. (17), G from Eq. (7), T = p/(4 ν G F)
+    with F = (1+e)/2, L from Eq. (6). Diffuse layer: the linear profiles of the trapezoidal rule. For ``no_flow``
+    angles every profile is 0.
+
+    Parameters
+    ----------
+    sol : AnalyticalSolution
+    n_dense : int, optional
+        Points in the dense layer (≥ 2).
+    n_diffuse : int, optional
+        Points in the diffuse layer (≥ 1).
+
+    Returns
+    -------
+    AnalyticalProfiles
+
+    Raises
+    ------
+    InvalidParameter
+        For n_dense < 2 or n_diffuse < 1.
     """
     if n_dense < 2 or n_diffuse < 1:
         raise InvalidParameter("n_dense/n_diffuse", (n_dense, n_diffuse), "n_dense >= 2, n_diffuse >= 1")

@@ -27,10 +27,21 @@ G_DENSE_COEFFICIENT = 0.63
 def radial_distribution(nu, dense_coefficient: float = G_DENSE_COEFFICIENT):
     """G(ν) = ν g₀(ν) of Table I.
 
-    G = ν(1 − ν/2)/(1 − ν)³ for ν ≤ 0.49 (Carnahan–Starling) and G = a ν/(0.60 − ν) for
-    0.49 < ν < 0.60 with a = 0.63 (the paper's value). The two branches do not join at ν = 0.49
-    (2.789 against 2.806); ``dense_coefficient`` is exposed so that a solver can choose the
-    continuous value explicitly (THEORY.md §1), never silently.
+    G = ν(1 − ν/2)/(1 − ν)³ for ν ≤ 0.49 (Carnahan–Starling) and G = a ν/(0.60 − ν) for 0.49 < ν < 0.60 with
+    a = 0.63 (the paper's value). The two branches do not join at ν = 0.49 (2.789 against 2.806);
+    ``dense_coefficient`` is exposed so that a solver can choose the continuous value explicitly (THEORY.md §1),
+    never silently.
+
+    Parameters
+    ----------
+    nu : array_like
+        Volume fraction ν.
+    dense_coefficient : float, optional
+        a.
+
+    Returns
+    -------
+    numpy.ndarray
     """
     nu = np.asarray(nu, dtype=float)
     carnahan_starling = nu * (1.0 - 0.5 * nu) / (1.0 - nu) ** 3
@@ -48,6 +59,17 @@ def viscosity_function(e, G):
     """J(e, G) of Table I, so that the shear viscosity is η = (2J/5π^½) p/(F T^½).
 
     J = (1+e)/2 + (π/32)[5 + 2(1+e)(3e−1)G][5 + 4(1+e)G] / {[24 − 6(1−e)² − 5(1−e²)] G²}.
+
+    Parameters
+    ----------
+    e : float or array_like
+        Coefficient of restitution.
+    G : array_like
+        G = ν g₀(ν).
+
+    Returns
+    -------
+    numpy.ndarray
     """
     G = np.asarray(G, dtype=float)
     numerator = (5.0 + 2.0 * (1.0 + e) * (3.0 * e - 1.0) * G) * (5.0 + 4.0 * (1.0 + e) * G)
@@ -58,6 +80,15 @@ def viscosity_function_dense(e):
     """J_H, the dense limit G → ∞ of J (below Eq. 8).
 
     J_H = (1+e)/2 + (π/4)(3e−1)(1+e)²/[24 − (1−e)(11−e)].
+
+    Parameters
+    ----------
+    e : float or array_like
+        Coefficient of restitution.
+
+    Returns
+    -------
+    numpy.ndarray
     """
     e = np.asarray(e, dtype=float)
     return 0.5 * (1.0 + e) + 0.25 * np.pi * (3.0 * e - 1.0) * (1.0 + e) ** 2 / (
@@ -72,6 +103,17 @@ def conductivity_function(e, G):
     """M(e, G) of THEORY.md §2, so that the conductivity is κ = (4/π^½) ν G M T^½.
 
     M = (1+e)/2 + (π/16)[5 + 3(1+e)²(2e−1)G][5 + 6(1+e)G] / {(1+e)[16 − 7(1−e)] G²}.
+
+    Parameters
+    ----------
+    e : float or array_like
+        Coefficient of restitution.
+    G : array_like
+        G = ν g₀(ν).
+
+    Returns
+    -------
+    numpy.ndarray
     """
     G = np.asarray(G, dtype=float)
     numerator = (5.0 + 3.0 * (1.0 + e) ** 2 * (2.0 * e - 1.0) * G) * (5.0 + 6.0 * (1.0 + e) * G)
@@ -79,19 +121,39 @@ def conductivity_function(e, G):
 
 
 def conductivity_function_dense(e):
-    """M₀, the dense limit of M (Eq. 21): M₀ = (1+e)/2 + 9π(1+e)²(2e−1)/{8[16 − 7(1−e)]}."""
+    """M₀, the dense limit of M (Eq. 21): M₀ = (1+e)/2 + 9π(1+e)²(2e−1)/{8[16 − 7(1−e)]}.
+
+    Parameters
+    ----------
+    e : float or array_like
+        Coefficient of restitution.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     e = np.asarray(e, dtype=float)
     return 0.5 * (1.0 + e) + 9.0 * np.pi * (1.0 + e) ** 2 * (2.0 * e - 1.0) / (8.0 * _m_denominator(e))
 
 
 def contact_value_log_slope(nu, blend: float = 0.0):
-    """ν ∂ln χ/∂ν of the radial distribution at contact χ = G/ν (the same for either dense
-    coefficient): ν[3/(1 − ν) − 1/(2 − ν)] for ν ≤ 0.49, ν/(0.60 − ν) above.
+    """ν ∂ln χ/∂ν of the radial distribution at contact χ = G/ν (the same for either dense coefficient).
 
-    The two branches' slopes jump at ν = 0.49 (2.56 against 4.45) even where G itself is made
-    continuous. ``blend`` > 0 joins them smoothly over 0.49 ± blend (a cubic smoothstep between the
-    two branches), which a solver whose right-hand side contains this slope needs (the Garzó–Dufty
-    flux, :mod:`surfaceflow.full`); ``blend`` = 0 is Table I as printed.
+    ν[3/(1 − ν) − 1/(2 − ν)] for ν ≤ 0.49, ν/(0.60 − ν) above. The two branches' slopes jump at ν = 0.49 (2.56
+    against 4.45) even where G itself is made continuous.
+
+    Parameters
+    ----------
+    nu : array_like
+        Volume fraction ν.
+    blend : float, optional
+        > 0 joins the branches smoothly over 0.49 ± blend (a cubic smoothstep between the two branches), which a
+        solver whose right-hand side contains this slope needs (the Garzó–Dufty flux, :mod:`surfaceflow.full`);
+        0 is Table I as printed.
+
+    Returns
+    -------
+    numpy.ndarray
     """
     nu = np.asarray(nu, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -105,8 +167,9 @@ def contact_value_log_slope(nu, blend: float = 0.0):
 
 
 def garzo_dufty_ratio(e, nu, G, blend: float = 0.0):
-    """μ*/κ* of Garzó & Dufty (1999) with c* = 0 (the approximation under M of THEORY.md §2), so that
-    the energy flux Q = −κ dT/dy − λ dν/dy has λ = κ (T/ν) μ*/κ* (:func:`density_gradient_conductivity`).
+    """μ*/κ* of Garzó & Dufty (1999) with c* = 0 (the approximation under M of THEORY.md §2).
+
+    The energy flux Q = −κ dT/dy − λ dν/dy then has λ = κ (T/ν) μ*/κ* (:func:`density_gradient_conductivity`).
 
     With χ = G/ν, ζ* = (5/12) χ (1 − e²), ν_κ* = (χ/3)(1 + e)[1 + 33(1 − e)/16]:
     κ_k* = (2/3)[1 + (3/5) G (1+e)²(2e−1)] / (ν_κ* − 2ζ*),
@@ -116,8 +179,22 @@ def garzo_dufty_ratio(e, nu, G, blend: float = 0.0):
     ν∂lnχ/∂ν enters because the term comes from ∂ζ/∂n ∝ ∂(nχ)/∂n (MFiX's ``gt_pde_gd_99`` writes
     ν ∂χ/∂ν there; we keep the logarithmic derivative that this origin implies). Limits: 0 at e = 1
     (elastic spheres have no such flux); 20(1 − e)/(19 − 3e) as ν → 0. κ* = (512/25π) ν G M exactly:
-    κ* and the paper's M come from one source (tests/test_constitutive.py). ``blend`` is that of
-    :func:`contact_value_log_slope`.
+    κ* and the paper's M come from one source (tests/test_constitutive.py).
+
+    Parameters
+    ----------
+    e : float or array_like
+        Coefficient of restitution.
+    nu : array_like
+        Volume fraction ν.
+    G : array_like
+        G = ν g₀(ν).
+    blend : float, optional
+        That of :func:`contact_value_log_slope`.
+
+    Returns
+    -------
+    numpy.ndarray
     """
     nu = np.asarray(nu, dtype=float)
     G = np.asarray(G, dtype=float)
@@ -136,50 +213,180 @@ def garzo_dufty_ratio(e, nu, G, blend: float = 0.0):
 
 def density_gradient_conductivity(nu, G, e, T, blend: float = 0.0):
     """λ = κ (T/ν) μ*/κ* (Garzó & Dufty 1999; off in the paper): Q = −κ dT/dy − λ dν/dy.
-    ``blend`` is that of :func:`contact_value_log_slope`."""
+
+    Parameters
+    ----------
+    nu : array_like
+        Volume fraction ν.
+    G : array_like
+        G = ν g₀(ν).
+    e : float or array_like
+        Coefficient of restitution.
+    T : array_like
+        Granular temperature.
+    blend : float, optional
+        That of :func:`contact_value_log_slope`.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     nu = np.asarray(nu, dtype=float)
     return conductivity(nu, G, e, T) * T * garzo_dufty_ratio(e, nu, G, blend) / nu
 
 
 def pressure(nu, G, e, T):
-    """Particle pressure p = 4 ν G F T with F = (1 + e)/2 + 1/(4G) (Table I), that is
-    p = ν [1 + 2(1+e) G] T."""
+    """Particle pressure p = 4 ν G F T with F = (1 + e)/2 + 1/(4G) (Table I), that is p = ν [1 + 2(1+e) G] T.
+
+    Parameters
+    ----------
+    nu : array_like
+        Volume fraction ν.
+    G : array_like
+        G = ν g₀(ν).
+    e : float or array_like
+        Coefficient of restitution.
+    T : array_like
+        Granular temperature.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     return nu * (1.0 + 2.0 * (1.0 + e) * G) * T
 
 
 def pressure_derivative(nu, G, e, T, blend: float = 0.0):
-    """∂p/∂ν at fixed T of :func:`pressure`: [1 + 2(1+e)(G + ν G′)] T, where ν G′ = G (1 + ν ∂ln χ/∂ν)
-    because G = ν χ (the slope and ``blend`` of :func:`contact_value_log_slope`; the same for either
-    dense coefficient)."""
+    """∂p/∂ν at fixed T of :func:`pressure`: [1 + 2(1+e)(G + ν G′)] T.
+
+    ν G′ = G (1 + ν ∂ln χ/∂ν) because G = ν χ (the slope and ``blend`` of :func:`contact_value_log_slope`; the same
+    for either dense coefficient).
+
+    Parameters
+    ----------
+    nu : array_like
+        Volume fraction ν.
+    G : array_like
+        G = ν g₀(ν).
+    e : float or array_like
+        Coefficient of restitution.
+    T : array_like
+        Granular temperature.
+    blend : float, optional
+        That of :func:`contact_value_log_slope`.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     nu = np.asarray(nu, dtype=float)
     return (1.0 + 2.0 * (1.0 + e) * G * (2.0 + contact_value_log_slope(nu, blend))) * T
 
 
 def shear_viscosity(nu, G, e, T):
-    """η = (2J/5π^½) p/(F T^½) = (8J/5π^½) ν G T^½ (Table I); s = η du/dy."""
+    """η = (2J/5π^½) p/(F T^½) = (8J/5π^½) ν G T^½ (Table I); s = η du/dy.
+
+    Parameters
+    ----------
+    nu : array_like
+        Volume fraction ν.
+    G : array_like
+        G = ν g₀(ν).
+    e : float or array_like
+        Coefficient of restitution.
+    T : array_like
+        Granular temperature.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     return 8.0 * viscosity_function(e, G) / (5.0 * SQRT_PI) * nu * G * np.sqrt(T)
 
 
 def conductivity(nu, G, e, T):
-    """κ = (4/π^½) ν G M T^½ (THEORY.md §2); Q = −κ dT/dy."""
+    """κ = (4/π^½) ν G M T^½ (THEORY.md §2); Q = −κ dT/dy.
+
+    Parameters
+    ----------
+    nu : array_like
+        Volume fraction ν.
+    G : array_like
+        G = ν g₀(ν).
+    e : float or array_like
+        Coefficient of restitution.
+    T : array_like
+        Granular temperature.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     return 4.0 / SQRT_PI * nu * G * conductivity_function(e, G) * np.sqrt(T)
 
 
 def dissipation_rate(nu, G, e, T, L):
-    """Rate of collisional dissipation Γ = (12/π^½)(ν G / L)(1 − e²) T^{3/2} (Table I)."""
+    """Rate of collisional dissipation Γ = (12/π^½)(ν G / L)(1 − e²) T^{3/2} (Table I).
+
+    Parameters
+    ----------
+    nu : array_like
+        Volume fraction ν.
+    G : array_like
+        G = ν g₀(ν).
+    e : float or array_like
+        Coefficient of restitution.
+    T : array_like
+        Granular temperature.
+    L : array_like
+        Correlation length.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     T = np.asarray(T, dtype=float)
     return 12.0 / SQRT_PI * nu * G / L * (1.0 - e * e) * T * np.sqrt(T)
 
 
 def correlation_ratio(G, shear_rate, T, c):
-    """f = (c/2) G^{1/3} |du/dy|/T^{1/2}, the argument of the correlation length L = max(1, f)."""
+    """f = (c/2) G^{1/3} |du/dy|/T^{1/2}, the argument of the correlation length L = max(1, f).
+
+    Parameters
+    ----------
+    G : array_like
+        G = ν g₀(ν).
+    shear_rate : array_like
+        du/dy.
+    T : array_like
+        Granular temperature.
+    c : float
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     return 0.5 * c * np.cbrt(G) * np.abs(shear_rate) / np.sqrt(T)
 
 
 def correlation_length(G, shear_rate, T, c):
     """L = max[1, (c/2) G^{1/3} (du/dy)/T^{1/2}] (Table I, in the reading of THEORY.md §1).
 
-    The text copy of the paper prints "1/2^c"; the form c/2 is the one consistent with Eqs. (5),
-    (6) and (8), and the tests check that consistency.
+    The text copy of the paper prints "1/2^c"; the form c/2 is the one consistent with Eqs. (5), (6) and (8), and the
+    tests check that consistency.
+
+    Parameters
+    ----------
+    G : array_like
+        G = ν g₀(ν).
+    shear_rate : array_like
+        du/dy.
+    T : array_like
+        Granular temperature.
+    c : float
+
+    Returns
+    -------
+    numpy.ndarray
     """
     return np.maximum(1.0, correlation_ratio(G, shear_rate, T, c))
