@@ -25,6 +25,23 @@ ANGLES = (0.45, 0.5, 0.55, 0.58, 0.6, 0.65, 0.7, 0.8)
 
 
 def accuracy_table(params: TheoryParameters = TheoryParameters(), angles=ANGLES, tolerances=TOLERANCES) -> dict:
+    """The analytical solution against the full solution at each of ``angles``.
+
+    The full solution is swept at each of ``tolerances`` (timed per case); the smallest tolerance is the reference.
+
+    Parameters
+    ----------
+    params : TheoryParameters, optional
+    angles : sequence of float, optional
+        tan θ.
+    tolerances : sequence of float, optional
+
+    Returns
+    -------
+    dict
+        ``parameters``, ``reference_tolerance``, ``rows`` (per angle), ``seconds_per_case`` (per tolerance) and
+        ``analytical_seconds_per_case``.
+    """
     analytical = solve_analytical(params, list(angles))
     runs = {}
     for tol in tolerances:
@@ -62,6 +79,17 @@ def _time_analytical(params) -> float:
 
 
 def markdown(table: dict) -> str:
+    """accuracy.md: the relative difference analytical/full − 1 per angle, and the wall times.
+
+    Parameters
+    ----------
+    table : dict
+        Of :func:`accuracy_table`.
+
+    Returns
+    -------
+    str
+    """
     head = ["# The analytical solution against the full solution", "",
             f"Parameters: {', '.join(f'{k}={v:g}' for k, v in table['parameters'].items())}. Relative difference "
             f"analytical/full − 1; full at tolerance {table['reference_tolerance']:g}. Wall time per case: full "
@@ -83,7 +111,19 @@ def markdown(table: dict) -> str:
 
 
 def write_accuracy(directory, table: dict) -> list[str]:
+    """Write accuracy.json, accuracy.md and accuracy.png in ``directory``.
 
+    Parameters
+    ----------
+    directory : str or path-like
+    table : dict
+        Of :func:`accuracy_table`.
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     write_text_atomic(directory / "accuracy.json", json.dumps(table, indent=1, allow_nan=False) + "\n")

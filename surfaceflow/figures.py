@@ -24,7 +24,16 @@ def _flow_curve(params: TheoryParameters, n: int = 400):
 
 
 def figure2(params: TheoryParameters):
-    """Fig. 2: sensitivity of q(tan θ) to e, c, μ_w and α at the gap of ``params`` (57 in the paper)."""
+    """Fig. 2: sensitivity of q(tan θ) to e, c, μ_w and α at the gap of ``params`` (57 in the paper).
+
+    Parameters
+    ----------
+    params : TheoryParameters
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     fig, axes = new_figure(2, 2, figsize=(9, 7.5), sharey=True)
     for ax, (field, label, low, high), tag in zip(axes.flat, FIG2_PANELS, "abcd"):
         for value, style in ((getattr(params, field), "-"), (low, "-."), (high, "--")):
@@ -42,7 +51,17 @@ def figure2(params: TheoryParameters):
 
 
 def figure3(params: TheoryParameters, rheology: MuIRheology):
-    """Fig. 3: h/W against q/W^{5/2}, the kinetic theory beside the μ(I) solution of Jop et al."""
+    """Fig. 3: h/W against q/W^{5/2}, the kinetic theory beside the μ(I) solution of Jop et al.
+
+    Parameters
+    ----------
+    params : TheoryParameters
+    rheology : MuIRheology
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     q, t = _flow_curve(params)
     sol = solve_analytical(params, t)
     fig, ax = new_figure(figsize=(6, 4.5))
@@ -63,7 +82,16 @@ def figure3(params: TheoryParameters, rheology: MuIRheology):
 
 
 def figure4(params: TheoryParameters):
-    """Fig. 4: the stopping angle θ_stop (Eq. 24) against the gap W."""
+    """Fig. 4: the stopping angle θ_stop (Eq. 24) against the gap W.
+
+    Parameters
+    ----------
+    params : TheoryParameters
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     W = np.geomspace(2.0, 200.0, 300)
     fig, ax = new_figure(figsize=(6, 4.5))
     tan_stop = np.array([float(stopping_angle(replace(params, W=w))) for w in W])

@@ -59,7 +59,21 @@ class MuIRheology:
         return t
 
     def flowing_depth(self, tan_theta) -> np.ndarray:
-        """h = max(tan θ − μ_s, 0) W / μ_w, shape (n_angles,)."""
+        """h = max(tan θ − μ_s, 0) W / μ_w.
+
+        Parameters
+        ----------
+        tan_theta : float or array_like
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_angles,)
+
+        Raises
+        ------
+        InvalidParameter
+            Unless every tan θ is in [0, μ₂) (no steady μ(I) flow at or above μ₂).
+        """
         t = self._tan(tan_theta)
         return np.maximum(t - self.mu_s, 0.0) * self.W / self.mu_w
 
@@ -75,11 +89,39 @@ class MuIRheology:
         return (h ** (power + 1.0) * (integrand @ _WS[:, None]))[:, 0]
 
     def surface_velocity(self, tan_theta) -> np.ndarray:
-        """u(0) = ∫₀^h γ̇ dz = (φ cos θ)^½ ∫₀^h z^½ I dz, shape (n_angles,)."""
+        """u(0) = ∫₀^h γ̇ dz = (φ cos θ)^½ ∫₀^h z^½ I dz.
+
+        Parameters
+        ----------
+        tan_theta : float or array_like
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_angles,)
+
+        Raises
+        ------
+        InvalidParameter
+            Unless every tan θ is in [0, μ₂) (no steady μ(I) flow at or above μ₂).
+        """
         t = self._tan(tan_theta)
         return np.sqrt(self.phi / np.sqrt(1.0 + t * t)) * self._depth_integral(t, 0.5)
 
     def flow_rate(self, tan_theta) -> np.ndarray:
-        """q = φ ∫₀^h u dz = φ ∫₀^h z γ̇ dz = φ (φ cos θ)^½ ∫₀^h z^{3/2} I dz, shape (n_angles,)."""
+        """q = φ ∫₀^h u dz = φ ∫₀^h z γ̇ dz = φ (φ cos θ)^½ ∫₀^h z^{3/2} I dz.
+
+        Parameters
+        ----------
+        tan_theta : float or array_like
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_angles,)
+
+        Raises
+        ------
+        InvalidParameter
+            Unless every tan θ is in [0, μ₂) (no steady μ(I) flow at or above μ₂).
+        """
         t = self._tan(tan_theta)
         return self.phi * np.sqrt(self.phi / np.sqrt(1.0 + t * t)) * self._depth_integral(t, 1.5)

@@ -17,7 +17,23 @@ RANGES = {"alpha": (1.0e-6, None), "c": (1.0e-6, 1.0e6), "mu_w": (1.0e-6, 1.0e6)
 
 
 def check_input(name: str, value) -> float:
-    """``value`` as a float if it lies in ``RANGES[name]`` (ends included), else a one-line refusal."""
+    """``value`` as a float if it lies in ``RANGES[name]`` (ends included), else a one-line refusal.
+
+    Parameters
+    ----------
+    name : str
+        A key of ``RANGES``.
+    value : object
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    InvalidParameter
+        For a value that is not a finite real number or lies outside the range.
+    """
     return check_real(name, value, *RANGES[name], low_open=False, high_open=False)
 
 
@@ -53,6 +69,12 @@ class TheoryParameters:
             object.__setattr__(self, name, check_input(name, getattr(self, name)))
 
     def as_dict(self) -> dict:
+        """The parameters as a dict (``dataclasses.asdict``).
+
+        Returns
+        -------
+        dict
+        """
         return asdict(self)
 
 

@@ -19,8 +19,24 @@ NUMBERS = ("H", "h", "p_0", "p_H", "u_H", "q_H", "q")
 
 
 def analytical_prediction(params: TheoryParameters, tan_theta) -> dict:
-    """``{"parameters", "k", "h_stop", "tan_theta_stop", "solutions"}``: the analytical solution at each
-    inclination (one row of H, h, p_0, p_H, G_bar, u_H, q_H, q and the regime per angle)."""
+    """The analytical solution at each inclination.
+
+    Parameters
+    ----------
+    params : TheoryParameters
+    tan_theta : float or array_like
+
+    Returns
+    -------
+    dict
+        ``{"parameters", "k", "h_stop", "tan_theta_stop", "solutions"}``: one row of H, h, p_0, p_H, G_bar, u_H, q_H,
+        q and the regime per angle.
+
+    Raises
+    ------
+    InvalidParameter
+        As :func:`surfaceflow.analytical.solve_analytical`.
+    """
     sol = solve_analytical(params, tan_theta)
     rows = [
         {"tan_theta": float(sol.tan_theta[i]), "regime": REGIMES[sol.regime[i]],
@@ -34,13 +50,30 @@ def analytical_prediction(params: TheoryParameters, tan_theta) -> dict:
 
 def full_prediction(params: TheoryParameters, tan_theta, density_gradient_flux: bool = False, wall_law=None,
                     **options) -> dict:
-    """The analytical keys from the full solution (H: top of the dense algebraic layer, where L reaches 1;
-    h: the paper's depth applied to it), with status and message per angle and the profiles; no_flow
-    below the analytical stopping angle (Eq. 24); ``"effects"`` records the optional Garzó–Dufty flux and
-    wall-friction law (:class:`surfaceflow.wall_law.WallFrictionLaw`; each angle's law solution continued
-    from its constant-μ_w one). ``options`` go to the sweep and the wall law's continuation
-    (:func:`surfaceflow.full.sweep_full`, :func:`surfaceflow.full.solve_with_wall_law`: ``tol``, ``max_nodes``,
-    ``max_solves``); the defaults are theirs."""
+    """The analytical keys from the full solution, with status and message per angle and the profiles.
+
+    H is the top of the dense algebraic layer, where L reaches 1; h the paper's depth applied to it; no_flow below the
+    analytical stopping angle (Eq. 24).
+
+    Parameters
+    ----------
+    params : TheoryParameters
+    tan_theta : float or array_like
+    density_gradient_flux : bool, optional
+        The optional Garzó–Dufty flux.
+    wall_law : WallFrictionLaw, optional
+        The wall-friction law (:class:`surfaceflow.wall_law.WallFrictionLaw`; each angle's law solution continued
+        from its constant-μ_w one).
+    **options
+        Go to the sweep and the wall law's continuation (:func:`surfaceflow.full.sweep_full`,
+        :func:`surfaceflow.full.solve_with_wall_law`: ``tol``, ``max_nodes``, ``max_solves``); the defaults are
+        theirs.
+
+    Returns
+    -------
+    dict
+        ``"effects"`` records the flux and the law.
+    """
     result = analytical_prediction(params, tan_theta)
     flowing = [i for i, row in enumerate(result["solutions"]) if row["regime"] != "no_flow"]
     angles = [result["solutions"][i]["tan_theta"] for i in flowing]
@@ -68,7 +101,16 @@ def full_prediction(params: TheoryParameters, tan_theta, density_gradient_flux: 
 
 
 def prediction_table(result: dict) -> str:
-    """A prediction of :func:`analytical_prediction` or :func:`full_prediction` as a text table."""
+    """A prediction of :func:`analytical_prediction` or :func:`full_prediction` as a text table.
+
+    Parameters
+    ----------
+    result : dict
+
+    Returns
+    -------
+    str
+    """
     par = result["parameters"]
     lines = [
         f"Berzi & Jenkins (2011) {'full boundary-value' if result.get('method') == 'full' else 'analytical'} "

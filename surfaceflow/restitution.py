@@ -24,14 +24,47 @@ MAPPINGS = ("seed", "chialvo-sundaresan", "normal")
 
 
 def seed_dissipation(e_n: float, beta0: float) -> float:
-    """(1 − e²)/4 of the seed's equation, the dimensionless energy loss of a frictional collision."""
+    """(1 − e²)/4 of the seed's equation, the dimensionless energy loss of a frictional collision.
+
+    Parameters
+    ----------
+    e_n : float
+        Normal restitution.
+    beta0 : float or array_like
+        Sticking tangential restitution β₀.
+
+    Returns
+    -------
+    float or numpy.ndarray
+    """
     b = (1.0 + beta0) / 7.0
     return (1.0 - e_n * e_n) / 4.0 + b - b * b * (1.0 + 5.0 * (1.0 + beta0) / (14.0 - 5.0 * (1.0 + beta0)))
 
 
 def effective_restitution(mapping: str, e_n: float, friction: float, beta0: float | None = None) -> float:
-    """The effective e of ``mapping`` for normal restitution ``e_n``, friction ``friction`` and (for
-    ``"seed"``) the sticking tangential restitution ``beta0``."""
+    """The effective e of ``mapping``.
+
+    Parameters
+    ----------
+    mapping : str
+        One of ``MAPPINGS``.
+    e_n : float
+        Normal restitution, in [0, 1].
+    friction : float
+        ≥ 0.
+    beta0 : float, optional
+        The sticking tangential restitution, in [−1, 1] (for ``"seed"``).
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    InvalidParameter
+        For an unknown mapping, an input out of range, friction with the mapping 'normal', no β₀ for 'seed', or a
+        mapping that gives no e in (0, 1).
+    """
     if mapping not in MAPPINGS:
         raise InvalidParameter("e_mapping", mapping, "one of " + ", ".join(MAPPINGS))
     e_n = check_real("e_n", e_n, 0.0, 1.0, high_open=False)
@@ -61,8 +94,18 @@ def effective_restitution(mapping: str, e_n: float, friction: float, beta0: floa
 
 def no_solution_interval(e_n: float) -> tuple[float, float] | None:
     """The interval of β₀ in [−1, 1] where the seed's dissipation exceeds 1/4 for ``e_n`` (no e), or None.
-    The dissipation is a concave quadratic in b = (1 + β₀)/7 times a rational factor, so that set is one
-    interval; its ends are found on a grid of 2,001 points and refined by bisection."""
+
+    The dissipation is a concave quadratic in b = (1 + β₀)/7 times a rational factor, so that set is one interval;
+    its ends are found on a grid of 2,001 points and refined by bisection.
+
+    Parameters
+    ----------
+    e_n : float
+
+    Returns
+    -------
+    tuple of float or None
+    """
     grid = np.linspace(-1.0, 1.0, 2001)
     over = seed_dissipation(e_n, grid) > 0.25
     if not over.any():

@@ -21,7 +21,19 @@ from surfaceflow.infra.errors import check_real
 
 
 def mobilised_fraction(xi, xi_0, n):
-    """1 − exp(−(ξ/ξ₀)^n), the mobilised fraction of μ_max, for ξ ≥ 0 (array; negative ξ counts as 0)."""
+    """1 − exp(−(ξ/ξ₀)^n), the mobilised fraction of μ_max, for ξ ≥ 0.
+
+    Parameters
+    ----------
+    xi : array_like
+        ξ; negative ξ counts as 0.
+    xi_0 : float
+    n : float
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     xi = np.maximum(np.asarray(xi, dtype=float), 0.0)
     return -np.expm1(-((xi / xi_0) ** n))
 
@@ -40,7 +52,16 @@ class WallFrictionLaw:
             object.__setattr__(self, name, check_real(name, getattr(self, name), 0.0, None))
 
     def mobilised(self, xi):
-        """The mobilised fraction of μ_max at ξ (:func:`mobilised_fraction`)."""
+        """The mobilised fraction of μ_max at ξ (:func:`mobilised_fraction`).
+
+        Parameters
+        ----------
+        xi : array_like
+
+        Returns
+        -------
+        numpy.ndarray
+        """
         return mobilised_fraction(xi, self.xi_0, self.n)
 
     def __call__(self, xi):
