@@ -3,8 +3,20 @@ replicas.md, calibration.md): shared by the studies and the pipeline, importing 
 
 
 def fmt(x, digits: int = 4, missing: str = "—") -> str:
-    """``x`` to ``digits`` significant digits (``f"{x:.4g}"``), ``missing`` where there is no number (None);
-    a string is already a cell and passes through."""
+    """``x`` to ``digits`` significant digits (``f"{x:.4g}"``).
+
+    Parameters
+    ----------
+    x : float, str or None
+        A string is already a cell and passes through.
+    digits : int, optional
+    missing : str, optional
+        Where there is no number (None).
+
+    Returns
+    -------
+    str
+    """
     if x is None:
         return missing
     if isinstance(x, str):

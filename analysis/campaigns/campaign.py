@@ -28,7 +28,21 @@ CAMPAIGN_FILE = "campaign.toml"
 
 
 def load_campaign_directory(directory) -> Campaign:
-    """The campaign of a campaign directory, read from its copy of the campaign file."""
+    """The campaign of a campaign directory, read from its copy of the campaign file.
+
+    Parameters
+    ----------
+    directory : str or path-like
+
+    Returns
+    -------
+    Campaign
+
+    Raises
+    ------
+    InputError
+        Where the directory has no campaign file, or it is not a valid campaign.
+    """
     path = Path(directory) / CAMPAIGN_FILE
     if not path.is_file():
         raise InputError(f"{directory}: not a campaign directory (no {CAMPAIGN_FILE})")
@@ -36,7 +50,16 @@ def load_campaign_directory(directory) -> Campaign:
 
 
 def plan_rows(campaign: Campaign) -> list[dict]:
-    """One row per case: label, directory, particles and the cost estimate in atom-steps."""
+    """One row per case: label, directory, particles and the cost estimate in atom-steps.
+
+    Parameters
+    ----------
+    campaign : Campaign
+
+    Returns
+    -------
+    list of dict
+    """
     rows = []
     for case in campaign.cases:
         plan = render(case.scene).plan
@@ -47,7 +70,19 @@ def plan_rows(campaign: Campaign) -> list[dict]:
 
 
 def case_state(case, root: Path) -> dict:
-    """{'state': done | running | failed | pending, 'reason': ...} of one case directory."""
+    """The state of one case directory.
+
+    Parameters
+    ----------
+    case : Case
+    root : pathlib.Path
+        The campaign directory.
+
+    Returns
+    -------
+    dict
+        {'state': done | running | failed | pending, 'reason': ...}.
+    """
     directory = root / case.directory
     try:
         report = json.loads((directory / "report.json").read_text())
@@ -75,6 +110,18 @@ def case_state(case, root: Path) -> dict:
 
 
 def status(campaign: Campaign, root: Path) -> dict:
+    """The state of every case of ``campaign`` under ``root``, and their counts.
+
+    Parameters
+    ----------
+    campaign : Campaign
+    root : pathlib.Path
+
+    Returns
+    -------
+    dict
+        ``cases`` (directory → :func:`case_state`) and ``counts`` (state → number of cases).
+    """
     states = {case.directory: case_state(case, root) for case in campaign.cases}
     counts = {}
     for s in states.values():
@@ -94,16 +141,41 @@ def _stage_of(directory: Path) -> str:
 
 
 def machine_cores() -> int:
-    """The cores this process may run on."""
+    """The cores this process may run on.
+
+    Returns
+    -------
+    int
+    """
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def layout(cases: int, cores: int, jobs: int | None = None, np_ranks: int | None = None) -> tuple[int, int]:
-    """(jobs, ranks per case) for ``cases`` pending cases on ``cores``: what is given is kept, the rest
-    fills the cores. With neither given, one rank per case and as many cases at a time as there are
-    cores (independent cases scale perfectly, MPI ranks of one case do not: 1.8–2.0× on 2 ranks,
-    docs/benchmarks.md), and the spare cores as ranks when there are fewer cases than cores. More than
-    ``cores`` in all (jobs × ranks) is refused: oversubscribed ranks only slow each other down."""
+    """The jobs and ranks per case for ``cases`` pending cases on ``cores``.
+
+    What is given is kept, the rest fills the cores. With neither given, one rank per case and as many cases at a
+    time as there are cores (independent cases scale perfectly, MPI ranks of one case do not: 1.8–2.0× on 2 ranks,
+    docs/benchmarks.md), and the spare cores as ranks when there are fewer cases than cores.
+
+    Parameters
+    ----------
+    cases : int
+    cores : int
+    jobs : int, optional
+    np_ranks : int, optional
+
+    Returns
+    -------
+    jobs : int
+    ranks : int
+        Ranks per case.
+
+    Raises
+    ------
+    InvalidParameter
+        For ``jobs`` or ``np_ranks`` not an integer ≥ 1, or more than ``cores`` in all (jobs × ranks):
+        oversubscribed ranks only slow each other down.
+    """
     if jobs is not None:
         check_positive_int("jobs", jobs)
     if np_ranks is not None:
@@ -123,7 +195,17 @@ def layout(cases: int, cores: int, jobs: int | None = None, np_ranks: int | None
 
 
 def case_wall_time(directory: Path) -> float | None:
-    """The wall time a done case's verify spent in its stages, s (None before report.json exists)."""
+    """The wall time a done case's verify spent in its stages, s.
+
+    Parameters
+    ----------
+    directory : pathlib.Path
+
+    Returns
+    -------
+    float or None
+        None before report.json exists.
+    """
     try:
         stages = json.loads((directory / "report.json").read_text())["stages"]
         return float(sum(v["wall_time_s"] for v in stages.values()))
@@ -133,9 +215,34 @@ def case_wall_time(directory: Path) -> float | None:
 
 def run_campaign(campaign: Campaign, campaign_text: str, root, jobs: int | None = None, np_ranks: int | None = None,
                  progress=None) -> dict:
-    """Run every case not done yet, ``jobs`` at a time on ``np_ranks`` each (:func:`layout` fills the
-    machine's cores with what is not given); return the final status, with ``layout``, the campaign's
-    ``wall_time_s`` and ``case_time_s``, the sum of the cases' own times (run here)."""
+    """Run every case not done yet, ``jobs`` at a time on ``np_ranks`` each.
+
+    :func:`layout` fills the machine's cores with what is not given.
+
+    Parameters
+    ----------
+    campaign : Campaign
+    campaign_text : str
+        The campaign file's text, copied into ``root``.
+    root : str or path-like
+    jobs : int, optional
+    np_ranks : int, optional
+    progress : callable, optional
+        Prints progress (default: to stderr).
+
+    Returns
+    -------
+    dict
+        The final status, with ``layout``, the campaign's ``wall_time_s`` and ``case_time_s``, the sum of the cases'
+        own times (run here).
+
+    Raises
+    ------
+    InvalidParameter
+        For a bad layout, before anything is written.
+    InputError
+        Where ``root`` is in use by another process.
+    """
     progress = progress or (lambda text: print(text, file=sys.stderr, flush=True))
     root = Path(root)
     start = time.monotonic()
@@ -179,7 +286,19 @@ def run_campaign(campaign: Campaign, campaign_text: str, root, jobs: int | None 
 
 
 def prepare_cases(campaign: Campaign, campaign_text: str, root: Path) -> list:
-    """Write campaign.toml and each pending or failed case's scene.toml; return those cases."""
+    """Write campaign.toml and each pending or failed case's scene.toml.
+
+    Parameters
+    ----------
+    campaign : Campaign
+    campaign_text : str
+    root : pathlib.Path
+
+    Returns
+    -------
+    list of Case
+        Those cases.
+    """
     root.mkdir(parents=True, exist_ok=True)
     write_text_atomic(root / CAMPAIGN_FILE, campaign_text)
     todo = [c for c in campaign.cases if case_state(c, root)["state"] in ("pending", "failed")]
@@ -191,10 +310,32 @@ def prepare_cases(campaign: Campaign, campaign_text: str, root: Path) -> list:
 
 def write_slurm(campaign: Campaign, campaign_text: str, root, np_ranks: int = 1, partition: str | None = None,
                 time_limit: str | None = None) -> Path | None:
-    """A SLURM job-array script: one array task per case not done yet, each running the verify pipeline
-    on ``np_ranks`` ranks (``mpirun`` inside an allocation of that many tasks). Results land in the
-    campaign layout, so ``campaign status`` works unchanged. Returns the script, or None if every case
-    is done."""
+    """A SLURM job-array script: one array task per case not done yet.
+
+    Each runs the verify pipeline on ``np_ranks`` ranks (``mpirun`` inside an allocation of that many tasks).
+    Results land in the campaign layout, so ``campaign status`` works unchanged.
+
+    Parameters
+    ----------
+    campaign : Campaign
+    campaign_text : str
+    root : str or path-like
+    np_ranks : int, optional
+    partition : str, optional
+    time_limit : str, optional
+
+    Returns
+    -------
+    pathlib.Path or None
+        The script, or None if every case is done.
+
+    Raises
+    ------
+    InvalidParameter
+        For ``np_ranks`` not an integer ≥ 1.
+    InputError
+        For a malformed ``partition`` or ``time_limit``, or ``root`` in use by another process.
+    """
     check_ranks(np_ranks)
     for name, value, pattern in (("partition", partition, r"[A-Za-z0-9_.-]{1,64}"),
                                  ("time_limit", time_limit, r"[0-9:-]{1,16}")):
@@ -225,7 +366,21 @@ def write_slurm(campaign: Campaign, campaign_text: str, root, np_ranks: int = 1,
 
 
 def submit(script: Path) -> str:
-    """sbatch the script; return the job id."""
+    """sbatch the script; return the job id.
+
+    Parameters
+    ----------
+    script : pathlib.Path
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    InputError
+        Where sbatch is not installed or refuses the job.
+    """
     import shutil
     if shutil.which("sbatch") is None:
         raise InputError("sbatch is not installed (no SLURM here): run the script on the cluster, or "

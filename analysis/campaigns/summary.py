@@ -44,6 +44,19 @@ def _theory(report: ComparisonReport) -> dict:
 
 
 def summary_rows(campaign: Campaign, root: Path) -> list[dict]:
+    """One row per done case: label, directory, scene settings, the DEM's numbers with errors, the theory's.
+
+    The theory's numbers are the report's own predictions (:func:`_theory`).
+
+    Parameters
+    ----------
+    campaign : Campaign
+    root : pathlib.Path
+
+    Returns
+    -------
+    list of dict
+    """
     rows = []
     for case in campaign.cases:
         if case_state(case, root)["state"] != "done":
@@ -62,6 +75,18 @@ def summary_rows(campaign: Campaign, root: Path) -> list[dict]:
 
 
 def write_summary(campaign: Campaign, root) -> list[str]:
+    """Write summary.h5 (one dataset per column of :func:`summary_rows`) and the figures under ``root``.
+
+    Parameters
+    ----------
+    campaign : Campaign
+    root : str or path-like
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
     root = Path(root)
     rows = summary_rows(campaign, root)
     columns = sorted({k for r in rows for k in r})

@@ -20,7 +20,19 @@ PROFILES = (("velocity", "velocity_x"), ("volume_fraction", "volume_fraction"))
 
 
 def relative_change(value, err, ref, ref_err):
-    """(relative change, its standard error) of value against ref, or (None, None)."""
+    """The relative change of value against ref and its standard error.
+
+    Parameters
+    ----------
+    value, err : float or None
+    ref, ref_err : float or None
+
+    Returns
+    -------
+    change : float or None
+    stderr : float or None
+        (None, None) where either value is missing or ref is 0.
+    """
     if value is None or ref is None or ref == 0:
         return None, None
     sigma = math.hypot(err or 0.0, ref_err or 0.0)
@@ -28,12 +40,34 @@ def relative_change(value, err, ref, ref_err):
 
 
 def block_count(res: CoarseGrainResults) -> int:
+    """The number of blocks of ``res``.
+
+    Parameters
+    ----------
+    res : CoarseGrainResults
+
+    Returns
+    -------
+    int
+    """
     return next(iter(res.blocks.values())).shape[0]
 
 
 def number_errors(numbers: dict, errs: dict, ref_numbers: dict, ref_errs: dict) -> dict:
-    """Relative change of each headline number from the reference and its standard error, the errors
-    of the two combined (of two runs, of the theory, or of the theory against the DEM)."""
+    """Relative change of each headline number from the reference and its standard error.
+
+    The errors of the two combined (of two runs, of the theory, or of the theory against the DEM).
+
+    Parameters
+    ----------
+    numbers, errs : dict
+    ref_numbers, ref_errs : dict
+
+    Returns
+    -------
+    dict
+        name → {"error", "stderr"}.
+    """
     out = {}
     for name in HEADLINE:
         change, sigma = relative_change(numbers.get(name), errs.get(name), ref_numbers.get(name), ref_errs.get(name))
@@ -43,8 +77,23 @@ def number_errors(numbers: dict, errs: dict, ref_numbers: dict, ref_errs: dict) 
 
 def headline_errors(res: CoarseGrainResults, ref: CoarseGrainResults, ref_numbers: dict, ref_errs: dict,
                      tan: float, W: float, paired: bool) -> dict:
-    """:func:`number_errors` of two profile sets; of one run coarse-grained twice (``paired``, same
-    blocks) the standard error is the scatter of the blocks' differences (the shared noise cancels)."""
+    """:func:`number_errors` of two profile sets.
+
+    Of one run coarse-grained twice (``paired``, same blocks) the standard error is the scatter of the blocks'
+    differences (the shared noise cancels).
+
+    Parameters
+    ----------
+    res, ref : CoarseGrainResults
+    ref_numbers, ref_errs : dict
+    tan : float
+    W : float
+    paired : bool
+
+    Returns
+    -------
+    dict
+    """
     out = number_errors(*dem_numbers(res, tan, W), ref_numbers, ref_errs)
     if paired and block_count(res) == block_count(ref):
         blocks, ref_blocks = per_block_numbers(res, tan, W), per_block_numbers(ref, tan, W)
@@ -59,10 +108,23 @@ def headline_errors(res: CoarseGrainResults, ref: CoarseGrainResults, ref_number
 
 
 def profile_errors(res: CoarseGrainResults, ref: CoarseGrainResults, ref_numbers: dict, paired: bool) -> dict:
-    """rms over the reference's flowing layer of the profile differences (Δu/u_surface, Δν/max ν) and
-    of their noise floor (standard errors combined, or of the blocks' differences when ``paired``);
-    ``excess`` = √(rms² − floor²), the part of the difference that noise does not explain; ``noise``
-    = the rms of ``res``'s own standard errors over that layer, on its own grid (same scale)."""
+    """rms over the reference's flowing layer of the profile differences (Δu/u_surface, Δν/max ν).
+
+    Also of their noise floor (standard errors combined, or of the blocks' differences when ``paired``).
+
+    Parameters
+    ----------
+    res, ref : CoarseGrainResults
+    ref_numbers : dict
+    paired : bool
+
+    Returns
+    -------
+    dict
+        name → {"error", "stderr", "excess", "noise"}: ``excess`` = √(rms² − floor²), the part of the difference
+        that noise does not explain; ``noise`` = the rms of ``res``'s own standard errors over that layer, on its own
+        grid (same scale). All None without a reference bed, surface or surface velocity.
+    """
     y0, ys, us = ref_numbers.get("bed"), ref_numbers.get("surface"), ref_numbers.get("surface_velocity")
     if y0 is None or ys is None or not us:
         return {name: {"error": None, "stderr": None, "excess": None, "noise": None} for name, _ in PROFILES}
@@ -95,15 +157,40 @@ def profile_errors(res: CoarseGrainResults, ref: CoarseGrainResults, ref_numbers
 
 
 def setting_errors(res, ref, tan, W, paired: bool) -> dict:
+    """The headline and profile errors of ``res`` against ``ref``.
+
+    Parameters
+    ----------
+    res, ref : CoarseGrainResults
+    tan : float
+    W : float
+    paired : bool
+
+    Returns
+    -------
+    dict
+        :func:`headline_errors` and :func:`profile_errors` together.
+    """
     ref_numbers, ref_errs = dem_numbers(ref, tan, W)
     return {**headline_errors(res, ref, ref_numbers, ref_errs, tan, W, paired),
             **profile_errors(res, ref, ref_numbers, paired)}
 
 
 def acceptable(errors: dict, tolerance: float) -> bool:
-    """Every headline change within the tolerance and resolved to it (σ ≤ tolerance: a comparison
-    noisier than the tolerance cannot vouch for a setting); every profile's excess over its noise
-    within it."""
+    """Whether a setting is acceptable.
+
+    Every headline change within the tolerance and resolved to it (σ ≤ tolerance: a comparison noisier than the
+    tolerance cannot vouch for a setting); every profile's excess over its noise within it.
+
+    Parameters
+    ----------
+    errors : dict
+    tolerance : float
+
+    Returns
+    -------
+    bool
+    """
     for e in errors.values():
         if e["error"] is None:
             return False
@@ -116,5 +203,16 @@ def acceptable(errors: dict, tolerance: float) -> bool:
 
 
 def worst_error(errors: dict) -> float | None:
+    """The largest |error| of ``errors``.
+
+    Parameters
+    ----------
+    errors : dict
+
+    Returns
+    -------
+    float or None
+        None where none has one.
+    """
     values = [abs(e["error"]) for e in errors.values() if e["error"] is not None]
     return max(values) if values else None

@@ -34,6 +34,16 @@ MEANING = {"stiffness": "change from the stiffest run", "timestep": "change from
 
 
 def markdown(results: dict) -> str:
+    """cost.md: the measured machine, the criteria, the recommendation and one row per setting.
+
+    Parameters
+    ----------
+    results : dict
+
+    Returns
+    -------
+    str
+    """
     rec = results["recommended"]
     lines = [f"# What accuracy costs: scene `{results['scene']}` ({results['scene_hash']})", "",
              f"Measured on {results['machine']['platform']}, {results['machine']['cpus']} CPUs, LIGGGHTS on "
@@ -88,7 +98,18 @@ STYLES = {"stiffness": "o", "timestep": "s", "averaging": "^", "coarse-graining"
 
 
 def write_cost(directory, results: dict) -> list[str]:
-    """cost.json, cost.md and cost.png (error against wall time, log–log), each written atomically."""
+    """cost.json, cost.md and cost.png (error against wall time, log–log), each written atomically.
+
+    Parameters
+    ----------
+    directory : str or path-like
+    results : dict
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
 
     directory = Path(directory)
     write_text_atomic(directory / "cost.json", json.dumps(results, indent=1, allow_nan=False) + "\n")

@@ -40,13 +40,38 @@ def _slab_weights(yc, R, y0, h, inv_h, weights):
 
 
 def weight_buffer(radius, h) -> np.ndarray:
-    """Room for the slab weights of the largest particle."""
+    """Room for the slab weights of the largest particle.
+
+    Parameters
+    ----------
+    radius : numpy.ndarray
+    h : float
+        The bin width.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     return np.empty(int(np.ceil(2.0 * float(np.max(radius, initial=0.0)) / h)) + 2)
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def first_pass(position, radius, velocity, y0, h, weights, out):
-    """out (4, F, n) += Σ_i V_ik/h · (1, v_x, v_y, v_z); position, velocity (F, N, 3); radius (F, N)."""
+    """out (4, F, n) += Σ_i V_ik/h · (1, v_x, v_y, v_z).
+
+    Parameters
+    ----------
+    position, velocity : numpy.ndarray, shape (F, N, 3)
+    radius : numpy.ndarray, shape (F, N)
+    y0 : float
+        The lower edge of the first bin.
+    h : float
+        The bin width.
+    weights : numpy.ndarray
+        Of :func:`weight_buffer`.
+    out : numpy.ndarray, shape (4, F, n)
+        Added to in place.
+    """
     F, N = radius.shape
     n = out.shape[2]
     inv_h = 1.0 / h
@@ -65,10 +90,29 @@ def first_pass(position, radius, velocity, y0, h, weights, out):
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def second_pass(position, radius, velocity, mean_velocity, y0, h, wall_lo, wall_hi, has_walls, weights, out):
-    """out (8, F, n) += the kinetic sums Σ V_ik/h · (v'_x², v'_y², v'_z², v'_x v'_y), with v' the
-    velocity less mean_velocity (n, 3, at the bin centres) interpolated linearly to the particle,
-    and when has_walls the slip sums Σ V_ik/h · (touching, touching · v_x) (rows 4, 5) and the wall
-    sums Σ_{bin of the centre} (|F_lo,z| + |F_hi,z|, −(F_lo,x + F_hi,x)) / h (rows 6, 7)."""
+    """out (8, F, n) += the kinetic sums Σ V_ik/h · (v'_x², v'_y², v'_z², v'_x v'_y).
+
+    v' is the velocity less mean_velocity interpolated linearly to the particle; when has_walls, also the slip sums
+    Σ V_ik/h · (touching, touching · v_x) (rows 4, 5) and the wall sums Σ_{bin of the centre} (|F_lo,z| + |F_hi,z|,
+    −(F_lo,x + F_hi,x)) / h (rows 6, 7).
+
+    Parameters
+    ----------
+    position, velocity : numpy.ndarray, shape (F, N, 3)
+    radius : numpy.ndarray, shape (F, N)
+    mean_velocity : numpy.ndarray, shape (n, 3)
+        At the bin centres.
+    y0 : float
+        The lower edge of the first bin.
+    h : float
+        The bin width.
+    wall_lo, wall_hi : numpy.ndarray, shape (F, N, 3)
+    has_walls : bool
+    weights : numpy.ndarray
+        Of :func:`weight_buffer`.
+    out : numpy.ndarray, shape (8, F, n)
+        Added to in place.
+    """
     F, N = radius.shape
     n = out.shape[2]
     inv_h = 1.0 / h
@@ -111,5 +155,16 @@ def second_pass(position, radius, velocity, mean_velocity, y0, h, wall_lo, wall_
 
 
 def empty_walls(shape) -> np.ndarray:
-    """A placeholder wall-force array for runs without sidewall forces (numba needs an array)."""
+    """A placeholder wall-force array for runs without sidewall forces (numba needs an array).
+
+    Parameters
+    ----------
+    shape : tuple of int
+        The position array's shape.
+
+    Returns
+    -------
+    numpy.ndarray, shape (F, N, 3)
+        Zeros.
+    """
     return np.zeros(shape[:2] + (3,))
