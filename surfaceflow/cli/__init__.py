@@ -27,6 +27,12 @@ GROUPS = (theory, scenes, data, verify, cost, campaign)
 
 
 def build_parser() -> Parser:
+    """The ``surfaceflow`` command-line parser, with every group's commands.
+
+    Returns
+    -------
+    Parser
+    """
     parser = Parser(prog="surfaceflow", description="DEM verification of granular surface flows "
                     "against the Berzi & Jenkins (2011) kinetic theory.")
     parser.add_commands("command")
@@ -36,6 +42,21 @@ def build_parser() -> Parser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the ``surfaceflow`` command line.
+
+    A usage error or an :class:`InputError` is printed as one line on stderr (the field named by the flag the user
+    typed); a full disk likewise, nothing being left half-written.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Default: ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The command's exit status; ``EXIT_BAD_INPUT`` for bad input, ``EXIT_NO_SPACE`` for a full disk.
+    """
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
     try:

@@ -11,6 +11,13 @@ BUILTIN_HELP = "a built-in campaign name (friction-angle, scaling) or a campaign
 
 
 def add_commands(commands: Parser) -> None:
+    """Add the commands ``campaign`` and its subcommands to the top-level parser.
+
+    Parameters
+    ----------
+    commands : Parser
+        The top-level parser (after :meth:`Parser.add_commands`).
+    """
     campaign = commands.add_command("campaign", "sweeps of scenes: plan, run, status")
     campaign.add_commands("campaign_command")
     plan = campaign.add_command("plan", "list the cases of a campaign with their cost before anything runs")

@@ -10,6 +10,13 @@ from .parser import Parser
 
 
 def add_commands(commands: Parser) -> None:
+    """Add the commands ``cost`` to the top-level parser.
+
+    Parameters
+    ----------
+    commands : Parser
+        The top-level parser (after :meth:`Parser.add_commands`).
+    """
     cost = commands.add_command("cost", "what accuracy costs in time: DEM numerics, averaging, coarse-graining, theory")
     cost.add_argument("scene", nargs="?", default="default", help="built-in scene or TOML file (default: default)")
     cost.add_argument("-o", "--output", required=True, help="directory for cost.{json,md,png} and the runs (dem/)")

@@ -11,6 +11,13 @@ from .parser import Parser
 
 
 def add_commands(commands: Parser) -> None:
+    """Add the commands ``ingest``, ``export`` and ``coarse-grain`` to the top-level parser.
+
+    Parameters
+    ----------
+    commands : Parser
+        The top-level parser (after :meth:`Parser.add_commands`).
+    """
     ingest = commands.add_command("ingest", "DEM output of a run directory -> HDF5 particle store (H5MD)")
     ingest.add_argument("run_dir", help="a run directory of 'surfaceflow run', or a user run's description file (.toml)")
     ingest.add_argument("-o", "--output", required=True, help="particle store, e.g. particles.h5")

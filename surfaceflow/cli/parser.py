@@ -31,9 +31,33 @@ class Parser(argparse.ArgumentParser):
         super().__init__(*args, **kwargs)  # adds -h/--help through add_argument
 
     def error(self, message):
+        """Raise a usage error instead of exiting.
+
+        Parameters
+        ----------
+        message : str
+
+        Raises
+        ------
+        UsageError
+            Always, with ``message``.
+        """
         raise UsageError(message)
 
     def add_argument(self, *args, **kwargs):
+        """``ArgumentParser.add_argument``, recording the option's flag.
+
+        For each option its longest flag is recorded (the shortest for ``output``), for :func:`flags_of`.
+
+        Parameters
+        ----------
+        *args, **kwargs
+            As for ``ArgumentParser.add_argument``.
+
+        Returns
+        -------
+        argparse.Action
+        """
         action = super().add_argument(*args, **kwargs)
         if action.option_strings:
             pick = min if action.dest == "output" else max
@@ -41,19 +65,47 @@ class Parser(argparse.ArgumentParser):
         return action
 
     def add_commands(self, dest: str) -> None:
-        """Give the parser required subcommands, their name stored in ``dest``."""
+        """Give the parser required subcommands, their name stored in ``dest``.
+
+        Parameters
+        ----------
+        dest : str
+        """
         self.command_action = self.add_subparsers(dest=dest, required=True, parser_class=Parser)
 
     def add_command(self, name: str, help_text: str) -> Parser:
-        """A subcommand (after :meth:`add_commands`); returns its parser."""
+        """A subcommand (after :meth:`add_commands`).
+
+        Parameters
+        ----------
+        name : str
+        help_text : str
+
+        Returns
+        -------
+        Parser
+            Its parser.
+        """
         parser = self.command_action.add_parser(name, help=help_text)
         self.commands[name] = parser
         return parser
 
 
 def flags_of(parser: Parser, argv) -> dict:
-    """{dest: flag} of the (sub)command that ``argv`` invokes, e.g. {"mu_w": "--mu-w", "output": "-o"}:
-    the options of each parser on the way down, a subcommand's overriding its parent's."""
+    """The flags of the (sub)command that ``argv`` invokes, by destination.
+
+    The options of each parser on the way down, a subcommand's overriding its parent's.
+
+    Parameters
+    ----------
+    parser : Parser
+    argv : list of str
+
+    Returns
+    -------
+    dict of str to str
+        {dest: flag}, e.g. {"mu_w": "--mu-w", "output": "-o"}.
+    """
     flags = {}
     while True:
         flags.update(parser.option_flags)
@@ -64,7 +116,18 @@ def flags_of(parser: Parser, argv) -> dict:
 
 
 def in_flags(exc: InputError, flags: dict) -> str:
-    """The error's one line, its leading field name replaced by the flag the user typed."""
+    """The error's one line, its leading field name replaced by the flag the user typed.
+
+    Parameters
+    ----------
+    exc : InputError
+    flags : dict of str to str
+        Of :func:`flags_of`.
+
+    Returns
+    -------
+    str
+    """
     text = " ".join(str(exc).split())
     flag = flags.get(FIELD_DEST.get(exc.field, exc.field)) if exc.field else None
     if flag and text.startswith(exc.field):

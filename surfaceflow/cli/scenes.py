@@ -8,6 +8,13 @@ from .parser import Parser
 
 
 def add_commands(commands: Parser) -> None:
+    """Add the commands ``scene``, ``render``, ``state``, ``collide`` and ``run`` to the top-level parser.
+
+    Parameters
+    ----------
+    commands : Parser
+        The top-level parser (after :meth:`Parser.add_commands`).
+    """
     scene = _group(commands, "scene", "the built-in scenes", "list the built-in scenes", _cmd_scene_list)
     show = scene.add_command("show", "print a scene's TOML (built-in name or file)")
     show.add_argument("name")

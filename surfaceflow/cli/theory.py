@@ -13,6 +13,13 @@ from .parser import Parser
 
 
 def add_commands(commands: Parser) -> None:
+    """Add the commands ``predict``, ``figure`` and ``accuracy`` to the top-level parser.
+
+    Parameters
+    ----------
+    commands : Parser
+        The top-level parser (after :meth:`Parser.add_commands`).
+    """
     predict = commands.add_command("predict", "the theory's prediction for given inclinations")
     predict.add_argument("--tan-theta", type=float, nargs="+", required=True, metavar="T",
                          help="inclinations tan(theta) >= 0")

@@ -9,6 +9,13 @@ from .parser import Parser
 
 
 def add_commands(commands: Parser) -> None:
+    """Add the commands ``compare`` and ``verify`` to the top-level parser.
+
+    Parameters
+    ----------
+    commands : Parser
+        The top-level parser (after :meth:`Parser.add_commands`).
+    """
     compare = commands.add_command("compare", "coarse-grained DEM profiles against the theory; report + figures")
     compare.add_argument("profiles", help="profile file written by 'surfaceflow coarse-grain'")
     compare.add_argument("-o", "--output", required=True, help="report directory")
