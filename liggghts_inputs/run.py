@@ -203,6 +203,8 @@ def run_scene(scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -
 
     Raises
     ------
+    InvalidParameter
+        For ``np_ranks`` not an integer ≥ 1.
     InputError
         As :func:`run_rendered`.
     """

@@ -72,10 +72,9 @@ def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = DEFAULT_KERNE
 
     Raises
     ------
-    InvalidParameter
-        For bad theory parameters, ranks or coarse-graining settings, before any work is done.
     InputError
-        Where ``out_dir`` is in use by another process or holds a symbolic link where an output goes.
+        For bad theory parameters, ranks or coarse-graining settings (most as :class:`InvalidParameter`), before any
+        work is done; where ``out_dir`` is in use by another process or holds a symbolic link where an output goes.
     """
     theory = theory or {}
     progress = progress or _stderr_print

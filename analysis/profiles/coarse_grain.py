@@ -136,7 +136,7 @@ def derive_fields(s: dict, area: float, length: float) -> dict:
     area : float
         The cross-section the sums are normalised by (the volume fraction is mass / area).
     length : float
-        The box's length.
+        The box's length L; the wall stresses are the wall sums / (2 L).
 
     Returns
     -------
@@ -281,8 +281,10 @@ def check_settings(kernel: str, width: float | None, t_start: float | None) -> f
 
     Raises
     ------
+    InputError
+        For an unknown kernel.
     InvalidParameter
-        For an unknown kernel, a bad width or a negative or non-finite t_start.
+        For a width outside (0, 50] or a negative or non-finite t_start.
     """
     width = DEFAULT_WIDTH.get(kernel, 0.5) if width is None else width
     Kernel(kernel, width, 0.0, 1.0)

@@ -330,6 +330,11 @@ def campaign_wall_law(campaign, root) -> CampaignWallLawRecord:
     Returns
     -------
     CampaignWallLawRecord
+
+    Raises
+    ------
+    InputError
+        Where no pooled law can be fitted (naming the cases excluded).
     """
     root = Path(root)
     chosen, excluded = steady_cases(campaign, root)

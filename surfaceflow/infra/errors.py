@@ -62,6 +62,11 @@ def out_of_range(name: str, value, allowed: str, why: str = "", origin: str = IN
         μ_w) is outside the theory's range [...]"``; ``MEASURED``: ``"the measured μ_w = -0.000112 is outside the
         theory's range [...]: <why>"``; ``INTERNAL``: ``"internal step 'shallow start of the sweep': W = 0.00019
         is outside the theory's range [...]"``. Only the first names the field as the user's.
+
+    Raises
+    ------
+    ValueError
+        For an ``origin`` not in ``ORIGINS``.
     """
     if origin not in ORIGINS:
         raise ValueError(f"origin {origin!r}: one of {', '.join(ORIGINS)}")
