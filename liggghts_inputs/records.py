@@ -15,7 +15,8 @@ from surfaceflow.infra.records import Record
 class StageRecord(Record):
     """One LIGGGHTS stage (``prepare`` or ``flow``): its command line, exit status, wall time, the
     atoms and steps of its thermo output and their rate, and ``status`` (completed | failed).
-    ``input_sha256`` (prepare) fingerprints the input whose pile may be reused; ``reused`` says it was."""
+    ``input_sha256`` fingerprints the stage's (or flow chunk's) input, whose pile may be reused by a later run
+    of the same input; ``reused`` says it was."""
 
     command: str
     returncode: int | None

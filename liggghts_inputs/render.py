@@ -30,7 +30,8 @@ CONTACT_MODEL = "model hertz tangential history"
 
 RESTART_FILE = "pile.restart"
 FINAL_STATE_FILE = "state.restart"
-#: the pile at the end of each flow chunk, which the next chunk continues (numerics.max_flow_time)
+#: the pile at the end of each flow chunk (chunk k: ``chunk_file(CHUNK_RESTART, k)``), which the next chunk
+#: continues (numerics.max_flow_time); one file per chunk, so an interrupted chunk never spoils the one before
 CHUNK_RESTART = "chunk.restart"
 PARTICLE_DUMP = {"text": "particles.dump", "binary": "particles.bin"}
 CONTACT_DUMP = "contacts.dump"
@@ -431,7 +432,7 @@ def render_flow(scene: Scene, plan: RunPlan, chunk: int = 1, steps: int | None =
     sin_t, cos_t = tan / math.sqrt(1 + tan * tan), 1 / math.sqrt(1 + tan * tan)
     if chunk > 1:
         origin = [f"# numerics.max_flow_time: flow chunk {chunk}, continuing the pile the previous chunk left"]
-        source = CHUNK_RESTART
+        source = chunk_file(CHUNK_RESTART, chunk - 1)
     else:
         origin = ([f"# numerics.initial_state: the stored flowing pile {plan.initial_state!r}, copied to "
                    f"{RESTART_FILE}"] if plan.initial_state is not None else [])
@@ -476,7 +477,7 @@ def render_flow(scene: Scene, plan: RunPlan, chunk: int = 1, steps: int | None =
     else:
         lines += ["# numerics.flow_time", f"run {total}"]
     if plan.max_flow_steps is not None:
-        lines += ["# numerics.max_flow_time: the pile the next chunk would continue", f"write_restart {CHUNK_RESTART}"]
+        lines += ["# numerics.max_flow_time: the pile the next chunk would continue", f"write_restart {chunk_file(CHUNK_RESTART, chunk)}"]
     if out["final_state"]:
         lines += ["# outputs.final_state: the flowing pile at the end, its step counter reset (a stored initial state)",
                   "reset_timestep 0", f"write_restart {FINAL_STATE_FILE}"]

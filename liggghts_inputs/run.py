@@ -172,19 +172,53 @@ def sha256_text(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _reusable_preparation(out_dir: Path, rendered: RenderedRun) -> StageRecord | None:
+def _earlier_record(out_dir: Path) -> RunRecord | None:
+    """The ``run.json`` an earlier (perhaps interrupted) run left in ``out_dir``, None where there is none."""
+    try:
+        return RunRecord.read(out_dir / RUN_FILE)
+    except InputError:
+        return None
+
+
+def _reusable_preparation(earlier: RunRecord | None, out_dir: Path, rendered: RenderedRun) -> StageRecord | None:
     """The prepare-stage record of an earlier run in ``out_dir`` if its pile can be reused: it
     completed, from an identical ``prepare.in``, and ``pile.restart`` is still there."""
-    if rendered.prepare is None:
+    if rendered.prepare is None or earlier is None or "prepare" not in earlier.stages:
         return None
-    try:
-        stage = RunRecord.read(out_dir / RUN_FILE).stages["prepare"]
-    except (InputError, KeyError):
-        return None
+    stage = earlier.stages["prepare"]
     if (stage.status == "completed" and stage.input_sha256 == sha256_text(rendered.prepare)
             and (out_dir / rendered.plan.files["restart"]).is_file()):
         return stage.replace(reused=True)
     return None
+
+
+def _reusable_chunks(earlier: RunRecord | None, out_dir: Path, rendered: RenderedRun,
+                     scene: Scene) -> tuple[list[StageRecord], dict]:
+    """The flow chunks an earlier, interrupted run of the same inputs completed, which this run continues
+    (numerics.max_flow_time): chunk k is reused while it completed from the input this run would render for it,
+    its log holds every step, and the last one's restart file is there. Returns the chunks' records (marked
+    reused) and their joined thermo table; none where nothing can be reused."""
+    plan = rendered.plan
+    if plan.max_flow_steps is None or earlier is None:
+        return [], {}
+    reused, tables, done = [], [], 0
+    for k, chunk in enumerate(earlier.chunks, start=1):
+        text = rendered.flow if k == 1 else render_flow(scene, plan, k, chunk.steps)
+        expected = plan.flow_steps if k == 1 else min(plan.flow_steps, plan.max_flow_steps - done)
+        log = out_dir / chunk_file(plan.files["flow_log"], k)
+        if (chunk.status != "completed" or chunk.input_sha256 != sha256_text(text) or chunk.steps != expected
+                or not log.is_file()):
+            break
+        table = thermo_table(log.read_text(errors="replace"))
+        if _check_thermo(table, plan, done + expected) is not None:
+            break
+        done += expected
+        reused.append(chunk.replace(reused=True))
+        tables.append(table)
+    while reused and not (out_dir / chunk_file(plan.files["chunk_restart"], len(reused))).is_file():
+        reused.pop()
+        tables.pop()
+    return reused, (join_on_step(tables) if tables else {})
 
 
 def run_scene(scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -> RunRecord:
@@ -270,12 +304,15 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
                 progress: bool) -> RunRecord:
     refuse_links(out_dir, [*RUN_FILES, *rendered.plan.files.values()])
     plan = rendered.plan
-    previous = _reusable_preparation(out_dir, rendered)  # before run.json is rewritten below
+    earlier = _earlier_record(out_dir)  # before run.json is rewritten below
+    previous = _reusable_preparation(earlier, out_dir, rendered)
     if plan.initial_state is not None:
         previous = _stored_state(out_dir, plan)
+    resumed, resumed_thermo = _reusable_chunks(earlier, out_dir, rendered, scene) if previous else ([], {})
     write_inputs(rendered, scene, out_dir)
     record = RunRecord(status="running", reason=None, scene_name=scene.name, scene_hash=plan.scene_hash,
-                       scene=scene.as_dict(), plan=plan.as_dict(), np=np_ranks, liggghts_version=None,
+                       scene=scene.as_dict(), plan=plan.as_dict(), np=np_ranks,
+                       liggghts_version=earlier.liggghts_version if resumed else None,
                        started=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
     record.write(out_dir / RUN_FILE)
     per_unit = plan.time_unit_steps
@@ -286,23 +323,29 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
             if stage == "prepare" and previous is not None:
                 stages["prepare"] = previous
                 continue
+            if stage == "flow" and resumed:  # an interrupted run of the same inputs: continue its chunks
+                record = _continue_in_chunks(rendered, scene, out_dir, np_ranks, record, stages, resumed,
+                                             resumed_thermo, progress)
+                break
             result = _run_stage(commands[stage], out_dir, log_name, f"screen.{stage}",
                                 _Progress(stage, total, per_unit, progress))
             record = record.replace(liggghts_version=record.liggghts_version or result["version"])
             reason = result["reason"] or _check_stage(result, plan, stage)
             stages[stage] = _stage_record(result, "failed" if reason else "completed",
-                                          sha256_text(rendered.prepare) if stage == "prepare" else None)
+                                          sha256_text(rendered.prepare if stage == "prepare" else rendered.flow))
             if reason:
                 record = record.replace(status="failed", reason=f"{stage} stage: {reason}")
                 break
+            if stage == "prepare":  # a run interrupted from here on keeps its pile
+                record.replace(stages=stages).write(out_dir / RUN_FILE)
         else:
             record = record.replace(status="completed")
             if plan.max_flow_steps is None:
                 record = record.replace(steady=_steady_state(result["thermo"], per_unit,
                                                              scene["numerics.steady_tolerance"]))
             else:  # the chunks' decision carries the steady state
-                record = _continue_in_chunks(rendered, scene, out_dir, np_ranks, record, stages, result["thermo"],
-                                             progress)
+                record = _continue_in_chunks(rendered, scene, out_dir, np_ranks, record, stages, [stages["flow"]],
+                                             result["thermo"], progress)
     except BaseException as exc:  # interrupted (Ctrl-C, SIGTERM): never leave "running" behind
         record = record.replace(status="failed", reason=f"interrupted ({exc.__class__.__name__})")
         raise
@@ -315,12 +358,14 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
 
 
 def _continue_in_chunks(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: int, record: RunRecord,
-                        stages: dict, thermo: dict, progress: bool) -> RunRecord:
-    """numerics.max_flow_time: continue the flow in chunks of flow_time (restart files) as
-    :func:`liggghts_inputs.steady.chunk_decision` decides; ``stages["flow"]`` becomes the sum of the chunks."""
+                        stages: dict, chunks: list[StageRecord], thermo: dict, progress: bool) -> RunRecord:
+    """numerics.max_flow_time: continue the flow after ``chunks`` (their joined ``thermo``) in chunks of flow_time
+    (restart files) as :func:`liggghts_inputs.steady.chunk_decision` decides; ``stages["flow"]`` becomes the sum of
+    the chunks, and ``run.json`` is written after each, so that an interrupted run resumes from its last chunk."""
     plan = rendered.plan
     per_unit = plan.time_unit_steps
-    chunks, done = [stages["flow"]], plan.flow_steps
+    chunks, done = list(chunks), sum(c.steps for c in chunks)
+    record = record.replace(status="completed")
     while True:
         decision = chunk_decision(*_thermo_series(thermo, per_unit), scene["numerics.steady_tolerance"],
                                   plan.target_stderr, done / per_unit,
@@ -332,15 +377,16 @@ def _continue_in_chunks(rendered: RenderedRun, scene: Scene, out_dir: Path, np_r
             return record.replace(status="failed", reason=decision.reason)
         if decision.action == "stop":
             return record
-        record.write(out_dir / RUN_FILE)
+        record.replace(status="running", stages=stages).write(out_dir / RUN_FILE)
         chunk, steps = len(chunks) + 1, min(plan.flow_steps, plan.max_flow_steps - done)
         name, log = chunk_file(plan.files["flow_input"], chunk), chunk_file(plan.files["flow_log"], chunk)
-        write_text_atomic(out_dir / name, render_flow(scene, plan, chunk, steps))
+        text = render_flow(scene, plan, chunk, steps)
+        write_text_atomic(out_dir / name, text)
         result = _run_stage(liggghts_command(np_ranks, name, log), out_dir, log, f"screen.flow.{chunk}",
                             _Progress(f"flow {chunk}", done + steps, per_unit, progress, done))
         table = result["thermo"]
         reason = result["reason"] or _check_thermo(table, plan, done + steps)
-        chunks.append(_stage_record(result, "failed" if reason else "completed", None))
+        chunks.append(_stage_record(result, "failed" if reason else "completed", sha256_text(text)))
         if reason:
             stages["flow"] = _sum_chunks(chunks)
             return record.replace(status="failed", reason=f"flow chunk {chunk}: {reason}", chunks=list(chunks))

@@ -146,30 +146,46 @@ def test_a_finished_pile_is_reused_when_only_the_flow_changes(tmp_path):
     assert third.status == "completed" and not third.stages["prepare"].reused
 
 
-def test_a_chunked_run_continues_from_its_restart_and_keeps_every_chunk_when_it_stops_at_its_cap(tmp_path):
+def test_a_chunked_run_killed_mid_chunk_resumes_from_its_last_chunk_and_keeps_every_chunk_at_its_cap(tmp_path):
     from analysis.particles.readers import ChainedReader, TextDumpReader
+    from dem_cases.scene import dump_toml
     from liggghts_inputs.render import chunk_file
 
     data = tomllib.loads(builtin_scene_text("smoke"))
-    # a target no run reaches: the flow must continue to its cap, in two chunks of 40
-    data["numerics"].update(steady_state=True, flow_time=40.0, max_flow_time=80.0, target_stderr=1e-9)
-    record = run_scene(scene_from_mapping(data), tmp_path, np_ranks=1, progress=False)
-    assert len(record.chunks) == 2 and record.flow_chunks == 2
+    # a target no run reaches: the flow must continue to its cap, in three chunks of 40
+    data["numerics"].update(steady_state=True, flow_time=40.0, max_flow_time=120.0, target_stderr=1e-9)
+    scene_file = tmp_path / "chunked.toml"
+    scene_file.write_text(dump_toml(data))
+    out = tmp_path / "run"
+    runner = subprocess.Popen([sys.executable, "-m", "surfaceflow", "run", str(scene_file), "-o", str(out), "--quiet"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 120
+    while not (out / chunk_file("log.flow", 2)).exists() and time.time() < deadline:
+        time.sleep(0.1)
+    os.killpg(runner.pid, signal.SIGKILL)  # the session ends mid-chunk: no handler runs
+    runner.wait()
+    first_log = (out / "log.flow").stat().st_mtime_ns
+    record = run_scene(scene_from_mapping(data), out, np_ranks=1, progress=False)
+    assert (out / "log.flow").stat().st_mtime_ns == first_log  # chunk 1 is not run again
+    assert [c.reused for c in record.chunks] == [True, False, False] and record.stages["prepare"].reused
+    assert len(record.chunks) == 3 and record.flow_chunks == 3
     chunk = record.plan["flow_steps"]
-    assert [c.steps for c in record.chunks] == [chunk, chunk] and record.stages["flow"].steps == 2 * chunk
+    assert [c.steps for c in record.chunks] == [chunk] * 3 and record.stages["flow"].steps == 3 * chunk
     assert record.stages["flow"].wall_time_s == pytest.approx(sum(c.wall_time_s for c in record.chunks))
     if record.status == "failed":  # the smoke pile accelerates: not steady at the cap, every output kept
-        assert record.reason.startswith("not steady within numerics.max_flow_time=80")
+        assert record.reason.startswith("not steady within numerics.max_flow_time=120")
     else:
         assert record.status == "completed" and "above numerics.target_stderr=1e-09" in record.stop_reason
-    first, second = (thermo_table((tmp_path / chunk_file("log.flow", k)).read_text()) for k in (1, 2))
-    assert second["Step"][0] == first["Step"][-1] == chunk and second["Step"][-1] == 2 * chunk  # the step counter goes on
-    steps = [s.step for s in ChainedReader(TextDumpReader(tmp_path / chunk_file("particles.dump", k)) for k in (1, 2))]
+    logs = [thermo_table((out / chunk_file("log.flow", k)).read_text()) for k in (1, 2, 3)]
+    for k, log in enumerate(logs):  # the step counter goes on from chunk to chunk
+        assert log["Step"][0] == k * chunk and log["Step"][-1] == (k + 1) * chunk
+    steps = [s.step for s in ChainedReader(TextDumpReader(out / chunk_file("particles.dump", k)) for k in (1, 2, 3))]
     every = record.plan["snapshot_every"]
-    assert len(steps) == 2 * chunk // every + 1 and set(np_diff(steps)) == {every}  # each snapshot once
-    for k in (1, 2):
-        assert (tmp_path / chunk_file("contacts.dump", k)).stat().st_size > 0
-        assert (tmp_path / chunk_file("wall_forces.txt", k)).stat().st_size > 0
+    assert len(steps) == 3 * chunk // every + 1 and set(np_diff(steps)) == {every}  # each snapshot once
+    for k in (1, 2, 3):
+        assert (out / chunk_file("contacts.dump", k)).stat().st_size > 0
+        assert (out / chunk_file("wall_forces.txt", k)).stat().st_size > 0
+        assert (out / chunk_file("chunk.restart", k)).stat().st_size > 0
 
 
 def np_diff(values):
