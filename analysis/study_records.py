@@ -340,3 +340,60 @@ class CompensationRecord(Record):
     variants: list[CompensationVariant]
     q_shift: dict[str, float]
     answer: str
+
+
+@dataclass(frozen=True)
+class LocalExponent(Record):
+    """The exponent between two neighbouring gaps ``W`` (:func:`analysis.studies.scaling.local_exponents`):
+    ln(n₂/n₁)/ln(W₂/W₁) and its standard error."""
+
+    W: list[float]
+    value: float
+    stderr: float
+
+
+@dataclass(frozen=True)
+class Exponent(Record):
+    """The exponent b of n ∝ W^b over a campaign's gaps (:mod:`analysis.studies.scaling`): ``value`` ±
+    ``stderr``; for the DEM ``chi2_per_dof`` of the points about the line (the error Birge-inflated above 1),
+    for the theory None and ``terms`` the signed shift of b by each source of the theory's band; ``local`` the
+    exponents between neighbouring gaps; ``message`` why there is no value, or what the fit was."""
+
+    value: float | None
+    stderr: float | None
+    chi2_per_dof: float | None
+    terms: dict[str, float]
+    local: list[LocalExponent]
+    message: str
+
+
+@dataclass(frozen=True)
+class ScalingCase(Record):
+    """One case of the W-scaling study: its gap, angle and measured μ_w, and ``numbers``: for each variant
+    (``dem``; the theory with the case's own measured inputs, ``own``; with the pooled μ_w, ``pooled``) each
+    observable's [value, 1σ] (None where there is none, ``messages`` saying why)."""
+
+    label: str
+    directory: str
+    W: float
+    tan_theta: float
+    mu_w: float
+    mu_w_uncertainty: float
+    numbers: dict[str, dict[str, list[float | None]]]
+    messages: dict[str, str]
+
+
+@dataclass(frozen=True)
+class ScalingRecord(Record):
+    """``scaling.json``: how a campaign's numbers scale with W (:mod:`analysis.studies.scaling`): the cases,
+    the pooled μ_w, and the exponent of each observable for the DEM and both theory variants."""
+
+    LAYOUT = "surfaceflow.scaling"
+    LAYOUT_VERSION = 1
+
+    campaign: str
+    observables: list[str]
+    cases: list[ScalingCase]
+    pooled_mu_w: Parameter
+    exponents: dict[str, dict[str, Exponent]]
+    excluded: dict[str, str]

@@ -1,4 +1,4 @@
-"""The ``campaign`` command: sweeps of scenes (plan, run, slurm, summary, status, calibrate, wall-law)."""
+"""The ``campaign`` command: sweeps of scenes (plan, run, slurm, summary, status, calibrate, wall-law, scaling)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -62,6 +62,11 @@ def add_commands(commands: Parser) -> None:
     wall.add_argument("directory")
     wall.add_argument("-o", "--output", default=None, help="directory for the results (default: the campaign's)")
     wall.set_defaults(func=_cmd_wall_law)
+    scaling = campaign.add_command("scaling", "the exponents of the numbers' growth with W, DEM against the theory with "
+                                              "each case's and with one pooled mu_w (scaling.{json,md})")
+    scaling.add_argument("directory")
+    scaling.add_argument("-o", "--output", default=None, help="directory for the results (default: the campaign's)")
+    scaling.set_defaults(func=_cmd_scaling)
 
 
 def _cmd_plan(args) -> int:
@@ -180,6 +185,25 @@ def _cmd_wall_law(args) -> int:
         agree = [sum(c.verdict == "agree" for c in side) for side in (case.constant, case.law)]
         print(f"  {label}: chi2/N under the pooled law {record.chi2_per_dof[label]:.3g}; agreements: constant mu_w "
               f"{agree[0]}, pooled law {agree[1]} of {len(case.constant)}")
+    print(f"wrote {output}/{{{','.join(written)}}}")
+    return 0
+
+
+def _cmd_scaling(args) -> int:
+    from analysis.markdown import fmt
+    from analysis.studies.scaling import VARIANTS, scaling_study, write_scaling
+
+    record = scaling_study(args.directory)
+    output = args.output or args.directory
+    written = write_scaling(record, output)
+    p = record.pooled_mu_w
+    print(f"{len(record.cases)} case(s), {len(record.excluded)} excluded; pooled mu_w = {fmt(p.value, 4)} "
+          f"± {fmt(p.uncertainty, 2)}")
+    for k in record.observables:
+        for v in VARIANTS:
+            e = record.exponents[v][k]
+            value = f"W^{fmt(e.value, 3)} ± {fmt(e.stderr, 2)}" if e.value is not None else e.message
+            print(f"  {k:12s} {v:7s} {value}")
     print(f"wrote {output}/{{{','.join(written)}}}")
     return 0
 

@@ -1,0 +1,307 @@
+"""How a campaign's numbers scale with the gap W: the exponent b of n ∝ W^b for the DEM and for the theory, each
+with its error.
+
+The exponent is the slope of the weighted least-squares line ln n_i = ln A + b ln W_i over the cases i, with
+weights 1/σ_i², σ_i = σ(n_i)/n_i the DEM number's relative standard error. The same weights serve the theory,
+so the three exponents are one estimator applied to three sets of numbers: the DEM's; the theory with each
+case's own measured inputs (``own``); and the theory with one μ_w pooled over the cases, their 1/σ²-weighted
+mean, every other input the case's own (``pooled``: what is left of the scaling when the wall friction does
+not change with W). The slope is linear in ln n, b = Σ_i a_i ln n_i (:func:`slope_weights`), so an error is
+carried exactly to first order:
+
+- the DEM's from its independent σ_i, inflated by the Birge ratio √(χ²/dof) where the points scatter about
+  the line by more than their errors (a curve that is not a power law over the range);
+- the theory's from its band's terms: each source s shifts the numbers by δ_s,i, hence b by Σ_i a_i δ_s,i/n_i;
+  the sources are independent — each case's inputs, discretisation and bed definition on their own, the
+  pooled μ_w once, coherently over every case — and add in quadrature.
+
+The ``own`` numbers and terms are those of the case's ``report.json`` (the verdict's theory and band); the
+``pooled`` ones are solved again (:func:`analysis.judging.prediction.predict`) with the report's bed-definition
+term added: that term is the theory's shift under the DEM's choice of bed, taken as the same at the pooled μ_w.
+
+The local exponents between neighbouring gaps, ln(n₂/n₁)/ln(W₂/W₁), carry their errors the same way.
+Fewer than 3 distinct gaps give no exponent, a missing or non-positive number none either: a status, never a
+number.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from surfaceflow.infra.files import write_text_atomic
+
+from ..campaigns.campaign import load_campaign_directory
+from ..judging.measured import BED_TERM
+from ..judging.prediction import predict
+from ..judging.statistics import weighted_least_squares, weighted_mean
+from ..markdown import fmt
+from ..records import ComparisonReport, Parameter
+from ..study_records import Exponent, LocalExponent, ScalingCase, ScalingRecord
+from .calibration_cases import OBSERVABLES, campaign_cases, excluded_lines
+
+SCALING_FILE = "scaling.json"
+#: the theory's variants: the case's own measured inputs, or μ_w pooled over the cases
+VARIANTS = ("dem", "own", "pooled")
+#: the fewest distinct gaps an exponent is fitted over
+MIN_GAPS = 3
+
+
+def slope_weights(W, sigmas, values=None) -> np.ndarray:
+    """The weights a_i of the weighted least-squares slope b = Σ_i a_i ln n_i of ln n against ln W.
+
+    Parameters
+    ----------
+    W : array_like, shape (cases,)
+        The gaps.
+    sigmas : array_like, shape (cases,)
+        The standard errors σ(n_i) that weight the fit (relative to ``values``).
+    values : array_like, shape (cases,), optional
+        The numbers n_i the σ are errors of; default: σ are already relative.
+
+    Returns
+    -------
+    numpy.ndarray, shape (cases,)
+        a = [(XᵀΣ⁻¹X)⁻¹ XᵀΣ⁻¹]₁ with X = [1, ln W] and Σ = diag(σ_i²/n_i²); Σ a_i = 0 and Σ a_i ln W_i = 1.
+    """
+    x = np.log(np.asarray(W, dtype=float))
+    rel = np.asarray(sigmas, dtype=float) / (1.0 if values is None else np.asarray(values, dtype=float))
+    w = 1.0 / rel ** 2
+    centre = np.sum(w * x) / np.sum(w)
+    return w * (x - centre) / np.sum(w * (x - centre) ** 2)
+
+
+def _missing(W, values, sigmas) -> str | None:
+    """Why these numbers give no exponent (a gap whose number or error is missing or not positive), else None."""
+    bad = [f"W = {w:g}" for w, v, s in zip(W, values, sigmas)
+           if not (np.isfinite(v) and v > 0 and np.isfinite(s) and s > 0)]
+    return f"no positive number with a positive error at {', '.join(bad)}" if bad else None
+
+
+def _carried(a: np.ndarray, values: np.ndarray, sources: dict) -> tuple[float, dict[str, float]]:
+    """The standard error of Σ a_i ln n_i and each source's signed shift of it (module docstring)."""
+    terms = {name: float(np.sum(a * np.nan_to_num(np.asarray(shift, dtype=float)) / values))
+             for name, shift in sources.items()}
+    return math.sqrt(sum(t * t for t in terms.values())), terms
+
+
+def local_exponents(W, values, sigmas, sources: dict | None = None) -> list[LocalExponent]:
+    """The exponents between neighbouring distinct gaps, ln(n₂/n₁)/ln(W₂/W₁), with their errors.
+
+    Parameters
+    ----------
+    W, values, sigmas : array_like, shape (cases,)
+        Gaps in increasing order, numbers and their standard errors (the DEM's, independent).
+    sources : dict, optional
+        Name → (cases,) signed shifts of the numbers (the theory's band terms); given, the errors come from them
+        instead of ``sigmas``.
+
+    Returns
+    -------
+    list of LocalExponent
+        One per pair of neighbouring distinct gaps (none where a number of the pair is missing).
+    """
+    W, values, sigmas = (np.asarray(v, dtype=float) for v in (W, values, sigmas))
+    out = []
+    for i in range(len(W) - 1):
+        if W[i + 1] == W[i] or _missing(W[i:i + 2], values[i:i + 2], sigmas[i:i + 2]):
+            continue
+        a = np.zeros(len(W))
+        a[i], a[i + 1] = -1.0, 1.0
+        a /= math.log(W[i + 1] / W[i])
+        value = float(a @ np.log(np.where(values > 0, values, 1.0)))
+        if sources is None:
+            stderr = math.sqrt(np.sum((a * sigmas / values)[i:i + 2] ** 2))
+        else:
+            stderr, _ = _carried(a, values, sources)
+        out.append(LocalExponent([float(W[i]), float(W[i + 1])], value, stderr))
+    return out
+
+
+def exponent(W, values, sigmas, sources: dict | None = None) -> Exponent:
+    """The exponent b of n ∝ W^b fitted over the cases, with its error (module docstring).
+
+    Parameters
+    ----------
+    W : array_like, shape (cases,)
+        The gaps, in increasing order.
+    values : array_like, shape (cases,)
+        The numbers n_i.
+    sigmas : array_like, shape (cases,)
+        The DEM's standard errors of n_i, which weight the fit.
+    sources : dict, optional
+        Name → (cases,) signed shifts of ``values`` (the theory's band terms, each source independent of the
+        others); given, ``values`` are the theory's, b's error is carried from the sources and no χ² is formed.
+
+    Returns
+    -------
+    Exponent
+        ``value`` and ``stderr`` None, with the reason in ``message``, for fewer than :data:`MIN_GAPS` distinct
+        gaps or a missing number.
+    """
+    W, values, sigmas = (np.asarray(v, dtype=float) for v in (W, values, sigmas))
+    local = local_exponents(W, values, sigmas, sources)
+    missing = _missing(W, values, sigmas)
+    gaps = len(set(W.tolist()))
+    if missing or gaps < MIN_GAPS:
+        reason = missing or f"{gaps} distinct gap(s): an exponent needs at least {MIN_GAPS} gaps"
+        return Exponent(None, None, None, {}, local, reason)
+    if sources is not None:
+        a = slope_weights(W, sigmas, values)
+        stderr, terms = _carried(a, values, sources)
+        return Exponent(float(a @ np.log(values)), stderr, None, terms, local,
+                        f"weighted slope over {gaps} gaps; error from {len(sources)} band source(s)")
+    fit = weighted_least_squares(np.column_stack([np.ones(len(W)), np.log(W)]), np.log(values), sigmas / values)
+    chi2 = fit.chi2 / fit.dof if fit.dof > 0 else None
+    inflated = f", error inflated by the Birge ratio {fit.birge:.3g}" if fit.birge is not None and fit.birge > 1 else ""
+    return Exponent(float(fit.coefficients[1]), float(fit.stderr[1]), chi2, {}, local,
+                    f"weighted least squares over {gaps} gaps, chi2/dof = {fmt(chi2, 3)}{inflated}")
+
+
+def _numbers(prediction, observables, extra_terms: dict | None = None) -> tuple[dict, dict, str]:
+    """A prediction's numbers [value, band] and band terms (with ``extra_terms`` added), and a message."""
+    if prediction.solution == "none":
+        return {k: [None, None] for k in observables}, {}, prediction.error or "no solution"
+    terms = {name: {k: shift.get(k) for k in observables}
+             for name, shift in {**prediction.band_terms, **(extra_terms or {})}.items()}
+    numbers = {k: [prediction.numbers.get(k), math.sqrt(sum((t.get(k) or 0.0) ** 2 for t in terms.values()))]
+               for k in observables}
+    return numbers, terms, f"{prediction.solution} solution" + (f": {prediction.message}" if prediction.message else "")
+
+
+def _pooled_mu_w(cases) -> Parameter:
+    """μ_w pooled over the cases: the 1/σ²-weighted mean of their measured μ_w, its error Birge-inflated."""
+    mu = np.array([c.inputs["mu_w"].value for c in cases], dtype=float)
+    sigma = np.array([c.inputs["mu_w"].uncertainty for c in cases], dtype=float)
+    fit = weighted_mean(mu, sigma)
+    if fit is None:  # no case's μ_w has an error: their plain mean, its spread as the error
+        return Parameter(float(mu.mean()), f"pooled: the mean of {len(mu)} cases' measured mu_w (none has an error)",
+                         float(mu.std(ddof=1) / math.sqrt(len(mu))) if len(mu) > 1 else 0.0)
+    return Parameter(float(fit.coefficients[0]), f"pooled: the 1/sigma^2-weighted mean of {len(mu)} cases' measured "
+                     f"mu_w (Birge ratio {fmt(fit.birge, 3)})", float(fit.stderr[0]))
+
+
+def scaling_study(directory, observables=OBSERVABLES) -> ScalingRecord:
+    """The W-scaling of a campaign directory's done, steady cases (module docstring).
+
+    Parameters
+    ----------
+    directory : path
+        A campaign directory.
+    observables : sequence of str, optional
+        The DEM numbers whose exponents are fitted (default: holdup, flow_rate, depth_paper).
+
+    Returns
+    -------
+    ScalingRecord
+        Cases in increasing W; exponents for ``dem``, ``own`` and ``pooled``.
+
+    Raises
+    ------
+    InputError
+        Where the directory holds no campaign.
+    """
+    root = Path(directory)
+    campaign = load_campaign_directory(root)
+    found, excluded = campaign_cases(campaign, root, fit=())
+    found = sorted(found, key=lambda c: c.W)
+    pooled = _pooled_mu_w(found) if found else Parameter(None, "no case")
+    cases, terms = [], {"own": [], "pooled": []}
+    for case in found:
+        dem = {k: [float(case.dem[k][0]), float(case.dem[k][1])] for k in observables}
+        report = ComparisonReport.read(root / case.directory / "report.json")
+        own, own_terms, own_message = _numbers(report.theory, observables)
+        bed = {BED_TERM: report.theory.band_terms[BED_TERM]} if BED_TERM in report.theory.band_terms else {}
+        pooled_numbers, pooled_terms, pooled_message = _numbers(
+            predict({**case.inputs, "mu_w": pooled}, case.tan_theta, case.W, full=True), observables, bed)
+        terms["own"].append(own_terms)
+        terms["pooled"].append(pooled_terms)
+        mu = case.inputs["mu_w"]
+        cases.append(ScalingCase(case.label, case.directory, case.W, case.tan_theta, float(mu.value),
+                                 float(mu.uncertainty), {"dem": dem, "own": own, "pooled": pooled_numbers},
+                                 {"own": own_message, "pooled": pooled_message}))
+    W = np.array([c.W for c in cases])
+    exponents = {}
+    for variant in VARIANTS:
+        exponents[variant] = {}
+        for k in observables:
+            dem_sigma = np.array([c.numbers["dem"][k][1] for c in cases], dtype=float)
+            values = np.array([np.nan if c.numbers[variant][k][0] is None else c.numbers[variant][k][0]
+                               for c in cases], dtype=float)
+            sources = None if variant == "dem" else _sources(cases, terms[variant], k, coherent=variant == "pooled")
+            exponents[variant][k] = exponent(W, values, dem_sigma, sources)
+    return ScalingRecord(campaign.name, list(observables), cases, pooled, exponents, excluded)
+
+
+def _sources(cases, terms: list[dict], observable: str, coherent: bool) -> dict:
+    """The independent sources of a theory variant's band as (cases,) shifts: each case's own inputs and
+    discretisation alone; with ``coherent`` μ_w one source over every case (the pooled value is common)."""
+    sources = {}
+    for i, (case, case_terms) in enumerate(zip(cases, terms)):
+        for name, shift in case_terms.items():
+            value = shift.get(observable)
+            if value is None or not np.isfinite(value):
+                continue
+            key = "pooled mu_w" if coherent and name == "mu_w" else f"W = {case.W:g}: {name}"
+            sources.setdefault(key, np.zeros(len(cases)))[i] += value
+    return sources
+
+
+def markdown_lines(record: ScalingRecord) -> list[str]:
+    """``scaling.md``: the cases and the exponents, DEM against both theory variants.
+
+    Parameters
+    ----------
+    record : ScalingRecord
+
+    Returns
+    -------
+    list of str
+    """
+    p = record.pooled_mu_w
+    lines = [f"# The W-scaling of campaign `{record.campaign}`", "",
+             "Exponent b of n ∝ W^b: the weighted least-squares slope of ln n against ln W (weights from the DEM's "
+             "errors, the same for every variant); the theory with each case's own measured inputs (`own`) and "
+             f"with one pooled μ_w = {fmt(p.value, 4)} ± {fmt(p.uncertainty, 2)} (`pooled`; {p.source}). "
+             "Errors: the DEM's from its standard errors (Birge-inflated), the theory's from its band's sources "
+             "(`analysis.studies.scaling`).", "",
+             "| case | W | tan θ | μ_w | " + " | ".join(f"{k}: DEM / own / pooled" for k in record.observables) + " |",
+             "|---|---|---|---|" + "---|" * len(record.observables)]
+    for c in record.cases:
+        cells = []
+        for k in record.observables:
+            cells.append(" / ".join(f"{fmt(c.numbers[v][k][0], 4)} ± {fmt(c.numbers[v][k][1], 2)}" for v in VARIANTS))
+        lines.append(f"| {c.label} | {c.W:g} | {c.tan_theta:g} | {fmt(c.mu_w, 3)} ± {fmt(c.mu_w_uncertainty, 2)} | "
+                     + " | ".join(cells) + " |")
+    lines += ["", "| observable | variant | exponent | local exponents (W₁–W₂: b) | how |", "|---|---|---|---|---|"]
+    for k in record.observables:
+        for v in VARIANTS:
+            e = record.exponents[v][k]
+            value = f"{fmt(e.value, 3)} ± {fmt(e.stderr, 2)}" if e.value is not None else "—"
+            local = "; ".join(f"{x.W[0]:g}–{x.W[1]:g}: {fmt(x.value, 3)} ± {fmt(x.stderr, 2)}" for x in e.local)
+            lines.append(f"| {k} | {v} | {value} | {local or '—'} | {e.message} |")
+    if record.excluded:
+        lines += excluded_lines(record.excluded)
+    return lines
+
+
+def write_scaling(record: ScalingRecord, directory) -> list[str]:
+    """scaling.json and scaling.md, atomically.
+
+    Parameters
+    ----------
+    record : ScalingRecord
+    directory : path
+        Made where missing.
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    record.write(directory / SCALING_FILE)
+    write_text_atomic(directory / "scaling.md", "\n".join(markdown_lines(record)) + "\n")
+    return [SCALING_FILE, "scaling.md"]

@@ -1,0 +1,91 @@
+"""The W-scaling study (analysis.studies.scaling): exponents of a power law with exact answers, their errors
+carried by the slope's linear weights, and the study of the stored scaling campaign's cases."""
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis.studies.scaling import exponent, local_exponents, scaling_study, slope_weights, write_scaling
+from analysis.study_records import ScalingRecord
+
+ROOT = Path(__file__).resolve().parents[1]
+W = np.array([4.0, 6.0, 10.0, 14.0])
+
+
+def test_a_pure_power_law_gives_its_exponent_and_the_slope_error_of_its_relative_errors():
+    values, rel = 0.3 * W ** 2.4, 0.02
+    fit = exponent(W, values, rel * values)
+    assert fit.value == pytest.approx(2.4, abs=1e-12) and fit.chi2_per_dof == pytest.approx(0.0, abs=1e-20)
+    x = np.log(W)
+    # no scatter: no Birge inflation, the stated slope error sigma / sqrt(S_xx)
+    assert fit.stderr == pytest.approx(rel / math.sqrt(np.sum((x - x.mean()) ** 2)), rel=1e-12)
+
+
+def test_scatter_beyond_the_errors_inflates_the_dem_exponent_by_the_birge_ratio():
+    values = 0.3 * W ** 2.4 * np.array([1.1, 0.9, 1.1, 0.9])
+    rel = 0.01
+    fit = exponent(W, values, rel * values)
+    x, y = np.log(W), np.log(values)
+    b = np.polyfit(x, y, 1)[0]  # equal relative errors: the ordinary least-squares slope
+    chi2 = np.sum((y - np.polyval(np.polyfit(x, y, 1), x)) ** 2) / rel ** 2
+    assert fit.value == pytest.approx(b, rel=1e-12) and fit.chi2_per_dof == pytest.approx(chi2 / 2, rel=1e-10)
+    assert fit.stderr == pytest.approx(rel / math.sqrt(np.sum((x - x.mean()) ** 2)) * math.sqrt(chi2 / 2), rel=1e-10)
+
+
+def test_the_theory_exponent_carries_independent_and_coherent_sources_exactly():
+    values = 2.0 * W ** 1.8
+    weights = slope_weights(W, 0.01 * values, values)
+    assert weights.sum() == pytest.approx(0.0, abs=1e-12) and weights @ np.log(W) == pytest.approx(1.0)
+    # a shift of 1 % of every case together (a pooled input) moves no exponent; 1 % of one case moves it by a_i/100
+    coherent = 0.01 * values
+    single = np.where(np.arange(4) == 3, 0.01 * values, 0.0)
+    fit = exponent(W, values, 0.01 * values, sources={"pooled": coherent, "case 4": single})
+    assert fit.value == pytest.approx(1.8, abs=1e-12) and fit.chi2_per_dof is None
+    assert fit.stderr == pytest.approx(abs(weights[3]) * 0.01, rel=1e-10)
+    assert fit.terms["pooled"] == pytest.approx(0.0, abs=1e-14)
+
+
+def test_local_exponents_between_neighbouring_gaps_with_their_errors():
+    values = 2.0 * W ** np.array([1.0, 1.5, 2.0, 2.5])  # not a power law: the local slopes show it
+    local = local_exponents(W, values, 0.01 * values)
+    expected = np.diff(np.log(values)) / np.diff(np.log(W))
+    assert [x.value for x in local] == pytest.approx(list(expected), rel=1e-12)
+    assert [x.stderr for x in local] == pytest.approx(list(0.01 * math.sqrt(2) / np.diff(np.log(W))), rel=1e-10)
+
+
+def test_fewer_than_three_gaps_or_a_missing_number_is_a_status_never_a_number():
+    fit = exponent(W[:2], W[:2] ** 2, 0.01 * W[:2] ** 2)
+    assert fit.value is None and "3 gaps" in fit.message
+    fit = exponent(W, np.array([1.0, 2.0, np.nan, 4.0]), np.full(4, 0.1))
+    assert fit.value is None and "W = 10" in fit.message
+
+
+def test_a_stored_scaling_case_gives_the_dem_and_both_theory_variants(tmp_path):
+    stored = ROOT / "docs" / "campaigns" / "scaling"
+    root = tmp_path / "scaling"
+    root.mkdir()
+    shutil.copy(stored / "campaign.toml", root)
+    case = next(p.name for p in sorted(stored.iterdir()) if p.name.startswith("gap-4_"))
+    shutil.copytree(stored / case, root / case)  # one case: the others are not done here
+    record = scaling_study(root, observables=("flow_rate",))
+    assert isinstance(record, ScalingRecord) and len(record.cases) == 1 and len(record.excluded) == 3
+    (only,) = record.cases
+    report = json.loads((root / case / "report.json").read_text())
+    theory = {c["name"]: c for c in report["comparisons"]}["flow_rate"]
+    dem, own, pooled = (only.numbers[v]["flow_rate"] for v in ("dem", "own", "pooled"))
+    assert dem == pytest.approx([theory["dem"], theory["dem_stderr"]], rel=1e-12)
+    assert own == pytest.approx([theory["theory"], theory["theory_band"]], rel=1e-12)  # the verdict's theory and band
+    # one case: the pooled mu_w is its own, so the theory solved again is the report's
+    assert record.pooled_mu_w.value == pytest.approx(only.mu_w, rel=1e-12)
+    assert record.pooled_mu_w.uncertainty == pytest.approx(only.mu_w_uncertainty, rel=1e-12)
+    assert pooled == pytest.approx(own, rel=1e-6)
+    for variant in ("dem", "own", "pooled"):
+        fit = record.exponents[variant]["flow_rate"]
+        assert fit.value is None and fit.local == [] and "1 distinct gap" in fit.message
+    written = write_scaling(record, tmp_path / "out")
+    assert set(written) == {"scaling.json", "scaling.md"}
+    assert ScalingRecord.read(tmp_path / "out" / "scaling.json") == record
+    assert "pooled" in (tmp_path / "out" / "scaling.md").read_text()
