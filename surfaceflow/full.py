@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from scipy.integrate import cumulative_trapezoid, solve_bvp
@@ -29,6 +29,9 @@ from .analytical import DEPTH_LEVELS, NU_DENSE, as_tan_theta, depth_key, solve_a
 from .constitutive import G_DENSE_COEFFICIENT, NU_SINGULAR, NU_SWITCH
 from .parameters import RANGES, TheoryParameters
 from .wall_law import WallFrictionLaw
+
+if TYPE_CHECKING:
+    from .branch import BranchRecord
 
 #: Bed pressure below which a converged solution is the trivial one (no flowing layer: a thousandth of a
 #: particle's weight). Just above the stopping angle p₀ is ~1.8 (reference set), so the two never mix.
@@ -86,8 +89,15 @@ class FullSolution:
 
     status: 0 converged; 1 (mesh nodes exceeded) and 2 (singular Jacobian) are solve_bvp's; 3 the
     solver raised; 4 a non-physical or trivial solution; 5 continuation in W stalled; 6 the
-    Garzó–Dufty case fails its cutoff check (:func:`solve_full`). Below the
-    stopping angle the converged solution is the trivial one, p₀ < ``NO_LAYER_PRESSURE`` (no layer)."""
+    Garzó–Dufty case fails its cutoff check (:func:`solve_full`); 7–9 the branch's continuation through
+    its folds (:mod:`surfaceflow.branch`): 7 it did not reach the angle, 8 no steady solution above its
+    largest angle tan θ_max (a fold), 9 not mesh-independent. Below the
+    stopping angle the converged solution is the trivial one, p₀ < ``NO_LAYER_PRESSURE`` (no layer).
+
+    ``solutions``: how many steady solutions were found at this angle (more than one only where the
+    branch's continuation crossed the angle several times, :mod:`surfaceflow.branch`); ``holdup_spread``
+    and ``q_spread``: (largest − smallest)/this solution's value over them; ``branch``: the continuation's
+    record (:class:`surfaceflow.branch.BranchRecord`), None for collocation."""
 
     success: bool
     status: int
@@ -101,6 +111,10 @@ class FullSolution:
     depths: dict = field(default_factory=dict)
     profiles: dict = field(default_factory=dict)
     residual: float = float("nan")
+    solutions: int = 1
+    holdup_spread: float = 0.0
+    q_spread: float = 0.0
+    branch: BranchRecord | None = None
 
 
 class _Closures(NamedTuple):
@@ -237,7 +251,7 @@ def solve_full(params: TheoryParameters, tan_theta: float, cutoff: float = 1e-6,
 
 def _solve_once(system: _System, params: TheoryParameters, cutoff: float, tol: float, max_nodes: int,
                 guess) -> FullSolution:
-    tan_theta, wall_friction = system.tan, system.wall_friction
+    tan_theta = system.tan
     xi = np.concatenate([np.geomspace(cutoff, 0.05, 40), np.linspace(0.05, 1.0, 60)[1:]])
     if guess is not None and guess.success:
         g = guess.profiles
@@ -252,10 +266,19 @@ def _solve_once(system: _System, params: TheoryParameters, cutoff: float, tol: f
         return FullSolution(False, 3, f"solver error: {exc}")
     if not res.success:
         return FullSolution(False, res.status, res.message)
-    s, u, log_T, Q = res.y
+    return solution_from(system, params, res.x, res.y, float(res.p[0]), res.message, float(np.max(res.rms_residuals)))
+
+
+def solution_from(system: _System, params: TheoryParameters, xi, states, p0: float, message: str,
+                  residual: float) -> FullSolution:
+    """The FullSolution of the profiles ``states`` = (s, u, ln T, Q) at the nodes ``xi`` with bed pressure ``p0``,
+    solved by collocation (:func:`_solve_once`) or by the branch's continuation (:mod:`surfaceflow.branch`):
+    refused (status 4) if non-physical, trivial above the stopping angle or flowing up the slope; else y
+    by quadrature, holdup, q and the depths."""
+    tan_theta, wall_friction = system.tan, system.wall_friction
+    s, u, log_T, Q = states
     T = np.exp(log_T)
-    p0 = float(res.p[0])
-    if not (np.all(np.isfinite(res.y)) and np.all(np.isfinite(T)) and p0 > 0):
+    if not (np.all(np.isfinite(states)) and np.all(np.isfinite(T)) and p0 > 0):
         return FullSolution(False, 4, "converged to a non-physical solution (non-positive p_0)")
     # a layer is sheared down the slope, u(bed) = 0 and du/dy = s/η, so u ≥ 0 and s ≥ 0 throughout (to
     # roundoff); a branch that meets the residual tolerance with either negative is not a flow (the trivial
@@ -272,7 +295,7 @@ def _solve_once(system: _System, params: TheoryParameters, cutoff: float, tol: f
         # stopping angle the flowing layer is the answer, so the trivial one is a failure
         return FullSolution(False, 4, f"converged to the trivial solution (p_0 = {p0:.3g}, no layer) above the "
                                       f"stopping angle tan θ = {t_stop:.4g}")
-    p = res.x * p0
+    p = xi * p0
     closures = system.closures(p, T, s)
     nu, L = closures.nu, closures.L
     # y from the bed upwards: y(p) = ∫_p^{p0} dp / (ν cos θ)
@@ -289,10 +312,9 @@ def _solve_once(system: _System, params: TheoryParameters, cutoff: float, tol: f
     depths["paper"] = y_top + p_top / (0.5 * NU_DENSE * system.cos)
     depths["dense_layer"] = y_top
     q_dense = (float(np.trapezoid(u[k:], p[k:])) + 0.5 * (u_top + u[k]) * (p[k] - p_top)) / system.cos
-    profiles = {"xi": res.x, "p": p, "y": y, "s": s, "u": u, "T": T, "Q": Q, "nu": nu, "L": L,
+    profiles = {"xi": xi, "p": p, "y": y, "s": s, "u": u, "T": T, "Q": Q, "nu": nu, "L": L,
                 "stress_ratio": s / p}
-    return FullSolution(True, 0, res.message, p0, p_top, u_top, q_dense, p0 / system.cos, q, depths,
-                        profiles, float(np.max(res.rms_residuals)))
+    return FullSolution(True, 0, message, p0, p_top, u_top, q_dense, p0 / system.cos, q, depths, profiles, residual)
 
 
 def dense_top(p, y, u, ratio) -> tuple[int, float, float, float]:
@@ -385,8 +407,10 @@ def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **opt
     one; a failed step is retried by adaptive continuation in tan θ (:func:`_march`, at most
     ``max_solves`` solves per angle). Where that fails and the layer is deeper than the reference set's
     (W/μ_w > ``REFERENCE_DEPTH_SCALE``, walls on), the same angles are swept at the reference depth
-    scale and each failed case is continued from there in W (:func:`continue_in_width`). A case that
-    still fails is returned with its status and message."""
+    scale and each failed case is continued from there in W (:func:`continue_in_width`). What still fails
+    is solved by pseudo-arclength continuation in tan θ through the branch's folds
+    (:func:`surfaceflow.branch.reach_by_branch`). A case that still fails is returned with its status and
+    message."""
     results = _sweep_in_angle(params, tan_thetas, max_solves, **options)
     failed = [i for i, sol in enumerate(results) if not sol.success]
     shallow_width = REFERENCE_DEPTH_SCALE * params.mu_w
@@ -411,7 +435,8 @@ def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **opt
             deep = continue_in_width(params, float(tan_thetas[i]), start, shallow_width, **options)
             results[i] = deep if deep.success else replace(
                 results[i], message=f"{results[i].message}; {deep.message}")
-    return results
+    from .branch import reach_by_branch  # it builds on this module: imported here, not at the top
+    return reach_by_branch(params, tan_thetas, results, **options)
 
 
 @dataclass(frozen=True)
