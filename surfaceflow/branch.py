@@ -16,12 +16,20 @@ both p₀ and tan θ as unknown parameters (:class:`AngleFree`) and closed by th
 :mod:`surfaceflow.continuation`, on a fixed mesh (:func:`branch_mesh`: geometric in the atmosphere,
 uniform in ξ with spacing ≤ :data:`DENSE_SPACING` d in the layer, rebuilt as the layer deepens). The
 continuation starts from the highest angle collocation reached and follows the branch through every turn
-until the angles asked for are passed for good (:func:`_passed`). At each angle every crossing of the branch
-is solved with tan θ fixed, and again on the mesh with every interval halved: the relative change of
-holdup and q between the two is the solution's mesh difference (it must stay below the collocation
-tolerance, else status 9). The angle's solution is the first crossing (the one continuation reaches);
-``solutions``, ``holdup_spread`` and ``q_spread`` of the :class:`surfaceflow.full.FullSolution` and its
-:class:`BranchRecord` describe the others.
+until the angles asked for are passed for good (:func:`_passed`).
+
+The path and the answers. With the exact max the discrete branch has a corner wherever f crosses 1 at a
+collocation point; in a deep layer, where f stays near 1 over tens of nodes, the corners come at nearly
+every step and the arclength steps collapse (W = 1000: 140 s for the first 0.03 of tan θ past the first
+fold). The path is therefore followed with the max joined C¹ over |f − 1| < :data:`SMOOTHING`
+(:func:`smoothed_correlation_length`), and every answer is solved again with the exact max: at each angle
+every crossing of the path is solved with tan θ fixed, first on the path's L, then with the exact max from
+it (their relative difference of holdup and q, the smoothing's effect, is recorded: ~10⁻⁶), then with the
+exact max on the mesh with every interval halved: the relative change of holdup and q between the two
+meshes is the solution's mesh difference (it must stay below the collocation tolerance, else status 9).
+No reported number carries the smoothing. The angle's solution is the first crossing (the one
+continuation reaches); ``solutions``, ``holdup_spread`` and ``q_spread`` of the
+:class:`surfaceflow.full.FullSolution` and its :class:`BranchRecord` describe the others.
 """
 from __future__ import annotations
 
@@ -31,9 +39,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from . import constitutive as ct
 from .analytical import solve_analytical, stopping_angle
 from .continuation import BranchPoint, follow_branch, halved, locate_fold, solve_on_mesh, spline
-from .full import CONTINUOUS_G_COEFFICIENT, NO_LAYER_PRESSURE, FullSolution, _sweep_in_angle, _System, solution_from
+from .full import CONTINUOUS_G_COEFFICIENT, NO_LAYER_PRESSURE, FullSolution, _sweep_collocation, _System, solution_from
 from .parameters import TheoryParameters
 
 #: Nodes of the mesh in the atmosphere, geometric in ξ − ε from ε/50 to ``ATMOSPHERE_TOP`` (:func:`branch_mesh`).
@@ -54,37 +63,85 @@ TURN_DEPTH = 2e-3
 #: MAX_OVERSHOOT past it.
 TURN_MARGIN = 0.01
 MAX_OVERSHOOT = 0.1
+#: Steps before the path's highest point from which the exact max's turn is followed (:func:`_exact_turn`).
+EXACT_TURN_LEAD = 5
+#: A branch that returns to a point it passed at least LOOP_GAP steps before has closed on itself (:func:`_closed`).
+LOOP_GAP = 10
 #: Continuation steps at most (each a Newton solve on the branch mesh).
 MAX_STEPS = 2000
 #: Arclength steps of (C2): first, smallest (below it the branch is taken past a corner), largest.
 FIRST_STEP, MIN_STEP, MAX_STEP = 0.01, 1e-5, 0.1
+#: Half-width in f of the band over which the path's L joins 1 and f (:func:`smoothed_correlation_length`):
+#: in the flat stretches f moves by ~10⁻³ per d, so the joint spans about two nodes of the branch mesh.
+SMOOTHING = 1e-3
 
 
-class AngleFree:
-    """The boundary-value problem of :class:`surfaceflow.full._System` with p = (p₀, tan θ): ``fun`` and
-    ``bc`` set the system's angle from p[1] and call its right-hand side and boundary conditions."""
+def smoothed_correlation_length(f, delta: float):
+    """max(1, f) joined C¹ over |f − 1| < ``delta`` by 1 + (f − 1 + δ)²/(4δ): equal to max(1, f) outside the
+    band, above it by at most δ/4 (at f = 1). Only the continuation's path uses it (module docstring)."""
+    x = np.asarray(f, dtype=float) - 1.0
+    return np.where(x <= -delta, 1.0, np.where(x >= delta, x + 1.0, 1.0 + (x + delta) ** 2 / (4.0 * delta)))
 
-    def __init__(self, system: _System):
-        self.system = system
 
-    def _at(self, tan_theta):
-        self.system.tan = float(tan_theta)
-        self.system.cos = 1.0 / math.sqrt(1.0 + float(tan_theta) ** 2)
+class _PathSystem(_System):
+    """:class:`surfaceflow.full._System` whose L = max(1, f) of Table I is joined over |f − 1| <
+    ``smoothing`` (:func:`smoothed_correlation_length`; 0, the default: the exact max)."""
+
+    smoothing = 0.0
+
+    def closures(self, p, T, s):
+        c = super().closures(p, T, s)
+        if self.smoothing <= 0.0 or not self.correlation:
+            return c
+        T = np.maximum(T, 1e-300)
+        L = smoothed_correlation_length(ct.correlation_ratio(c.G, s / c.eta, T, self.c), self.smoothing)
+        return c._replace(L=L, gamma=ct.dissipation_rate(c.nu, c.G, self.e, T, L))
+
+
+#: The free parameters λ = p[1] of :class:`Free`: the inclination tan θ, or the depth scale ln(W/μ_w) (the
+#: equations hold W and μ_w only as μ_w/W; μ_w stays, W = μ_w e^λ).
+ANGLE, DEPTH = "tan_theta", "depth"
+
+
+class Free:
+    """The boundary-value problem of :class:`_PathSystem` with p = (p₀, λ), λ the ``parameter`` (:data:`ANGLE`
+    or :data:`DEPTH`) and L joined over ``smoothing`` (0: the exact max): ``fun`` and ``bc`` set the system's
+    λ from p[1] and its smoothing, and call its right-hand side and boundary conditions."""
+
+    def __init__(self, system: _PathSystem, parameter: str, smoothing: float = 0.0):
+        self.system, self.parameter, self.smoothing = system, parameter, smoothing
+        self.mu_w = system.mu_w
+
+    def _at(self, value):
+        if self.parameter == ANGLE:
+            self.system.tan = float(value)
+            self.system.cos = 1.0 / math.sqrt(1.0 + float(value) ** 2)
+        else:
+            self.system.W = self.mu_w * math.exp(float(value))
+        self.system.smoothing = self.smoothing
 
     def fun(self, xi, y, p):
-        """dy/dξ (:meth:`surfaceflow.full._System.rhs`) at tan θ = p[1]."""
+        """dy/dξ (:meth:`surfaceflow.full._System.rhs`) at λ = p[1]."""
         self._at(p[1])
         return self.system.rhs(xi, y, p[:1])
 
     def bc(self, top, bed, p):
-        """The five boundary conditions (:meth:`surfaceflow.full._System.bc`) at tan θ = p[1]."""
+        """The five boundary conditions (:meth:`surfaceflow.full._System.bc`) at λ = p[1]."""
         self._at(p[1])
         return self.system.bc(top, bed, p[:1])
 
-    def system_at(self, tan_theta) -> _System:
-        """The system at ``tan_theta`` (for :func:`surfaceflow.full.solution_from`)."""
-        self._at(tan_theta)
+    def system_at(self, value) -> _System:
+        """The system at λ = ``value`` (for :func:`surfaceflow.full.solution_from`)."""
+        self._at(value)
         return self.system
+
+    def params_at(self, params: TheoryParameters, value) -> TheoryParameters:
+        """``params`` at λ = ``value``."""
+        return params if self.parameter == ANGLE else replace(params, W=self.mu_w * math.exp(float(value)))
+
+    def name(self, value) -> str:
+        """λ = ``value`` in words."""
+        return f"tan θ = {value:.4g}" if self.parameter == ANGLE else f"W/μ_w = {math.exp(value):.4g}"
 
 
 def branch_mesh(p0: float, tan_theta: float, cutoff: float) -> np.ndarray:
@@ -102,44 +159,47 @@ def _states(sol: FullSolution) -> np.ndarray:
     return np.vstack([pr["s"], pr["u"], np.log(pr["T"]), pr["Q"]])
 
 
-def _interpolate(problem: AngleFree, x, y, p, x_new) -> np.ndarray:
+def _interpolate(problem: Free, x, y, p, x_new) -> np.ndarray:
     """y on ``x_new`` by the collocation's own C¹ cubic (:func:`surfaceflow.continuation.spline`)."""
     with np.errstate(all="ignore"):
         return spline(x, y, problem.fun(x, y, p))(x_new)
 
 
-def _at_angle(problem: AngleFree, x, y, p, tan_theta) -> object:
-    """Newton on mesh ``x`` with tan θ fixed at ``tan_theta`` from (y, p)."""
+def _at_value(problem: Free, x, y, p, value):
+    """Newton on mesh ``x`` with λ fixed at ``value`` from (y, p)."""
     row = np.zeros(y.size + p.size)
     row[-1] = 1.0
-    return solve_on_mesh(problem.fun, problem.bc, x, y, np.array([p[0], tan_theta]), row, tan_theta)
+    return solve_on_mesh(problem.fun, problem.bc, x, y, np.array([p[0], value]), row, value)
 
 
 @dataclass(frozen=True)
 class BranchRecord:
-    """How :func:`reach_by_branch` found an angle's solution: the continuation from ``start_tan_theta``
-    (where collocation last converged) over ``steps`` arclength steps (``seconds`` of wall time for the whole
-    continuation, every angle of the sweep together); ``holdups`` and ``qs`` of every solution found at the
-    angle, in the order the branch crossed it (the first is the one returned), each solved on the branch
-    mesh and again on the halved mesh (``nodes`` nodes), and ``mesh_differences``, the relative change of
-    holdup or q between the two (the larger); ``turning_points``, the angles where the branch turned
-    (tan θ's local maxima and minima along it, :data:`TURN_DEPTH` deep), and ``tan_theta_max``, the largest
-    angle it reached."""
+    """How the branch's continuation found a solution (:func:`follow_in_angle`, :func:`follow_in_depth`):
+    ``route``, where it started and in what (from where collocation last converged); ``steps``, the arclength
+    steps of its last leg up to the first crossing (``seconds``: the wall time of that leg, every angle it
+    served together); ``holdups`` and ``qs`` of every distinct solution found there, in the order the branch
+    crossed it (the first is the one returned), each solved with the exact max on the branch mesh and again
+    on the halved mesh (``nodes`` nodes, the returned solution's), with ``mesh_differences``, the relative
+    change of holdup or q between the two meshes (the larger), and ``smoothing_changes``, between the path's
+    joined L and the exact max on the branch mesh; ``turning_points``, the values of the leg's parameter
+    where the branch turned (its local maxima and minima, :data:`TURN_DEPTH` deep), and ``largest``, the
+    largest value it reached."""
 
-    start_tan_theta: float
+    route: str
     steps: int
     seconds: float
     holdups: tuple
     qs: tuple
     mesh_differences: tuple
+    smoothing_changes: tuple
     nodes: int
     turning_points: tuple
-    tan_theta_max: float
+    largest: float
 
     @property
     def mesh_difference(self) -> float:
         """The returned solution's mesh difference."""
-        return self.mesh_differences[0] if self.mesh_differences else math.nan
+        return self.mesh_differences[0]
 
 
 def turning_points(lam, depth: float = TURN_DEPTH) -> list[tuple[int, str]]:
@@ -164,176 +224,250 @@ def turning_points(lam, depth: float = TURN_DEPTH) -> list[tuple[int, str]]:
 
 
 def _passed(lam, top: float) -> bool:
-    """Whether the branch has passed ``top`` for good: it lies above it and either turned at a lower
+    """Whether the continuation is done with ``top``: the branch lies above it and either turned at a lower
     turning point above it, or never turned and lies ``TURN_MARGIN`` above it, or lies ``MAX_OVERSHOOT``
-    above it."""
-    if lam[-1] <= top:
-        return False
+    above it; or it has turned back and fallen ``MAX_OVERSHOOT`` below its start (it will not reach ``top``
+    this way: the fold's evidence, :func:`_unreached`)."""
     turns = turning_points(lam)
+    if lam[-1] <= top:
+        return bool(turns) and lam[-1] < lam[0] - MAX_OVERSHOOT
     if not turns:
         return lam[-1] > top + TURN_MARGIN
     return any(kind == "min" and lam[i] > top for i, kind in turns) or lam[-1] > top + MAX_OVERSHOOT
 
 
+def _closed(branch) -> bool:
+    """Whether the branch has closed on itself: its last point is one it passed at least ``LOOP_GAP`` steps
+    before (every parameter, p₀ and λ, within 10⁻⁷, relative), so that it would go round again (measured: from
+    the W = 1000 solution at tan θ = 0.725 the branch turns at 0.7651, comes back to that fold over 310 steps
+    and then down the way it came)."""
+    last = branch.points[-1].p
+    return any(np.all(np.abs(pt.p - last) <= 1e-7 * np.maximum(1.0, np.abs(last))) for pt in branch.points[:-LOOP_GAP])
+
+
 def _start(params: TheoryParameters, tan_thetas, results, lowest: float, options: dict):
     """(angle, converged flowing solution) to continue from: the highest one among ``results`` below
-    ``lowest``, else the highest of a natural continuation in tan θ from just above the stopping angle
-    (six angles up to ``lowest``); (None, message) if there is none."""
+    ``lowest``, else the highest of a collocation sweep (:func:`surfaceflow.full._sweep_collocation`: natural
+    continuation, then from the reference depth scale in W) over six angles from just above the stopping
+    angle up to ``lowest``; (None, message) if there is none."""
     found = [(float(t), sol) for t, sol in zip(tan_thetas, results)
              if sol.success and sol.p_0 >= NO_LAYER_PRESSURE and float(t) < lowest]
     if not found:
         t_stop = float(stopping_angle(params))
-        ladder = list(np.linspace(t_stop + 0.01 * (lowest - t_stop), lowest, 7)[:-1])
-        found = [(t, sol) for t, sol in zip(ladder, _sweep_in_angle(params, ladder, 24, **options))
+        ladder = [float(t) for t in np.linspace(t_stop + 0.01 * (lowest - t_stop), lowest, 7)[:-1]]
+        found = [(t, sol) for t, sol in zip(ladder, _sweep_collocation(params, ladder, **options))
                  if sol.success and sol.p_0 >= NO_LAYER_PRESSURE]
     if not found:
         return None, "no converged flowing solution below the angle to continue from"
     return max(found, key=lambda item: item[0])
 
 
-def _crossing(problem: AngleFree, a: BranchPoint, b: BranchPoint, tan_theta: float):
-    """The solution where the branch crosses ``tan_theta`` between its points a and b: Newton with tan θ fixed
-    from the interpolation between them (on a's mesh), else from the nearer one."""
+def _crossing(path: Free, a: BranchPoint, b: BranchPoint, value: float):
+    """The path's solution where it crosses λ = ``value`` between its points a and b: Newton with λ fixed
+    from the interpolation between them (if on one mesh), else from the nearer one."""
     la, lb = a.p[1], b.p[1]
-    w = (tan_theta - la) / (lb - la) if lb != la else 0.0
-    tries = []
-    if a.x.size == b.x.size and np.array_equal(a.x, b.x):
-        tries.append((a.x, a.y + w * (b.y - a.y), a.p + w * (b.p - a.p)))
-    tries += [(pt.x, pt.y, pt.p) for pt in ((a, b) if w < 0.5 else (b, a))]
+    w = (value - la) / (lb - la) if lb != la else 0.0
+    tries = [(pt.x, pt.y, pt.p) for pt in ((a, b) if w < 0.5 else (b, a))]
+    if np.array_equal(a.x, b.x):
+        tries.insert(0, (a.x, a.y + w * (b.y - a.y), a.p + w * (b.p - a.p)))
     for x, y, p in tries:
-        res = _at_angle(problem, x, y, p, tan_theta)
+        res = _at_value(path, x, y, p, value)
         if res.success:
-            return res
+            break
     return res
 
 
-def _measured(problem: AngleFree, params: TheoryParameters, coarse, tan_theta: float, message: str):
-    """(the solution on the halved mesh, the relative change of holdup or q from the ``coarse`` Newton
-    result), or (a failed FullSolution, inf)."""
-    system = problem.system_at(tan_theta)
-    base = solution_from(system, params, coarse.x, coarse.y, float(coarse.p[0]), message, coarse.residual)
-    if not base.success:
-        return base, math.inf
+def _relative_change(a: FullSolution, b: FullSolution) -> float:
+    return max(abs(b.holdup / a.holdup - 1.0), abs(b.q / a.q - 1.0))
+
+
+def _exact(path: Free, exact: Free, params: TheoryParameters, on_path, value: float):
+    """(the exact-max solution at λ = ``value`` on the halved mesh, its mesh difference, the smoothing's
+    change) from the path's solution ``on_path`` (a Newton result), or (a failed FullSolution, inf, inf)."""
+    at = exact.params_at(params, value)
+
+    def full(problem, res):
+        return solution_from(problem.system_at(value), at, res.x, res.y, float(res.p[0]), "", res.residual)
+
+    smooth = full(path, on_path)
+    coarse = _at_value(exact, on_path.x, on_path.y, on_path.p, value)
+    if not coarse.success:
+        return FullSolution(False, 7, f"the exact max does not converge from the path's solution ({coarse.message})"
+                            ), math.inf, math.inf
+    base = full(exact, coarse)
+    if not (smooth.success and base.success):
+        return (base if not base.success else smooth), math.inf, math.inf
     fine_x = halved(coarse.x)
-    fine = _at_angle(problem, fine_x, _interpolate(problem, coarse.x, coarse.y, coarse.p, fine_x), coarse.p,
-                     tan_theta)
+    fine = _at_value(exact, fine_x, _interpolate(exact, coarse.x, coarse.y, coarse.p, fine_x), coarse.p, value)
     if not fine.success:
-        return replace(base, success=False, status=9, message=f"not mesh-independent: on the halved mesh "
-                                                               f"({fine_x.size} nodes) {fine.message}"), math.inf
-    system = problem.system_at(tan_theta)
-    sol = solution_from(system, params, fine.x, fine.y, float(fine.p[0]), message, fine.residual)
+        return FullSolution(False, 9, f"not mesh-independent: on the halved mesh ({fine_x.size} nodes) "
+                                      f"{fine.message}"), math.inf, math.inf
+    sol = full(exact, fine)
     if not sol.success:
-        return sol, math.inf
-    return sol, max(abs(sol.holdup / base.holdup - 1.0), abs(sol.q / base.q - 1.0))
+        return sol, math.inf, math.inf
+    return sol, _relative_change(base, sol), _relative_change(base, smooth)
 
 
-def _distinct(solutions):
-    """The solutions that differ from every earlier one by more than both mesh differences (what the two
-    meshes cannot tell apart is one solution)."""
+def _distinct(found):
+    """The (solution, mesh difference, smoothing change, step) of ``found`` that differ from every earlier one
+    by more than both mesh differences (what the two meshes cannot tell apart is one solution)."""
     kept = []
-    for sol, diff in solutions:
-        same = any(max(abs(sol.holdup / k.holdup - 1.0), abs(sol.q / k.q - 1.0)) <= max(diff, dk, 1e-9)
-                   for k, dk in kept)
-        if not same:
-            kept.append((sol, diff))
+    for item in found:
+        if not any(_relative_change(k[0], item[0]) <= max(item[1], k[1], 1e-9) for k in kept):
+            kept.append(item)
     return kept
 
 
-def follow_in_angle(params: TheoryParameters, start: FullSolution, start_tan_theta: float, targets,
-                    tol: float = 1e-4, cutoff: float = 1e-6, dense_coefficient: float = CONTINUOUS_G_COEFFICIENT,
-                    max_steps: int = MAX_STEPS) -> list[FullSolution]:
-    """The full solutions at the angles ``targets`` (all above ``start_tan_theta``) by pseudo-arclength
-    continuation in tan θ from the converged ``start`` (module docstring): each angle's first crossing,
-    solved on the branch mesh and the halved one, with ``solutions``, ``holdup_spread``, ``q_spread`` and a
-    :class:`BranchRecord`. An angle fails with status 9 if its solution changes by more than ``tol`` between
-    the meshes, 8 if the branch turned back below it for good (no steady solution above tan θ_max, a fold
-    located to 10⁻¹⁰ in its arclength), 7 if the continuation stopped first (the step collapsed along and
-    past a corner, or ``max_steps`` spent)."""
+def _follow(params: TheoryParameters, path: Free, exact: Free, start: FullSolution, start_value: float,
+            targets, route: str, tol: float, cutoff: float, max_steps: int) -> list[FullSolution]:
+    """The solutions at λ = each of ``targets`` (above ``start_value``) by pseudo-arclength continuation of
+    ``path`` from ``start`` (at λ = ``start_value``), each crossing solved with ``exact`` (module docstring).
+    Statuses: 9 a mesh difference above ``tol``, 8 the branch turned back below the value for good, 7 the
+    continuation stopped first or no crossing converged with the exact max."""
     began = time.perf_counter()
-    system = _System(params, start_tan_theta, dense_coefficient, True, True)
-    problem = AngleFree(system)
-    targets = sorted(float(t) for t in targets)
-    top = targets[-1]
-    x = branch_mesh(start.p_0, start_tan_theta, cutoff)
+    top = max(targets)
+    tan_theta = path.system_at(start_value).tan
+    x = branch_mesh(start.p_0, tan_theta, cutoff)
     y0 = np.vstack([np.interp(x, start.profiles["xi"], v) for v in _states(start)])
-    first = _at_angle(problem, x, y0, np.array([start.p_0, start_tan_theta]), start_tan_theta)
+    first = _at_value(path, x, y0, np.array([start.p_0, start_value]), start_value)
     if not first.success:
-        why = f"the start at tan θ = {start_tan_theta:.4g} does not converge on the branch mesh ({first.message})"
+        why = f"the start at {path.name(start_value)} does not converge on the branch mesh ({first.message})"
         return [FullSolution(False, 7, why) for _ in targets]
 
     def remesh(point: BranchPoint):
-        cos = 1.0 / math.sqrt(1.0 + point.p[1] ** 2)
+        cos = 1.0 / math.sqrt(1.0 + tan_theta ** 2) if path.parameter == DEPTH else 1.0 / math.hypot(1.0, point.p[1])
         spacing = (1.0 - ATMOSPHERE_TOP) / (point.x.size - ATMOSPHERE_NODES) * point.p[0] / (NU_SPACING * cos)
-        return branch_mesh(point.p[0], point.p[1], cutoff) if spacing > REMESH_FACTOR * DENSE_SPACING else None
+        return (branch_mesh(point.p[0], path.system_at(point.p[1]).tan, cutoff)
+                if spacing > REMESH_FACTOR * DENSE_SPACING else None)
 
-    branch = follow_branch(problem.fun, problem.bc, BranchPoint(first.x, first.y, first.p), 1,
-                           lambda br: _passed(br.parameter, top), FIRST_STEP, MIN_STEP, MAX_STEP, max_steps,
-                           p_scale=np.array([first.p[0], 1.0]), remesh=remesh, interpolate=lambda x, y, p, xn:
-                           _interpolate(problem, x, y, p, xn))
+    branch = follow_branch(path.fun, path.bc, BranchPoint(first.x, first.y, first.p), 1,
+                           lambda br: _passed(br.parameter, top) or _closed(br), FIRST_STEP, MIN_STEP, MAX_STEP,
+                           max_steps,
+                           p_scale=np.array([first.p[0], 1.0]), remesh=remesh,
+                           interpolate=lambda xx, yy, pp, xn: _interpolate(path, xx, yy, pp, xn))
     lam = branch.parameter
     turns = turning_points(lam)
     turning = tuple(float(lam[i]) for i, _ in turns)
     seconds = time.perf_counter() - began
     out = []
-    for t in targets:
-        crossings = [i for i in range(len(lam) - 1) if (lam[i] - t) * (lam[i + 1] - t) <= 0 and lam[i] != lam[i + 1]]
+    for value in targets:
+        crossings = [i for i in range(len(lam) - 1)
+                     if (lam[i] - value) * (lam[i + 1] - value) <= 0 and lam[i] != lam[i + 1]]
         if not crossings:
-            out.append(_unreached(problem, branch, t, start_tan_theta, turns, seconds))
+            out.append(_unreached(path, exact, branch, start_value, turns, seconds, value))
             continue
-        found = []
+        found, failure = [], None
         for i in crossings:
-            res = _crossing(problem, branch.points[i], branch.points[i + 1], t)
-            if res.success:
-                found.append((i, _measured(problem, params, res, t, "")))
+            on_path = _crossing(path, branch.points[i], branch.points[i + 1], value)
+            if not on_path.success:
+                failure = FullSolution(False, 7, f"Newton with {path.name(value)} fixed failed where the branch "
+                                                 f"crosses it ({on_path.message})")
+                continue
+            sol, diff, change = _exact(path, exact, params, on_path, value)
+            if sol.success:
+                found.append((sol, diff, change, i + 1))
+            else:
+                failure = sol
         if not found:
-            out.append(FullSolution(False, 7, f"the branch crosses tan θ = {t:.4g} but Newton with the angle fixed "
-                                              f"failed there ({res.message})"))
+            out.append(failure)
             continue
-        step = found[0][0] + 1
-        kept = _distinct([m for _, m in found if m[0].success])
-        if not kept:
-            out.append(found[0][1][0])
-            continue
-        sol, diff = kept[0]
-        holdups = tuple(k.holdup for k, _ in kept)
-        qs = tuple(k.q for k, _ in kept)
-        record = BranchRecord(start_tan_theta, step, seconds, holdups, qs, tuple(d for _, d in kept),
+        kept = _distinct(found)
+        sol, diff, _, step = kept[0]
+        holdups, qs = tuple(k[0].holdup for k in kept), tuple(k[0].q for k in kept)
+        record = BranchRecord(route, step, seconds, holdups, qs, tuple(k[1] for k in kept), tuple(k[2] for k in kept),
                               sol.profiles["xi"].size, turning, float(lam.max()))
-        spread_h = (max(holdups) - min(holdups)) / sol.holdup
-        spread_q = (max(qs) - min(qs)) / sol.q
+        spread_h, spread_q = (max(holdups) - min(holdups)) / sol.holdup, (max(qs) - min(qs)) / sol.q
         several = (f"{len(kept)} solutions at this angle along the branch; holdup spread {100 * spread_h:.2g} %, "
                    f"q spread {100 * spread_q:.2g} %" if len(kept) > 1 else "1 solution at this angle along the branch")
-        message = (f"converged by pseudo-arclength continuation in tan θ from {start_tan_theta:.4g} ({step} steps, "
-                   f"{len(turning)} turns of tan θ on the way and past it); {several}; mesh-independent: holdup "
-                   f"and q within {diff:.1g} on the halved mesh ({sol.profiles['xi'].size} nodes)")
         if diff > tol:
             out.append(replace(sol, success=False, status=9, message=f"not mesh-independent: holdup or q change by "
                                                                       f"{diff:.2g} (> {tol:g}) on the halved mesh"))
             continue
+        message = (f"converged by pseudo-arclength continuation {route} ({step} steps; the branch turns "
+                   f"{len(turning)} times, up to {path.name(lam.max())}); {several}; mesh-independent: holdup and q "
+                   f"within {diff:.1g} on the halved mesh ({sol.profiles['xi'].size} nodes)")
         out.append(replace(sol, message=message, solutions=len(kept), holdup_spread=spread_h, q_spread=spread_q,
                            branch=record))
     return out
 
 
-def _unreached(problem: AngleFree, branch, tan_theta: float, start_tan_theta: float, turns, seconds) -> FullSolution:
-    """The failure at an angle the branch never reached: status 8 with tan θ_max (its fold located) where
-    the branch turned back below it at its highest turning point, else 7 with where it stopped."""
+def _exact_turn(exact: Free, branch, highest: int) -> float | None:
+    """The largest λ of the exact max's branch near the path's highest point: from the exact solution at the
+    path's point ``EXACT_TURN_LEAD`` steps before it, the exact max's branch followed (:func:`follow_branch`,
+    at most 80 steps) until λ has fallen :data:`TURN_DEPTH` below its largest value; None if that fails. The
+    path's joined L moves a fold where the minimum of f grazes 1 (measured: 1.2 × 10⁻⁴ in tan θ at W = 1000)."""
+    lead = branch.points[max(0, highest - EXACT_TURN_LEAD)]
+    res = _at_value(exact, lead.x, lead.y, lead.p, float(lead.p[1]))
+    if not res.success:
+        return None
+    turned = follow_branch(exact.fun, exact.bc, BranchPoint(res.x, res.y, res.p), 1,
+                           lambda br: br.parameter.max() - br.parameter[-1] > TURN_DEPTH, FIRST_STEP, MIN_STEP,
+                           MAX_STEP, 80, p_scale=np.array([res.p[0], 1.0]))
+    return float(turned.parameter.max()) if turned.success else None
+
+
+def _unreached(path: Free, exact: Free | None, branch, start_value: float, turns, seconds: float, value: float
+               ) -> FullSolution:
+    """The failure at λ = ``value``, which the branch never reached: status 8 with its largest λ (the path's
+    fold located, :func:`surfaceflow.continuation.locate_fold`, and the exact max's turn,
+    :func:`_exact_turn`, unless ``exact`` is None: the path is exact) where it turned back below ``value``
+    at its highest turning point (and then fell below its start or closed on itself), else 7 with where
+    it stopped."""
     lam = branch.parameter
     highest = int(np.argmax(lam))
-    came_back = any(kind == "max" and i == highest for i, kind in turns)
-    if came_back:
+    name = "tan θ" if path.parameter == ANGLE else "ln(W/μ_w)"
+    if any(kind == "max" and i == highest for i, kind in turns):
         folds = [j for j in branch.folds if abs(j - highest) <= 1]
-        fold = locate_fold(problem.fun, problem.bc, branch, folds[0]) if folds else None
-        t_max = fold.value if fold is not None and fold.success else float(lam[highest])
-        how = (f"a fold: the tangent's tan θ component changes sign there ({fold.message})" if fold is not None
-               and fold.success else "the branch's highest point (a corner of the max: tan θ turns without a "
-                                     "smooth fold)")
-        return FullSolution(False, 8, f"no steady solution above tan θ_max = {t_max:.6g} along the branch continued "
-                                      f"from tan θ = {start_tan_theta:.4g}: it turns back there, {how}, and was "
-                                      f"followed down to {lam[-1]:.4g} over {len(lam) - 1 - highest} steps "
-                                      f"({branch.message}; {seconds:.0f} s)")
-    return FullSolution(False, 7, f"the branch continued from tan θ = {start_tan_theta:.4g} did not reach "
-                                  f"{tan_theta:.4g}: {branch.message} (largest angle {lam.max():.6g}; {seconds:.0f} s)")
+        fold = locate_fold(path.fun, path.bc, branch, folds[0]) if folds else None
+        largest = fold.value if fold is not None and fold.success else float(lam[highest])
+        how = (f"a fold: the tangent's {name} component changes sign there ({fold.message})" if fold is not None
+               and fold.success else "its highest point, a corner (it turns without a smooth fold)")
+        exact_largest = _exact_turn(exact, branch, highest) if exact is not None else None
+        if exact_largest is not None:
+            how += f"; with the exact max the branch turns at {exact_largest:.6g}"
+            largest = exact_largest
+        after = (f"closes on itself {len(lam) - 1 - highest} steps later, at {lam[-1]:.6g}" if _closed(branch) else
+                 f"was followed down to {lam[-1]:.4g} over {len(lam) - 1 - highest} steps ({branch.message})")
+        return FullSolution(False, 8, f"no steady solution above {name}_max = {largest:.6g} along the branch "
+                                      f"continued from {path.name(start_value)}: it turns back at {how}, and "
+                                      f"{after}; {seconds:.0f} s")
+    return FullSolution(False, 7, f"the branch continued from {path.name(start_value)} did not reach "
+                                  f"{path.name(value)}: {branch.message} (largest {name} {lam.max():.6g}; "
+                                  f"{seconds:.0f} s)")
+
+
+def _problems(params: TheoryParameters, tan_theta: float, parameter: str, dense_coefficient: float):
+    system = _PathSystem(params, tan_theta, dense_coefficient, True, True)
+    return Free(system, parameter, SMOOTHING), Free(system, parameter)
+
+
+def follow_in_angle(params: TheoryParameters, start: FullSolution, start_tan_theta: float, targets,
+                    tol: float = 1e-4, cutoff: float = 1e-6, dense_coefficient: float = CONTINUOUS_G_COEFFICIENT,
+                    max_steps: int = MAX_STEPS) -> list[FullSolution]:
+    """The full solutions at the angles ``targets`` (above ``start_tan_theta``) by pseudo-arclength
+    continuation in tan θ from the converged ``start`` (module docstring): each angle's first crossing of
+    the path, solved with the exact max on the branch mesh and the halved one, with ``solutions``,
+    ``holdup_spread``, ``q_spread`` and a :class:`BranchRecord`. An angle fails with status 9 if its solution
+    changes by more than ``tol`` between the meshes, 8 if the branch turned back below it for good (no
+    steady solution above tan θ_max along it, the fold located), 7 if the continuation stopped first (the
+    step collapsed along and past a corner, or ``max_steps`` spent) or the exact max did not converge at
+    any crossing."""
+    path, exact = _problems(params, start_tan_theta, ANGLE, dense_coefficient)
+    return _follow(params, path, exact, start, start_tan_theta, [float(t) for t in targets],
+                   f"in tan θ from {start_tan_theta:.4g}", tol, cutoff, max_steps)
+
+
+def follow_in_depth(params: TheoryParameters, start: FullSolution, start_ratio: float, tan_theta: float,
+                    tol: float = 1e-4, cutoff: float = 1e-6, dense_coefficient: float = CONTINUOUS_G_COEFFICIENT,
+                    max_steps: int = MAX_STEPS, route: str = "") -> FullSolution:
+    """The full solution of ``params`` at ``tan_theta`` by pseudo-arclength continuation in ln(W/μ_w), the
+    depth scale, from the converged ``start`` at W/μ_w = ``start_ratio`` (below params.W/params.mu_w; the
+    same angle and μ_w): as :func:`follow_in_angle`, with W in place of tan θ. ``route`` says how ``start``
+    was reached (for the record and message)."""
+    path, exact = _problems(replace(params, W=params.mu_w * start_ratio), tan_theta, DEPTH, dense_coefficient)
+    target = math.log(params.W / params.mu_w)
+    return _follow(params, path, exact, start, math.log(start_ratio), [target],
+                   f"{route}in W/μ_w from {start_ratio:.4g} at tan θ = {tan_theta:.4g}", tol, cutoff, max_steps)[0]
 
 
 #: The options of :func:`surfaceflow.full.solve_full` the branch's continuation takes: ``tol`` (the largest mesh
@@ -350,7 +484,7 @@ MAX_NODES = 10000
 def reach_by_branch(params: TheoryParameters, tan_thetas, results: list, **options) -> list[FullSolution]:
     """``results`` (one per angle of ``tan_thetas``, from :func:`surfaceflow.full.sweep_full`) with every
     failed angle solved by :func:`follow_in_angle` from the highest converged flowing angle below the lowest
-    failed one (or a natural continuation from the stopping angle up to it, :func:`_start`). Not tried
+    failed one (or of a collocation sweep from the stopping angle up to it, :func:`_start`). Not tried
     with an option of ``DEFAULTS_ONLY`` away from its default, nor where the branch mesh at the highest
     failed angle would exceed ``MAX_NODES`` (by the analytical p₀). A case that still fails keeps its
     collocation message, with the branch's appended."""
@@ -374,8 +508,6 @@ def reach_by_branch(params: TheoryParameters, tan_thetas, results: list, **optio
             results[i] = replace(results[i], message=f"{results[i].message}; {why}")
         return results
     solved = follow_in_angle(params, start, start_tan_theta, [tan_thetas[i] for i in failed], **kwargs)
-    by_angle = dict(zip(sorted(float(tan_thetas[i]) for i in failed), solved))
-    for i in failed:
-        sol = by_angle[float(tan_thetas[i])]
+    for i, sol in zip(failed, solved):
         results[i] = sol if sol.success else replace(sol, message=f"{results[i].message}; {sol.message}")
     return results

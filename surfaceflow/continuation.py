@@ -53,7 +53,7 @@ ROUNDOFF = 64 * EPS
 #: Newton has also converged when its full step changes no unknown by more than STEP_TOLERANCE of its scale
 #: while the residuals are below SAFE_RESIDUAL: where a right-hand side is a small difference of large terms
 #: (the energy balance of a dense layer) its roundoff keeps the midpoint residual above NEWTON_TOLERANCE.
-STEP_TOLERANCE = 1e-11
+STEP_TOLERANCE = 1e-10
 SAFE_RESIDUAL = 1e-6
 
 
@@ -523,9 +523,11 @@ def locate_fold(fun, bc, branch: Branch, j: int, xtol: float = 1e-10, max_iter: 
     g(s) = t_λ(s), the λ component of the tangent at the point of (C2) at arclength s from point j along its
     tangent, by the Illinois variant of regula falsi on [0, s_{j+1}] (g changes sign there; s_{j+1} from
     point j + 1 interpolated to point j's mesh if it has another), until |g| is below 10⁻⁶ of its values at
-    the two points. λ is stationary at the fold, so its error is of the order of the bracket squared.
-    Fails where g jumps across zero instead (a corner, :func:`follow_branch`): the bracket then closes (to
-    ``xtol`` of its length) on the jump without |g| falling."""
+    the two points or the bracket below ``xtol`` of its length. λ is stationary at the fold, so its error is
+    of the order of the bracket squared. A smooth fold is one where g also passes near zero on either side of
+    the root (|g| < 10 % of its values at the two points a hundredth of the bracket away); where g jumps
+    across zero instead, it is a corner (:func:`follow_branch`; a tangent from a Jacobian that straddles the
+    kink can be anything in between) and the result fails, with λ there."""
     a, b = branch.points[j], branch.points[j + 1]
     w, index = a.weights, branch.index
     n = a.y.shape[0]
@@ -535,22 +537,24 @@ def locate_fold(fun, bc, branch: Branch, j: int, xtol: float = 1e-10, max_iter: 
     yb = b.y if np.array_equal(a.x, b.x) else np.vstack([np.interp(a.x, b.x, v) for v in b.y])
     s_lo, s_hi = 0.0, float(row @ (d.join(yb, b.p) - z0))
     g_lo, g_hi = a.slope(index), b.slope(index)
-    g_tol = 1e-6 * max(abs(g_lo), abs(g_hi))
-    best, g = b, g_hi
-    side = 0
-    for _ in range(max_iter):
-        s = (s_lo * g_hi - s_hi * g_lo) / (g_hi - g_lo)
+    scale, width = max(abs(g_lo), abs(g_hi)), s_hi
+
+    def at(s):
         yg, pg = d.split(z0 + s * a.tangent)
         res = solve_on_mesh(fun, bc, a.x, yg, pg, row, float(row @ z0) + s)
         if not res.success:
-            return Fold(False, f"the corrector failed inside the fold's bracket: {res.message}")
+            return None
         t = tangent(fun, bc, res.x, res.y, res.p, w, a.tangent, res.lu)
-        best = BranchPoint(res.x, res.y, res.p, t, w, s, res.iterations)
+        return BranchPoint(res.x, res.y, res.p, t, w, s, res.iterations)
+
+    best, side = None, 0
+    for _ in range(max_iter):
+        s = (s_lo * g_hi - s_hi * g_lo) / (g_hi - g_lo)
+        best = at(s)
+        if best is None:
+            return Fold(False, "the corrector failed inside the fold's bracket")
         g = best.slope(index)
-        if abs(g) < g_tol:
-            return Fold(True, f"fold at lambda = {res.p[index]:.10g} (t_lambda = {g:.2g})", float(res.p[index]),
-                        best, g)
-        if abs(s_hi - s_lo) < xtol * max(1.0, abs(s_hi)):
+        if abs(g) < 1e-6 * scale or abs(s_hi - s_lo) < xtol * abs(width):
             break
         if math.copysign(1.0, g) == math.copysign(1.0, g_lo):
             s_lo, g_lo = s, g
@@ -562,5 +566,10 @@ def locate_fold(fun, bc, branch: Branch, j: int, xtol: float = 1e-10, max_iter: 
             if side == 1:
                 g_lo *= 0.5
             side = 1
-    return Fold(False, f"no smooth fold: the bracket closed at lambda = {best.p[index]:.10g} with t_lambda = "
-                       f"{g:.2g} (a corner)", float(best.p[index]), best, g)
+    value = float(best.p[index])
+    sides = [at(best.step + sign * 0.01 * width) for sign in (-1.0, 1.0)]
+    if any(pt is None for pt in sides) or max(abs(pt.slope(index)) for pt in sides) > 0.1 * scale:
+        return Fold(False, f"no smooth fold: the tangent's lambda component jumps across zero at lambda = "
+                           f"{value:.10g} (a corner)", value, best, best.slope(index))
+    return Fold(True, f"fold at lambda = {value:.10g} (t_lambda = {best.slope(index):.2g})", value, best,
+                best.slope(index))

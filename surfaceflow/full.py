@@ -403,14 +403,22 @@ def _sweep_in_angle(params: TheoryParameters, tan_thetas, max_solves: int, **opt
 
 
 def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **options) -> list[FullSolution]:
+    """Full solutions along increasing inclinations: by collocation and continuation
+    (:func:`_sweep_collocation`), and what fails there by pseudo-arclength continuation in tan θ through
+    the branch's folds (:func:`surfaceflow.branch.reach_by_branch`). A case that still fails is returned
+    with its status and message."""
+    from .branch import reach_by_branch  # it builds on this module: imported here, not at the top
+    return reach_by_branch(params, tan_thetas, _sweep_collocation(params, tan_thetas, max_solves, **options),
+                           **options)
+
+
+def _sweep_collocation(params: TheoryParameters, tan_thetas, max_solves: int = 24, **options) -> list[FullSolution]:
     """Full solutions along increasing inclinations by continuation: each solves from the previous
     one; a failed step is retried by adaptive continuation in tan θ (:func:`_march`, at most
     ``max_solves`` solves per angle). Where that fails and the layer is deeper than the reference set's
     (W/μ_w > ``REFERENCE_DEPTH_SCALE``, walls on), the same angles are swept at the reference depth
-    scale and each failed case is continued from there in W (:func:`continue_in_width`). What still fails
-    is solved by pseudo-arclength continuation in tan θ through the branch's folds
-    (:func:`surfaceflow.branch.reach_by_branch`). A case that still fails is returned with its status and
-    message."""
+    scale and each failed case is continued from there in W (:func:`continue_in_width`). A case that
+    still fails is returned with its status and message."""
     results = _sweep_in_angle(params, tan_thetas, max_solves, **options)
     failed = [i for i, sol in enumerate(results) if not sol.success]
     shallow_width = REFERENCE_DEPTH_SCALE * params.mu_w
@@ -435,8 +443,7 @@ def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **opt
             deep = continue_in_width(params, float(tan_thetas[i]), start, shallow_width, **options)
             results[i] = deep if deep.success else replace(
                 results[i], message=f"{results[i].message}; {deep.message}")
-    from .branch import reach_by_branch  # it builds on this module: imported here, not at the top
-    return reach_by_branch(params, tan_thetas, results, **options)
+    return results
 
 
 @dataclass(frozen=True)
