@@ -144,14 +144,17 @@ class Free:
         return f"tan θ = {value:.4g}" if self.parameter == ANGLE else f"W/μ_w = {math.exp(value):.4g}"
 
 
+def _layer_nodes(p0: float, tan_theta: float) -> int:
+    """Nodes of the branch mesh's uniform part (:func:`branch_mesh`)."""
+    return max(60, math.ceil((1.0 - ATMOSPHERE_TOP) * p0 * math.hypot(1.0, tan_theta) / (NU_SPACING * DENSE_SPACING)))
+
+
 def branch_mesh(p0: float, tan_theta: float, cutoff: float) -> np.ndarray:
     """The branch's mesh in ξ: ``ATMOSPHERE_NODES`` geometric in ξ − ε (from ε/50, so that the top's scale ε
     is resolved) up to ``ATMOSPHERE_TOP``, then uniform to 1 with Δξ ≤ ν cos θ ``DENSE_SPACING``/p₀."""
-    cos = 1.0 / math.sqrt(1.0 + tan_theta ** 2)
     top = cutoff + np.geomspace(cutoff / 50.0, ATMOSPHERE_TOP - cutoff, ATMOSPHERE_NODES) - cutoff / 50.0
     top[0] = cutoff
-    n = max(60, math.ceil((1.0 - ATMOSPHERE_TOP) * p0 / (NU_SPACING * cos * DENSE_SPACING)))
-    return np.concatenate([top, np.linspace(ATMOSPHERE_TOP, 1.0, n + 1)[1:]])
+    return np.concatenate([top, np.linspace(ATMOSPHERE_TOP, 1.0, _layer_nodes(p0, tan_theta) + 1)[1:]])
 
 
 def _states(sol: FullSolution) -> np.ndarray:
@@ -420,15 +423,17 @@ def _unreached(path: Free, exact: Free | None, branch, start_value: float, turns
         folds = [j for j in branch.folds if abs(j - highest) <= 1]
         fold = locate_fold(path.fun, path.bc, branch, folds[0]) if folds else None
         largest = fold.value if fold is not None and fold.success else float(lam[highest])
-        how = (f"a fold: the tangent's {name} component changes sign there ({fold.message})" if fold is not None
-               and fold.success else "its highest point, a corner (it turns without a smooth fold)")
+        where = f"the path's, L joined over |f − 1| < {path.smoothing:g}: " if path.smoothing else ""
+        how = (f"a fold: the tangent's {name} component changes sign there ({where}{fold.message})"
+               if fold is not None and fold.success else "its highest point, a corner (it turns without a smooth fold)")
         exact_largest = _exact_turn(exact, branch, highest) if exact is not None else None
         if exact_largest is not None:
             how += f"; with the exact max the branch turns at {exact_largest:.6g}"
             largest = exact_largest
         after = (f"closes on itself {len(lam) - 1 - highest} steps later, at {lam[-1]:.6g}" if _closed(branch) else
                  f"was followed down to {lam[-1]:.4g} over {len(lam) - 1 - highest} steps ({branch.message})")
-        return FullSolution(False, 8, f"no steady solution above {name}_max = {largest:.6g} along the branch "
+        above = f"tan θ_max = {largest:.6g}" if path.parameter == ANGLE else f"W/μ_w = {math.exp(largest):.6g}"
+        return FullSolution(False, 8, f"no steady solution above {above} along the branch "
                                       f"continued from {path.name(start_value)}: it turns back at {how}, and "
                                       f"{after}; {seconds:.0f} s")
     return FullSolution(False, 7, f"the branch continued from {path.name(start_value)} did not reach "
@@ -494,7 +499,7 @@ def reach_by_branch(params: TheoryParameters, tan_thetas, results: list, **optio
     results = list(results)
     other = sorted(k for k, v in options.items() if k in DEFAULTS_ONLY and v != DEFAULTS_ONLY[k])
     top = max(float(tan_thetas[i]) for i in failed)
-    nodes = branch_mesh(float(solve_analytical(params, [top]).p_0[0]), top, options.get("cutoff", 1e-6)).size
+    nodes = ATMOSPHERE_NODES + _layer_nodes(float(solve_analytical(params, [top]).p_0[0]), top)
     why = (f"the branch's continuation is not available with {', '.join(other)}" if other else
            f"the branch's mesh would need {nodes} nodes (> {MAX_NODES})" if nodes > MAX_NODES else None)
     if why is None:

@@ -7,7 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from surfaceflow.branch import ANGLE, _passed, _unreached, follow_in_angle, smoothed_correlation_length, turning_points
+from surfaceflow.branch import (
+    ANGLE,
+    _passed,
+    _unreached,
+    follow_in_angle,
+    follow_in_depth,
+    smoothed_correlation_length,
+    turning_points,
+)
 from surfaceflow.continuation import BranchPoint, follow_branch, locate_fold
 from surfaceflow.full import solve_full, sweep_full
 from surfaceflow.parameters import TheoryParameters
@@ -20,7 +28,7 @@ BRATU_FOLD = 3.513830719125161
 class Bratu:
     """u'' + λ eᵘ = 0 on [0, 1], u(0) = u(1) = 0, as y = (u, u'), p = (λ,)."""
 
-    parameter = ANGLE  # named so in the messages of surfaceflow.branch
+    parameter, smoothing = ANGLE, 0.0  # as surfaceflow.branch.Free, for its messages
 
     @staticmethod
     def name(value):
@@ -121,6 +129,17 @@ def test_the_branch_agrees_with_collocation_where_both_converge():
         assert new.branch.mesh_difference < 1e-5 and new.branch.smoothing_changes[0] < 1e-5
         assert "1 solution at this angle" in new.message
         assert old.solutions == 1 and old.branch is None
+
+
+def test_the_branch_in_the_depth_scale_agrees_with_collocation():
+    # the reference set at tan θ = 0.6 from W = 57 to W = 114 (W/μ_w 228 → 456) in ln(W/μ_w)
+    start = sweep_full(REF, [0.5, 0.6])[1]
+    wider = TheoryParameters(W=114.0)
+    old = sweep_full(wider, [0.5, 0.6])[1]
+    new = follow_in_depth(wider, start, 228.0, 0.6)
+    assert new.success and old.success, new.message
+    assert new.holdup == pytest.approx(old.holdup, rel=1e-5) and new.q == pytest.approx(old.q, rel=1e-4)
+    assert new.solutions == 1 and new.branch.mesh_difference < 1e-5 and "in W/μ_w from 228" in new.branch.route
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,94 @@
+"""The deep, steep cases collocation cannot reach, through the branch's folds (surfaceflow.branch).
+
+Run: .venv/bin/python bench/deep_branch.py [--skip-w1000] [--skip-depth]
+
+Prints, with the wall time of each:
+1. μ_w = 0.05 (W = 57, W/μ_w = 1140) at tan θ = 0.79, 0.80, 0.86, 0.90 by `sweep_full` (collocation up to
+   0.78, then the branch): holdup, q, u_max, T_max, the solutions at each angle and their spread, the mesh
+   difference and the smoothing's change.
+2. Agreement with collocation where both converge: the branch from tan θ = 0.5 against collocation at 0.6,
+   0.7, 0.75, 0.78 (μ_w = 0.05) and 0.6, 0.7, 0.8, 0.9, 1.0 (the reference set).
+3. W = 1000 (μ_w = 0.25, W/μ_w = 4000) at 0.8 and 0.9 by `sweep_full`: the limit along the branch and its
+   evidence.
+4. The other way to W = 1000 at 0.9: from the μ_w = 0.05 solution at 0.9 (W/μ_w = 1140) continued in the
+   depth scale W/μ_w (`follow_in_depth`).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from surfaceflow.branch import follow_in_angle, follow_in_depth
+from surfaceflow.full import solve_full, sweep_full
+from surfaceflow.parameters import TheoryParameters
+
+
+def show(label: str, sol, seconds: float | None = None) -> None:
+    when = f" [{seconds:.0f} s]" if seconds is not None else ""
+    if not sol.success:
+        print(f"{label}: status {sol.status}{when}: {sol.message}")
+        return
+    pr = sol.profiles
+    line = (f"{label}: holdup {sol.holdup:.5g}, q {sol.q:.5g}, u_max {np.max(pr['u']):.5g}, T_max {np.max(pr['T']):.4g}, "
+            f"{sol.solutions} solution{'s' if sol.solutions > 1 else ''}")
+    if sol.solutions > 1:
+        line += f" (holdup spread {100 * sol.holdup_spread:.2g} %, q spread {100 * sol.q_spread:.2g} %)"
+    if sol.branch is not None:
+        b = sol.branch
+        line += (f", mesh difference {b.mesh_difference:.1g} ({b.nodes} nodes), smoothing change "
+                 f"{max(b.smoothing_changes):.1g}; holdups {', '.join(f'{h:.5g}' for h in b.holdups)}; "
+                 f"q {', '.join(f'{q:.5g}' for q in b.qs)}")
+    print(line + when, flush=True)
+
+
+def timed(fn):
+    start = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - start
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--skip-w1000", action="store_true")
+    parser.add_argument("--skip-depth", action="store_true")
+    args = parser.parse_args()
+
+    deep = TheoryParameters(mu_w=0.05)
+    angles = [0.5, 0.6, 0.7, 0.75, 0.78, 0.79, 0.8, 0.86, 0.9]
+    deep_sols, sec = timed(lambda: sweep_full(deep, angles))
+    print(f"1. mu_w = 0.05, W = 57: sweep_full over {angles}: {sec:.0f} s")
+    for t, sol in zip(angles, deep_sols):
+        show(f"   tan θ = {t:g} ({'branch' if sol.branch is not None else 'collocation'})", sol)
+
+    print("2. the branch from tan θ = 0.5 against collocation")
+    for params, name, later in ((deep, "mu_w = 0.05", [0.6, 0.7, 0.75, 0.78]),
+                                (TheoryParameters(), "reference set", [0.6, 0.7, 0.8, 0.9, 1.0])):
+        colloc = sweep_full(params, [0.5] + later)
+        branch, sec = timed(lambda: follow_in_angle(params, colloc[0], 0.5, later))
+        for t, old, new in zip(later, colloc[1:], branch):
+            print(f"   {name}, tan θ = {t:g}: holdup {new.holdup / old.holdup - 1:+.1e}, q {new.q / old.q - 1:+.1e} "
+                  f"(branch/collocation − 1), branch mesh difference {new.branch.mesh_difference:.1g}, "
+                  f"{new.solutions} solution{'s' if new.solutions > 1 else ''}")
+        print(f"   {name}: the branch in {sec:.0f} s")
+
+    if not args.skip_w1000:
+        w1000 = TheoryParameters(W=1000.0)
+        sols, sec = timed(lambda: sweep_full(w1000, [0.8, 0.9]))
+        print(f"3. W = 1000: sweep_full over [0.8, 0.9]: {sec:.0f} s")
+        for t, sol in zip((0.8, 0.9), sols):
+            show(f"   tan θ = {t:g}", sol)
+
+    if not args.skip_depth:
+        at_09 = deep_sols[angles.index(0.9)]
+        sol, sec = timed(lambda: follow_in_depth(TheoryParameters(W=1000.0), at_09, 57 / 0.05, 0.9,
+                                                 route="in tan θ at W/μ_w = 1140, then "))
+        show("4. W = 1000 at tan θ = 0.9 by continuation in W/μ_w from 1140", sol, sec)
+        direct = solve_full(TheoryParameters(W=1000.0), 0.9)
+        print(f"   (collocation directly: status {direct.status})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
