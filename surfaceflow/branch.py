@@ -53,6 +53,9 @@ ATMOSPHERE_TOP = 0.05
 #: The windows of L = 1 are ~15 d wide, so they hold about twenty nodes.
 DENSE_SPACING = 0.75
 NU_SPACING = 0.55
+#: At least this many nodes in the uniform part, for shallow layers (the reference set's holdup is 20–60 d:
+#: with 60 nodes their mesh difference was 2–10 × 10⁻⁵, with 400 below 10⁻⁶).
+MIN_LAYER_NODES = 400
 #: The mesh is rebuilt when p₀ has grown so that its spacing exceeds DENSE_SPACING by this factor.
 REMESH_FACTOR = 1.3
 #: A turning point of tan θ counts only once the branch has moved TURN_DEPTH away from it (the switches of
@@ -146,7 +149,7 @@ class Free:
 
 def _layer_nodes(p0: float, tan_theta: float) -> int:
     """Nodes of the branch mesh's uniform part (:func:`branch_mesh`)."""
-    return max(60, math.ceil((1.0 - ATMOSPHERE_TOP) * p0 * math.hypot(1.0, tan_theta) / (NU_SPACING * DENSE_SPACING)))
+    return max(MIN_LAYER_NODES, math.ceil((1.0 - ATMOSPHERE_TOP) * p0 * math.hypot(1.0, tan_theta) / (NU_SPACING * DENSE_SPACING)))
 
 
 def branch_mesh(p0: float, tan_theta: float, cutoff: float) -> np.ndarray:
@@ -229,11 +232,11 @@ def turning_points(lam, depth: float = TURN_DEPTH) -> list[tuple[int, str]]:
 def _passed(lam, top: float) -> bool:
     """Whether the continuation is done with ``top``: the branch lies above it and either turned at a lower
     turning point above it, or never turned and lies ``TURN_MARGIN`` above it, or lies ``MAX_OVERSHOOT``
-    above it; or it has turned back and fallen ``MAX_OVERSHOOT`` below its start (it will not reach ``top``
-    this way: the fold's evidence, :func:`_unreached`)."""
-    turns = turning_points(lam)
+    above it; or it has fallen ``MAX_OVERSHOOT`` below its start (it will not reach ``top`` this way: after a
+    fold, the fold's evidence, :func:`_unreached`)."""
     if lam[-1] <= top:
-        return bool(turns) and lam[-1] < lam[0] - MAX_OVERSHOOT
+        return lam[-1] < lam[0] - MAX_OVERSHOOT
+    turns = turning_points(lam)
     if not turns:
         return lam[-1] > top + TURN_MARGIN
     return any(kind == "min" and lam[i] > top for i, kind in turns) or lam[-1] > top + MAX_OVERSHOOT
@@ -312,7 +315,7 @@ def _exact(path: Free, exact: Free, params: TheoryParameters, on_path, value: fl
 
 
 def _distinct(found):
-    """The (solution, mesh difference, smoothing change, step) of ``found`` that differ from every earlier one
+    """The (solution, mesh difference, smoothing change, step, leg) of ``found`` that differ from every earlier one
     by more than both mesh differences (what the two meshes cannot tell apart is one solution)."""
     kept = []
     for item in found:
@@ -324,9 +327,12 @@ def _distinct(found):
 def _follow(params: TheoryParameters, path: Free, exact: Free, start: FullSolution, start_value: float,
             targets, route: str, tol: float, cutoff: float, max_steps: int) -> list[FullSolution]:
     """The solutions at λ = each of ``targets`` (above ``start_value``) by pseudo-arclength continuation of
-    ``path`` from ``start`` (at λ = ``start_value``), each crossing solved with ``exact`` (module docstring).
-    Statuses: 9 a mesh difference above ``tol``, 8 the branch turned back below the value for good, 7 the
-    continuation stopped first or no crossing converged with the exact max."""
+    ``path`` from ``start`` (at λ = ``start_value``), each crossing solved with ``exact`` (module docstring):
+    λ increasing from the start, and where that misses a target, λ decreasing from it too (the start may lie
+    on a sheet that reaches higher values only after a fold below: μ_w = 0.05 collocation lands at 0.78 on
+    the sheet with a window of L = 1, which rises only to the fold at 0.7828 and falls, on the way up, to
+    0.7385 before it rises past it). Statuses: 9 a mesh difference above ``tol``, 8 the branch turned back
+    below the value for good, 7 the continuation stopped first or no crossing converged with the exact max."""
     began = time.perf_counter()
     top = max(targets)
     tan_theta = path.system_at(start_value).tan
@@ -343,41 +349,51 @@ def _follow(params: TheoryParameters, path: Free, exact: Free, start: FullSoluti
         return (branch_mesh(point.p[0], path.system_at(point.p[1]).tan, cutoff)
                 if spacing > REMESH_FACTOR * DENSE_SPACING else None)
 
-    branch = follow_branch(path.fun, path.bc, BranchPoint(first.x, first.y, first.p), 1,
-                           lambda br: _passed(br.parameter, top) or _closed(br), FIRST_STEP, MIN_STEP, MAX_STEP,
-                           max_steps,
-                           p_scale=np.array([first.p[0], 1.0]), remesh=remesh,
-                           interpolate=lambda xx, yy, pp, xn: _interpolate(path, xx, yy, pp, xn))
-    lam = branch.parameter
-    turns = turning_points(lam)
-    turning = tuple(float(lam[i]) for i, _ in turns)
+    def leg(direction: float):
+        return follow_branch(path.fun, path.bc, BranchPoint(first.x, first.y, first.p), 1,
+                             lambda br: _passed(br.parameter, top) or _closed(br), FIRST_STEP, MIN_STEP, MAX_STEP,
+                             max_steps, p_scale=np.array([first.p[0], 1.0]), direction=direction, remesh=remesh,
+                             interpolate=lambda xx, yy, pp, xn: _interpolate(path, xx, yy, pp, xn))
+
+    def crossings(branch, value):
+        lam = branch.parameter
+        return [i for i in range(len(lam) - 1) if (lam[i] - value) * (lam[i + 1] - value) <= 0 and lam[i] != lam[i + 1]]
+
+    legs = [leg(1.0)]
+    if any(not crossings(legs[0], value) for value in targets):
+        legs.append(leg(-1.0))  # started on a sheet whose way up lies through lower values first
     seconds = time.perf_counter() - began
     out = []
     for value in targets:
-        crossings = [i for i in range(len(lam) - 1)
-                     if (lam[i] - value) * (lam[i + 1] - value) <= 0 and lam[i] != lam[i + 1]]
-        if not crossings:
-            out.append(_unreached(path, exact, branch, start_value, turns, seconds, value))
+        hits = [(k, i) for k, branch in enumerate(legs) for i in crossings(branch, value)]
+        if not hits:
+            highest = max(legs, key=lambda br: br.parameter.max())
+            sol = _unreached(path, exact, highest, start_value, turning_points(highest.parameter), seconds, value)
+            out.append(replace(sol, message=f"{sol.message} (followed from its start both ways)"))
             continue
         found, failure = [], None
-        for i in crossings:
-            on_path = _crossing(path, branch.points[i], branch.points[i + 1], value)
+        for k, i in hits:
+            on_path = _crossing(path, legs[k].points[i], legs[k].points[i + 1], value)
             if not on_path.success:
                 failure = FullSolution(False, 7, f"Newton with {path.name(value)} fixed failed where the branch "
                                                  f"crosses it ({on_path.message})")
                 continue
             sol, diff, change = _exact(path, exact, params, on_path, value)
             if sol.success:
-                found.append((sol, diff, change, i + 1))
+                found.append((sol, diff, change, i + 1, k))
             else:
                 failure = sol
         if not found:
             out.append(failure)
             continue
         kept = _distinct(found)
-        sol, diff, _, step = kept[0]
-        holdups, qs = tuple(k[0].holdup for k in kept), tuple(k[0].q for k in kept)
-        record = BranchRecord(route, step, seconds, holdups, qs, tuple(k[1] for k in kept), tuple(k[2] for k in kept),
+        sol, diff, _, step, k = kept[0]
+        lam = legs[k].parameter
+        turning = tuple(float(lam[i]) for i, _ in turning_points(lam))
+        way = route if k == 0 else f"{route}, first towards lower values"
+        holdups, qs = tuple(item[0].holdup for item in kept), tuple(item[0].q for item in kept)
+        record = BranchRecord(way, step, seconds, holdups, qs, tuple(item[1] for item in kept),
+                              tuple(item[2] for item in kept),
                               sol.profiles["xi"].size, turning, float(lam.max()))
         spread_h, spread_q = (max(holdups) - min(holdups)) / sol.holdup, (max(qs) - min(qs)) / sol.q
         several = (f"{len(kept)} solutions at this angle along the branch; holdup spread {100 * spread_h:.2g} %, "
@@ -386,7 +402,7 @@ def _follow(params: TheoryParameters, path: Free, exact: Free, start: FullSoluti
             out.append(replace(sol, success=False, status=9, message=f"not mesh-independent: holdup or q change by "
                                                                       f"{diff:.2g} (> {tol:g}) on the halved mesh"))
             continue
-        message = (f"converged by pseudo-arclength continuation {route} ({step} steps; the branch turns "
+        message = (f"converged by pseudo-arclength continuation {way} ({step} steps; the branch turns "
                    f"{len(turning)} times, up to {path.name(lam.max())}); {several}; mesh-independent: holdup and q "
                    f"within {diff:.1g} on the halved mesh ({sol.profiles['xi'].size} nodes)")
         out.append(replace(sol, message=message, solutions=len(kept), holdup_spread=spread_h, q_spread=spread_q,

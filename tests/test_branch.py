@@ -164,9 +164,12 @@ def test_the_deep_steep_case_collocation_cannot_reach_is_reached_through_the_fol
     assert 1e-3 < sol.holdup_spread < 5e-3 and 1e-3 < sol.q_spread < 5e-3
     assert max(sol.branch.mesh_differences) < 1e-5 and max(sol.branch.smoothing_changes) < 1e-4
     assert "3 solutions at this angle along the branch; holdup spread 0.28 %" in sol.message
-    # the branch turned at the first fold collocation stopped at (0.7828) and again below 0.79
+    # collocation's 0.78 (from 0.75) lies on the sheet with a window of L = 1, which rises only to the fold at
+    # 0.7828 and then falls away: the way up is down that sheet first, to its fold at 0.7385, and up the next
+    assert sweep[-2].holdup == pytest.approx(228.729, rel=1e-4)
+    assert sol.branch.route == "in tan θ from 0.78, first towards lower values"
     turns = sol.branch.turning_points
-    assert turns[0] == pytest.approx(0.7828, abs=2e-4) and any(t > 0.79 for t in turns[3::2])
+    assert turns[0] == pytest.approx(0.7385, abs=5e-4) and turns[1] == pytest.approx(0.8146, abs=5e-4)
     # the solution itself: u ≥ 0, s/p = α at the bed, a dense layer with L > 1
     pr = sol.profiles
     assert np.min(pr["u"]) >= 0 and pr["stress_ratio"][-1] == pytest.approx(0.4, rel=1e-6)
