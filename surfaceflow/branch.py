@@ -63,7 +63,7 @@ REMESH_FACTOR = 1.3
 TURN_DEPTH = 2e-3
 #: Where the branch has not turned at all, it is followed to TURN_MARGIN past the highest angle asked for;
 #: where it has, until a lower turning point lies above that angle (:func:`_passed`); never beyond
-#: MAX_OVERSHOOT past it.
+#: MAX_OVERSHOOT past it, nor once it has fallen MAX_OVERSHOOT below the largest angle it reached.
 TURN_MARGIN = 0.01
 MAX_OVERSHOOT = 0.1
 #: Steps before the path's highest point from which the exact max's turn is followed (:func:`_exact_turn`).
@@ -232,10 +232,11 @@ def turning_points(lam, depth: float = TURN_DEPTH) -> list[tuple[int, str]]:
 def _passed(lam, top: float) -> bool:
     """Whether the continuation is done with ``top``: the branch lies above it and either turned at a lower
     turning point above it, or never turned and lies ``TURN_MARGIN`` above it, or lies ``MAX_OVERSHOOT``
-    above it; or it has fallen ``MAX_OVERSHOOT`` below its start (it will not reach ``top`` this way: after a
-    fold, the fold's evidence, :func:`_unreached`)."""
+    above it; or it has fallen ``MAX_OVERSHOOT`` below the largest value it reached (it will not reach
+    ``top`` this way: after a fold, the fold's evidence, :func:`_unreached`; the zigzags of the branch fall by
+    0.037–0.044 in tan θ between their turns, measured at μ_w = 0.05)."""
     if lam[-1] <= top:
-        return lam[-1] < lam[0] - MAX_OVERSHOOT
+        return lam[-1] < max(lam) - MAX_OVERSHOOT
     turns = turning_points(lam)
     if not turns:
         return lam[-1] > top + TURN_MARGIN
@@ -430,15 +431,16 @@ def _unreached(path: Free, exact: Free | None, branch, start_value: float, turns
     """The failure at λ = ``value``, which the branch never reached: status 8 with its largest λ (the path's
     fold located, :func:`surfaceflow.continuation.locate_fold`, and the exact max's turn,
     :func:`_exact_turn`, unless ``exact`` is None: the path is exact) where it turned back below ``value``
-    at its highest turning point (and then fell below its start or closed on itself), else 7 with where
-    it stopped."""
+    and then fell ``MAX_OVERSHOOT`` below it or closed on itself (back at its highest turning point), else 7
+    with where it stopped."""
     lam = branch.parameter
-    highest = int(np.argmax(lam))
     name = "tan θ" if path.parameter == ANGLE else "ln(W/μ_w)"
-    if any(kind == "max" and i == highest for i, kind in turns):
+    tops = [i for i, kind in turns if kind == "max"]
+    if tops and (_closed(branch) or lam[-1] < lam.max() - MAX_OVERSHOOT):
+        highest = max(tops, key=lambda i: lam[i])
         folds = [j for j in branch.folds if abs(j - highest) <= 1]
         fold = locate_fold(path.fun, path.bc, branch, folds[0]) if folds else None
-        largest = fold.value if fold is not None and fold.success else float(lam[highest])
+        largest = fold.value if fold is not None and fold.success else float(lam.max())
         where = f"the path's, L joined over |f − 1| < {path.smoothing:g}: " if path.smoothing else ""
         how = (f"a fold: the tangent's {name} component changes sign there ({where}{fold.message})"
                if fold is not None and fold.success else "its highest point, a corner (it turns without a smooth fold)")

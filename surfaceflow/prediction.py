@@ -35,7 +35,9 @@ def analytical_prediction(params: TheoryParameters, tan_theta) -> dict:
 def full_prediction(params: TheoryParameters, tan_theta, density_gradient_flux: bool = False, wall_law=None) -> dict:
     """The analytical keys from the full solution (H: top of the dense algebraic layer, where L reaches 1;
     h: the paper's depth applied to it), with status and message per angle and the profiles; no_flow
-    below the analytical stopping angle (Eq. 24); ``"effects"`` records the optional Garzó–Dufty flux and
+    below the analytical stopping angle (Eq. 24); a converged row also holds ``solutions``, ``holdup_spread``,
+    ``q_spread`` and ``branch`` (the record of the branch's continuation, :mod:`surfaceflow.branch`; None for
+    collocation); ``"effects"`` records the optional Garzó–Dufty flux and
     wall-friction law (:class:`surfaceflow.wall_law.WallFrictionLaw`; each angle's law solution continued
     from its constant-μ_w one)."""
     result = analytical_prediction(params, tan_theta)
@@ -57,6 +59,8 @@ def full_prediction(params: TheoryParameters, tan_theta, density_gradient_flux: 
         row.update(H=sol.depths["dense_layer"], h=sol.depths["paper"], p_0=sol.p_0, p_H=sol.p_H, u_H=sol.u_H,
                    q_H=sol.q_H, q=sol.q, status=0, message=sol.message,
                    depths={k: v for k, v in sol.depths.items()}, holdup=sol.holdup,
+                   solutions=sol.solutions, holdup_spread=sol.holdup_spread, q_spread=sol.q_spread,
+                   branch=None if sol.branch is None else dataclasses.asdict(sol.branch),
                    profiles={k: pr[k].tolist() for k in ("y", "p", "u", "nu", "T", "stress_ratio", "L")})
     result["method"] = "full"
     result["effects"] = {"density_gradient_flux": density_gradient_flux,
@@ -84,4 +88,7 @@ def prediction_table(result: dict) -> str:
     if failed:  # what cannot be solved says why: the solver's status and message
         lines += [""] + [f"tan_theta = {row['tan_theta']:.4f}: not solved (status {row['status']}): {row['message']}"
                          for row in failed]
+    branch = [row for row in result["solutions"] if row.get("branch")]
+    if branch:  # solved past collocation's limit, through the branch's folds: how, and how many solutions
+        lines += [""] + [f"tan_theta = {row['tan_theta']:.4f}: {row['message']}" for row in branch]
     return "\n".join(lines)
