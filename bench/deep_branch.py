@@ -1,13 +1,16 @@
 """The deep, steep cases collocation cannot reach, through the branch's folds (surfaceflow.branch).
 
-Run: .venv/bin/python bench/deep_branch.py [--skip-w1000] [--skip-depth]
+Run: .venv/bin/python bench/deep_branch.py [--parts 1234]
 
 Prints, with the wall time of each:
 1. μ_w = 0.05 (W = 57, W/μ_w = 1140) at tan θ = 0.79, 0.80, 0.86, 0.90 by `sweep_full` (collocation up to
    0.78, then the branch): holdup, q, u_max, T_max, the solutions at each angle and their spread, the mesh
    difference and the smoothing's change.
-2. Agreement with collocation where both converge: the branch from tan θ = 0.5 against collocation at 0.6,
-   0.7, 0.75, 0.78 (μ_w = 0.05) and 0.6, 0.7, 0.8, 0.9, 1.0 (the reference set).
+2. Agreement with collocation where both converge: the branch from collocation's solution at tan θ = 0.6
+   against collocation at 0.7, 0.75, 0.78 (μ_w = 0.05; from 0.5 the branch folds at 0.5514 — the sheet of the
+   low angles, on which natural continuation stalls at 0.55 — so the start is the W-continued 0.6) and from
+   0.5 at 0.6, 0.7, 0.8, 0.9, 1.0 (the reference set): the relative difference to the nearest of the
+   branch's solutions at each angle.
 3. W = 1000 (μ_w = 0.25, W/μ_w = 4000) at 0.8 and 0.9 by `sweep_full`: the limit along the branch and its
    evidence.
 4. The other way to W = 1000 at 0.9: from the μ_w = 0.05 solution at 0.9 (W/μ_w = 1140) continued in the
@@ -51,36 +54,41 @@ def timed(fn):
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--skip-w1000", action="store_true")
-    parser.add_argument("--skip-depth", action="store_true")
+    parser.add_argument("--parts", default="1234", help="which of the four parts to run")
     args = parser.parse_args()
 
     deep = TheoryParameters(mu_w=0.05)
     angles = [0.5, 0.6, 0.7, 0.75, 0.78, 0.79, 0.8, 0.86, 0.9]
-    deep_sols, sec = timed(lambda: sweep_full(deep, angles))
-    print(f"1. mu_w = 0.05, W = 57: sweep_full over {angles}: {sec:.0f} s")
-    for t, sol in zip(angles, deep_sols):
-        show(f"   tan θ = {t:g} ({'branch' if sol.branch is not None else 'collocation'})", sol)
+    if "1" in args.parts or "4" in args.parts:
+        deep_sols, sec = timed(lambda: sweep_full(deep, angles))
+        print(f"1. mu_w = 0.05, W = 57: sweep_full over {angles}: {sec:.0f} s")
+        for t, sol in zip(angles, deep_sols):
+            show(f"   tan θ = {t:g} ({'branch' if sol.branch is not None else 'collocation'})", sol)
 
-    print("2. the branch from tan θ = 0.5 against collocation")
-    for params, name, later in ((deep, "mu_w = 0.05", [0.6, 0.7, 0.75, 0.78]),
-                                (TheoryParameters(), "reference set", [0.6, 0.7, 0.8, 0.9, 1.0])):
-        colloc = sweep_full(params, [0.5] + later)
-        branch, sec = timed(lambda: follow_in_angle(params, colloc[0], 0.5, later))
-        for t, old, new in zip(later, colloc[1:], branch):
-            print(f"   {name}, tan θ = {t:g}: holdup {new.holdup / old.holdup - 1:+.1e}, q {new.q / old.q - 1:+.1e} "
-                  f"(branch/collocation − 1), branch mesh difference {new.branch.mesh_difference:.1g}, "
-                  f"{new.solutions} solution{'s' if new.solutions > 1 else ''}")
-        print(f"   {name}: the branch in {sec:.0f} s")
+    if "2" in args.parts:
+        print("2. the branch against collocation where both converge")
+        for params, name, first, later in ((deep, "mu_w = 0.05", 0.6, [0.7, 0.75, 0.78]),
+                                           (TheoryParameters(), "reference set", 0.5, [0.6, 0.7, 0.8, 0.9, 1.0])):
+            colloc = sweep_full(params, [0.5, first] + later if first != 0.5 else [0.5] + later)[-len(later) - 1:]
+            branch, sec = timed(lambda: follow_in_angle(params, colloc[0], first, later))
+            for t, old, new in zip(later, colloc[1:], branch):
+                if not new.success:
+                    print(f"   {name}, tan θ = {t:g}: the branch failed: {new.message}")
+                    continue
+                near = min(zip(new.branch.holdups, new.branch.qs), key=lambda hq: abs(hq[0] / old.holdup - 1))
+                print(f"   {name}, tan θ = {t:g}: collocation's holdup {old.holdup:.6g}, q {old.q:.6g}; nearest of the "
+                      f"branch's {new.solutions}: holdup {near[0] / old.holdup - 1:+.1e}, q {near[1] / old.q - 1:+.1e} "
+                      f"(relative), mesh difference {new.branch.mesh_difference:.1g}")
+            print(f"   {name}: the branch in {sec:.0f} s")
 
-    if not args.skip_w1000:
+    if "3" in args.parts:
         w1000 = TheoryParameters(W=1000.0)
         sols, sec = timed(lambda: sweep_full(w1000, [0.8, 0.9]))
         print(f"3. W = 1000: sweep_full over [0.8, 0.9]: {sec:.0f} s")
         for t, sol in zip((0.8, 0.9), sols):
             show(f"   tan θ = {t:g}", sol)
 
-    if not args.skip_depth:
+    if "4" in args.parts:
         at_09 = deep_sols[angles.index(0.9)]
         sol, sec = timed(lambda: follow_in_depth(TheoryParameters(W=1000.0), at_09, 57 / 0.05, 0.9,
                                                  route="in tan θ at W/μ_w = 1140, then "))
