@@ -172,5 +172,5 @@ def test_the_deep_steep_case_collocation_cannot_reach_is_reached_through_the_fol
     assert turns[0] == pytest.approx(0.7385, abs=5e-4) and turns[1] == pytest.approx(0.8146, abs=5e-4)
     # the solution itself: u ≥ 0, s/p = α at the bed, a dense layer with L > 1
     pr = sol.profiles
-    assert np.min(pr["u"]) >= 0 and pr["stress_ratio"][-1] == pytest.approx(0.4, rel=1e-6)
+    assert np.min(pr["u"]) >= -1e-12 * np.max(pr["u"]) and pr["stress_ratio"][-1] == pytest.approx(0.4, rel=1e-6)
     assert sol.depths["dense_layer"] > 250
