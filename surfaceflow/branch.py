@@ -80,8 +80,21 @@ SMOOTHING = 1e-3
 
 
 def smoothed_correlation_length(f, delta: float):
-    """max(1, f) joined C¹ over |f − 1| < ``delta`` by 1 + (f − 1 + δ)²/(4δ): equal to max(1, f) outside the
-    band, above it by at most δ/4 (at f = 1). Only the continuation's path uses it (module docstring)."""
+    """L = max(1, f) of Table I joined C¹ over |f − 1| < ``delta`` by 1 + (f − 1 + δ)²/(4δ): equal to max(1, f)
+    outside the band, above it by at most δ/4 (at f = 1). Only the continuation's path uses it (module
+    docstring).
+
+    Parameters
+    ----------
+    f : array_like
+        The correlation ratio f = (c/2) G^{1/3} (du/dy)/T^{1/2}.
+    delta : float
+        The band's half-width, > 0.
+
+    Returns
+    -------
+    ndarray
+        L."""
     x = np.asarray(f, dtype=float) - 1.0
     return np.where(x <= -delta, 1.0, np.where(x >= delta, x + 1.0, 1.0 + (x + delta) ** 2 / (4.0 * delta)))
 
@@ -154,7 +167,22 @@ def _layer_nodes(p0: float, tan_theta: float) -> int:
 
 def branch_mesh(p0: float, tan_theta: float, cutoff: float) -> np.ndarray:
     """The branch's mesh in ξ: ``ATMOSPHERE_NODES`` geometric in ξ − ε (from ε/50, so that the top's scale ε
-    is resolved) up to ``ATMOSPHERE_TOP``, then uniform to 1 with Δξ ≤ ν cos θ ``DENSE_SPACING``/p₀."""
+    is resolved) up to ``ATMOSPHERE_TOP``, then uniform to 1 with Δξ ≤ ν cos θ ``DENSE_SPACING``/p₀ (at least
+    ``MIN_LAYER_NODES``).
+
+    Parameters
+    ----------
+    p0 : float
+        The bed pressure.
+    tan_theta : float
+        The inclination.
+    cutoff : float
+        ε, the mesh's first node.
+
+    Returns
+    -------
+    ndarray
+        The nodes, increasing from ε to 1."""
     top = cutoff + np.geomspace(cutoff / 50.0, ATMOSPHERE_TOP - cutoff, ATMOSPHERE_NODES) - cutoff / 50.0
     top[0] = cutoff
     return np.concatenate([top, np.linspace(ATMOSPHERE_TOP, 1.0, _layer_nodes(p0, tan_theta) + 1)[1:]])
@@ -211,7 +239,19 @@ class BranchRecord:
 def turning_points(lam, depth: float = TURN_DEPTH) -> list[tuple[int, str]]:
     """The indices of λ's turning points along a branch, ``(index, "max" | "min")``: local extrema from
     which λ moves at least ``depth`` away before turning again (a zigzag filter: the jitter of the discrete
-    branch near a fold does not count), in order."""
+    branch near a fold does not count), in order.
+
+    Parameters
+    ----------
+    lam : sequence of float
+        λ along the branch.
+    depth : float
+        How far λ must move away from an extremum for it to count.
+
+    Returns
+    -------
+    list of (int, str)
+        The turning points' indices and kinds."""
     out, k, direction = [], 0, 0
     for i in range(1, len(lam)):
         if direction >= 0 and lam[i] > lam[k]:
@@ -474,7 +514,31 @@ def follow_in_angle(params: TheoryParameters, start: FullSolution, start_tan_the
     changes by more than ``tol`` between the meshes, 8 if the branch turned back below it for good (no
     steady solution above tan θ_max along it, the fold located), 7 if the continuation stopped first (the
     step collapsed along and past a corner, or ``max_steps`` spent) or the exact max did not converge at
-    any crossing."""
+    any crossing.
+
+    Parameters
+    ----------
+    params : TheoryParameters
+        The inputs (walls on, L = max(1, f), constant μ_w).
+    start : FullSolution
+        A converged, flowing solution at ``start_tan_theta``.
+    start_tan_theta : float
+        Its inclination.
+    targets : sequence of float
+        The inclinations asked for.
+    tol : float
+        The largest mesh difference accepted (solve_full's collocation tolerance).
+    cutoff : float
+        ε of ξ = p/p₀ ∈ [ε, 1].
+    dense_coefficient : float
+        The dense branch's coefficient of G (:data:`surfaceflow.full.CONTINUOUS_G_COEFFICIENT`).
+    max_steps : int
+        Continuation steps at most, each way.
+
+    Returns
+    -------
+    list of FullSolution
+        One per target, in their order."""
     path, exact = _problems(params, start_tan_theta, ANGLE, dense_coefficient)
     return _follow(params, path, exact, start, start_tan_theta, [float(t) for t in targets],
                    f"in tan θ from {start_tan_theta:.4g}", tol, cutoff, max_steps)
@@ -485,8 +549,28 @@ def follow_in_depth(params: TheoryParameters, start: FullSolution, start_ratio: 
                     max_steps: int = MAX_STEPS, route: str = "") -> FullSolution:
     """The full solution of ``params`` at ``tan_theta`` by pseudo-arclength continuation in ln(W/μ_w), the
     depth scale, from the converged ``start`` at W/μ_w = ``start_ratio`` (below params.W/params.mu_w; the
-    same angle and μ_w): as :func:`follow_in_angle`, with W in place of tan θ. ``route`` says how ``start``
-    was reached (for the record and message)."""
+    same angle and μ_w): as :func:`follow_in_angle`, with W in place of tan θ (the equations hold W and μ_w
+    only as μ_w/W, Eq. 1).
+
+    Parameters
+    ----------
+    params : TheoryParameters
+        The inputs, with the W (and μ_w) asked for.
+    start : FullSolution
+        A converged, flowing solution at W = μ_w ``start_ratio`` and ``tan_theta``.
+    start_ratio : float
+        Its W/μ_w.
+    tan_theta : float
+        The inclination.
+    tol, cutoff, dense_coefficient, max_steps
+        As for :func:`follow_in_angle`.
+    route : str
+        How ``start`` was reached (for the record and message).
+
+    Returns
+    -------
+    FullSolution
+        At params.W."""
     path, exact = _problems(replace(params, W=params.mu_w * start_ratio), tan_theta, DEPTH, dense_coefficient)
     target = math.log(params.W / params.mu_w)
     return _follow(params, path, exact, start, math.log(start_ratio), [target],
@@ -510,7 +594,23 @@ def reach_by_branch(params: TheoryParameters, tan_thetas, results: list, **optio
     failed one (or of a collocation sweep from the stopping angle up to it, :func:`_start`). Not tried
     with an option of ``DEFAULTS_ONLY`` away from its default, nor where the branch mesh at the highest
     failed angle would exceed ``MAX_NODES`` (by the analytical p₀). A case that still fails keeps its
-    collocation message, with the branch's appended."""
+    collocation message, with the branch's appended.
+
+    Parameters
+    ----------
+    params : TheoryParameters
+        The inputs.
+    tan_thetas : sequence of float
+        The inclinations of ``results``.
+    results : list of FullSolution
+        Collocation's solutions (:func:`surfaceflow.full._sweep_collocation`).
+    **options
+        solve_full's options (those of ``SUPPORTED`` are passed on).
+
+    Returns
+    -------
+    list of FullSolution
+        ``results`` with the failed angles solved, or failed with the branch's reason."""
     failed = [i for i, sol in enumerate(results) if not sol.success]
     if not failed:
         return results

@@ -219,7 +219,35 @@ def solve_on_mesh(fun, bc, x, y, p, row, value, scale=None, max_iter: int = 40,
     (``row`` a dense vector over z; λ fixed is the row e_λ), from the guess (``y``, ``p``) on the mesh
     ``x``, damped by the natural monotonicity test in the norm of ``scale`` (a vector over z, default the
     guess's magnitudes). Converged when every relative midpoint residual of (C1) is below ``tol`` and the
-    boundary and closing residuals below ``tol`` times their scale (:data:`NEWTON_TOLERANCE`)."""
+    boundary and closing residuals below ``tol`` times their scale (:data:`NEWTON_TOLERANCE`), or when a full
+    step is below :data:`STEP_TOLERANCE` with the residuals below :data:`SAFE_RESIDUAL`.
+
+    Parameters
+    ----------
+    fun, bc : callable
+        ``fun(x, y, p)`` → dy/dx, shape (n, m), vectorised like solve_bvp's; ``bc(ya, yb, p)`` → the n + k − 1
+        boundary residuals.
+    x : ndarray, shape (m,)
+        The mesh.
+    y : ndarray, shape (n, m)
+        The guess.
+    p : ndarray, shape (k,)
+        The parameters' guess.
+    row : ndarray, shape (n m + k,)
+        The closing equation's gradient over z = (y node by node, p).
+    value : float
+        Its right-hand side.
+    scale : ndarray, optional
+        The norm of the damping test, over z.
+    max_iter : int
+        Newton iterations at most.
+    tol : float
+        The residual tolerance.
+
+    Returns
+    -------
+    Newton
+        ``success``, ``status``, ``message``, the solution and the last factorisation."""
     y = np.asarray(y, dtype=float)
     p = np.asarray(p, dtype=float)
     d = Discretisation(fun, bc, x, y.shape[0], p.size)
@@ -357,8 +385,23 @@ def _unit(t, w):
 def tangent(fun, bc, x, y, p, w, previous, lu=None) -> np.ndarray:
     """The unit tangent t (⟨t, t⟩ = 1 in the weights ``w``) of the branch at the solution (x, y, p): J_F t = 0
     with ⟨``previous``, t⟩ = 1, so that t continues the direction of ``previous`` (a vector over z; e_λ
-    for the first point: λ increasing). ``lu``: the factorised Jacobian with that last row, if at hand
-    (Newton's last, :attr:`Newton.lu`)."""
+    for the first point: λ increasing).
+
+    Parameters
+    ----------
+    fun, bc, x, y, p
+        The problem and its solution, as for :func:`solve_on_mesh`.
+    w : ndarray
+        The weights of (C2), :func:`weights`.
+    previous : ndarray
+        The direction to continue, over z.
+    lu : BorderedLU, optional
+        The factorised Jacobian with the last row w ∘ ``previous``, if at hand (Newton's last, :attr:`Newton.lu`).
+
+    Returns
+    -------
+    ndarray
+        The unit tangent over z."""
     d = Discretisation(fun, bc, x, y.shape[0], p.size)
     if lu is None:
         z = d.join(y, p)
@@ -454,7 +497,37 @@ def follow_branch(fun, bc, start: BranchPoint, index: int, stop, first_step: flo
     ``remesh(point)`` may return a new mesh, to which the point is moved (:func:`_moved`, with
     ``interpolate(x, y, p, x_new)``), and ``stop(branch)`` ends the continuation with success. The weights of
     (C2) are those of :func:`weights` (``p_scale``) at the start and at every new mesh. A fold is recorded
-    where the tangent's λ component changes sign (:attr:`Branch.folds`), smooth or at a corner."""
+    where the tangent's λ component changes sign (:attr:`Branch.folds`), smooth or at a corner.
+
+    Parameters
+    ----------
+    fun, bc : callable
+        The problem, as for :func:`solve_on_mesh`, with one parameter free.
+    start : BranchPoint
+        A converged solution (its ``tangent`` None: computed).
+    index : int
+        λ = p[index].
+    stop : callable
+        ``stop(branch)`` → True to end with success.
+    first_step, min_step, max_step : float
+        Arclength steps of (C2) in the weighted norm.
+    max_steps : int
+        Accepted and rejected steps at most.
+    p_scale : ndarray, optional
+        The parameters' scales in :func:`weights`.
+    max_turn : float
+        The largest angle between successive tangents, radians.
+    tol : float
+        Newton's tolerance.
+    direction : float
+        The sign of λ's first change.
+    remesh, interpolate : callable, optional
+        ``remesh(point)`` → a new mesh or None; ``interpolate(x, y, p, x_new)`` → y on it.
+
+    Returns
+    -------
+    Branch
+        The points, folds, corners and how the continuation ended."""
     w = weights(start.y, start.p, p_scale)
     if start.tangent is None:
         e = np.zeros(start.y.size + start.p.size)
@@ -527,7 +600,25 @@ def locate_fold(fun, bc, branch: Branch, j: int, xtol: float = 1e-10, max_iter: 
     of the order of the bracket squared. A smooth fold is one where g also passes near zero on either side of
     the root (|g| < 10 % of its values at the two points a hundredth of the bracket away); where g jumps
     across zero instead, it is a corner (:func:`follow_branch`; a tangent from a Jacobian that straddles the
-    kink can be anything in between) and the result fails, with λ there."""
+    kink can be anything in between) and the result fails, with λ there.
+
+    Parameters
+    ----------
+    fun, bc : callable
+        The problem of ``branch``.
+    branch : Branch
+        A continuation's result.
+    j : int
+        One of its :attr:`Branch.folds`.
+    xtol : float
+        The bracket's relative width at which the search ends.
+    max_iter : int
+        Correctors at most.
+
+    Returns
+    -------
+    Fold
+        ``success`` (a smooth fold), ``value`` (λ there), the point and the remaining tangent component."""
     a, b = branch.points[j], branch.points[j + 1]
     w, index = a.weights, branch.index
     n = a.y.shape[0]
