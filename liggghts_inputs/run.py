@@ -37,7 +37,23 @@ RUN_FILE = "run.json"
 
 
 def liggghts_command(np_ranks: int, input_file: str, log_file: str) -> list[str]:
-    """The command line of one LIGGGHTS stage: serial, or ``mpirun`` for more than one rank."""
+    """The command line of one LIGGGHTS stage: serial, or ``mpirun`` for more than one rank.
+
+    Parameters
+    ----------
+    np_ranks : int
+    input_file : str
+    log_file : str
+
+    Returns
+    -------
+    list of str
+
+    Raises
+    ------
+    InputError
+        Where LIGGGHTS, or for more than one rank mpirun, is not installed.
+    """
     if shutil.which("liggghts") is None:
         raise InputError(f"LIGGGHTS is not installed (no 'liggghts' on PATH): {INSTALL_HINT}")
     command = ["liggghts", "-in", input_file, "-log", log_file]
@@ -50,6 +66,14 @@ def liggghts_command(np_ranks: int, input_file: str, log_file: str) -> list[str]
 
 
 def write_inputs(rendered: RenderedRun, scene: Scene, out_dir: Path) -> None:
+    """Write ``scene.toml`` and the rendered inputs into ``out_dir`` (created if missing), atomically.
+
+    Parameters
+    ----------
+    rendered : RenderedRun
+    scene : Scene
+    out_dir : pathlib.Path
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out_dir / "scene.toml", scene.to_toml())
     if rendered.prepare is not None:
@@ -135,36 +159,133 @@ def _last_thermo_step(log_path: Path) -> int | None:
 
 
 def sha256_text(text: str) -> str:
-    """The SHA-256 of a text, hex: the fingerprint of an input file."""
+    """The SHA-256 of a text, hex: the fingerprint of an input file.
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    str
+    """
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _reusable_preparation(out_dir: Path, rendered: RenderedRun) -> StageRecord | None:
+def _earlier_record(out_dir: Path) -> RunRecord | None:
+    """The ``run.json`` an earlier (perhaps interrupted) run left in ``out_dir``, None where there is none."""
+    try:
+        return RunRecord.read(out_dir / RUN_FILE)
+    except InputError:
+        return None
+
+
+def _reusable_preparation(earlier: RunRecord | None, out_dir: Path, rendered: RenderedRun) -> StageRecord | None:
     """The prepare-stage record of an earlier run in ``out_dir`` if its pile can be reused: it
     completed, from an identical ``prepare.in``, and ``pile.restart`` is still there."""
-    if rendered.prepare is None:
+    if rendered.prepare is None or earlier is None or "prepare" not in earlier.stages:
         return None
-    try:
-        stage = RunRecord.read(out_dir / RUN_FILE).stages["prepare"]
-    except (InputError, KeyError):
-        return None
+    stage = earlier.stages["prepare"]
     if (stage.status == "completed" and stage.input_sha256 == sha256_text(rendered.prepare)
             and (out_dir / rendered.plan.files["restart"]).is_file()):
         return stage.replace(reused=True)
     return None
 
 
+def _reusable_chunks(earlier: RunRecord | None, out_dir: Path, rendered: RenderedRun,
+                     scene: Scene) -> tuple[list[StageRecord], dict]:
+    """The flow chunks an earlier, interrupted run of the same inputs completed, which this run continues
+    (numerics.max_flow_time): chunk k is reused while it completed from the input this run would render for it,
+    its log holds every step, and the last one's restart file is there. Returns the chunks' records (marked
+    reused) and their joined thermo table; none where nothing can be reused."""
+    plan = rendered.plan
+    if plan.max_flow_steps is None or earlier is None:
+        return [], {}
+    reused, tables, done = [], [], 0
+    for k, chunk in enumerate(earlier.chunks, start=1):
+        text = rendered.flow if k == 1 else render_flow(scene, plan, k, chunk.steps)
+        expected = plan.flow_steps if k == 1 else min(plan.flow_steps, plan.max_flow_steps - done)
+        log = out_dir / chunk_file(plan.files["flow_log"], k)
+        if (chunk.status != "completed" or chunk.input_sha256 != sha256_text(text) or chunk.steps != expected
+                or not log.is_file()):
+            break
+        table = thermo_table(log.read_text(errors="replace"))
+        if _check_thermo(table, plan, done + expected) is not None:
+            break
+        done += expected
+        reused.append(chunk.replace(reused=True))
+        tables.append(table)
+    while reused and not (out_dir / chunk_file(plan.files["chunk_restart"], len(reused))).is_file():
+        reused.pop()
+        tables.pop()
+    return reused, (join_on_step(tables) if tables else {})
+
+
 def run_scene(scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -> RunRecord:
-    """Render ``scene`` into ``out_dir``, run both stages in LIGGGHTS, write and return ``run.json``."""
+    """Render ``scene`` into ``out_dir``, run both stages in LIGGGHTS, write and return ``run.json``.
+
+    Parameters
+    ----------
+    scene : Scene
+    out_dir : str or path-like
+    np_ranks : int, optional
+    progress : bool, optional
+
+    Returns
+    -------
+    RunRecord
+
+    Raises
+    ------
+    InvalidParameter
+        For ``np_ranks`` not an integer ≥ 1.
+    InputError
+        As :func:`run_rendered`.
+    """
     return run_rendered(render(scene), scene, out_dir, np_ranks, progress)
 
 
 def check_ranks(np_ranks) -> int:
+    """Validate the number of MPI ranks.
+
+    Parameters
+    ----------
+    np_ranks : object
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    InvalidParameter
+        Unless it is an integer ≥ 1.
+    """
     return check_positive_int("np_ranks", np_ranks)
 
 
 def run_rendered(rendered: RenderedRun, scene: Scene, out_dir, np_ranks: int = 1, progress: bool = True) -> RunRecord:
-    """Run already rendered inputs of ``scene`` (see :func:`run_scene`); one runner per directory."""
+    """Run already rendered inputs of ``scene`` (see :func:`run_scene`); one runner per directory.
+
+    Parameters
+    ----------
+    rendered : RenderedRun
+    scene : Scene
+    out_dir : str or path-like
+    np_ranks : int, optional
+    progress : bool, optional
+
+    Returns
+    -------
+    RunRecord
+
+    Raises
+    ------
+    InvalidParameter
+        For ``np_ranks`` not an integer ≥ 1.
+    InputError
+        Before anything is created, where LIGGGHTS or mpirun is missing; where the directory is in use.
+    """
     check_ranks(np_ranks)
     plan = rendered.plan
     # before anything is created: a missing LIGGGHTS or mpirun is a one-line error
@@ -183,12 +304,15 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
                 progress: bool) -> RunRecord:
     refuse_links(out_dir, [*RUN_FILES, *rendered.plan.files.values()])
     plan = rendered.plan
-    previous = _reusable_preparation(out_dir, rendered)  # before run.json is rewritten below
+    earlier = _earlier_record(out_dir)  # before run.json is rewritten below
+    previous = _reusable_preparation(earlier, out_dir, rendered)
     if plan.initial_state is not None:
         previous = _stored_state(out_dir, plan)
+    resumed, resumed_thermo = _reusable_chunks(earlier, out_dir, rendered, scene) if previous else ([], {})
     write_inputs(rendered, scene, out_dir)
     record = RunRecord(status="running", reason=None, scene_name=scene.name, scene_hash=plan.scene_hash,
-                       scene=scene.as_dict(), plan=plan.as_dict(), np=np_ranks, liggghts_version=None,
+                       scene=scene.as_dict(), plan=plan.as_dict(), np=np_ranks,
+                       liggghts_version=earlier.liggghts_version if resumed else None,
                        started=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
     record.write(out_dir / RUN_FILE)
     per_unit = plan.time_unit_steps
@@ -199,23 +323,29 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
             if stage == "prepare" and previous is not None:
                 stages["prepare"] = previous
                 continue
+            if stage == "flow" and resumed:  # an interrupted run of the same inputs: continue its chunks
+                record = _continue_in_chunks(rendered, scene, out_dir, np_ranks, record, stages, resumed,
+                                             resumed_thermo, progress)
+                break
             result = _run_stage(commands[stage], out_dir, log_name, f"screen.{stage}",
                                 _Progress(stage, total, per_unit, progress))
             record = record.replace(liggghts_version=record.liggghts_version or result["version"])
             reason = result["reason"] or _check_stage(result, plan, stage)
             stages[stage] = _stage_record(result, "failed" if reason else "completed",
-                                          sha256_text(rendered.prepare) if stage == "prepare" else None)
+                                          sha256_text(rendered.prepare if stage == "prepare" else rendered.flow))
             if reason:
                 record = record.replace(status="failed", reason=f"{stage} stage: {reason}")
                 break
+            if stage == "prepare":  # a run interrupted from here on keeps its pile
+                record.replace(stages=stages).write(out_dir / RUN_FILE)
         else:
             record = record.replace(status="completed")
             if plan.max_flow_steps is None:
                 record = record.replace(steady=_steady_state(result["thermo"], per_unit,
                                                              scene["numerics.steady_tolerance"]))
             else:  # the chunks' decision carries the steady state
-                record = _continue_in_chunks(rendered, scene, out_dir, np_ranks, record, stages, result["thermo"],
-                                             progress)
+                record = _continue_in_chunks(rendered, scene, out_dir, np_ranks, record, stages, [stages["flow"]],
+                                             result["thermo"], progress)
     except BaseException as exc:  # interrupted (Ctrl-C, SIGTERM): never leave "running" behind
         record = record.replace(status="failed", reason=f"interrupted ({exc.__class__.__name__})")
         raise
@@ -228,12 +358,14 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
 
 
 def _continue_in_chunks(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: int, record: RunRecord,
-                        stages: dict, thermo: dict, progress: bool) -> RunRecord:
-    """numerics.max_flow_time: continue the flow in chunks of flow_time (restart files) as
-    :func:`liggghts_inputs.steady.chunk_decision` decides; ``stages["flow"]`` becomes the sum of the chunks."""
+                        stages: dict, chunks: list[StageRecord], thermo: dict, progress: bool) -> RunRecord:
+    """numerics.max_flow_time: continue the flow after ``chunks`` (their joined ``thermo``) in chunks of flow_time
+    (restart files) as :func:`liggghts_inputs.steady.chunk_decision` decides; ``stages["flow"]`` becomes the sum of
+    the chunks, and ``run.json`` is written after each, so that an interrupted run resumes from its last chunk."""
     plan = rendered.plan
     per_unit = plan.time_unit_steps
-    chunks, done = [stages["flow"]], plan.flow_steps
+    chunks, done = list(chunks), sum(c.steps for c in chunks)
+    record = record.replace(status="completed")
     while True:
         decision = chunk_decision(*_thermo_series(thermo, per_unit), scene["numerics.steady_tolerance"],
                                   plan.target_stderr, done / per_unit,
@@ -245,15 +377,16 @@ def _continue_in_chunks(rendered: RenderedRun, scene: Scene, out_dir: Path, np_r
             return record.replace(status="failed", reason=decision.reason)
         if decision.action == "stop":
             return record
-        record.write(out_dir / RUN_FILE)
+        record.replace(status="running", stages=stages).write(out_dir / RUN_FILE)
         chunk, steps = len(chunks) + 1, min(plan.flow_steps, plan.max_flow_steps - done)
         name, log = chunk_file(plan.files["flow_input"], chunk), chunk_file(plan.files["flow_log"], chunk)
-        write_text_atomic(out_dir / name, render_flow(scene, plan, chunk, steps))
+        text = render_flow(scene, plan, chunk, steps)
+        write_text_atomic(out_dir / name, text)
         result = _run_stage(liggghts_command(np_ranks, name, log), out_dir, log, f"screen.flow.{chunk}",
                             _Progress(f"flow {chunk}", done + steps, per_unit, progress, done))
         table = result["thermo"]
         reason = result["reason"] or _check_thermo(table, plan, done + steps)
-        chunks.append(_stage_record(result, "failed" if reason else "completed", None))
+        chunks.append(_stage_record(result, "failed" if reason else "completed", sha256_text(text)))
         if reason:
             stages["flow"] = _sum_chunks(chunks)
             return record.replace(status="failed", reason=f"flow chunk {chunk}: {reason}", chunks=list(chunks))
@@ -326,9 +459,27 @@ def _steady_state(table: dict, steps_per_unit: float, tolerance: float) -> Stead
 
 
 def save_final_state(run_dir, name: str, directory) -> list[str]:
-    """Store the flowing pile a completed run saved (``outputs.final_state``) as the initial state
-    ``name`` in ``directory`` (:mod:`dem_cases.states`); its history continues the run's own initial
-    state's. Returns the names written."""
+    """Store the flowing pile a completed run saved as the initial state ``name`` in ``directory``.
+
+    The pile is the one ``outputs.final_state`` saved; the state is stored as :mod:`dem_cases.states` does, its
+    history continuing the run's own initial state's.
+
+    Parameters
+    ----------
+    run_dir : str or path-like
+    name : str
+    directory : str or path-like
+
+    Returns
+    -------
+    list of str
+        The names written.
+
+    Raises
+    ------
+    InputError
+        For a bad name, a run not completed, or a scene that did not save its final state.
+    """
     if not isinstance(name, str) or not NAME_PATTERN.match(name):
         raise InputError(f"name={name!r}: expected a name of letters, digits, '-' and '_' (at most 64)", field="name")
     run_dir = Path(run_dir)

@@ -24,14 +24,47 @@ MAPPINGS = ("seed", "chialvo-sundaresan", "normal")
 
 
 def seed_dissipation(e_n: float, beta0: float) -> float:
-    """(1 − e²)/4 of the seed's equation, the dimensionless energy loss of a frictional collision."""
+    """(1 − e²)/4 of the seed's equation, the dimensionless energy loss of a frictional collision.
+
+    Parameters
+    ----------
+    e_n : float
+        Normal restitution.
+    beta0 : float or array_like
+        Sticking tangential restitution β₀.
+
+    Returns
+    -------
+    float or numpy.ndarray
+    """
     b = (1.0 + beta0) / 7.0
     return (1.0 - e_n * e_n) / 4.0 + b - b * b * (1.0 + 5.0 * (1.0 + beta0) / (14.0 - 5.0 * (1.0 + beta0)))
 
 
 def effective_restitution(mapping: str, e_n: float, friction: float, beta0: float | None = None) -> float:
-    """The effective e of ``mapping`` for normal restitution ``e_n``, friction ``friction`` and (for
-    ``"seed"``) the sticking tangential restitution ``beta0``."""
+    """The effective e of ``mapping``.
+
+    Parameters
+    ----------
+    mapping : str
+        One of ``MAPPINGS``.
+    e_n : float
+        Normal restitution, in [0, 1].
+    friction : float
+        ≥ 0.
+    beta0 : float, optional
+        The sticking tangential restitution, in [−1, 1] (for ``"seed"``).
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    InvalidParameter
+        For an unknown mapping, an input out of range, friction with the mapping 'normal', no β₀ for 'seed', or a
+        mapping that gives no e in (0, 1).
+    """
     if mapping not in MAPPINGS:
         raise InvalidParameter("e_mapping", mapping, "one of " + ", ".join(MAPPINGS))
     e_n = check_real("e_n", e_n, 0.0, 1.0, high_open=False)
@@ -45,7 +78,7 @@ def effective_restitution(mapping: str, e_n: float, friction: float, beta0: floa
         e = e_n - 1.5 * friction * math.exp(-3.0 * friction)
         if not 0.0 < e < 1.0:
             raise InvalidParameter("e", e, "(0, 1) from the mapping 'chialvo-sundaresan'",
-                                   f"e_n={e_n:g} and friction={friction:g} dissipate more than it can describe")
+                                   f"e_n = {e_n:g} and friction = {friction:g} give e = {e:.3g}")
         return e
     if beta0 is None:
         raise InvalidParameter("beta0", None, "a measured tangential restitution in [-1, 1] for the mapping 'seed'",
@@ -54,15 +87,25 @@ def effective_restitution(mapping: str, e_n: float, friction: float, beta0: floa
     loss = seed_dissipation(e_n, beta0)
     if loss > 0.25:
         raise InvalidParameter("e", f"1 - e^2 = {4 * loss:.3f}", "a solution of the mapping 'seed' (1 - e^2 <= 1)",
-                               f"e_n={e_n:g} with beta0={beta0:.3g} dissipates more than a collision can; the "
+                               f"e_n = {e_n:g} with beta0 = {beta0:.3g} dissipates more than a collision can; the "
                                "seed's equation has no solution for beta0 in [%.3g, %.3g]" % no_solution_interval(e_n))
     return math.sqrt(1.0 - 4.0 * loss)
 
 
 def no_solution_interval(e_n: float) -> tuple[float, float] | None:
     """The interval of β₀ in [−1, 1] where the seed's dissipation exceeds 1/4 for ``e_n`` (no e), or None.
-    The dissipation is a concave quadratic in b = (1 + β₀)/7 times a rational factor, so that set is one
-    interval; its ends are found on a grid of 2,001 points and refined by bisection."""
+
+    The dissipation is a concave quadratic in b = (1 + β₀)/7 times a rational factor, so that set is one interval;
+    its ends are found on a grid of 2,001 points and refined by bisection.
+
+    Parameters
+    ----------
+    e_n : float
+
+    Returns
+    -------
+    tuple of float or None
+    """
     grid = np.linspace(-1.0, 1.0, 2001)
     over = seed_dissipation(e_n, grid) > 0.25
     if not over.any():

@@ -12,22 +12,25 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.stats import norm
 from synthetic import campaign_directory
 
 from analysis.judging.prediction import theory_numbers_at
-from analysis.profiles.coarse_grain import read_profiles
-from analysis.records import CalibrationRecord, Parameter
-from analysis.studies.calibration import (
-    BOUNDS,
-    CaseData,
-    calibrate,
-    campaign_cases,
-    check_fit,
-    steady_cases,
-    theory_cases,
+from analysis.profiles.profile_file import read_profiles
+from analysis.records import Parameter
+from analysis.studies.calibration import calibrate
+from analysis.studies.calibration_cases import CaseData, campaign_cases, check_fit, steady_cases, theory_cases
+from analysis.studies.calibration_fit import (
+    CHI2_RESOLUTION,
+    fit_inputs,
+    leave_one_out,
+    meaning,
+    residual_pulls,
     trends,
     whitening,
 )
+from analysis.studies.calibration_model import BOUNDS
+from analysis.study_records import CalibrationRecord
 from dem_cases.campaign import campaign_from_mapping, load_campaign
 from surfaceflow.infra.errors import InputError, InvalidParameter
 from surfaceflow.infra.timeseries import blocked_correlation
@@ -68,12 +71,54 @@ def test_a_flow_rate_that_grows_with_the_gap_beyond_the_theory_is_caught_as_a_tr
     still = replace(synthetic_cases()[0], label="below the stopping angle", tan_theta=0.3)  # the theory: no flow
     record = calibrate([*synthetic_cases(0.05), still], workers=2, campaign="planted")
     assert list(record.excluded) == ["below the stopping angle"] and "does not solve it" in record.excluded[still.label]
-    assert record.p_value < 0.05 and "does not explain" in record.meaning
+    # the q the theory misses is a model error of q (its ε is not zero), and it is structured: a trend in W
+    assert record.model_error["flow_rate"].p_zero < 0.05 and record.model_error["flow_rate"].lower > 0
+    assert record.chi2_stated / record.dof > 10 * record.chi2_per_dof
     by = {(t.observable, t.variable): t for t in record.trends}
     assert by["flow_rate", "W"].significant and by["flow_rate", "W"].change > 0
     assert not by["flow_rate", "tan_theta"].significant
     # the widest cases, predicted by the others, fall short of their DEM q
     assert all(c.numbers["flow_rate"].loo_pull > 0 for c in record.cases if c.W == 10.0)
+
+
+#: the planted fractional model error of each number: lognormal factors exp(ε z) on the theory's own numbers
+PLANTED = {"holdup": 0.0, "flow_rate": 0.10, "depth_paper": 0.05}
+PLANTED_GRID = [(W, t) for W in (6.0, 9.0, 12.0) for t in (0.6, 0.7)]
+
+
+def planted_factors(seed=11):
+    """factor(W, tan θ, name) = exp(ε_name z): z the normal quantiles of the grid's cases in an order drawn with
+    ``seed``, scaled to unit rms, so that ε is each number's rms log-discrepancy exactly (a random draw of six
+    would scatter its own rms by a third of ε)."""
+    rng = np.random.default_rng(seed)
+    z = norm.ppf((np.arange(len(PLANTED_GRID)) + 0.5) / len(PLANTED_GRID))
+    z /= np.sqrt(np.mean(z ** 2))
+    factors = {(W, t, k): math.exp(eps * zi) for k, eps in PLANTED.items()
+               for (W, t), zi in zip(PLANTED_GRID, rng.permutation(z))}
+    return lambda W, t, name: factors[W, t, name]
+
+
+def exact_inputs(W, tan_theta=None):
+    """Measured inputs without uncertainty (the model error is then the only variance besides the DEM's), the
+    fitted ones' start near TRUTH."""
+    return {"e": Parameter(0.71, "mapped"), "alpha": Parameter(0.23, "measured"), "c": Parameter(0.58, "the paper's"),
+            "mu_w": Parameter(0.2 + 0.002 * W, "measured")}
+
+
+def test_a_planted_model_error_is_recovered_with_the_inputs_and_an_absent_one_is_consistent_with_zero():
+    cases = theory_cases(PLANTED_GRID, exact_inputs, TRUTH, 0.01, planted_factors())
+    record = calibrate(cases, workers=1, campaign="model error")
+    assert record.success and record.status == 0, record.message
+    for name, planted in PLANTED.items():
+        error = record.model_error[name]
+        assert error.lower <= planted <= error.upper, (name, error)
+    assert record.model_error["holdup"].lower == 0.0 and record.model_error["holdup"].p_zero > 0.05
+    assert record.model_error["flow_rate"].p_zero < 1e-6 and record.model_error["depth_paper"].p_zero < 1e-6
+    for name, value in TRUTH.items():  # within the errors the model error gives them (no Birge scaling)
+        p = record.parameters[name]
+        assert p.stderr_scaled is None and abs(p.value - value) < 2 * p.stderr, (name, p)
+    # with the stated 1 % errors alone the 10 % and 5 % discrepancies are far beyond χ²'s reach
+    assert record.chi2_stated / record.dof > 10 and record.p_value > 0.05
 
 
 def test_one_input_moving_all_three_numbers_is_one_correlated_error_not_three():
@@ -105,10 +150,13 @@ def test_bad_requests_are_one_line():
 
 def test_a_campaign_made_by_the_theory_gives_back_its_parameters_through_the_cli_without_its_drifting_case(tmp_path):
     campaign = campaign_directory(tmp_path / "c", CAMPAIGN, synthetic_cases(), drifting_label="gap-10_tan_theta-0p7")
-    out = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "calibrate", str(campaign), "--fit", "e,c"],
-                         capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "calibrate", str(campaign), "--fit", "e,c",
+                          "--no-model-error"], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     record = CalibrationRecord.read(campaign / "calibration.json")
+    # without a model error the stated errors alone, and the inputs' errors scaled by the Birge ratio beside them
+    assert record.model_error == {} and record.chi2 == record.chi2_stated
+    assert all(p.stderr_scaled == p.stderr for p in record.parameters.values())  # χ²/dof < 1: no scaling
     assert list(record.excluded) == ["gap-10_tan_theta-0p7"] and "not steady" in record.excluded["gap-10_tan_theta-0p7"]
     assert record.success and record.status == 0, record.message
     for name, value in TRUTH.items():  # converged to within sqrt(CHI2_RESOLUTION) = 0.1 sigma, twice for the nonlinearity
@@ -156,7 +204,6 @@ def test_in_sample_pulls_divide_by_the_residuals_own_variance_the_hat_matrix():
     cov = np.linalg.inv(X.T @ Wt @ X)
     fit = X @ cov @ X.T @ Wt @ d
     h = np.diag(X @ cov @ X.T @ Wt)
-    from analysis.studies.calibration import residual_pulls
     pulls = residual_pulls(d[:, None], fit[:, None], sigma[:, None], np.zeros((7, 1)), X[:, None, :], cov)
     np.testing.assert_allclose(pulls[:, 0], (d - fit) / (sigma * np.sqrt(1.0 - h)), rtol=1e-12)
     assert np.sum(h) == pytest.approx(2.0)  # the leverages add up to the parameters fitted
@@ -199,31 +246,31 @@ def linear_campaign(outlier=0.0):
 
 
 def test_the_fit_of_a_linear_theory_is_its_least_squares_solution_and_a_wrong_jacobian_stalls():
-    from analysis.studies.calibration import CHI2_RESOLUTION, _levenberg_marquardt
     X, dem, err = linear_campaign(outlier=3.0)
     white = whitening(err, np.zeros((6, 3, 1)))
     exact = np.linalg.lstsq(X.reshape(-1, 2), dem.reshape(-1), rcond=None)[0]
     start = np.array([0.5, 0.5])
     model = LinearTheory(X)
     f0, names, _ = model.at(start)
-    theta, *_, outcome, _, _ = _levenberg_marquardt(model, start, f0, names, model.jacobian(start, f0, names), dem, white)
-    assert outcome == "converged"
+    fit = fit_inputs(model, start, f0, names, model.jacobian(start, f0, names), dem, white)
+    theta = fit.theta
+    assert fit.outcome == "converged" and fit.iterations > 0 and fit.at_bound == (False, False)
     # converged means the linearised χ² cannot fall by CHI2_RESOLUTION more: exact for a linear theory
     H = X.reshape(-1, 2).T @ X.reshape(-1, 2)
     assert (theta - exact) @ H @ (theta - exact) < CHI2_RESOLUTION
     # every step the wrong Jacobian proposes raises χ²: no step is found, and that is not convergence
     wrong = LinearTheory(X, jacobian_sign=-1.0)
-    *_, outcome, _, remaining = _levenberg_marquardt(wrong, start, f0, names, wrong.jacobian(start, f0, names), dem, white)
-    assert outcome == "stalled" and remaining > 1.0
+    stalled = fit_inputs(wrong, start, f0, names, wrong.jacobian(start, f0, names), dem, white)
+    assert stalled.outcome == "stalled" and stalled.remaining > 1.0
+    np.testing.assert_array_equal(stalled.theta, start)  # no step was accepted
 
 
 def test_leave_one_out_of_a_linear_theory_is_the_exact_refit_without_the_case_and_exposes_an_outlier():
-    from analysis.studies.calibration import _leave_one_out
     X, dem, err = linear_campaign(outlier=4.0)
     theta = np.linalg.lstsq(X.reshape(-1, 2), dem.reshape(-1), rcond=None)[0]
     model = LinearTheory(X)
     r = dem - X @ theta  # unit errors: whitening is the identity
-    f, band, solutions = _leave_one_out(model, theta, r, X, X, np.zeros((6, 3)))
+    f, band, solutions = leave_one_out(model, theta, r, X, X, np.zeros((6, 3)))
     assert solutions == ["full"] * 6
     for k in range(6):
         keep = np.arange(6) != k
@@ -237,15 +284,13 @@ def test_leave_one_out_of_a_linear_theory_is_the_exact_refit_without_the_case_an
 
 
 def test_what_chi2_means_is_said_only_of_a_fit_that_succeeded_and_a_too_small_chi2_is_named():
-    from analysis.studies.calibration import _meaning
-    assert "consistent with one parameter set" in _meaning(1.0, 0.4, 7)
-    assert "does not explain" in _meaning(3.0, 1e-4, 7)
-    assert "errors are overstated" in _meaning(1e-4, 1.0 - 1e-9, 7)
-    assert _meaning(1.0, 0.4, 7, status=1).startswith("not tested")
+    assert "consistent with one parameter set" in meaning(1.0, 0.4, 7)
+    assert "does not explain" in meaning(3.0, 1e-4, 7)
+    assert "errors are overstated" in meaning(1e-4, 1.0 - 1e-9, 7)
+    assert meaning(1.0, 0.4, 7, status=1).startswith("not tested")
 
 
 def test_a_trend_is_significant_exactly_when_its_slope_exceeds_students_factor_times_its_error():
-    from analysis.studies.calibration import CaseData, trends
     # nine cases, ratios exactly on a line in W (no scatter): slope/stderr = z; t(7) at 97.5 % is 2.365
     cases = [CaseData(str(i), str(i), 0.45 + 0.05 * (i % 3), W, {}, {}) for i, W in enumerate([6.0] * 3 + [10.0] * 3 + [14.0] * 3)]
     W = np.array([c.W for c in cases])
@@ -274,11 +319,11 @@ def test_the_full_solution_solves_every_steady_stored_scaling_case_at_the_corner
     # the calibration's fit moves e and c far from the measured inputs; a hole there would stall it, so the
     # flowing corners of its reach (e 0.85 and 0.96, c on its bounds) are solved without a warm start, as
     # `theory_numbers_at` solves them (directly from the analytical guess, else swept in tan θ)
-    root = Path(__file__).parents[1] / "docs" / "campaigns" / "scaling"
+    root = Path(__file__).parents[1] / "docs" / "campaigns" / "scaling-confounded"
     cases, _ = campaign_cases(load_campaign(root / "campaign.toml"), root)
     assert len(cases) == 8  # all nine but W = 6 at tan θ = 0.45, which drifts
     for case in cases:
         inputs = {k: case.inputs[k].value for k in ("alpha", "mu_w")}
         for e, c in itertools.product((0.85, 0.96), BOUNDS["c"]):
-            *_, message, _, solution = theory_numbers_at(TheoryParameters(e=e, c=c, W=case.W, **inputs), case.tan_theta, True)
-            assert solution is not None, f"{case.label} at e={e}, c={c}: {message}"
+            solved = theory_numbers_at(TheoryParameters(e=e, c=c, W=case.W, **inputs), case.tan_theta, True)
+            assert solved.full_solution is not None, f"{case.label} at e={e}, c={c}: {solved.message}"

@@ -46,18 +46,20 @@ from dem_cases.scene import Scene, scene_from_mapping
 from liggghts_inputs.records import RunRecord
 from liggghts_inputs.run import RUN_FILE
 from surfaceflow.analytical import check_dense_layer_exists, solve_analytical, stopping_angle
-from surfaceflow.infra.errors import InputError, check_real
+from surfaceflow.infra.errors import InputError, InvalidParameter, check_real
 from surfaceflow.infra.files import directory_lock, refuse_links
 from surfaceflow.infra.records import plain_json
 from surfaceflow.infra.timeseries import averaging_time_errors
 from surfaceflow.parameters import TheoryParameters
 
 from ..criteria import COST_TOLERANCE, SIGMAS
-from ..judging.compare import dem_numbers, per_block_numbers
+from ..judging.measured import dem_numbers, per_block_numbers
+from ..judging.origins import not_applicable
 from ..judging.theory_numbers import analytical_numbers, full_numbers
 from ..particles.store import ParticleStore
 from ..pipeline.verify import verify
-from ..profiles.coarse_grain import CoarseGrainer, read_profiles
+from ..profiles.coarse_grain import CoarseGrainer
+from ..profiles.profile_file import read_profiles
 from ..records import ComparisonReport
 from .errors import HEADLINE, PROFILES, acceptable, number_errors, setting_errors
 from .output import OUTPUTS, write_cost
@@ -159,7 +161,7 @@ class CostStudy:
         """(snapshot interval, first time, {headline name: (n,) per-frame values, or why there are none})."""
         tan, W = self.scene.tan_theta, self.scene["sidewalls.gap"]
         with ParticleStore(store_path) as store:
-            frames = CoarseGrainer(store, t_start=t_start, block_snapshots=1).run().results
+            frames = CoarseGrainer(store, t_start=t_start, block_snapshots=1, order=False).run().results
         per_frame = per_block_numbers(frames, tan, W)
         series = {}
         for name in HEADLINE:
@@ -234,10 +236,10 @@ class CostStudy:
         finest = min((s for s in settings if s[0] == "heaviside"), key=lambda s: s[1])
         results = {}
         with ParticleStore(store_path) as store:
-            CoarseGrainer(store, *finest).run()  # compiles the numba sums before anything is timed
+            CoarseGrainer(store, *finest, order=False).run()  # compiles the numba sums before anything is timed
             for kernel, width in settings:
                 start = time.process_time()
-                res = CoarseGrainer(store, kernel, width).run().results
+                res = CoarseGrainer(store, kernel, width, order=False).run().results
                 results[(kernel, width)] = (res, time.process_time() - start)
         ref, _ = results[finest]
         rows = []
@@ -270,8 +272,8 @@ class CostStudy:
             params = TheoryParameters(e=par["e"], alpha=par["alpha"], c=par["c"], mu_w=par["mu_w"],
                                       W=self.scene["sidewalls.gap"])
             check_dense_layer_exists(params)
-        except InputError as exc:  # e.g. a measured α ≥ k(e): the theory does not apply
-            return {"family": "theory", "rows": [], "error": str(exc)}
+        except InvalidParameter as exc:  # e.g. a measured α ≥ k(e): the theory does not apply
+            return {"family": "theory", "rows": [], "error": not_applicable(base_report.parameters, exc)}
         analytical, seconds = _timed(lambda: solve_analytical(params, [tan]), repeat=20)
         a_numbers = analytical_numbers(analytical)
         fulls = {}
@@ -304,6 +306,18 @@ class CostStudy:
 
     # -- the study ------------------------------------------------------------------------------
     def run(self) -> "CostStudy":
+        """Run the study in its directory, locked.
+
+        Returns
+        -------
+        CostStudy
+            ``self``, with ``self.results``.
+
+        Raises
+        ------
+        InputError
+            Where the directory is in use by another process or holds a symbolic link where an output goes.
+        """
         with directory_lock(self.out):
             refuse_links(self.out, list(OUTPUTS))
             self.results = self._run_locked()

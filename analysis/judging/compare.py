@@ -2,7 +2,7 @@
 
 Everything is dimensionless (d, ρ_p, g). The DEM's numbers and their conventions (bed, surface,
 depths, holdup, q) are :mod:`analysis.profiles.observables`'; each has a standard error from its own time
-series, read on the blocking plateau (:func:`series_errors`), and an interval from Student's t.
+series, read on the blocking plateau (:func:`analysis.judging.measured.series_errors`), and an interval from Student's t.
 
 The theory is the full boundary-value solution (:mod:`analysis.judging.prediction`; the analytical one beside
 it, and in its place, marked, where the full one fails), evaluated twice: with the measured inputs
@@ -20,20 +20,14 @@ integrated numbers, the profiles, the sidewalls and the momentum balance.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
-from scipy.stats import t as student_t
 
 from liggghts_inputs.collisions import CollisionRecord
 from liggghts_inputs.records import SteadyState
 from liggghts_inputs.steady import window_state
 from surfaceflow import DEPTH_LEVELS
-from surfaceflow.analytical import critical_stress_ratio
-from surfaceflow.infra.errors import InvalidParameter, check_real
-from surfaceflow.infra.timeseries import BlockedError, blocked_stderr, with_extra_variance
-from surfaceflow.parameters import TheoryParameters, check_input
-from surfaceflow.restitution import MAPPINGS, effective_restitution
+from surfaceflow.infra.timeseries import BlockedError
 
 from ..criteria import (
     BED_FRACTIONS,
@@ -41,19 +35,16 @@ from ..criteria import (
     CREEP_FRACTION,
     MOMENTUM_TOLERANCE,
     PROFILE_FRACTION,
-    REALISATION_DOF,
-    REALISATION_SPREAD,
-    REALISATION_SPREAD_ALPHA,
     SURFACE_NU,
     THEORY_Z,
 )
 from ..profiles.coarse_grain import CoarseGrainResults
 from ..profiles.kernels import Kernel
-from ..profiles.observables import creep_beds, depth_name, integral_above, measure, sliding_layer
+from ..profiles.observables import depth_name, integral_above, measure
+from ..profiles.order import order_summary
 from ..records import (
     Comparison,
     ComparisonReport,
-    Measurement,
     MomentumBalance,
     Parameter,
     Prediction,
@@ -64,7 +55,8 @@ from ..records import (
 )
 from .joint import JointSetting, joint_members, joint_report
 from .ladder import ladder
-from .prediction import PROFILE_FIELDS, predict, solution_numbers_and_profiles, theory_parameters, with_band_term
+from .measured import COMPARED, DEFAULT_MAPPING, bed_definition_term, measurement, series_errors, theory_inputs
+from .prediction import predict
 from .resolution import (
     INCONCLUSIVE,
     judged,
@@ -74,244 +66,36 @@ from .resolution import (
     resolution_target,
     theory_variances,
 )
+from .statistics import student_factor
 
-#: The mapping of the particles' (e_n, β₀, μ) to the theory's e unless another is asked for.
-DEFAULT_MAPPING = "seed"
 #: The observables whose drift across the averaging window decides whether it is steady.
 STEADY_OBSERVABLES = ("holdup", "flow_rate", "surface_velocity", "bed", "effective_wall_friction", "kinetic_energy")
 NOT_STEADY = "not steady"
-#: The integrated numbers every report compares, in its table's order.
-COMPARED = ("holdup", "flow_rate", "surface_velocity", *[f"depth_nu={v:g}" for v in DEPTH_LEVELS], "depth_paper")
-
-
-def per_block_numbers(results: CoarseGrainResults, tan_theta: float, W: float, dense_top: float | None = None) -> list[dict]:
-    """The DEM numbers of :func:`measure` for each block of ``results`` (one dict per block)."""
-    return [measure(results.y, {k: v[b] for k, v in results.blocks.items()}, tan_theta, W, dense_top=dense_top)
-            for b in range(next(iter(results.blocks.values())).shape[0])]
-
-
-def series_errors(results: CoarseGrainResults) -> dict[str, BlockedError]:
-    """The standard error of each DEM number from its own time series (``results.series``) by
-    blocking, read on the Flyvbjerg–Petersen plateau: a slow number (the bed, the wall-friction
-    integral) gets the longer blocks it needs; the compared numbers and α with the scatter between
-    realisations added (``REALISATION_SPREAD``). Numbers undefined somewhere in the window have none."""
-    errors = {k: blocked_stderr(v) for k, v in results.series.items()
-              if k != "time" and v.size >= 2 and np.all(np.isfinite(v))}
-    for key, error in errors.items():
-        if key == "alpha":
-            errors[key] = with_extra_variance(error, REALISATION_SPREAD_ALPHA, REALISATION_DOF,
-                                              f"with {REALISATION_SPREAD_ALPHA:.2g} between realisations")
-        elif key in COMPARED:
-            errors[key] = with_extra_variance(error, REALISATION_SPREAD * abs(error.mean), REALISATION_DOF,
-                                              f"with {100 * REALISATION_SPREAD:.2g} % between realisations")
-    return errors
-
-
-def dem_numbers(results: CoarseGrainResults, tan_theta: float, W: float) -> tuple[dict, dict]:
-    """(values, standard errors) of every DEM number: the number of the time-averaged profiles, and
-    the blocked standard error of its time series (:func:`series_errors`; None where it has none)."""
-    dem = measure(results.y, results.fields, tan_theta, W)
-    errors = series_errors(results)
-    return dem, {k: errors[k].stderr if k in errors else None for k in dem}
-
-
-def _measurement(value, error: BlockedError | None) -> Measurement:
-    if error is None:
-        return Measurement(value=value, stderr=None, dof=None, block_snapshots=None, note="no error: undefined in "
-                           "part of the window")
-    return Measurement(value=value, stderr=error.stderr, dof=error.dof, block_snapshots=error.block_size,
-                       note=error.note)
-
-
-# -- the theory side -----------------------------------------------------------------------------------
-def _half_spread(values) -> float:
-    """Half the range of the values that are not None (0 for fewer than two)."""
-    values = [v for v in values if v is not None]
-    return 0.5 * (max(values) - min(values)) if len(values) > 1 else 0.0
-
-
-def _mapped(mapping: str, e_n: float, mu: float, beta0):
-    try:
-        return effective_restitution(mapping, e_n, mu, beta0)
-    except InvalidParameter:
-        return None
-
-
-def mapped_restitution(scene, mapping: str, collisions: CollisionRecord | None) -> Parameter:
-    """The theory's e for the scene's particles by ``mapping`` (:mod:`surfaceflow.restitution`), with
-    β₀ of the particle–particle impacts of ``collisions`` for "seed"; its source says how. Its
-    uncertainty is half the range of the mappings that apply (0 if only one does). A mapping outside
-    its range gives the value None and the reason as the source."""
-    e_n, mu = scene["material.restitution"], scene["material.friction"]
-    measured = collisions.beta0("pair") if collisions is not None else None
-    # Without friction the contact has no tangential force, so beta0 = -1 exactly; what collide measures
-    # then (-1.01 to -1.03) is its own error, the line of centres turning during the contact.
-    beta0 = -1.0 if mu == 0.0 else measured
-    try:
-        value = effective_restitution(mapping, e_n, mu, beta0)
-    except InvalidParameter as exc:
-        return Parameter(None, f"mapping '{mapping}' does not apply: {exc}")
-    if mapping == "seed" and mu == 0.0:
-        how = ("beta0 = -1 for frictionless contacts" + (f" (surfaceflow collide measured {measured:.3f})"
-                                                         if measured is not None else ""))
-    elif mapping == "seed":
-        how = f"beta0 = {beta0:.3f} measured in LIGGGHTS binary collisions (surfaceflow collide)"
-    elif mapping == "chialvo-sundaresan":
-        how = f"material.friction = {mu:g}"
-    else:
-        how = "frictionless particles"
-    others = [v for v in (_mapped(m, e_n, mu, beta0) for m in MAPPINGS) if v is not None]
-    spread = _half_spread(others)
-    return Parameter(value, f"mapping '{mapping}' from material.restitution e_n = {e_n:g}, {how}; uncertainty: half "
-                            f"the range of the {len(others)} mapping(s) that apply", spread,
-                     {"mapping": spread})
-
-
-def particle_restitution(meta, mapping: str, collisions: CollisionRecord | None) -> Parameter:
-    """:func:`mapped_restitution` of the scene of profiles ``meta`` (:class:`ProfilesMeta`), unless the run is one
-    the suite did not write whose description gave no restitution or friction (``plan["unknown"]``,
-    :mod:`analysis.particles.user_run`): then no value, and the reason."""
-    unknown = [k for k in ("material.restitution", "material.friction") if k in meta.run.plan.get("unknown", ())]
-    if unknown:
-        return Parameter(None, f"not mapped: the description of this run gives no {' and '.join(unknown)}; give e")
-    return mapped_restitution(meta.scene, mapping, collisions)
-
-
-def _alpha(dem: dict, errors: dict) -> Parameter:
-    """α measured at the bed, with its standard error (where the bed is, is the band's bed-definition
-    term, :func:`bed_definition_term`, which moves α and μ_w together)."""
-    if dem.get("alpha") is None:
-        return Parameter(None, "measured: the DEM profile has no bed (no creep below the flow)")
-    se = errors["alpha"].stderr if "alpha" in errors else 0.0
-    return Parameter(dem["alpha"], f"measured: s/p at the bed y_0 (u = {CREEP_FRACTION:g} u_surface); uncertainty: "
-                                   f"its standard error {se:.2g} (the bed's definition: its own term of the band)",
-                     se, {"statistical": se})
-
-
-def sliding_numbers(results: CoarseGrainResults, dem: dict, tan_theta: float, W: float, k: float) -> tuple[dict, dict]:
-    """(values, errors) of the sliding layer's base y_k and wall friction
-    (:func:`analysis.profiles.observables.sliding_layer` with the theory's ``k``): from the time-averaged
-    profiles, each with the standard error of its ``B`` block values, std/√B on B − 1 degrees of freedom
-    (they need k, which the time series are not made with)."""
-    values = sliding_layer(results.y, results.fields, dem["bed"], dem["surface"], k)
-    blocks = per_block_numbers(results, tan_theta, W, dense_top=k)
-    errors = {}
-    for key in values:
-        per_block = np.array([np.nan if b.get(key) is None else b[key] for b in blocks], float)
-        if values[key] is not None and per_block.size > 1 and np.all(np.isfinite(per_block)):
-            errors[key] = BlockedError(values[key], float(per_block.std(ddof=1) / math.sqrt(per_block.size)),
-                                       results.meta.block_snapshots, per_block.size, per_block.size - 1, False,
-                                       f"from the {per_block.size} blocks' values")
-    return values, errors
-
-
-def _wall_friction(results: CoarseGrainResults, dem: dict, errors: dict, e: Parameter, tan_theta: float,
-                   W: float) -> tuple[Parameter, dict, dict]:
-    """(μ_w, the sliding layer's numbers, their errors): μ_w as the theory's wall term means it, a sliding
-    Coulomb friction acting on p = σ_yy (Eq. 1), measured where the walls slide with the flow: ∫τ_w/∫σ_yy
-    above the sliding layer's base y_k, where s/p reaches k(e) (:func:`sliding_numbers`). Its named parts:
-    the standard error; half its difference from the Coulomb coefficient ∫τ_w/∫σ_w there (they agree where
-    σ_w = σ_yy, as the theory's isotropic p assumes); half the change of y_k's μ_w when k is that of e ± σ_e.
-    No bed enters: below y_k the walls creep with the bed and are partly mobilised, which the constant-μ_w
-    theory does not describe (the wall law's subject). Where s/p never reaches k (no diffuse layer) the walls
-    are taken above the bed y_0."""
-    if dem.get("wall_friction_on_p") is None:
-        return Parameter(None, "measured: no wall forces in this run; give mu_w"), {}, {}
-    if e.value is None:
-        return Parameter(None, "measured: needs the theory's k, that is e, which is missing"), {}, {}
-    k = float(critical_stress_ratio(e.value))
-    values, errs = sliding_numbers(results, dem, tan_theta, W, k)
-    if values["wall_friction_sliding"] is None:
-        on_p, where = dem["wall_friction_on_p"], f"above the bed (s/p never reaches k = {k:.3g}: no sliding layer)"
-        coulomb, se = dem.get("effective_wall_friction"), errors["wall_friction_on_p"].stderr if "wall_friction_on_p" in errors else 0.0
-        level = 0.0
-    else:
-        on_p, where = values["wall_friction_sliding"], f"above y_k = {values['sliding_base']:.3g} d, where s/p = k = {k:.3g}"
-        coulomb = values["coulomb_friction_sliding"]
-        se = errs["wall_friction_sliding"].stderr if "wall_friction_sliding" in errs else 0.0
-        sides = [sliding_layer(results.y, results.fields, dem["bed"], dem["surface"],
-                               float(critical_stress_ratio(min(max(e.value + sign * (e.uncertainty or 0.0), 0.0), 1.0))))
-                 ["wall_friction_sliding"] for sign in (-1, 1)]
-        level = _half_spread(sides)
-    parts = {"statistical": se, "normal stress (sigma_w for sigma_yy)": _half_spread([on_p, coulomb]),
-             "sliding-layer base (k at e +- sigma_e)": level}
-    return (Parameter(on_p, f"measured: integral of tau_w over integral of sigma_yy {where} (the theory's wall term "
-                            "is a sliding Coulomb friction on p = sigma_yy); uncertainty: its standard error, half its "
-                            "difference from integral tau_w / integral sigma_w there, and the base's change with e",
-                      math.sqrt(sum(v ** 2 for v in parts.values())), parts), values, errs)
-
-
-BED_TERM = "bed definition"
-
-
-def bed_definition_term(results: CoarseGrainResults, dem: dict, inputs: dict[str, Parameter], theory: Prediction,
-                        tan_theta: float, W: float) -> Prediction:
-    """``theory`` with the bed-definition term in its band: where the flow ends is a definition (the DEM's
-    velocity creeps on below any bed), and the bed moves α = s/p there and the DEM's holdup and depths
-    with it (μ_w is measured above the sliding layer's base, which no bed moves). The theory is solved at
-    the α of the shallowest and the deepest creep bed (:func:`analysis.profiles.observables.creep_beds` and y_0) and the DEM
-    measured from each; the term is half the change of theory − DEM between them (on the profiles, half
-    the change of the theory's profile placed on the DEM's grid). A given α stays fixed; with α not
-    measured, or a side that fails, ``theory`` is returned unchanged."""
-    measured = [k for k in ("alpha",) if inputs[k].source.startswith("measured") and inputs[k].value]
-    beds = {k: v for k, v in creep_beds(results.y, results.fields).items() if v is not None}
-    if not measured or theory.solution != "full" or not beds or dem.get("bed") is None:
-        return theory
-    beds[""] = dem["bed"]
-    sides = []
-    for bed in (min(beds.values()), max(beds.values())):
-        at = measure(results.y, results.fields, tan_theta, W, bed=bed)
-        given = {"alpha": at.get("alpha")}
-        try:
-            params = theory_parameters({k: (replace(p, value=given[k]) if k in measured else p)
-                                        for k, p in inputs.items()}, W)
-            numbers, solution, profiles, _ = solution_numbers_and_profiles(params, tan_theta)
-        except InvalidParameter:
-            solution = "none"
-        if solution != "full":  # the band lacks this term: named, so that no verdict counts it as sharp
-            return replace(theory, band_incomplete=[*theory.band_incomplete, BED_TERM])
-        sides.append((bed, at, numbers, profiles))
-    (lo_bed, lo_dem, lo_th, lo_prof), (hi_bed, hi_dem, hi_th, hi_prof) = sides
-    shifts = {}
-    for name in theory.numbers:
-        if lo_dem.get(name) is None or hi_dem.get(name) is None:
-            continue
-        shifts[name] = 0.5 * ((hi_th[name] - hi_dem[name]) - (lo_th[name] - lo_dem[name]))
-    on_grid = theory.profiles["y"] + dem["bed"]  # the solution's heights, placed on the DEM's grid
-    profile_shifts = {k: 0.5 * (np.interp(on_grid - hi_bed, hi_prof["y"], hi_prof[k], left=np.nan, right=np.nan)
-                                - np.interp(on_grid - lo_bed, lo_prof["y"], lo_prof[k], left=np.nan, right=np.nan))
-                      for k in PROFILE_FIELDS}
-    return with_band_term(theory, BED_TERM, shifts, profile_shifts)
-
-
-def theory_inputs(results: CoarseGrainResults, dem: dict, errors: dict, e=None, alpha=None, c=None, mu_w=None,
-                  e_mapping: str = DEFAULT_MAPPING, collisions: CollisionRecord | None = None) -> dict[str, Parameter]:
-    """The theory's e, α, c and μ_w for a DEM case (``results``, its numbers ``dem`` and their ``errors``),
-    each given (exact) or from its source with its uncertainty: e mapped, α (s/p at the bed) and μ_w
-    (:func:`_wall_friction`: ∫τ_w/∫σ_yy where the walls slide) measured, c the paper's. The sliding layer's
-    numbers join ``dem`` and ``errors``."""
-    scene = results.meta.scene
-    chosen = {"e": Parameter(float(e), "given") if e is not None else particle_restitution(results.meta, e_mapping,
-                                                                                             collisions),
-              "alpha": _alpha(dem, errors), "c": Parameter(TheoryParameters().c, "the paper's reference value")}
-    chosen["mu_w"], sliding, sliding_errors = _wall_friction(results, dem, errors, chosen["e"], scene.tan_theta,
-                                                             scene["sidewalls.gap"])
-    dem.update(sliding)
-    errors.update(sliding_errors)
-    for name, given in (("alpha", alpha), ("c", c), ("mu_w", mu_w)):
-        if given is not None:
-            chosen[name] = Parameter(float(given), "given")
-    return chosen
-
-
-# -- comparisons ---------------------------------------------------------------------------------------
-def student_factor(dof) -> float:
-    """The two-sided Student-t factor of ``CONFIDENCE`` for ``dof`` degrees of freedom (normal if None)."""
-    return float(student_t.ppf(0.5 + CONFIDENCE / 2, dof if dof else 1e9))
 
 
 def integrated_verdict(dem, error: BlockedError | None, theory, band: float = 0.0):
-    """(verdict, bound): the DEM's interval and the theory's band overlap at CONFIDENCE, or not."""
+    """The verdict on one integrated number: the DEM's interval and the theory's band overlap at CONFIDENCE, or not.
+
+    Parameters
+    ----------
+    dem : float or None
+        The DEM's value.
+    error : BlockedError or None
+        The DEM's blocked error; its part of the bound is t σ (Student factor at ``error.dof`` times ``error.stderr``),
+        zero without one.
+    theory : float or None
+        The theory's value.
+    band : float, optional
+        The theory's band σ_theory; its part of the bound is ``THEORY_Z * band``.
+
+    Returns
+    -------
+    verdict : str
+        ``"agree"`` when ``|dem - theory| <= bound``, ``"disagree"`` otherwise, ``"not comparable"`` when either value
+        is missing or not finite.
+    bound : float or None
+        t σ_DEM + z σ_theory; None when not comparable.
+    """
     if dem is None or theory is None or not np.isfinite(dem) or not np.isfinite(theory):
         return "not comparable", None
     statistical = student_factor(error.dof) * error.stderr if error is not None else 0.0
@@ -321,9 +105,31 @@ def integrated_verdict(dem, error: BlockedError | None, theory, band: float = 0.
 
 def number_resolution(name: str, bound, error: BlockedError | None, theory_value, target: float,
                       steady: SteadyState | None, theory: Prediction | None = None) -> Resolution:
-    """The resolution of the verdict on the integrated number ``name`` against ``theory_value``
-    (:mod:`analysis.judging.resolution`): the DEM's part t σ from ``error``, the drift the window's steady-state test
-    could miss, and, with a ``theory`` (a :class:`Prediction`), its band's terms and failed terms."""
+    """The resolution of the verdict on the integrated number ``name`` against ``theory_value``.
+
+    See :mod:`analysis.judging.resolution`.
+
+    Parameters
+    ----------
+    name : str
+        The integrated number.
+    bound : float or None
+        The verdict's bound.
+    error : BlockedError or None
+        The DEM's blocked error; its part is t σ.
+    theory_value : float or None
+        The theory's value.
+    target : float
+        The resolution target.
+    steady : SteadyState or None
+        The window's steady-state test; gives the drift it could miss.
+    theory : Prediction, optional
+        With one, its band's terms and failed terms enter the resolution.
+
+    Returns
+    -------
+    Resolution
+    """
     statistical = student_factor(error.dof) * error.stderr if error is not None else 0.0
     variances = (theory_variances(theory, {term: shifts.get(name) for term, shifts in theory.band_terms.items()})
                  if theory is not None else {})
@@ -359,8 +165,22 @@ def _integrated(dem: dict, errors: dict, theory: Prediction, scene_theory: Predi
 
 
 def independent_points(y, meta) -> np.ndarray:
-    """(n,) bool: one grid point per kernel support (2 × its half-extent), the points a profile verdict
-    counts; neighbours closer than that share particles and are not independent."""
+    """The points a profile verdict counts: one grid point per kernel support (2 × its half-extent).
+
+    Neighbours closer than that share particles and are not independent.
+
+    Parameters
+    ----------
+    y : array_like, shape (n,)
+        The grid.
+    meta : object
+        The profile's metadata (``kernel``, ``width``, ``grid_spacing``).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,), bool
+        True at the independent points.
+    """
     kernel = Kernel(meta.kernel, meta.width, 0.0, 1.0)
     stride = max(1, int(round(2 * kernel.support / meta.grid_spacing)))
     out = np.zeros(len(y), dtype=bool)
@@ -401,8 +221,22 @@ PROFILES = (("velocity", "velocity_x", "u"), ("volume_fraction", "volume_fractio
 
 
 def theory_on_grid(theory: Prediction, above: np.ndarray, key: str) -> np.ndarray:
-    """The theory's profile ``key`` (or its band, ``<key>_band``, or a term's shift, ``<key>_shift_<term>``) at
-    heights ``above`` the bed (NaN outside the solution's layer)."""
+    """The theory's profile ``key`` at heights ``above`` the bed.
+
+    Parameters
+    ----------
+    theory : Prediction
+        The theory's prediction.
+    above : numpy.ndarray
+        Heights above the bed.
+    key : str
+        The profile, or its band (``<key>_band``), or a term's shift (``<key>_shift_<term>``).
+
+    Returns
+    -------
+    numpy.ndarray
+        The profile interpolated at ``above``; NaN outside the solution's layer.
+    """
     prof = theory.profiles
     return np.interp(above, prof["y"], prof[key], left=np.nan, right=np.nan)
 
@@ -461,7 +295,7 @@ def _walls(results: CoarseGrainResults, dem: dict, errors: dict, mu_w: float, ta
                                       theory=mu_w, bound=bound, verdict=verdict, resolution=res),
         slip_ratio=SlipRatio(dem=dem.get("slip_ratio"), dem_stderr=slip.stderr if slip else None,
                              meaning="mass-weighted wall slip velocity over the mean velocity in the flowing layer"),
-        numbers={k: _measurement(dem.get(k), errors.get(k)) for k in
+        numbers={k: measurement(dem.get(k), errors.get(k)) for k in
                  ("wall_friction_on_p", "janssen_ratio", "wall_weight_share", "contact_slip_ratio")},
         z_balance=_balance(dem, errors, "z_balance_residual",
                            "integral of sigma_zz with the particle-wall contacts over integral of sigma_w, minus 1"))
@@ -484,8 +318,18 @@ def _momentum_balance(dem: dict, errors: dict) -> MomentumBalance:
 
 
 def steady_window(results: CoarseGrainResults) -> SteadyState:
-    """The trend test (:func:`liggghts_inputs.steady.window_state`) of the averaging window on the
-    observables the verdict uses (``STEADY_OBSERVABLES`` that the run has)."""
+    """The trend test of the averaging window on the observables the verdict uses.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+        The run's coarse-grained results; the ``STEADY_OBSERVABLES`` it has (and that are finite) are tested.
+
+    Returns
+    -------
+    SteadyState
+        From :func:`liggghts_inputs.steady.window_state`, at the scene's ``numerics.steady_tolerance``.
+    """
     series = results.series
     tested = {k: series[k] for k in STEADY_OBSERVABLES if k in series and np.all(np.isfinite(series[k]))}
     return window_state(series["time"], tested, tolerance=results.meta.scene["numerics.steady_tolerance"])
@@ -511,13 +355,38 @@ def _unless_drifting(report: ComparisonReport) -> ComparisonReport:
                           joint=hold(report.joint) if report.joint is not None else None)
 
 
+def _order(results: CoarseGrainResults, dem: dict):
+    """The order of the flowing layer (bed to free surface, independent points); None without a bed or
+    without the order fields."""
+    if dem.get("bed") is None:
+        return None
+    y = results.y
+    flowing = (y > dem["bed"]) & (y < dem["surface"]) & independent_points(y, results.meta)
+    return order_summary(y, results.fields, results.stderr, flowing)
+
+
 def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None, e_mapping: str = DEFAULT_MAPPING,
             collisions: CollisionRecord | None = None, wrong_theories: bool = True) -> ComparisonReport:
-    """The comparison of coarse-grained DEM profiles with the theory (``e``, ``alpha``, ``c``, ``mu_w``
-    replace the mapped or measured inputs; ``e_mapping`` names the mapping of the particles'
-    restitution and friction to the theory's e, with β₀ from ``collisions`` for "seed"). The ladder of
-    wrong theories (:mod:`analysis.judging.ladder`, twelve more solves) is tried unless ``wrong_theories`` is False
-    (a study that reads only the verdicts, such as a calibration's cases)."""
+    """The comparison of coarse-grained DEM profiles with the theory.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+        The run's coarse-grained results.
+    e, alpha, c, mu_w : float, optional
+        Replace the mapped or measured inputs.
+    e_mapping : str, optional
+        Names the mapping of the particles' restitution and friction to the theory's e.
+    collisions : CollisionRecord, optional
+        Gives β₀ for the "seed" mapping.
+    wrong_theories : bool, optional
+        The ladder of wrong theories (:mod:`analysis.judging.ladder`, twelve more solves) is tried unless False
+        (a study that reads only the verdicts, such as a calibration's cases).
+
+    Returns
+    -------
+    ComparisonReport
+    """
     scene = results.meta.scene
     tan_theta, W = scene.tan_theta, scene["sidewalls.gap"]
     dem = measure(results.y, results.fields, tan_theta, W)
@@ -541,11 +410,11 @@ def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None, 
                                   "neither agree nor disagree when the steady-state test could miss a drift of more "
                                   "than half the window"},
         steady_state=steady,
-        parameters=inputs, measured={k: _measurement(dem[k], errors.get(k)) for k in dem}, theory=theory,
+        parameters=inputs, measured={k: measurement(dem[k], errors.get(k)) for k in dem}, theory=theory,
         theory_scene=scene_theory, comparisons=_integrated(dem, errors, theory, scene_theory, target, steady),
         profiles=_profiles(results, dem, theory, tan_theta, W, target),
         walls=_walls(results, dem, errors, scene.wall_friction, target, steady),
-        momentum_balance=_momentum_balance(dem, errors))
+        momentum_balance=_momentum_balance(dem, errors), order=_order(results, dem))
     members = joint_members(results, dem, errors, {q.name: q for q in report.profiles},
                             {name: field for name, field, _ in PROFILES})
     setting = (JointSetting(results, dem, members, theory, tan_theta, W)
@@ -556,12 +425,3 @@ def compare(results: CoarseGrainResults, e=None, alpha=None, c=None, mu_w=None, 
     return _unless_drifting(report)
 
 
-def check_inputs(e=None, alpha=None, c=None, mu_w=None, e_mapping: str = DEFAULT_MAPPING) -> None:
-    """Validate given theory parameters up front (one-line errors naming the parameter)."""
-    if e_mapping not in MAPPINGS:
-        raise InvalidParameter("e_mapping", e_mapping, "one of " + ", ".join(MAPPINGS))
-    if e is not None:
-        check_real("e", e, 0.0, 1.0)
-    for name, value in (("alpha", alpha), ("c", c), ("mu_w", mu_w)):
-        if value is not None:
-            check_input(name, value)

@@ -13,18 +13,19 @@ window, so a sharp verdict must catch it. ``Ladder.tells`` gives, per input, the
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.stats import chi2
 
 from surfaceflow.infra.errors import InvalidParameter
 from surfaceflow.mu_i import MuIRheology
+from surfaceflow.parameters import internal_parameters
 
 from ..criteria import CONFIDENCE
 from ..records import Comparison, Ladder, Prediction, Rung
 from .joint import joint_verdict
-from .prediction import full_solution, solution_numbers_and_profiles, theory_parameters
+from .prediction import full_solution, theory_numbers_at, theory_parameters
 from .resolution import in_window
 
 HEADLINE = ("holdup", "flow_rate", "surface_velocity")
@@ -43,7 +44,18 @@ class WrongTheory:
 
 
 def rungs(inputs) -> list[WrongTheory]:
-    """The ladder's rungs for the right theory's ``inputs`` (values of e, c, μ_w)."""
+    """The ladder's rungs for the right theory's ``inputs``.
+
+    Parameters
+    ----------
+    inputs : dict of str to Parameter
+        Values of e, c, μ_w.
+
+    Returns
+    -------
+    list of WrongTheory
+        e ± 0.02 and ± 0.05, c × 1.5 and × 2, μ_w ± 5 % and ± 10 %, and L = 1.
+    """
     e, c, mu_w = (inputs[k].value for k in ("e", "c", "mu_w"))
     out = [WrongTheory(f"e {'+' if d > 0 else '-'} {abs(d):g}", "e", f"{abs(d):g}", {"e": e + d}, {})
            for d in (0.02, -0.02, 0.05, -0.05)]
@@ -75,9 +87,24 @@ VERDICT = {True: "agree", False: "disagree", None: "not comparable"}
 
 
 def ladder(theory: Prediction, comparisons: list[Comparison], joint, tan_theta: float, W: float) -> Ladder | None:
-    """The ladder of wrong theories around ``theory`` (the right one, with its band terms), judged with its
-    windows (the ``comparisons``' bounds) and its joint test (``joint``, :class:`analysis.judging.joint.JointSetting`,
-    or None)."""
+    """The ladder of wrong theories around the right one, judged with its windows and its joint test.
+
+    Parameters
+    ----------
+    theory : Prediction
+        The right theory, with its band terms.
+    comparisons : list of Comparison
+        Its verdicts, whose bounds are the windows.
+    joint : JointSetting or None
+        Its joint test (:class:`analysis.judging.joint.JointSetting`).
+    tan_theta, W : float
+        The case's inclination and gap.
+
+    Returns
+    -------
+    Ladder or None
+        None where the right theory was not solved.
+    """
     if theory.solution == "none":
         return None
     by_name = {c.name: c for c in comparisons}
@@ -100,22 +127,29 @@ def ladder(theory: Prediction, comparisons: list[Comparison], joint, tan_theta: 
             name, change = "mu(I)", "the mu(I) comparator: Jop et al. (2005), glass-bead constants, the measured mu_w"
             try:
                 numbers = _mu_i_numbers(theory.inputs["mu_w"].value, W, tan_theta)
-            except (InvalidParameter, ValueError) as exc:
+            except InvalidParameter as exc:
+                out.append(_unsolved(name, change, str(exc.in_step("the ladder's mu(I) comparator"))))
+                continue
+            except ValueError as exc:
                 out.append(_unsolved(name, change, str(exc)))
                 continue
             note = "no profiles: the joint test is on the numbers alone"
         else:
             name, change = rung.name, ", ".join(f"{k} = {v:.4g}" for k, v in rung.change.items()) or rung.name
+            step = f"the ladder's rung {name}"
             try:
-                params = replace(theory_parameters(theory.inputs, W), **rung.change)
-                numbers, solution, prof, note = solution_numbers_and_profiles(params, tan_theta, rung.options, start)
-            except InvalidParameter as exc:
-                out.append(_unsolved(name, change, str(exc)))
+                params = internal_parameters(theory_parameters(theory.inputs, W), step, **rung.change)
+                # from ``start`` only the direct solve: a bounded cost per rung
+                solved = theory_numbers_at(params, tan_theta, True, guess=start, options=rung.options,
+                                           continuation=start is None)
+            except InvalidParameter as exc:  # the rung leaves the theory's range: its own step, not the user's input
+                out.append(_unsolved(name, change, str(exc.in_step(step))))
                 continue
-            if solution == "full":
-                profiles_y, profiles = prof["y"], prof
+            numbers, note = solved.numbers, solved.message
+            if solved.solution == "full":
+                profiles_y, profiles = solved.profiles["y"], solved.profiles
             else:
-                note = f"the full solution failed, the {solution} one stands in" + (f" ({note})" if note else "")
+                note = f"the full solution failed, the {solved.solution} one stands in" + (f" ({note})" if note else "")
         shift = {k: (numbers[k] / theory.numbers[k] - 1.0 if theory.numbers.get(k) else None) for k in SHIFTED}
         verdicts = {k: VERDICT[in_window(by_name[k].dem, numbers.get(k), by_name[k].bound)] for k in HEADLINE
                     if k in by_name}

@@ -10,10 +10,11 @@ from surfaceflow.infra.plotting import new_figure, save_figure
 
 from ..judging.resolution import averaging_for
 from ..markdown import fmt
-from ..records import ClosuresRecord, ComparisonReport, CompensationRecord, WallLawRecord
+from ..records import ComparisonReport
 from ..studies.closures import markdown_lines as closure_lines
 from ..studies.compensation import markdown_lines as compensation_lines
 from ..studies.wall_law import markdown_lines as wall_law_lines
+from ..study_records import ClosuresRecord, CompensationRecord, WallLawRecord
 
 
 def _steady_lines(steady) -> list[str]:
@@ -120,8 +121,20 @@ def _prediction_lines(title: str, th) -> list[str]:
 
 def markdown(report: ComparisonReport, closures: ClosuresRecord | None = None, wall_law: WallLawRecord | None = None,
              compensation: CompensationRecord | None = None) -> str:
-    """report.md: the steady-state lines and headlines first, then the tables (with the sections of
-    ``closures``, ``wall_law`` and ``compensation`` when given)."""
+    """report.md: the steady-state lines and headlines first, then the tables.
+
+    Parameters
+    ----------
+    report : ComparisonReport
+    closures : ClosuresRecord, optional
+    wall_law : WallLawRecord, optional
+    compensation : CompensationRecord, optional
+        Their sections are added when given.
+
+    Returns
+    -------
+    str
+    """
     p = report.parameters
     steady = report.steady_state
     c = report.criteria
@@ -148,6 +161,12 @@ def markdown(report: ComparisonReport, closures: ClosuresRecord | None = None, w
     lines += ["", "## Profiles (flowing layer, y above the bed y₀)", "", "| profile | points | within bounds | verdict |",
               "|---|---|---|---|"]
     lines += [f"| {q.name} | {q.points} | {fmt(q.fraction_within, 2)} | {q.verdict} |" for q in report.profiles]
+    if report.order is not None:
+        o = report.order
+        lines += ["", f"**Order** (Steinhardt q₆, layering Λ_y across y and Λ_z across the gap; analysis.profiles.order): "
+                      f"{o.message}. Largest in the flowing layer: q₆ {fmt(o.q6_max)} ± {fmt(o.q6_max_stderr, 2)}, "
+                      f"Λ_y {fmt(o.layering_y_max)} ± {fmt(o.layering_y_max_stderr, 2)}, "
+                      f"Λ_z {fmt(o.layering_z_max)} ± {fmt(o.layering_z_max_stderr, 2)}."]
     lines += ["", *_resolution_lines(report)]
     walls = report.walls
     if walls:
@@ -200,6 +219,18 @@ def _as_float(values):
 
 
 def figures(report: ComparisonReport, directory: Path) -> list[str]:
+    """The report's figures in ``directory``.
+
+    Parameters
+    ----------
+    report : ComparisonReport
+    directory : pathlib.Path
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
     profiles = {q.name: q for q in report.profiles}
     written = []
     if profiles:
@@ -259,8 +290,22 @@ def figures(report: ComparisonReport, directory: Path) -> list[str]:
 
 def write_report(report: ComparisonReport, directory, closures: ClosuresRecord | None = None,
                  wall_law: WallLawRecord | None = None, compensation: CompensationRecord | None = None) -> list[str]:
-    """report.json, report.md and the figures in ``directory`` (with ``closures``, ``wall_law`` and
-    ``compensation``: their sections in report.md); returns the names written."""
+    """Write report.json, report.md and the figures in ``directory``.
+
+    Parameters
+    ----------
+    report : ComparisonReport
+    directory : str or path-like
+    closures : ClosuresRecord, optional
+    wall_law : WallLawRecord, optional
+    compensation : CompensationRecord, optional
+        Their sections in report.md.
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     report.write(directory / "report.json")
@@ -269,10 +314,25 @@ def write_report(report: ComparisonReport, directory, closures: ClosuresRecord |
 
 
 def flow_figures(results, store, directory) -> list[str]:
-    """Pictures of the flow itself: the last snapshot of the window (``flow_snapshot.png``: the particles as
-    discs of their radius coloured by downslope velocity, seen through the z = 0 sidewall (those within
-    2 d of it) and in a cross-section (those within 1 d of the middle of the period)), and the y–z maps
-    of u and T (``yz_maps.png``); ``results`` the coarse-grained profiles, ``store`` their particle store."""
+    """Pictures of the flow itself.
+
+    The last snapshot of the window (``flow_snapshot.png``: the particles as discs of their radius coloured by
+    downslope velocity, seen through the z = 0 sidewall (those within 2 d of it) and in a cross-section (those within
+    1 d of the middle of the period)), and the y–z maps of u and T (``yz_maps.png``).
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+        The coarse-grained profiles.
+    store : ParticleStore
+        Their particle store.
+    directory : str or path-like
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
     from matplotlib.collections import EllipseCollection
 
     directory = Path(directory)

@@ -26,10 +26,13 @@ from surfaceflow.infra import VERSION
 from surfaceflow.infra.errors import InputError
 from surfaceflow.infra.files import directory_lock, refuse_links, write_text_atomic
 
-from ..judging.compare import check_inputs, compare
+from ..judging.compare import compare
+from ..judging.measured import DEFAULT_MAPPING, check_inputs
+from ..markdown import fmt
 from ..particles.store import ParticleStore, ingest_run
-from ..profiles.coarse_grain import CoarseGrainer, check_settings, read_profiles, write_profiles
+from ..profiles.coarse_grain import CoarseGrainer, CoarseGrainResults, check_settings
 from ..profiles.kernels import DEFAULT_KERNEL
+from ..profiles.profile_file import read_profiles, write_profiles
 from ..records import ComparisonReport, ProfilesMeta
 from ..studies.closures import RELATIONS, closure_tests, write_closures
 from ..studies.compensation import COMPENSATION_FILE, compensation_study
@@ -47,7 +50,32 @@ def _file_key(path: Path) -> str:
 
 def verify(scene: Scene, out_dir, np_ranks: int = 1, kernel: str = DEFAULT_KERNEL, width=None, t_start=None,
            theory: dict | None = None, progress=None) -> ComparisonReport:
-    """Run the whole pipeline into ``out_dir``; return the report (also written to files)."""
+    """Run the whole pipeline into ``out_dir``; return the report (also written to files).
+
+    Parameters
+    ----------
+    scene : Scene
+    out_dir : str or path-like
+    np_ranks : int, optional
+    kernel : str, optional
+    width : float, optional
+    t_start : float, optional
+        Coarse-graining settings.
+    theory : dict, optional
+        Given theory parameters (e, alpha, c, mu_w, e_mapping).
+    progress : callable, optional
+        Prints progress (default: to stderr).
+
+    Returns
+    -------
+    ComparisonReport
+
+    Raises
+    ------
+    InputError
+        For bad theory parameters, ranks or coarse-graining settings (most as :class:`InvalidParameter`), before any
+        work is done; where ``out_dir`` is in use by another process or holds a symbolic link where an output goes.
+    """
     theory = theory or {}
     progress = progress or _stderr_print
     check_inputs(**theory)
@@ -144,39 +172,81 @@ def _verify_locked(scene, out, np_ranks, kernel, width, t_start, theory, progres
              "steady": record.steady.to_dict() if record.steady else None, "particles": record.particles},
         versions={"surfaceflow": VERSION, "liggghts": record.liggghts_version, "python": platform.python_version(),
                   "numpy": np.__version__, "h5py": h5py.__version__, "platform": platform.platform()})
-    try:
-        table_one = closure_tests(results, report.parameters["e"], report.parameters["c"].value)
-        written = write_closures(table_one, out)
-    except InputError as exc:  # no e or no flowing layer: the report says why the closures are missing
-        table_one, written = None, []
-        progress(f"[{len(STAGES)}/{len(STAGES)}] compare: no closures ({exc})")
-    law = wall_law_study(results, e=report.parameters["e"].value, collisions=collisions)
-    written += write_wall_law(law, out)
-    compensation = compensation_study(results, report, table_one)
-    if compensation is not None:
-        compensation.write(out / COMPENSATION_FILE)
-        written.append(COMPENSATION_FILE)
-        progress(f"[{len(STAGES)}/{len(STAGES)}] compare: compensation? {compensation.answer}")
-    if table_one is not None and table_one.steady != "steady":
-        progress(f"[{len(STAGES)}/{len(STAGES)}] compare: Table I height by height: not steady, no verdict")
-    elif table_one is not None:
-        agree = [name for name, test in table_one.relations.items() if test.verdict == "agree"]
-        progress(f"[{len(STAGES)}/{len(STAGES)}] compare: Table I height by height: {len(agree)} of "
-                 f"{len(table_one.relations)} relations agree" + (f" ({', '.join(agree)})" if agree else ""))
-    q = {c.name: c for c in law.law}.get("flow_rate")
-    progress(f"[{len(STAGES)}/{len(STAGES)}] compare: wall law: "
-             + (f"xi_0 = {law.fit.xi_0:.3g}, n = {law.fit.n:.3g}; flow rate with it {q.theory:.4g} "
-                f"({q.verdict})" if law.fit.success and q is not None and q.theory is not None else law.law_message
-                or law.fit.message))
-    written = write_report(report, out, table_one, law, compensation) + written
+    written = studies_and_report(results, report, out, collisions, progress, theory.get("e"),
+                                 theory.get("e_mapping", DEFAULT_MAPPING))
     with ParticleStore(store_path) as store:
         written += flow_figures(results, store, out)
     progress(f"[{len(STAGES)}/{len(STAGES)}] compare: wrote " + ", ".join(written))
     return report
 
 
+def studies_and_report(results: CoarseGrainResults, report: ComparisonReport, out: Path,
+                       collisions: CollisionRecord | None, progress, e=None,
+                       e_mapping: str = DEFAULT_MAPPING) -> list[str]:
+    """The compare stage after the comparison: Table I height by height, the wall law and the compensation study
+    of one run's coarse-grained ``results``, and the report with their sections, written into ``out``.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+        The profiles ``report`` compared.
+    report : ComparisonReport
+        :func:`analysis.judging.compare.compare` of ``results``.
+    out : Path
+        The verify directory.
+    collisions : CollisionRecord or None
+        The scene's binary collisions (β₀ for the mapping of e).
+    progress : callable
+        Takes one line of progress.
+    e, e_mapping
+        The user's e (None: mapped) and mapping, as ``report`` was compared with; the wall law's theory takes
+        them as the comparison did.
+
+    Returns
+    -------
+    list of str
+        The files written (report.json and report.md first). A theory that does not apply to the measured
+        inputs (:mod:`analysis.judging.origins`) stops no study: each says why it has no theory.
+    """
+    n = len(STAGES)
+    try:
+        table_one = closure_tests(results, report.parameters["e"], report.parameters["c"].value)
+        written = write_closures(table_one, out)
+    except InputError as exc:  # no e or no flowing layer: the report says why the closures are missing
+        table_one, written = None, []
+        progress(f"[{n}/{n}] compare: no closures ({exc})")
+    law = wall_law_study(results, e=e, e_mapping=e_mapping, collisions=collisions)
+    written += write_wall_law(law, out)
+    compensation = compensation_study(results, report, table_one)
+    if compensation is not None:
+        compensation.write(out / COMPENSATION_FILE)
+        written.append(COMPENSATION_FILE)
+        progress(f"[{n}/{n}] compare: compensation? {compensation.answer}")
+    if table_one is not None and table_one.steady != "steady":
+        progress(f"[{n}/{n}] compare: Table I height by height: not steady, no verdict")
+    elif table_one is not None:
+        agree = [name for name, test in table_one.relations.items() if test.verdict == "agree"]
+        progress(f"[{n}/{n}] compare: Table I height by height: {len(agree)} of "
+                 f"{len(table_one.relations)} relations agree" + (f" ({', '.join(agree)})" if agree else ""))
+    q = {c.name: c for c in law.law}.get("flow_rate")
+    progress(f"[{n}/{n}] compare: wall law: "
+             + (f"xi_0 = {law.fit.xi_0:.3g}, n = {law.fit.n:.3g}; flow rate with it {q.theory:.4g} "
+                f"({q.verdict})" if law.fit.success and q is not None and q.theory is not None else law.law_message
+                or law.fit.message))
+    return write_report(report, out, table_one, law, compensation) + written
+
+
 def summary_lines(report: ComparisonReport) -> list[str]:
-    """A few lines for the terminal: whether the window is steady, then the verdicts."""
+    """A few lines for the terminal: whether the window is steady, then the verdicts.
+
+    Parameters
+    ----------
+    report : ComparisonReport
+
+    Returns
+    -------
+    list of str
+    """
     steady = report.steady_state
     lines = [f"{'steady state':>18}: {steady.verdict} ({steady.message})"]
     if report.theory.error:  # why there is no theory to compare with, in one line (e.g. no wall forces: no mu_w)
@@ -192,7 +262,8 @@ def summary_lines(report: ComparisonReport) -> list[str]:
     lines += [f"{q.name:>18}: {q.verdict}{window(q)}" for q in report.profiles]
     if report.walls:
         ef = report.walls.effective_friction
-        lines.append(f"{'wall friction':>18}: effective {ef.dem:.3g} vs mu_w {ef.theory:.3g} -> {ef.verdict}")
+        lines.append(f"{'wall friction':>18}: effective {fmt(ef.dem, 3, 'none')} vs mu_w {fmt(ef.theory, 3)} -> "
+                     f"{ef.verdict}")
     lines.append(f"{'momentum balance':>18}: {report.momentum_balance.verdict}")
     if report.joint is not None and report.joint.statistic is not None:
         j = report.joint

@@ -24,6 +24,8 @@ Definitions (A = L·W is the area of the x–z cross-section, w_ik the kernel we
   ``wall_shear_stress`` τ_w = −Σ_i F^w_x φ_ik / (2L), both walls averaged, the force on the particles;
   ``wall_friction`` = τ_w/σ_w; ``wall_slip_velocity`` = the mass-weighted u of the particles touching a
   wall.
+* local order (:mod:`analysis.profiles.order`): ``steinhardt_q6``, the bed-normal ``layering_y`` and,
+  with sidewalls, the wall-normal ``layering_z``.
 
 Time averages are ratios of averaged sums. Standard errors come from block averaging: the frames from
 ``t_start`` are cut into blocks of b consecutive frames, b = ⌈2 τ/Δt⌉ with τ the integrated
@@ -37,19 +39,16 @@ import math
 import tomllib
 from dataclasses import dataclass
 
-import h5py
 import numpy as np
 
 from dem_cases.scene import scene_from_mapping
-from dem_cases.units import DemUnits
 from surfaceflow.infra.errors import InputError, check_positive_int, check_real
-from surfaceflow.infra.files import atomic_path
 from surfaceflow.infra.timeseries import integrated_autocorrelation_time
 
 from ..particles.store import ParticleStore
 from ..records import ProfilesMeta
-from . import binning
-from .kernels import DEFAULT_KERNEL, DEFAULT_WIDTH, Kernel, accumulate, interpolate
+from . import binning, order
+from .kernels import DEFAULT_KERNEL, DEFAULT_WIDTH, Kernel, accumulate, centre_weights, interpolate
 from .observables import measure
 
 #: Per-frame sums accumulated on the grid (the primitives every field is derived from).
@@ -72,24 +71,25 @@ BATCH = 4
 #: Particle elements every pass reads.
 BASE_ELEMENTS = ["position", "radius", "velocity"]
 
-FIELD_UNITS = {  # field → quantity of its SI scale (DemUnits)
-    "volume_fraction": None, "velocity_x": "velocity", "velocity_y": "velocity", "velocity_z": "velocity",
-    "granular_temperature": "temperature", "kinetic_stress_xx": "stress", "kinetic_stress_yy": "stress",
-    "kinetic_stress_zz": "stress", "kinetic_stress_xy": "stress", "contact_stress_xx": "stress",
-    "contact_stress_yy": "stress", "contact_stress_zz": "stress", "contact_stress_xy": "stress",
-    "stress_xx": "stress", "stress_yy": "stress", "stress_zz": "stress", "stress_xy": "stress",
-    "pressure": "stress", "shear_stress": "stress", "stress_ratio": None,
-    "wall_normal_stress": "stress", "wall_shear_stress": "stress", "wall_friction": None,
-    "wall_slip_velocity": "velocity", "wall_contact_slip_velocity": "velocity", "wall_shear_stress_y": "stress",
-    "wall_contact_stress_zz": "stress", "stress_zz_with_walls": "stress",
-    "kinetic_energy_flux": "energy_flux", "contact_energy_flux": "energy_flux", "energy_flux": "energy_flux",
-}
+
 
 
 def spanwise_covariance(maps: dict) -> dict:
-    """The mass-weighted covariance across z of the cell velocities of the y–z maps, ab → (..., n):
-    Σ_z M_z (u_a,z − ū_a)(u_b,z − ū_b) / Σ_z M_z with ū the row's mean; what the spanwise variation of
-    the mean velocity (the wall slip makes u depend on z) adds to velocity fluctuations taken about u(y)."""
+    """The mass-weighted covariance across z of the cell velocities of the y–z maps.
+
+    Σ_z M_z (u_a,z − ū_a)(u_b,z − ū_b) / Σ_z M_z with ū the row's mean; what the spanwise variation of the mean
+    velocity (the wall slip makes u depend on z) adds to velocity fluctuations taken about u(y).
+
+    Parameters
+    ----------
+    maps : dict
+        The y–z map sums (``map_mass``, ``map_momentum_<c>``), (..., n, cells).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ab (``xx``, ``yy``, ``zz``, ``xy``) → (..., n); 0 where the row has no mass.
+    """
     m = maps["map_mass"]
     total = m.sum(axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -101,8 +101,20 @@ def spanwise_covariance(maps: dict) -> dict:
 
 
 def map_fields(maps: dict) -> dict:
-    """u and T on the y–z grid from (averaged) map sums: u = momentum / mass, T = (Σ V|v|² / M − |u|²)/3,
-    about the time-mean u(y, z) when the sums are time averages; NaN where no particle was."""
+    """u and T on the y–z grid from (averaged) map sums.
+
+    u = momentum / mass, T = (Σ V|v|² / M − |u|²)/3, about the time-mean u(y, z) when the sums are time averages.
+
+    Parameters
+    ----------
+    maps : dict
+        The map sums (``map_mass``, ``map_momentum_<c>``, ``map_kinetic``).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``velocity_x``, ``granular_temperature`` (NaN where no particle was) and ``mass``.
+    """
     m = maps["map_mass"]
     with np.errstate(divide="ignore", invalid="ignore"):
         u = {c: np.where(m > 0, maps[f"map_momentum_{c}"] / m, np.nan) for c in "xyz"}
@@ -111,10 +123,26 @@ def map_fields(maps: dict) -> dict:
 
 
 def derive_fields(s: dict, area: float, length: float) -> dict:
-    """Fields from (time- or block-) averaged primitive sums, arrays over the grid. With the y–z map
-    sums (``MAP``) in ``s``, the kinetic sums are taken about the local mean velocity u(y, z): the
-    parallel-axis identity Σ m|v − u(y)|² = Σ m|v − u(y, z)|² + Σ_z M_z |u(y, z) − u(y)|² removes the
-    spanwise variation of u from T and the kinetic stress."""
+    """Fields from (time- or block-) averaged primitive sums, arrays over the grid.
+
+    With the y–z map sums (``MAP``) in ``s``, the kinetic sums are taken about the local mean velocity u(y, z): the
+    parallel-axis identity Σ m|v − u(y)|² = Σ m|v − u(y, z)|² + Σ_z M_z |u(y, z) − u(y)|² removes the spanwise
+    variation of u from T and the kinetic stress.
+
+    Parameters
+    ----------
+    s : dict
+        The averaged sums.
+    area : float
+        The cross-section the sums are normalised by (the volume fraction is mass / area).
+    length : float
+        The box's length L; the wall stresses are the wall sums / (2 L).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        The fields; NaN where there is no mass.
+    """
     if "map_mass" in s:
         cov = spanwise_covariance(s)
         s = {**s, **{f"kinetic_{ab}": s[f"kinetic_{ab}"] - s["mass"] * cov[ab] for ab in cov}}
@@ -146,6 +174,8 @@ def derive_fields(s: dict, area: float, length: float) -> dict:
         if "contact_flux" in s:
             out["contact_energy_flux"] = s["contact_flux"] / area
             out["energy_flux"] = out["kinetic_energy_flux"] + out["contact_energy_flux"]
+    if "layer_y_power" in s:
+        out.update(order.order_fields(s))
     return out
 
 
@@ -166,37 +196,18 @@ class CoarseGrainResults:
     maps: dict
 
 
-#: quantity of an SI scale → its unit in the theory's units (d, ρ_p, g)
-THEORY_UNITS = {None: "1", "length": "d", "velocity": "(g d)^1/2", "temperature": "g d", "stress": "rho_p g d",
-                "time": "(d/g)^1/2", "energy_flux": "rho_p (g d)^3/2"}
-#: field → what it is (the long_name of its variable)
-LONG_NAMES = {
-    "volume_fraction": "solid volume fraction", "velocity_x": "downslope velocity", "velocity_y": "bed-normal velocity",
-    "velocity_z": "cross-channel velocity", "granular_temperature": "granular temperature",
-    **{f"{kind}stress_{ab}": f"{label}stress {ab} (compressive positive)" for kind, label in
-       (("kinetic_", "kinetic "), ("contact_", "contact "), ("", "")) for ab in ("xx", "yy", "zz", "xy")},
-    "pressure": "pressure (trace of the stress / 3)", "shear_stress": "shear stress s = -stress_xy",
-    "stress_ratio": "stress ratio s / stress_yy", "wall_normal_stress": "sidewall normal stress",
-    "wall_shear_stress": "sidewall shear stress", "wall_friction": "mobilised wall friction",
-    "wall_slip_velocity": "mass-weighted centre velocity of the particles touching a wall",
-    "wall_contact_slip_velocity": "sliding velocity of the wall contact points, v_x -+ R omega_y",
-    "wall_shear_stress_y": "sidewall y-force on the particles per wall area (both walls averaged)",
-    "wall_contact_stress_zz": "zz stress of the particle-wall contacts (branch from the centre to the wall)",
-    "stress_zz_with_walls": "stress zz with the particle-wall contacts",
-    "kinetic_energy_flux": "kinetic y-flux of fluctuation energy", "contact_energy_flux":
-        "collisional y-flux of fluctuation energy", "energy_flux": "y-flux of fluctuation energy Q (positive upward)"}
-
-
-def _cf(quantity, long_name: str, units: DemUnits) -> dict:
-    """CF attributes of a dimensionless variable (``units`` "1", what it is and in which unit of the
-    theory) with the factor to SI beside (``si_scale``, ``si_unit``)."""
-    return {"units": "1", "long_name": f"{long_name}, in {THEORY_UNITS[quantity]}",
-            "si_scale": units.scale(quantity) if quantity else 1.0, "si_unit": SI_UNITS.get(quantity, "")}
-
-
 def total_kinetic_energy(radius, velocity) -> np.ndarray:
-    """Σ_i ½ V_i |v_i|² per frame (ρ_p = 1, so the mass is the volume), (F,) for radius (F, N) and
-    velocity (F, N, 3)."""
+    """Σ_i ½ V_i |v_i|² per frame (ρ_p = 1, so the mass is the volume).
+
+    Parameters
+    ----------
+    radius : numpy.ndarray, shape (F, N)
+    velocity : numpy.ndarray, shape (F, N, 3)
+
+    Returns
+    -------
+    numpy.ndarray, shape (F,)
+    """
     return 0.5 * np.sum((4.0 * np.pi / 3.0) * radius ** 3 * np.sum(velocity * velocity, axis=-1), axis=-1)
 
 
@@ -206,13 +217,34 @@ MIN_SERIES_POINTS = 20
 
 def observable_series(y, sums: dict, kinetic_energy, time, area: float, length: float, tan_theta: float,
                       W: float) -> tuple[dict, int]:
-    """The DEM numbers of :func:`analysis.profiles.observables.measure` as time series, ({name: (G,)}, m).
+    """The DEM numbers of :func:`analysis.profiles.observables.measure` as time series.
 
-    Each point is the number of the profiles of m consecutive snapshots (their primitive sums averaged,
-    as the time average is); m is the smallest power of two for which every number defined for the
-    whole window is defined at every point (the bed of a single snapshot can be undefined), with at
-    least ``MIN_SERIES_POINTS`` points. ``time`` and ``kinetic_energy`` (Σ ½ m v²) are series too;
-    undefined values are NaN."""
+    Each point is the number of the profiles of m consecutive snapshots (their primitive sums averaged, as the time
+    average is); m is the smallest power of two for which every number defined for the whole window is defined at
+    every point (the bed of a single snapshot can be undefined), with at least ``MIN_SERIES_POINTS`` points.
+
+    Parameters
+    ----------
+    y : numpy.ndarray, shape (n,)
+        The grid.
+    sums : dict
+        Primitive sums per snapshot, (F, n).
+    kinetic_energy : numpy.ndarray, shape (F,)
+        Σ ½ m v².
+    time : numpy.ndarray, shape (F,)
+    area, length : float
+        As for :func:`derive_fields`.
+    tan_theta : float
+    W : float
+        Sidewall gap.
+
+    Returns
+    -------
+    series : dict of str to numpy.ndarray
+        name → (G,); ``time`` and ``kinetic_energy`` are series too; undefined values are NaN.
+    m : int
+        Snapshots per point.
+    """
     frames = time.size
     whole = measure(y, derive_fields({k: v.mean(axis=0) for k, v in sums.items()}, area, length), tan_theta, W)
     wanted = [k for k, v in whole.items() if v is not None]
@@ -233,8 +265,27 @@ def observable_series(y, sums: dict, kinetic_energy, time, area: float, length: 
 
 
 def check_settings(kernel: str, width: float | None, t_start: float | None) -> float:
-    """Refuse a kernel, width or t_start that coarse-graining would refuse, before any work is done;
-    return the width (the kernel's default when None)."""
+    """Refuse a kernel, width or t_start that coarse-graining would refuse, before any work is done.
+
+    Parameters
+    ----------
+    kernel : str
+    width : float or None
+        The kernel's default when None.
+    t_start : float or None
+
+    Returns
+    -------
+    float
+        The width.
+
+    Raises
+    ------
+    InputError
+        For an unknown kernel.
+    InvalidParameter
+        For a width outside (0, 50] or a negative or non-finite t_start.
+    """
     width = DEFAULT_WIDTH.get(kernel, 0.5) if width is None else width
     Kernel(kernel, width, 0.0, 1.0)
     if t_start is not None:
@@ -266,12 +317,15 @@ class CoarseGrainer:
     t_start : first time averaged, in (d/g)^½ of the flow stage (default: when the run became steady,
     or 0 if it never did); block_snapshots : frames per block (default ⌈2τ/Δt⌉; 1 gives each
     snapshot's own fields in ``results.blocks``, the time series the averaging-time study needs —
-    their std/√blocks then underestimates the error of correlated frames).
+    their std/√blocks then underestimates the error of correlated frames); order : measure the local order
+    (:mod:`analysis.profiles.order`, default True; a study that coarse-grains one store many times for
+    other fields leaves it out).
     """
 
     def __init__(self, store: ParticleStore, kernel: str = DEFAULT_KERNEL, width: float | None = None,
-                 t_start: float | None = None, block_snapshots: int | None = None):
+                 t_start: float | None = None, block_snapshots: int | None = None, order: bool = True):
         self.store = store
+        self.order = bool(order)
         self.units = store.units
         self.kernel_name = kernel
         self.width = check_settings(kernel, width, t_start)
@@ -296,8 +350,20 @@ class CoarseGrainer:
 
     @staticmethod
     def accumulate_first_pass(kernel: Kernel, position, radius, velocity) -> dict:
-        """Mass and momentum sums on the grid, (F, n_points) each, for F frames of N particles:
-        position and velocity (F, N, 3), radius (F, N)."""
+        """Mass and momentum sums on the grid for F frames of N particles.
+
+        Parameters
+        ----------
+        kernel : Kernel
+        position : numpy.ndarray, shape (F, N, 3)
+        radius : numpy.ndarray, shape (F, N)
+        velocity : numpy.ndarray, shape (F, N, 3)
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            ``PASS1`` sums, (F, n_points) each.
+        """
         n = kernel.y.size
         if kernel.name == "heaviside":
             sums = np.zeros((4, radius.shape[0], n))
@@ -311,21 +377,42 @@ class CoarseGrainer:
 
     @staticmethod
     def point_weights(kernel: Kernel, y):
-        """(index, weight) of point quantities at heights y (..., N): the kernel's, or for heaviside
-        1/(2w) in the bin of the point."""
-        if kernel.name != "heaviside":
-            return kernel.point_weights(y)
-        k = np.floor((y - kernel.y[0]) / kernel.spacing + 0.5).astype(np.int64)[..., None]
-        inside = (k >= 0) & (k < kernel.y.size)
-        return np.where(inside, k, 0), np.where(inside, 1.0 / kernel.spacing, 0.0)
+        """The (index, weight) of point quantities at heights y: :func:`kernels.centre_weights`.
+
+        Parameters
+        ----------
+        kernel : Kernel
+        y : numpy.ndarray, shape (..., N)
+
+        Returns
+        -------
+        index, weight : numpy.ndarray
+        """
+        return centre_weights(kernel, y)
 
     @staticmethod
     def accumulate_wall_contacts(kernel: Kernel, position, radius, velocity, angular_velocity, lo, hi,
                                  width_z: float) -> dict:
-        """Sums of ``WALL_CONTACT``, (F, n_points) each: Σ F_z (z_i − z_wall) of the particle–wall contacts
-        (their branch from the particle centre to the wall, compressive positive), Σ F_y of the walls on
-        the particles, and the mass and x-momentum of the contact points of the particles touching a
-        wall, v_x − R ω_y at z = 0 and v_x + R ω_y at z = W."""
+        """Sums of ``WALL_CONTACT``, (F, n_points) each.
+
+        Σ F_z (z_i − z_wall) of the particle–wall contacts (their branch from the particle centre to the wall,
+        compressive positive), Σ F_y of the walls on the particles, and the mass and x-momentum of the contact points of
+        the particles touching a wall, v_x − R ω_y at z = 0 and v_x + R ω_y at z = W.
+
+        Parameters
+        ----------
+        kernel : Kernel
+        position, velocity, angular_velocity : numpy.ndarray, shape (F, N, 3)
+        radius : numpy.ndarray, shape (F, N)
+        lo, hi : numpy.ndarray, shape (F, N, 3)
+            The forces of the z = 0 and z = W walls on the particles.
+        width_z : float
+            W.
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+        """
         index, weight = CoarseGrainer.point_weights(kernel, position[..., 1])
         z = position[..., 2]
         on_lo = np.abs(lo).sum(axis=-1) > 0
@@ -340,8 +427,23 @@ class CoarseGrainer:
 
     @staticmethod
     def accumulate_map(kernel: Kernel, position, radius, velocity, width_z: float, cells: int) -> dict:
-        """Mass, momentum and Σ V|v|² on the y–z grid, (F, n_points, cells) each: the kernel's point
-        weights in y (the bin of the centre for heaviside), cells of width_z / cells in z."""
+        """Mass, momentum and Σ V|v|² on the y–z grid.
+
+        The kernel's point weights in y (the bin of the centre for heaviside), cells of width_z / cells in z.
+
+        Parameters
+        ----------
+        kernel : Kernel
+        position, velocity : numpy.ndarray, shape (F, N, 3)
+        radius : numpy.ndarray, shape (F, N)
+        width_z : float
+        cells : int
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+            ``MAP`` sums, (F, n_points, cells) each.
+        """
         n = kernel.y.size
         index, weight = CoarseGrainer.point_weights(kernel, position[..., 1])
         cell = np.clip((position[..., 2] / width_z * cells).astype(np.int64), 0, cells - 1)
@@ -357,10 +459,25 @@ class CoarseGrainer:
                                contacts=None, walls=None, fluctuation=None) -> dict:
         """Kinetic, contact (and wall) sums, (F, n_points) each, for F frames.
 
-        mean_velocity (n_points, 3): the time-averaged u on the grid; contacts: dict of rows of all
-        F frames, 'frame' (M,), 'y_i', 'y_j' (M,), 'branch' and 'force' (M, 3); walls: the forces
-        (F, N, 3) of the z = 0 and z = W walls on the particles; fluctuation (F, N, 3): v − u(y_i), when
-        the caller has it already (used by the smooth kernels; the compiled heaviside loop interpolates u itself)."""
+        Parameters
+        ----------
+        kernel : Kernel
+        position, velocity : numpy.ndarray, shape (F, N, 3)
+        radius : numpy.ndarray, shape (F, N)
+        mean_velocity : numpy.ndarray, shape (n_points, 3)
+            The time-averaged u on the grid.
+        contacts : dict, optional
+            Rows of all F frames: 'frame' (M,), 'y_i', 'y_j' (M,), 'branch' and 'force' (M, 3).
+        walls : tuple of numpy.ndarray, optional
+            The forces (F, N, 3) of the z = 0 and z = W walls on the particles.
+        fluctuation : numpy.ndarray, shape (F, N, 3), optional
+            v − u(y_i), when the caller has it already (used by the smooth kernels; the compiled heaviside loop
+            interpolates u itself).
+
+        Returns
+        -------
+        dict of str to numpy.ndarray
+        """
         n, F = kernel.y.size, radius.shape[0]
         y = position[..., 1]
         out = CoarseGrainer._contact_sums(kernel, contacts, F)
@@ -392,8 +509,21 @@ class CoarseGrainer:
 
     @staticmethod
     def accumulate_kinetic_flux(kernel: Kernel, position, radius, fluctuation) -> dict:
-        """{'kinetic_flux': Σ_i V_i φ_ik ½|v'_i|² v'_y,i}, (F, n_points), by the particle centres, for
-        fluctuation (F, N, 3) = v − u(y_i)."""
+        """The kinetic flux Σ_i V_i φ_ik ½|v'_i|² v'_y,i by the particle centres.
+
+        Parameters
+        ----------
+        kernel : Kernel
+        position : numpy.ndarray, shape (F, N, 3)
+        radius : numpy.ndarray, shape (F, N)
+        fluctuation : numpy.ndarray, shape (F, N, 3)
+            v − u(y_i).
+
+        Returns
+        -------
+        dict
+            ``{'kinetic_flux': (F, n_points)}``.
+        """
         index, weight = CoarseGrainer.point_weights(kernel, position[..., 1])
         volume = (4.0 * np.pi / 3.0) * radius ** 3
         kinetic = 0.5 * volume * np.sum(fluctuation * fluctuation, axis=-1) * fluctuation[..., 1]
@@ -446,9 +576,16 @@ class CoarseGrainer:
             yield start, min(start + BATCH, int(frames[-1]) + 1)
 
     def run(self) -> "CoarseGrainer":
-        """Prepare (frames, box, kernel), the first pass over the batches (mass and momentum), the
-        second (fluctuations, contacts, walls, about the mean velocity of the first), conclude (block
-        length, fields, standard errors); ``self.results`` holds the outcome."""
+        """Coarse-grain: prepare, first pass, second pass, conclude.
+
+        Prepare (frames, box, kernel), the first pass over the batches (mass and momentum), the second (fluctuations,
+        contacts, walls, about the mean velocity of the first), conclude (block length, fields, standard errors).
+
+        Returns
+        -------
+        CoarseGrainer
+            ``self``; ``self.results`` holds the outcome.
+        """
         self._prepare()
         first = self._first_pass()
         second = self._second_pass(self._mean_velocity(first))
@@ -504,7 +641,8 @@ class CoarseGrainer:
     def _second_pass(self, mean_velocity: np.ndarray) -> dict:
         """Kinetic, contact and wall sums per frame, (frames, n), about ``mean_velocity``."""
         has_contacts = self.store.has_contacts
-        names = PASS2 + FLUX[:1 + has_contacts] + (WALL + WALL_CONTACT if self._has_walls else ())
+        names = (PASS2 + FLUX[:1 + has_contacts] + (WALL + WALL_CONTACT if self._has_walls else ())
+                 + ((order.ORDER + (order.WALL_ORDER if not self._z_periodic else ())) if self.order else ()))
         walls = ["wall_force_lo", "wall_force_hi"] if self._has_walls else []
         # a user run may have wall forces without ω: the contact points' slip is then not measured (NaN)
         spin = self._has_walls and "angular_velocity" in self.store.elements
@@ -520,6 +658,9 @@ class CoarseGrainer:
                 self._kernel, fr["position"], fr["radius"], fr["velocity"], mean_velocity, contacts=contacts,
                 walls=(fr["wall_force_lo"], fr["wall_force_hi"]) if self._has_walls else None, fluctuation=fluctuation)
             sums.update(self.accumulate_kinetic_flux(self._kernel, fr["position"], fr["radius"], fluctuation))
+            if self.order:
+                sums.update(order.accumulate_order(self._kernel, fr["position"], fr["radius"], self._length,
+                                                   None if self._z_periodic else self._width_z))
             if self._has_walls:
                 sums.update(self.accumulate_wall_contacts(self._kernel, fr["position"], fr["radius"], fr["velocity"],
                                                           fr["angular_velocity"] if spin else
@@ -564,80 +705,3 @@ class CoarseGrainer:
         maps = map_fields({k: series[k].mean(axis=0) for k in MAP})
         maps["z"] = (np.arange(self._map_cells) + 0.5) * self._width_z / self._map_cells
         return CoarseGrainResults(self._kernel.y.copy(), fields, stderr, per_block, meta, observables, maps)
-
-
-def write_profiles(results: CoarseGrainResults, store: ParticleStore, path) -> None:
-    """Write ``results`` to an HDF5 profile file atomically.
-
-    Layout: ``/profiles`` (attributes: ``layout`` = "surfaceflow.profiles", ``layout_version`` and the
-    fields of :class:`ProfilesMeta`), ``/profiles/y`` (n,) in d, an HDF5 dimension scale, and per field
-    ``/profiles/<field>`` and ``/profiles/<field>_stderr`` (n,), dimensionless, with attributes
-    ``si_scale`` (multiply to get SI) and ``si_unit``; ``/profiles/blocks/<field>`` (blocks, n);
-    ``/profiles/series/<number>`` (G,) the DEM's numbers as time series against ``/profiles/series/time``
-    (a dimension scale), each point ``series_snapshots`` snapshots; ``/profiles/yz/{velocity_x,
-    granular_temperature}`` (n, cells) against ``/profiles/y`` and ``/profiles/yz/z``.
-    """
-    units = store.units
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
-        g = h5.create_group("profiles")
-        g.attrs.update(results.meta.to_dict())
-        y = g.create_dataset("y", data=results.y)
-        y.attrs.update({**_cf("length", "height above the base", units), "axis": "Y"})
-        y.make_scale("y")
-        blocks = g.create_group("blocks")
-        block = blocks.create_dataset("block", data=np.arange(results.meta.blocks))
-        block.attrs.update({"units": "1", "long_name": "block of consecutive snapshots (time order)"})
-        block.make_scale("block")
-        for name, values in results.fields.items():
-            quantity = FIELD_UNITS[name]
-            for suffix, data, what in (("", values, LONG_NAMES[name]),
-                                       ("_stderr", results.stderr[name], f"standard error of the {LONG_NAMES[name]}")):
-                ds = g.create_dataset(name + suffix, data=data)
-                ds.attrs.update(_cf(quantity, what, units))
-                ds.dims[0].attach_scale(y)
-            g[name].attrs["ancillary_variables"] = f"{name}_stderr"
-            per_block = blocks.create_dataset(name, data=results.blocks[name])
-            per_block.attrs.update(_cf(quantity, f"{LONG_NAMES[name]} of one block", units))
-            per_block.dims[0].attach_scale(block)
-            per_block.dims[1].attach_scale(y)
-        yz = g.create_group("yz")
-        z = yz.create_dataset("z", data=results.maps["z"])
-        z.attrs.update({**_cf("length", "distance from the z = 0 sidewall (cell centre)", units), "axis": "Z"})
-        z.make_scale("z")
-        for name, quantity, what in (("velocity_x", "velocity", "downslope velocity u(y, z)"),
-                                     ("granular_temperature", "temperature", "granular temperature about u(y, z)")):
-            ds = yz.create_dataset(name, data=results.maps[name])
-            ds.attrs.update(_cf(quantity, what, units))
-            ds.dims[0].attach_scale(y)
-            ds.dims[1].attach_scale(z)
-        t = g.create_dataset("series/time", data=results.series["time"])
-        t.attrs.update({**_cf("time", "flow time", units), "axis": "T"})
-        t.make_scale("time")
-        for name, values in results.series.items():
-            if name != "time":
-                ds = g.create_dataset(f"series/{name}", data=values)
-                ds.attrs.update({"units": "1", "long_name": f"{name} (analysis.profiles.observables) of "
-                                                            f"{results.meta.series_snapshots} snapshot(s)"})
-                ds.dims[0].attach_scale(t)
-
-
-def read_profiles(path) -> CoarseGrainResults:
-    """Read a profile file written by :func:`write_profiles` (refuses other files, other layouts and
-    newer versions, with one line)."""
-    try:
-        h5 = h5py.File(path, "r")
-    except OSError as exc:
-        raise InputError(f"{path}: not an HDF5 file ({' '.join(str(exc).split())[:80]})") from None
-    with h5:
-        if "profiles/y" not in h5:
-            raise InputError(f"{path}: not a surfaceflow profile file (no /profiles/y)")
-        g = h5["profiles"]
-        meta = ProfilesMeta.from_attributes(g.attrs, f"{path}: /profiles")
-        names = [k for k in g if k in FIELD_UNITS]
-        return CoarseGrainResults(g["y"][()], {k: g[k][()] for k in names}, {k: g[k + "_stderr"][()] for k in names},
-                                  {k: g["blocks"][k][()] for k in names}, meta,
-                                  {k: g["series"][k][()] for k in g["series"]}, {k: g["yz"][k][()] for k in g["yz"]})
-
-
-SI_UNITS = {"length": "m", "velocity": "m s-1", "stress": "Pa", "temperature": "m2 s-2", "time": "s",
-            "energy_flux": "W m-2"}

@@ -32,8 +32,9 @@ over the profiles' blocks (the derivative u' taken on each replicate); Table I's
 (a central difference). A point agrees when |ratio − 1| ≤ t σ + z σ_band (t the Student factor at
 ``CONFIDENCE`` for blocks − 1 degrees of freedom, z = ``THEORY_Z``); a relation agrees when at least
 ``PROFILE_FRACTION`` of its points do — the profile rule of :mod:`analysis.judging.compare`. Coefficients and fits
-are weighted means (weights 1/σ²) whose standard error is inflated by the Birge ratio √(χ²/dof) when it
-exceeds 1 (the scatter about the mean is then larger than the points' errors).
+are weighted means (weights 1/σ², :func:`analysis.judging.statistics.weighted_mean`) whose standard error is
+inflated by the Birge ratio √(χ²/dof) when it exceeds 1 (the scatter about the mean is then larger than the
+points' errors).
 """
 from __future__ import annotations
 
@@ -59,10 +60,15 @@ from surfaceflow.infra.plotting import new_figure, save_figure
 from surfaceflow.parameters import TheoryParameters
 
 from ..criteria import PROFILE_FRACTION, THEORY_Z
-from ..judging.compare import DEFAULT_MAPPING, independent_points, particle_restitution, steady_window, student_factor
+from ..judging.compare import independent_points, steady_window
+from ..judging.measured import DEFAULT_MAPPING, particle_restitution
+from ..judging.origins import outside_range
+from ..judging.statistics import student_factor, weighted_mean
 from ..profiles.coarse_grain import CoarseGrainResults
 from ..profiles.observables import measure
-from ..records import ClosuresRecord, ClosureTest, Parameter
+from ..profiles.order import ordered_heights
+from ..records import Parameter
+from ..study_records import ClosuresRecord, ClosureTest
 
 #: the relations tested, with what is measured and what Table I gives
 RELATIONS = {
@@ -82,8 +88,20 @@ FLUX_FIELD = "energy_flux"
 
 
 def energy_balance_shear_rate(G, e, c):
-    """u'/T^½ at which Table I's production η u'² equals its dissipation Γ, for G (array) and e, c:
-    √[15(1 − e²)/(2J)] where that leaves L = 1, else the root of Eq. (5), [15(1 − e²)/(J c G^{1/3})]^{1/3}."""
+    """u'/T^½ at which Table I's production η u'² equals its dissipation Γ.
+
+    √[15(1 − e²)/(2J)] where that leaves L = 1, else the root of Eq. (5), [15(1 − e²)/(J c G^{1/3})]^{1/3}.
+
+    Parameters
+    ----------
+    G : array_like
+    e : float
+    c : float
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     G = np.asarray(G, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         J = viscosity_function(e, G)
@@ -133,27 +151,41 @@ def _jackknife_stderr(values: np.ndarray) -> np.ndarray:
         return np.sqrt((n - 1) / n * np.sum((values - values.mean(axis=0)) ** 2, axis=0))
 
 
-def weighted_mean(values, stderr) -> tuple[float | None, float | None]:
-    """The 1/σ²-weighted mean of ``values`` and its standard error, inflated by the Birge ratio
-    √(χ²/(n − 1)) when that exceeds 1; (None, None) without points."""
-    values, stderr = np.asarray(values, float), np.asarray(stderr, float)
-    ok = np.isfinite(values) & np.isfinite(stderr) & (stderr > 0)
-    if not ok.any():
-        return None, None
-    w = 1.0 / stderr[ok] ** 2
-    mean = float(np.sum(w * values[ok]) / np.sum(w))
-    error = float(1.0 / np.sqrt(np.sum(w)))
-    if ok.sum() > 1:
-        birge = float(np.sqrt(np.sum(w * (values[ok] - mean) ** 2) / (ok.sum() - 1)))
-        error *= max(1.0, birge)
-    return mean, error
+def _mean(values, stderr) -> tuple[float | None, float | None]:
+    """(the weighted mean of the points with a value and an error, its Birge-inflated standard error):
+    :func:`analysis.judging.statistics.weighted_mean`; (None, None) without points."""
+    fit = weighted_mean(values, stderr)
+    return (None, None) if fit is None else (float(fit.coefficients[0]), float(fit.stderr[0]))
 
 
 def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = None) -> ClosuresRecord:
-    """Table I against ``results`` with the theory's e (a :class:`Parameter`, its uncertainty giving
-    Table I's band) and c (default: the paper's)."""
+    """Table I against a set of profiles, relation by relation (module docstring).
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+        The profiles, with per-block fields in at least three blocks.
+    e : Parameter
+        The theory's e; its uncertainty gives Table I's band.
+    c : float, optional
+        The correlation length's coefficient (default: the paper's).
+
+    Returns
+    -------
+    ClosuresRecord
+
+    Raises
+    ------
+    InputError
+        Without e, without the blocks the jackknife needs, or without a flowing layer; an e outside the
+        theory's (0, 1), as a mapping may give it (elastic spheres map to e = 1), worded by its origin
+        (:mod:`analysis.judging.origins`).
+    """
     if e.value is None:
         raise InputError(f"e: no effective restitution ({e.source}); give e explicitly", field="e")
+    outside = outside_range({"e": e}, ("e",))
+    if outside is not None:
+        raise InputError(f"e: {outside}; give e explicitly", field="e")
     c = TheoryParameters().c if c is None else float(c)
     if results.meta.blocks < 3 or not all(k in results.blocks for k in FIELDS):
         raise InputError(f"{results.meta.source}: the closures need per-block profiles of {', '.join(FIELDS)} in "
@@ -171,6 +203,7 @@ def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = N
     shifted = ((_table_one(results.fields, y, min(e.value + de, 1.0), c), _table_one(results.fields, y, e.value - de, c))
                if de > 0 else None)
     flowing = (y > dem["bed"]) & (y < dem["surface"]) & independent_points(y, results.meta)
+    crystal = ordered_heights(results.fields)
     nu, T = results.fields["volume_fraction"], results.fields["granular_temperature"]
     t = student_factor(results.meta.blocks - 1)
     relations = {}
@@ -191,7 +224,7 @@ def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = N
         fraction = float(np.sum(within & ok) / points) if points else None
         verdict = ("not comparable" if not points else "not steady" if not steady.steady else
                    "agree" if fraction >= PROFILE_FRACTION else "disagree")
-        coefficient, coefficient_err = weighted_mean(ratio[ok], ratio_err[ok])
+        coefficient, coefficient_err = _mean(ratio[ok], ratio_err[ok])
         relations[name] = ClosureTest(
             name=name, formula=formula, measured_as=measured_as, points=points, outside_range=int(outside.sum()),
             coefficient=coefficient, coefficient_stderr=coefficient_err,
@@ -200,9 +233,11 @@ def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = N
             fraction_within=fraction, verdict=verdict,
             nu_range=[float(nu[ok].min()), float(nu[ok].max())] if points else [None, None],
             T_range=[float(T[ok].min()), float(T[ok].max())] if points else [None, None],
-            fit=_fit(name, central, replicates, ok, nu), note=_note(name, points, int(outside.sum())),
+            fit=_fit(name, central, replicates, ok, nu),
+            note=_note(name, points, int(outside.sum()), None if crystal is None else int(np.sum(crystal & ok))),
             y=y[ok].tolist(), nu=nu[ok].tolist(), dem=measured[ok].tolist(),
-            dem_stderr=(ratio_err * np.abs(theory))[ok].tolist(), theory=theory[ok].tolist(), theory_band=band[ok].tolist())
+            dem_stderr=(ratio_err * np.abs(theory))[ok].tolist(), theory=theory[ok].tolist(), theory_band=band[ok].tolist(),
+            ordered=None if crystal is None else int(np.sum(crystal & ok)))
     return ClosuresRecord(
         scene=scene.name, scene_hash=scene.scene_hash(), e=e,
         c=Parameter(c, "the paper's reference value" if c == TheoryParameters().c else "given"),
@@ -215,8 +250,23 @@ def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = N
 
 def closures(results: CoarseGrainResults, e: float | None = None, c: float | None = None,
              e_mapping: str = DEFAULT_MAPPING, collisions=None) -> ClosuresRecord:
-    """:func:`closure_tests` with e given (exact) or mapped from the particles as ``compare`` maps it
-    (``e_mapping``, β₀ from ``collisions`` for "seed")."""
+    """:func:`closure_tests` with e given (exact) or mapped from the particles as ``compare`` maps it.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+    e : float, optional
+        Given e (exact).
+    c : float, optional
+    e_mapping : str, optional
+        The mapping of the particles' restitution and friction to e.
+    collisions : CollisionRecord, optional
+        β₀ for "seed".
+
+    Returns
+    -------
+    ClosuresRecord
+    """
     chosen = (Parameter(float(e), "given") if e is not None else
               particle_restitution(results.meta, e_mapping, collisions))
     return closure_tests(results, chosen, c)
@@ -237,7 +287,7 @@ def _fit(name: str, central: dict, replicates: list[dict], ok, nu) -> dict:
         return {}
     values = central[key][0]
     errors = _jackknife_stderr(np.array([r[key][0] for r in replicates]))
-    mean, error = weighted_mean(values[use], errors[use])
+    mean, error = _mean(values[use], errors[use])
     fit = {key: mean, f"{key}_stderr": error, "points": float(use.sum())}
     if name == "energy_flux":
         fit.update(_garzo_dufty_fit(central, replicates, ok))
@@ -263,17 +313,32 @@ def _garzo_dufty_fit(central: dict, replicates: list[dict], ok) -> dict:
     return {"garzo_dufty": a, "garzo_dufty_stderr": float(_jackknife_stderr(jack[:, None])[0])}
 
 
-def _note(name: str, points: int, outside: int) -> str:
+def _note(name: str, points: int, outside: int, ordered: int | None) -> str:
     where = "flowing-layer points with nu > 0.49 (the dense layer)" if name in DENSE_ONLY else "flowing-layer points"
     text = f"{points} independent {where}"
     if outside:
         text += f"; {outside} more at nu >= {NU_SINGULAR:g}, where Table I's G is undefined"
+    if ordered:
+        text += f"; {ordered} of them in ordered layers, where Table I is tested on a crystal, not a fluid"
     return text
 
 
 def write_closures(record: ClosuresRecord, directory) -> list[str]:
-    """``closures.json`` and one figure per relation (``closure_<name>.png``: DEM and Table I against ν)
-    in ``directory``; returns the names written."""
+    """Write ``closures.json`` and one figure per relation in ``directory``.
+
+    The figures are ``closure_<name>.png``: DEM and Table I against ν.
+
+    Parameters
+    ----------
+    record : ClosuresRecord
+    directory : str or path-like
+        Created if missing.
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     record.write(directory / CLOSURES_FILE)
@@ -297,7 +362,16 @@ def write_closures(record: ClosuresRecord, directory) -> list[str]:
 
 
 def markdown_lines(record: ClosuresRecord) -> list[str]:
-    """The closures section of a report: one row per relation."""
+    """The closures section of a report: one row per relation.
+
+    Parameters
+    ----------
+    record : ClosuresRecord
+
+    Returns
+    -------
+    list of str
+    """
     lines = ["## Table I, height by height", "",
              f"e = {record.e.value:.3f} ({record.e.source}), c = {record.c.value:g}; flowing layer "
              f"{record.bed:.1f} < y < {record.surface:.1f} d, {record.blocks} blocks (`closures.json`, "
@@ -314,7 +388,7 @@ def markdown_lines(record: ClosuresRecord) -> list[str]:
         misfit = "—" if test.rms_misfit is None else f"{test.rms_misfit:.2g}"
         lines.append(f"| {test.name} | {test.measured_as} | {test.formula} | {coefficient} | {misfit} | {fraction} | "
                      f"{span} | {fit} | {test.verdict} |")
-        if test.outside_range:
+        if test.outside_range or test.ordered:
             lines.append(f"| | {test.note} | | | | | | | |")
     lines += [""] + [f"Not tested: {k} — {v}." for k, v in record.untested.items()] + [""]
     return lines

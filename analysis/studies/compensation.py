@@ -21,20 +21,35 @@ import numpy as np
 from surfaceflow.full import solve_with_wall_stress
 from surfaceflow.infra.errors import InvalidParameter
 
-from ..judging.prediction import full_solution, solution_numbers_and_profiles, theory_parameters
+from ..judging.origins import not_applicable
+from ..judging.prediction import full_solution, theory_numbers_at, theory_parameters
 from ..judging.resolution import in_window
 from ..judging.theory_numbers import full_numbers
 from ..markdown import fmt
 from ..profiles.coarse_grain import CoarseGrainResults
-from ..records import ClosuresRecord, ComparisonReport, CompensationRecord, CompensationVariant
+from ..records import ComparisonReport, Parameter
+from ..study_records import ClosuresRecord, CompensationRecord, CompensationVariant
 
 NUMBERS = ("holdup", "flow_rate", "surface_velocity")
 COMPENSATION_FILE = "compensation.json"
 
 
 def measured_friction_on_p(results: CoarseGrainResults, bed: float, surface: float):
-    """μ(p) = τ_w/σ_yy against σ_yy from the flowing layer's heights (bed < y < surface, σ_yy > 0), as a
-    function of p (linear, held at the end values); None without wall forces or points."""
+    """μ(p) = τ_w/σ_yy against σ_yy from the flowing layer's heights, as a function of p.
+
+    From the heights bed < y < surface with σ_yy > 0; linear, held at the end values.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+    bed : float
+    surface : float
+
+    Returns
+    -------
+    callable or None
+        p → μ; None without wall forces or points.
+    """
     f, y = results.fields, results.y
     if "wall_shear_stress" not in f:
         return None
@@ -60,8 +75,22 @@ def _variant(name: str, change: str, numbers: dict | None, report: ComparisonRep
 
 def compensation_study(results: CoarseGrainResults, report: ComparisonReport,
                        closures: ClosuresRecord | None) -> CompensationRecord | None:
-    """The two variants of the module docstring against the right theory's windows (None where the report
-    has no full solution or no bed)."""
+    """The two variants of the module docstring against the right theory's windows.
+
+    Parameters
+    ----------
+    results : CoarseGrainResults
+        The case's profiles (their wall forces give the measured wall stress).
+    report : ComparisonReport
+        Its comparison, with the right theory.
+    closures : ClosuresRecord or None
+        Its closures (the fitted c of the dissipation).
+
+    Returns
+    -------
+    CompensationRecord or None
+        None where the report has no full solution or no bed.
+    """
     bed, surface = report.measured["bed"].value, report.measured["surface"].value
     if report.theory.solution != "full" or bed is None or surface is None:
         return None
@@ -86,10 +115,12 @@ def compensation_study(results: CoarseGrainResults, report: ComparisonReport,
         variants.append(_variant("c from the dissipation", "no fitted c", None, report,
                                  "the closures fitted no c (no points with L > 1)"))
     else:
+        fitted = {**report.theory.inputs, "c": Parameter(float(c), "measured: fitted to the DEM's dissipation")}
         try:
-            numbers, solution, _, message = solution_numbers_and_profiles(replace(params, c=float(c)), tan_theta)
-        except InvalidParameter as exc:
-            numbers, solution, message = None, "none", str(exc)
+            solved = theory_numbers_at(replace(params, c=float(c)), tan_theta, True)
+            numbers, solution, message = solved.numbers, solved.solution, solved.message
+        except InvalidParameter as exc:  # a fitted c outside the theory's range is a finding, worded as measured
+            numbers, solution, message = None, "none", not_applicable(fitted, exc)
         variants.append(_variant("c from the dissipation", f"c = {c:.3g} (fitted to the DEM's dissipation)",
                                  numbers if solution == "full" else None, report, message))
     right = {c.name: c.verdict for c in report.comparisons if c.name in NUMBERS}
@@ -118,7 +149,16 @@ def compensation_study(results: CoarseGrainResults, report: ComparisonReport,
 
 
 def markdown_lines(record: CompensationRecord) -> list[str]:
-    """The report's section on compensation."""
+    """The report's section on compensation.
+
+    Parameters
+    ----------
+    record : CompensationRecord
+
+    Returns
+    -------
+    list of str
+    """
     lines = ["## Is the agreement a compensation of errors?", "",
              "The theory with one assumption replaced by the DEM's own measurement, judged with the right theory's "
              "windows (within / outside).", "",

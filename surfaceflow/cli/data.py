@@ -11,6 +11,13 @@ from .parser import Parser
 
 
 def add_commands(commands: Parser) -> None:
+    """Add the commands ``ingest``, ``export`` and ``coarse-grain`` to the top-level parser.
+
+    Parameters
+    ----------
+    commands : Parser
+        The top-level parser (after :meth:`Parser.add_commands`).
+    """
     ingest = commands.add_command("ingest", "DEM output of a run directory -> HDF5 particle store (H5MD)")
     ingest.add_argument("run_dir", help="a run directory of 'surfaceflow run', or a user run's description file (.toml)")
     ingest.add_argument("-o", "--output", required=True, help="particle store, e.g. particles.h5")
@@ -78,7 +85,8 @@ def _cmd_export(args) -> int:
 
 def _cmd_coarse_grain(args) -> int:
     from analysis.particles.store import ParticleStore
-    from analysis.profiles.coarse_grain import CoarseGrainer, write_profiles
+    from analysis.profiles.coarse_grain import CoarseGrainer
+    from analysis.profiles.profile_file import write_profiles
 
     with ParticleStore(args.store) as store:
         results = CoarseGrainer(store, args.kernel, args.width, args.t_start).run().results

@@ -9,6 +9,13 @@ from .parser import Parser
 
 
 def add_commands(commands: Parser) -> None:
+    """Add the commands ``compare`` and ``verify`` to the top-level parser.
+
+    Parameters
+    ----------
+    commands : Parser
+        The top-level parser (after :meth:`Parser.add_commands`).
+    """
     compare = commands.add_command("compare", "coarse-grained DEM profiles against the theory; report + figures")
     compare.add_argument("profiles", help="profile file written by 'surfaceflow coarse-grain'")
     compare.add_argument("-o", "--output", required=True, help="report directory")
@@ -84,10 +91,11 @@ def _print_study(args, record, written: list[str], lines: list[str]) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from analysis.judging.compare import check_inputs, compare
+    from analysis.judging.compare import compare
+    from analysis.judging.measured import check_inputs
     from analysis.pipeline.report import write_report
     from analysis.pipeline.verify import summary_lines
-    from analysis.profiles.coarse_grain import read_profiles
+    from analysis.profiles.profile_file import read_profiles
     from liggghts_inputs.collisions import collision_record
 
     check_inputs(**_given_theory(args))
@@ -103,8 +111,8 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_closures(args) -> int:
-    from analysis.judging.compare import check_inputs
-    from analysis.profiles.coarse_grain import read_profiles
+    from analysis.judging.measured import check_inputs
+    from analysis.profiles.profile_file import read_profiles
     from analysis.studies.closures import closures, markdown_lines, write_closures
     from liggghts_inputs.collisions import collision_record
 
@@ -115,8 +123,8 @@ def _cmd_closures(args) -> int:
 
 
 def _cmd_wall_law(args) -> int:
-    from analysis.judging.compare import check_inputs
-    from analysis.profiles.coarse_grain import read_profiles
+    from analysis.judging.measured import check_inputs
+    from analysis.profiles.profile_file import read_profiles
     from analysis.studies.wall_law import markdown_lines, wall_law_study, write_wall_law
     from liggghts_inputs.collisions import collision_record
 
@@ -145,7 +153,7 @@ def _cmd_verify(args) -> int:
 def _verify_replicas(args, scene) -> int:
     """``verify --replicas N``: the replicas are verified as the scene is, so no setting of the theory or
     the coarse-graining may be given; exit status 1 unless every replica is done."""
-    from analysis.judging.compare import DEFAULT_MAPPING
+    from analysis.judging.measured import DEFAULT_MAPPING
     from analysis.studies.replicas import summary_lines, verify_replicas
     from dem_cases.campaign import replica_campaign
 
