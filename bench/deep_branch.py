@@ -2,6 +2,9 @@
 
 Run: .venv/bin/python bench/deep_branch.py [--parts 1234]
 
+Checks part 1 against the independent probe of issue 34 (holdup, q at 0.79, 0.80, 0.86, 0.90; u_max and T_max at
+0.79): exit status 1 where a number misses it. Records the wall times in docs/benchmarks.md (``deep_branch``).
+
 Prints, with the wall time of each:
 1. μ_w = 0.05 (W = 57, W/μ_w = 1140) at tan θ = 0.79, 0.80, 0.86, 0.90 by `sweep_full` (collocation up to
    0.78, then the branch): holdup, q, u_max, T_max, the solutions at each angle and their spread, the mesh
@@ -22,10 +25,15 @@ import argparse
 import time
 
 import numpy as np
+import record
 
 from surfaceflow.branch import follow_in_angle, follow_in_depth
 from surfaceflow.full import solve_full, sweep_full
 from surfaceflow.parameters import TheoryParameters
+
+#: the independent probe (issue 34): tan θ, holdup's range, q (None: not given) at μ_w = 0.05
+PROBE = ((0.79, (232.0, 234.0), 2.0e5), (0.80, (237.5, 238.5), None), (0.86, (266.5, 267.5), 3.17e5),
+         (0.90, (285.5, 287.0), 3.98e5))
 
 
 def show(label: str, sol, seconds: float | None = None) -> None:
@@ -55,7 +63,9 @@ def timed(fn):
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--parts", default="1234", help="which of the four parts to run")
+    record.add_arguments(parser)
     args = parser.parse_args()
+    metrics, missed = {}, []
 
     deep = TheoryParameters(mu_w=0.05)
     angles = [0.5, 0.6, 0.7, 0.75, 0.78, 0.79, 0.8, 0.86, 0.9]
@@ -64,6 +74,18 @@ def main() -> int:
         print(f"1. mu_w = 0.05, W = 57: sweep_full over {angles}: {sec:.0f} s")
         for t, sol in zip(angles, deep_sols):
             show(f"   tan θ = {t:g} ({'branch' if sol.branch is not None else 'collocation'})", sol)
+        metrics["mu_w = 0.05: sweep_full over 9 angles"] = (sec, "s")
+        for t, (low, high), q in PROBE:
+            sol = deep_sols[angles.index(t)]
+            ok = sol.success and low <= sol.holdup <= high and (q is None or abs(sol.q / q - 1) < 0.01)
+            metrics[f"mu_w = 0.05, tan theta = {t:g}: holdup"] = (sol.holdup if sol.success else sol.status, "")
+            if not ok:
+                missed.append(f"tan θ = {t:g}")
+        at = deep_sols[angles.index(0.79)]
+        if not (at.success and abs(np.max(at.profiles["u"]) / 3700 - 1) < 0.01
+                and abs(np.max(at.profiles["T"]) / 88.9 - 1) < 0.01):
+            missed.append("u_max, T_max at 0.79")
+        print("   the probe's numbers: " + ("all met" if not missed else "missed at " + ", ".join(missed)))
 
     if "2" in args.parts:
         print("2. the branch against collocation where both converge")
@@ -87,6 +109,7 @@ def main() -> int:
         print(f"3. W = 1000: sweep_full over [0.8, 0.9]: {sec:.0f} s")
         for t, sol in zip((0.8, 0.9), sols):
             show(f"   tan θ = {t:g}", sol)
+        metrics["W = 1000: sweep_full over 2 angles"] = (sec, "s")
 
     if "4" in args.parts:
         at_09 = deep_sols[angles.index(0.9)]
@@ -95,7 +118,10 @@ def main() -> int:
         show("4. W = 1000 at tan θ = 0.9 by continuation in W/μ_w from 1140", sol, sec)
         direct = solve_full(TheoryParameters(W=1000.0), 0.9)
         print(f"   (collocation directly: status {direct.status})")
-    return 0
+        metrics["W = 1000 at 0.9 in W/mu_w"] = (sec, "s")
+    if metrics and not args.no_record:
+        record.write("deep_branch", metrics)
+    return 1 if missed else 0
 
 
 if __name__ == "__main__":

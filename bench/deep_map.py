@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import record
 
 from surfaceflow.analytical import stopping_angle
 from surfaceflow.full import NO_LAYER_PRESSURE, sweep_full
@@ -44,6 +45,7 @@ def main() -> int:
     parser.add_argument("--ratios", type=int, default=8, help="rows: W/mu_w from 10 to 4000, log-spaced")
     parser.add_argument("--angles", type=int, default=8, help="columns: tan theta from 0.45 to 1")
     parser.add_argument("--out", default="docs/figures")
+    record.add_arguments(parser)
     args = parser.parse_args()
     ratios = np.geomspace(10.0, 4000.0, args.ratios)
     angles = [float(a) for a in np.linspace(0.45, 1.0, args.angles)]
@@ -80,12 +82,19 @@ def main() -> int:
              "Cells: the method that converged (collocation or the branch's continuation), holdup, q, the number "
              "of steady solutions found at the angle, their spread (the larger of holdup's and q's, relative), "
              "the mesh difference (holdup and q on the halved mesh, relative); or why there is no solution.", "",
-             "| W/μ_w | row time (s) | " + " | ".join(f"tan θ = {a:.3g}" for a in angles) + " |",
-             "|---|---|" + "---|" * len(angles)]
-    for ratio, row, sec in zip(ratios, grid, seconds):
-        lines.append(f"| {ratio:.4g} | {sec:.0f} | " + " | ".join(_text(c) for c in row) + " |")
+             "Each row's wall time: [benchmarks](../benchmarks.md) (`deep_map`).", "",
+             "| W/μ_w | " + " | ".join(f"tan θ = {a:.3g}" for a in angles) + " |",
+             "|---|" + "---|" * len(angles)]
+    for ratio, row in zip(ratios, grid):
+        lines.append(f"| {ratio:.4g} | " + " | ".join(_text(c) for c in row) + " |")
     write_text_atomic(out / "deep_map.md", "\n".join(lines) + "\n")
     print(f"wrote {out / 'deep_map.png'} and {out / 'deep_map.md'}; total {sum(seconds):.0f} s")
+    if not args.no_record:
+        kinds = [c["kind"] for row in grid for c in row]
+        metrics = {f"row W/mu_w = {ratio:.4g}": (sec, "s") for ratio, sec in zip(ratios, seconds)}
+        metrics |= {"whole map": (sum(seconds), "s"), **{f"cells: {k}": (kinds.count(k), "") for k in
+                                                        ("collocation", "branch", "no flow", "failed")}}
+        record.write("deep_map", metrics)
     return 0
 
 

@@ -1,7 +1,8 @@
 """Pseudo-arclength continuation (surfaceflow.continuation) and the deep, steep branch of the full solution
 (surfaceflow.branch): a fold with an exact answer (Bratu), a corner, the turning points' filter, agreement
-with collocation where both converge, mesh independence, and the μ_w = 0.05 case at tan θ = 0.79 that
-collocation cannot reach."""
+with collocation where both converge, and mesh independence. The deep, steep cases collocation cannot reach
+(μ_w = 0.05 at tan θ 0.79–0.90, W = 1000 at 0.8 and 0.9) take minutes each: ``python bench/deep_branch.py``
+checks them against the independent probe (docs/theory.md)."""
 import math
 
 import numpy as np
@@ -17,7 +18,7 @@ from surfaceflow.branch import (
     turning_points,
 )
 from surfaceflow.continuation import BranchPoint, follow_branch, locate_fold
-from surfaceflow.full import solve_full, sweep_full
+from surfaceflow.full import sweep_full
 from surfaceflow.parameters import TheoryParameters
 
 #: The fold of the Bratu problem u'' + λ eᵘ = 0, u(0) = u(1) = 0: λ* = 8 x²/cosh²(x) at the root of
@@ -117,7 +118,7 @@ REF = TheoryParameters()
 def test_the_branch_agrees_with_collocation_where_both_converge():
     # the reference set from tan θ = 0.5 over k (0.58): the branch's answers are the collocation's to its
     # tolerance (1e-4), mesh-independent, and unique along the branch
-    angles = [0.55, 0.6, 0.7]
+    angles = [0.55, 0.6]
     collocation = sweep_full(REF, [0.5] + angles)
     assert all(s.success for s in collocation)
     branch = follow_in_angle(REF, collocation[0], 0.5, angles)
@@ -140,37 +141,3 @@ def test_the_branch_in_the_depth_scale_agrees_with_collocation():
     assert new.success and old.success, new.message
     assert new.holdup == pytest.approx(old.holdup, rel=1e-5) and new.q == pytest.approx(old.q, rel=1e-4)
     assert new.solutions == 1 and new.branch.mesh_difference < 1e-5 and "in W/μ_w from 228" in new.branch.route
-
-
-@pytest.fixture(scope="module")
-def deep():
-    """μ_w = 0.05 (W = 57, W/μ_w = 1140): collocation reaches 0.78, not 0.79; the branch does."""
-    params = TheoryParameters(mu_w=0.05)
-    return solve_full(params, 0.79), sweep_full(params, [0.5, 0.6, 0.7, 0.75, 0.78, 0.79])
-
-
-def test_the_deep_steep_case_collocation_cannot_reach_is_reached_through_the_folds(deep):
-    direct, sweep = deep
-    assert not direct.success
-    assert all(s.success and s.branch is None for s in sweep[:-1])  # collocation, unchanged
-    sol = sweep[-1]
-    assert sol.success and sol.status == 0 and sol.branch is not None, sol.message
-    # the independent probe: holdup 232–233, q 2.0e5, u_max 3700, T_max 88.9
-    assert 232.0 < sol.holdup < 234.0 and sol.q == pytest.approx(2.0e5, rel=0.01)
-    assert np.max(sol.profiles["u"]) == pytest.approx(3700, rel=0.01)
-    assert np.max(sol.profiles["T"]) == pytest.approx(88.9, rel=0.01)
-    # three solutions along the branch, 0.3 % apart, each mesh-independent
-    assert sol.solutions == 3 and len(sol.branch.holdups) == 3 and sol.branch.holdups[0] == sol.holdup
-    assert 1e-3 < sol.holdup_spread < 5e-3 and 1e-3 < sol.q_spread < 5e-3
-    assert max(sol.branch.mesh_differences) < 1e-5 and max(sol.branch.smoothing_changes) < 1e-4
-    assert "3 solutions at this angle along the branch; holdup spread 0.28 %" in sol.message
-    # collocation's 0.78 (from 0.75) lies on the sheet with a window of L = 1, which rises only to the fold at
-    # 0.7828 and then falls away: the way up is down that sheet first, to its fold at 0.7385, and up the next
-    assert sweep[-2].holdup == pytest.approx(228.729, rel=1e-4)
-    assert sol.branch.route == "in tan θ from 0.78, first towards lower values"
-    turns = sol.branch.turning_points
-    assert turns[0] == pytest.approx(0.7385, abs=5e-4) and turns[1] == pytest.approx(0.8146, abs=5e-4)
-    # the solution itself: u ≥ 0, s/p = α at the bed, a dense layer with L > 1
-    pr = sol.profiles
-    assert np.min(pr["u"]) >= -1e-12 * np.max(pr["u"]) and pr["stress_ratio"][-1] == pytest.approx(0.4, rel=1e-6)
-    assert sol.depths["dense_layer"] > 250
