@@ -72,7 +72,9 @@ def full_prediction(params: TheoryParameters, tan_theta, density_gradient_flux: 
     Returns
     -------
     dict
-        ``"effects"`` records the flux and the law.
+        ``"effects"`` records the flux and the law; a converged row also holds ``solutions``, ``holdup_spread``,
+        ``q_spread`` and ``branch`` (the record of the branch's continuation, :mod:`surfaceflow.branch`; None for
+        collocation).
     """
     result = analytical_prediction(params, tan_theta)
     flowing = [i for i, row in enumerate(result["solutions"]) if row["regime"] != "no_flow"]
@@ -93,6 +95,8 @@ def full_prediction(params: TheoryParameters, tan_theta, density_gradient_flux: 
         row.update(H=sol.depths["dense_layer"], h=sol.depths["paper"], p_0=sol.p_0, p_H=sol.p_H, u_H=sol.u_H,
                    q_H=sol.q_H, q=sol.q, status=0, message=sol.message,
                    depths={k: v for k, v in sol.depths.items()}, holdup=sol.holdup,
+                   solutions=sol.solutions, holdup_spread=sol.holdup_spread, q_spread=sol.q_spread,
+                   branch=None if sol.branch is None else dataclasses.asdict(sol.branch),
                    profiles={k: pr[k].tolist() for k in ("y", "p", "u", "nu", "T", "stress_ratio", "L")})
     result["method"] = "full"
     result["effects"] = {"density_gradient_flux": density_gradient_flux,
@@ -129,4 +133,7 @@ def prediction_table(result: dict) -> str:
     if failed:  # what cannot be solved says why: the solver's status and message
         lines += [""] + [f"tan_theta = {row['tan_theta']:.4f}: not solved (status {row['status']}): {row['message']}"
                          for row in failed]
+    branch = [row for row in result["solutions"] if row.get("branch")]
+    if branch:  # solved past collocation's limit, through the branch's folds: how, and how many solutions
+        lines += [""] + [f"tan_theta = {row['tan_theta']:.4f}: {row['message']}" for row in branch]
     return "\n".join(lines)
