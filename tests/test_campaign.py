@@ -27,6 +27,8 @@ values = [0.6, 0.7]
 field = "sidewalls.gap"
 values = [4.0, 5.0]
 """
+#: TINY zipped: two cases, so that a kill and a resume cost two verify processes
+TWO = TINY.replace('combine = "grid"', 'combine = "zip"')
 
 
 def test_grid_and_zip_and_stable_directories():
@@ -37,7 +39,7 @@ def test_grid_and_zip_and_stable_directories():
     assert [c.directory for c in grid.cases] == [c.directory for c in again.cases]
     assert grid.cases[0].scene.tan_theta == 0.6 and grid.cases[1].scene["sidewalls.gap"] == 5.0
     assert all(c.scene["numerics.flow_time"] == 6.0 for c in grid.cases)
-    zipped = campaign_from_mapping(tomllib.loads(TINY.replace('combine = "grid"', 'combine = "zip"')))
+    zipped = campaign_from_mapping(tomllib.loads(TWO))
     assert [c.label for c in zipped.cases] == ["tan_theta-0p6_gap-4", "tan_theta-0p7_gap-5"]
     assert zipped.cases[0].directory == grid.cases[0].directory  # the directory is the scene's, not the campaign's
     rows = plan_rows(grid)
@@ -79,12 +81,12 @@ def test_too_many_ranks_for_the_machine_are_one_line_and_nothing_is_written(tmp_
 @pytest.mark.skipif(shutil.which("liggghts") is None, reason="LIGGGHTS is not installed")
 def test_a_campaign_killed_mid_case_resumes_and_finishes_every_case(tmp_path):
     campaign_file = tmp_path / "tiny.toml"
-    campaign_file.write_text(TINY)
+    campaign_file.write_text(TWO)
     out = tmp_path / "campaign"
     cmd = [sys.executable, "-m", "surfaceflow", "campaign", "run", str(campaign_file), "-o", str(out), "--jobs", "1"]
     runner = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.time() + 60
-    first = out / campaign_from_mapping(tomllib.loads(TINY)).cases[0].directory
+    first = out / campaign_from_mapping(tomllib.loads(TWO)).cases[0].directory
     while not (first / "run" / "log.flow").exists() and time.time() < deadline:
         time.sleep(0.1)
     os.killpg(runner.pid, signal.SIGKILL)  # the runner and its verify and LIGGGHTS, mid-case
@@ -95,20 +97,20 @@ def test_a_campaign_killed_mid_case_resumes_and_finishes_every_case(tmp_path):
     resumed = subprocess.run(cmd, capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     assert "campaign wall time" in resumed.stdout and "1 job(s) x " in resumed.stdout
-    campaign = campaign_from_mapping(tomllib.loads(TINY))
+    campaign = campaign_from_mapping(tomllib.loads(TWO))
     for case in campaign.cases:
         report = json.loads((out / case.directory / "report.json").read_text())
         assert report["scene_hash"] == case.scene.scene_hash() and report["tan_theta"] == case.scene.tan_theta
     final = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "status", str(out)],
                            capture_output=True, text=True)
-    assert final.stdout.strip().splitlines()[-1] == "4 done"
+    assert final.stdout.strip().splitlines()[-1] == "2 done"
     summary = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "summary", str(out)],
                              capture_output=True, text=True)
     assert summary.returncode == 0, summary.stderr
     import h5py
     with h5py.File(out / "summary.h5") as h5:
         cases = h5["cases"]
-        assert cases["tan_theta"].shape == (4,) and {"holdup", "holdup_stderr", "flow_rate", "analytical_q",
+        assert cases["tan_theta"].shape == (2,) and {"holdup", "holdup_stderr", "flow_rate", "analytical_q",
                                                       "effective_wall_friction", "W"} <= set(cases)
-        assert sorted(cases["W"][()]) == [4.0, 4.0, 5.0, 5.0]
+        assert sorted(cases["W"][()]) == [4.0, 5.0]
     assert (out / "flow_rate.png").exists() and (out / "scaling.png").exists()

@@ -116,8 +116,37 @@ class CostStudy:
         data["numerics"]["timestep_fraction"] = fraction
         return scene_from_mapping(data)
 
+    def _wanted(self) -> list[tuple[float, float]]:
+        """(Young's modulus, timestep fraction) of every run of the stiffness and timestep families, in order."""
+        E0, f0 = self.scene["material.youngs_modulus"], self.scene["numerics.timestep_fraction"]
+        s = self.settings
+        wanted = [(E0 * k, f0) for k in s.youngs_factors] + [(E0, f) for f in s.timestep_fractions]
+        return list(dict.fromkeys(wanted))
+
+    @staticmethod
+    def _label(youngs: float, fraction: float) -> str:
+        return f"E{youngs:.3g}-dt{fraction:g}"
+
+    def _averaging_scene(self) -> Scene:
+        data = self._fixed_length()
+        data["numerics"]["flow_time"] = self.scene["numerics.flow_time"] * self.settings.averaging_run_factor
+        return scene_from_mapping(data)
+
+    def dem_scenes(self) -> dict[str, Scene]:
+        """Every DEM run of the study, by its directory under ``DIR/dem``: the variants of the stiffness and
+        timestep families (``E<modulus>-dt<fraction>``) and ``averaging``. They depend on the scene and the
+        settings only, so a second study of the same ones finds their runs done (verify's run stage is keyed
+        by the scene's hash).
+
+        Returns
+        -------
+        dict of str to Scene
+        """
+        return {**{self._label(E, f): self._variant(E, f) for E, f in self._wanted()},
+                "averaging": self._averaging_scene()}
+
     def _run_variant(self, youngs: float, fraction: float) -> dict:
-        label = f"E{youngs:.3g}-dt{fraction:g}"
+        label = self._label(youngs, fraction)
         directory = self.out / "dem" / label
         self.progress(f"cost: DEM run {label} (E = {youngs:.3g} Pa, timestep fraction {fraction:g})")
         verify(self._variant(youngs, fraction), directory, np_ranks=self.np_ranks,
@@ -150,10 +179,8 @@ class CostStudy:
         """The scene as given, flowing ``averaging_run_factor`` times longer (same snapshots): the
         particle store of ``DIR/dem/averaging``. Its own wall time is not used (the cost of a t-average
         is priced at the base run's rate), so it may share the machine."""
-        data = self._fixed_length()
-        data["numerics"]["flow_time"] = self.scene["numerics.flow_time"] * self.settings.averaging_run_factor
         directory = self.out / "dem" / "averaging"
-        verify(scene_from_mapping(data), directory, np_ranks=self.np_ranks,
+        verify(self._averaging_scene(), directory, np_ranks=self.np_ranks,
                progress=lambda text: self.progress(f"  averaging {text}"))
         return directory / "particles.h5"
 
@@ -326,11 +353,7 @@ class CostStudy:
     def _run_locked(self) -> dict:
         E0, f0 = self.scene["material.youngs_modulus"], self.scene["numerics.timestep_fraction"]
         s = self.settings
-        wanted = [(E0 * k, f0) for k in s.youngs_factors] + [(E0, f) for f in s.timestep_fractions]
-        runs = {}
-        for E, f in wanted:
-            if (E, f) not in runs:
-                runs[(E, f)] = self._run_variant(E, f)
+        runs = {(E, f): self._run_variant(E, f) for E, f in self._wanted()}
         stiffness = [runs[(E0 * k, f0)] for k in sorted(s.youngs_factors)]
         timestep = [runs[(E0, f)] for f in sorted(s.timestep_fractions)]
         base = runs.get((E0, f0)) or stiffness[0]

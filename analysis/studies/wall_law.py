@@ -465,10 +465,10 @@ def write_wall_law(record: WallLawRecord, directory) -> list[str]:
         ax.plot(line, mobilised_fraction(line, fit.xi_0, fit.n), "k-",
                 label=f"1 − exp(−(ξ/{fit.xi_0:.3g})^{fit.n:.2g}), χ²/dof = {fit.chi2_per_dof:.2g}")
         ax.set_xscale("log")
+        ax.legend(fontsize=7)
     ax.set_xlabel("ξ = u / T^½")
     ax.set_ylabel("mobilised fraction of the particle–wall friction")
     ax.set_title(f"scene {record.scene}: sidewall friction law" + ("" if fit.success else f" ({fit.message})"), fontsize=9)
-    ax.legend(fontsize=7)
     save_figure(fig, directory / "wall_law.png")
     return [WALL_LAW_FILE, "wall_law.png"]
 
