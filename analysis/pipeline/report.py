@@ -5,11 +5,10 @@ from pathlib import Path
 
 import numpy as np
 
-from surfaceflow.infra.files import write_text_atomic
 from surfaceflow.infra.plotting import new_figure, save_figure
 
 from ..judging.resolution import averaging_for
-from ..markdown import fmt
+from ..markdown import fmt, write_with_markdown
 from ..records import ComparisonReport
 from ..studies.closures import markdown_lines as closure_lines
 from ..studies.compensation import markdown_lines as compensation_lines
@@ -307,10 +306,8 @@ def write_report(report: ComparisonReport, directory, closures: ClosuresRecord |
         The names written.
     """
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    report.write(directory / "report.json")
-    write_text_atomic(directory / "report.md", markdown(report, closures, wall_law, compensation))
-    return ["report.json", "report.md", *figures(report, directory)]
+    return [*write_with_markdown(report, directory, "report", markdown(report, closures, wall_law, compensation)),
+            *figures(report, directory)]
 
 
 def flow_figures(results, store, directory) -> list[str]:

@@ -6,11 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
-from surfaceflow.infra.files import write_text_atomic
 from surfaceflow.infra.plotting import new_figure, save_figure
 
 from ..criteria import CONFIDENCE
-from ..markdown import fmt
+from ..markdown import fmt, write_with_markdown
 from ..study_records import CalibrationRecord
 from .calibration_cases import excluded_lines
 
@@ -138,10 +137,9 @@ def write_calibration(record: CalibrationRecord, directory) -> list[str]:
         The names written.
     """
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    record.write(directory / CALIBRATION_FILE)
-    write_text_atomic(directory / "calibration.md", "\n".join(markdown_lines(record)) + "\n")
-    return [CALIBRATION_FILE, "calibration.md", _cases_figure(record, directory), _correlation_figure(record, directory)]
+    written = write_with_markdown(record, directory, CALIBRATION_FILE.removesuffix(".json"),
+                                  "\n".join(markdown_lines(record)))
+    return [*written, _cases_figure(record, directory), _correlation_figure(record, directory)]
 
 
 def _cases_figure(record: CalibrationRecord, directory: Path) -> str:

@@ -30,18 +30,15 @@ from pathlib import Path
 
 import numpy as np
 
-from surfaceflow.infra.files import write_text_atomic
-
 from ..campaigns.campaign import load_campaign_directory
 from ..judging.measured import BED_TERM
 from ..judging.prediction import predict
 from ..judging.statistics import weighted_least_squares, weighted_mean
-from ..markdown import fmt
+from ..markdown import fmt, write_with_markdown
 from ..records import ComparisonReport, Parameter
 from ..study_records import Exponent, LocalExponent, ScalingCase, ScalingRecord
 from .calibration_cases import OBSERVABLES, campaign_cases, excluded_lines
 
-SCALING_FILE = "scaling.json"
 #: the theory's variants: the case's own measured inputs, or μ_w pooled over the cases
 VARIANTS = ("dem", "own", "pooled")
 #: the fewest distinct gaps an exponent is fitted over
@@ -300,8 +297,4 @@ def write_scaling(record: ScalingRecord, directory) -> list[str]:
     list of str
         The names written.
     """
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    record.write(directory / SCALING_FILE)
-    write_text_atomic(directory / "scaling.md", "\n".join(markdown_lines(record)) + "\n")
-    return [SCALING_FILE, "scaling.md"]
+    return write_with_markdown(record, directory, "scaling", "\n".join(markdown_lines(record)))

@@ -28,7 +28,6 @@ from scipy.stats import chi2 as chi2_distribution
 from surfaceflow.analytical import solve_analytical
 from surfaceflow.full import solve_full, solve_with_wall_law
 from surfaceflow.infra.errors import InputError, InvalidParameter
-from surfaceflow.infra.files import write_text_atomic
 from surfaceflow.infra.plotting import new_figure, save_figure
 from surfaceflow.parameters import TheoryParameters, internal_parameters
 from surfaceflow.wall_law import WallFrictionLaw, mobilised_fraction
@@ -39,7 +38,7 @@ from ..judging.origins import not_applicable
 from ..judging.propagation import propagate
 from ..judging.statistics import variance_inflation
 from ..judging.theory_numbers import full_numbers
-from ..markdown import fmt
+from ..markdown import fmt, write_with_markdown
 from ..profiles.coarse_grain import CoarseGrainResults
 from ..profiles.observables import measure
 from ..profiles.profile_file import read_profiles
@@ -385,9 +384,7 @@ def write_campaign_wall_law(record: CampaignWallLawRecord, directory) -> list[st
         The names written.
     """
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    record.write(directory / "campaign_wall_law.json")
-    write_text_atomic(directory / "campaign_wall_law.md", "\n".join(campaign_markdown_lines(record)) + "\n")
+    written = write_with_markdown(record, directory, "campaign_wall_law", "\n".join(campaign_markdown_lines(record)))
     fig, ax = new_figure(figsize=(6.0, 4.2))
     for label, case in record.cases.items():
         f = case.fit
@@ -402,7 +399,7 @@ def write_campaign_wall_law(record: CampaignWallLawRecord, directory) -> list[st
     ax.set_title(f"campaign {record.campaign}: one sidewall friction law", fontsize=9)
     ax.legend(fontsize=6)
     save_figure(fig, directory / "campaign_wall_law.png")
-    return ["campaign_wall_law.json", "campaign_wall_law.md", "campaign_wall_law.png"]
+    return [*written, "campaign_wall_law.png"]
 
 
 def campaign_markdown_lines(record: CampaignWallLawRecord) -> list[str]:
