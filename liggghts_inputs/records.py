@@ -92,6 +92,26 @@ class RunRecord(Record):
     def completed(self) -> bool:
         return self.status == "completed"
 
+    def flow_progress(self) -> str | None:
+        """How far a chunked run's flow got (numerics.max_flow_time), as ``run.json`` says after each stage and
+        chunk: what a campaign's status shows beside a running or interrupted case; None without chunks.
+
+        Returns
+        -------
+        str or None
+        """
+        cap = self.plan.get("max_flow_steps")
+        if cap is None:
+            return None
+        if not self.chunks:
+            prepared = "prepare" in self.stages and self.stages["prepare"].status == "completed"
+            return "pile prepared, no flow chunk finished" if prepared else "preparing the pile"
+        per_step = self.scene["numerics"]["flow_time"] / self.plan["flow_steps"]
+        finished = [c for c in self.chunks if c.status == "completed"]
+        done = sum(c.steps for c in finished)
+        return (f"{len(finished)} flow chunk(s) finished: t = {done * per_step:.4g} of at most "
+                f"{cap * per_step:.4g} (d/g)^1/2")
+
     @property
     def particles(self) -> int:
         return int(self.plan["pile"]["particles"])

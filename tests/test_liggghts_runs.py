@@ -165,10 +165,14 @@ def test_a_chunked_run_killed_mid_chunk_resumes_from_its_last_chunk_and_keeps_ev
     os.killpg(runner.pid, signal.SIGKILL)  # the session ends mid-chunk: no handler runs
     runner.wait()
     first_log = (out / "log.flow").stat().st_mtime_ns
+    interrupted = RunRecord.read(out / "run.json")  # what a campaign's status shows beside the case
+    assert interrupted.status == "running" and interrupted.flow_progress() == (
+        "1 flow chunk(s) finished: t = 40 of at most 120 (d/g)^1/2")
     record = run_scene(scene_from_mapping(data), out, np_ranks=1, progress=False)
     assert (out / "log.flow").stat().st_mtime_ns == first_log  # chunk 1 is not run again
     assert [c.reused for c in record.chunks] == [True, False, False] and record.stages["prepare"].reused
     assert len(record.chunks) == 3 and record.flow_chunks == 3
+    assert record.flow_progress() == "3 flow chunk(s) finished: t = 120 of at most 120 (d/g)^1/2"
     chunk = record.plan["flow_steps"]
     assert [c.steps for c in record.chunks] == [chunk] * 3 and record.stages["flow"].steps == 3 * chunk
     assert record.stages["flow"].wall_time_s == pytest.approx(sum(c.wall_time_s for c in record.chunks))

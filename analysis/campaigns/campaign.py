@@ -81,7 +81,8 @@ def case_state(case, root: Path) -> dict:
     Returns
     -------
     dict
-        {'state': done | running | failed | pending, 'reason': ...}.
+        {'state': done | running | failed | pending, 'reason': ...}; for a running or interrupted chunked run the
+        reason says how far its flow got (:meth:`liggghts_inputs.records.RunRecord.flow_progress`).
     """
     directory = root / case.directory
     try:
@@ -90,14 +91,15 @@ def case_state(case, root: Path) -> dict:
             return {"state": "done", "reason": None}
     except (OSError, ValueError):
         pass
-    if lock_held(directory):
-        return {"state": "running", "reason": None}
+    running = lock_held(directory)
     if not (directory / "run" / RUN_FILE).exists():
-        return {"state": "pending", "reason": None}
+        return {"state": "running" if running else "pending", "reason": None}
     try:
         run = RunRecord.read(directory / "run" / RUN_FILE)
     except InputError as exc:
-        return {"state": "failed", "reason": str(exc)}
+        return {"state": "running", "reason": None} if running else {"state": "failed", "reason": str(exc)}
+    if running:
+        return {"state": "running", "reason": f"at {_stage_of(directory)}" if run.completed else run.flow_progress()}
     if run.status == "failed":
         return {"state": "failed", "reason": run.reason}
     try:
@@ -106,7 +108,10 @@ def case_state(case, root: Path) -> dict:
         failure = None
     if failure and failure.startswith("surfaceflow: error"):
         return {"state": "failed", "reason": failure}
-    return {"state": "pending", "reason": "interrupted" if run.status == "running" else None}
+    if run.status != "running":
+        return {"state": "pending", "reason": None}
+    progress = run.flow_progress()
+    return {"state": "pending", "reason": "interrupted" + (f"; resumes after: {progress}" if progress else "")}
 
 
 def status(campaign: Campaign, root: Path) -> dict:
