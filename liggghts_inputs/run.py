@@ -192,6 +192,11 @@ def _reusable_preparation(earlier: RunRecord | None, out_dir: Path, rendered: Re
     return None
 
 
+def _chunk_steps(plan, done: int) -> int:
+    """The steps of the flow chunk that starts after ``done`` steps: a flow_time, or what is left of the cap."""
+    return min(plan.flow_steps, plan.max_flow_steps - done)
+
+
 def _reusable_chunks(earlier: RunRecord | None, out_dir: Path, rendered: RenderedRun,
                      scene: Scene) -> tuple[list[StageRecord], dict]:
     """The flow chunks an earlier, interrupted run of the same inputs completed, which this run continues
@@ -203,8 +208,8 @@ def _reusable_chunks(earlier: RunRecord | None, out_dir: Path, rendered: Rendere
         return [], {}
     reused, tables, done = [], [], 0
     for k, chunk in enumerate(earlier.chunks, start=1):
-        text = rendered.flow if k == 1 else render_flow(scene, plan, k, chunk.steps)
-        expected = plan.flow_steps if k == 1 else min(plan.flow_steps, plan.max_flow_steps - done)
+        expected = _chunk_steps(plan, done)
+        text = rendered.flow if k == 1 else render_flow(scene, plan, k, expected)
         log = out_dir / chunk_file(plan.files["flow_log"], k)
         if (chunk.status != "completed" or chunk.input_sha256 != sha256_text(text) or chunk.steps != expected
                 or not log.is_file()):
@@ -378,7 +383,7 @@ def _continue_in_chunks(rendered: RenderedRun, scene: Scene, out_dir: Path, np_r
         if decision.action == "stop":
             return record
         record.replace(status="running", stages=stages).write(out_dir / RUN_FILE)
-        chunk, steps = len(chunks) + 1, min(plan.flow_steps, plan.max_flow_steps - done)
+        chunk, steps = len(chunks) + 1, _chunk_steps(plan, done)
         name, log = chunk_file(plan.files["flow_input"], chunk), chunk_file(plan.files["flow_log"], chunk)
         text = render_flow(scene, plan, chunk, steps)
         write_text_atomic(out_dir / name, text)
