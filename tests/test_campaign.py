@@ -12,6 +12,7 @@ import pytest
 
 from analysis.campaigns.campaign import layout, machine_cores, plan_rows
 from dem_cases.campaign import campaign_from_mapping
+from liggghts_inputs.render import render
 from surfaceflow.infra.errors import InputError, InvalidParameter
 
 TINY = """
@@ -44,6 +45,25 @@ def test_grid_and_zip_and_stable_directories():
     assert zipped.cases[0].directory == grid.cases[0].directory  # the directory is the scene's, not the campaign's
     rows = plan_rows(grid)
     assert all(r["atom_steps"] == r["particles"] * r["steps"] > 0 for r in rows)
+    assert all(r["max_steps"] == r["steps"] and r["max_atom_steps"] == r["atom_steps"] for r in rows)
+
+
+def test_a_chunked_case_is_planned_from_its_shortest_steady_window_to_its_cap(tmp_path):
+    """numerics.max_flow_time: at least ceil(min_steady_window / flow_time) chunks of flow_time, at most the cap."""
+    chunked = TINY.replace("flow_time = 6.0", "flow_time = 40.0\nmax_flow_time = 200.0\nmin_steady_window = 90.0\nsteady_state = true")
+    campaign = campaign_from_mapping(tomllib.loads(chunked))
+    for row, case in zip(plan_rows(campaign), campaign.cases):
+        plan = render(case.scene).plan
+        assert row["steps"] == plan.settle_steps + 3 * plan.flow_steps  # 90 needs 3 chunks of 40
+        assert row["max_steps"] == plan.settle_steps + plan.max_flow_steps
+        assert row["max_atom_steps"] == row["particles"] * row["max_steps"]
+    (tmp_path / "chunked.toml").write_text(chunked)
+    shown = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "plan", str(tmp_path / "chunked.toml")],
+                           capture_output=True, text=True, check=True).stdout
+    rows = plan_rows(campaign)
+    assert (f"{sum(r['atom_steps'] for r in rows):.3e} to {sum(r['max_atom_steps'] for r in rows):.3e} atom-steps"
+            in shown)
+    assert f"{rows[0]['steps']:10d} {rows[0]['max_steps']:10d}" in shown
 
 
 @pytest.mark.parametrize("edit, message", [

@@ -9,6 +9,7 @@ campaign directory itself is locked for the runner, so two runners never share o
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import subprocess
@@ -20,6 +21,7 @@ from dem_cases.campaign import Campaign, load_campaign
 from liggghts_inputs.records import RunRecord
 from liggghts_inputs.render import render
 from liggghts_inputs.run import RUN_FILE, check_ranks
+from liggghts_inputs.steady import MIN_WINDOW
 from surfaceflow.infra.errors import InputError, InvalidParameter, check_positive_int
 from surfaceflow.infra.files import directory_lock, lock_held, write_text_atomic
 
@@ -50,7 +52,10 @@ def load_campaign_directory(directory) -> Campaign:
 
 
 def plan_rows(campaign: Campaign) -> list[dict]:
-    """One row per case: label, directory, particles and the cost estimate in atom-steps.
+    """One row per case: label, directory, particles and the cost estimate in steps and atom-steps.
+
+    A case run in chunks (numerics.max_flow_time) is planned from its shortest possible run, the chunks of
+    flow_time that first hold numerics.min_steady_window, to its longest, the cap; a single flow stage has one cost.
 
     Parameters
     ----------
@@ -59,13 +64,21 @@ def plan_rows(campaign: Campaign) -> list[dict]:
     Returns
     -------
     list of dict
+        ``label``, ``directory``, ``particles``, ``steps`` and ``atom_steps`` (the shortest run), ``max_steps`` and
+        ``max_atom_steps`` (the longest).
     """
     rows = []
     for case in campaign.cases:
         plan = render(case.scene).plan
-        rows.append({"label": case.label, "directory": case.directory, "particles": plan.pile.particles,
-                     "steps": plan.settle_steps + plan.flow_steps,
-                     "atom_steps": plan.pile.particles * (plan.settle_steps + plan.flow_steps)})
+        shortest = longest = plan.flow_steps
+        if plan.max_flow_steps is not None:
+            window = case.scene["numerics.min_steady_window"] or MIN_WINDOW
+            chunks = math.ceil(window / case.scene["numerics.flow_time"])
+            shortest, longest = min(chunks * plan.flow_steps, plan.max_flow_steps), plan.max_flow_steps
+        n = plan.pile.particles
+        rows.append({"label": case.label, "directory": case.directory, "particles": n,
+                     "steps": plan.settle_steps + shortest, "atom_steps": n * (plan.settle_steps + shortest),
+                     "max_steps": plan.settle_steps + longest, "max_atom_steps": n * (plan.settle_steps + longest)})
     return rows
 
 

@@ -75,10 +75,14 @@ def _cmd_plan(args) -> int:
 
     campaign = load_campaign(args.file)
     rows = plan_rows(campaign)
-    print(f"campaign {campaign.name}: {len(rows)} cases, {sum(r['atom_steps'] for r in rows):.3e} atom-steps in all")
-    print(f"{'case directory':48s} {'particles':>9} {'steps':>10} {'atom-steps':>12}")
+    least, most = sum(r["atom_steps"] for r in rows), sum(r["max_atom_steps"] for r in rows)
+    span = f"{least:.3e}" if most == least else f"{least:.3e} to {most:.3e}"
+    print(f"campaign {campaign.name}: {len(rows)} cases, {span} atom-steps in all"
+          + ("" if most == least else " (chunked: from the shortest steady window to numerics.max_flow_time)"))
+    print(f"{'case directory':48s} {'particles':>9} {'steps':>10} {'at most':>10} {'atom-steps':>12} {'at most':>12}")
     for r in rows:
-        print(f"{r['directory']:48s} {r['particles']:9d} {r['steps']:10d} {r['atom_steps']:12.3e}")
+        print(f"{r['directory']:48s} {r['particles']:9d} {r['steps']:10d} {r['max_steps']:10d} {r['atom_steps']:12.3e} "
+              f"{r['max_atom_steps']:12.3e}")
     return 0
 
 
