@@ -327,6 +327,7 @@ def _run_locked(rendered: RenderedRun, scene: Scene, out_dir: Path, np_ranks: in
                                        ("flow", plan.flow_steps, plan.files["flow_log"])):
             if stage == "prepare" and previous is not None:
                 stages["prepare"] = previous
+                record.replace(stages=stages).write(out_dir / RUN_FILE)  # killed in chunk 1, the pile is still known
                 continue
             if stage == "flow" and resumed:  # an interrupted run of the same inputs: continue its chunks
                 record = _continue_in_chunks(rendered, scene, out_dir, np_ranks, record, stages, resumed,

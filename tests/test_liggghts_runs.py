@@ -157,13 +157,26 @@ def test_a_chunked_run_killed_mid_chunk_resumes_from_its_last_chunk_and_keeps_ev
     scene_file = tmp_path / "chunked.toml"
     scene_file.write_text(dump_toml(data))
     out = tmp_path / "run"
-    runner = subprocess.Popen([sys.executable, "-m", "surfaceflow", "run", str(scene_file), "-o", str(out), "--quiet"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    deadline = time.time() + 120
-    while not (out / chunk_file("log.flow", 2)).exists() and time.time() < deadline:
-        time.sleep(0.1)
-    os.killpg(runner.pid, signal.SIGKILL)  # the session ends mid-chunk: no handler runs
-    runner.wait()
+
+    def kill_when(started):  # the session ends mid-chunk: no handler runs
+        runner = subprocess.Popen([sys.executable, "-m", "surfaceflow", "run", str(scene_file), "-o", str(out),
+                                   "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                  start_new_session=True)
+        deadline = time.time() + 120
+        while not started() and time.time() < deadline:
+            time.sleep(0.1)
+        os.killpg(runner.pid, signal.SIGKILL)
+        runner.wait()
+
+    kill_when(lambda: (out / "log.flow").exists())  # in chunk 1: the pile is kept
+    pile = (out / "pile.restart").stat().st_mtime_ns
+    assert RunRecord.read(out / "run.json").flow_progress() == "pile prepared, no flow chunk finished"
+    killed_log = (out / "log.flow").stat().st_mtime_ns
+    log = out / "log.flow"
+    kill_when(lambda: log.exists() and log.stat().st_mtime_ns != killed_log)  # chunk 1 again, the pile reused
+    assert (out / "pile.restart").stat().st_mtime_ns == pile
+    assert RunRecord.read(out / "run.json").flow_progress() == "pile prepared, no flow chunk finished"
+    kill_when(lambda: (out / chunk_file("log.flow", 2)).exists())
     first_log = (out / "log.flow").stat().st_mtime_ns
     interrupted = RunRecord.read(out / "run.json")  # what a campaign's status shows beside the case
     assert interrupted.status == "running" and interrupted.flow_progress() == (
