@@ -27,8 +27,8 @@ import time
 import numpy as np
 import record
 
-from surfaceflow.branch import follow_in_angle, follow_in_depth
-from surfaceflow.full import solve_full, sweep_full
+from surfaceflow.branch import follow_in_angle, follow_in_depth, sweep_full
+from surfaceflow.full import solve_full
 from surfaceflow.parameters import TheoryParameters
 
 #: the independent probe (issue 34): tan θ, holdup's range, q (None: not given) at μ_w = 0.05

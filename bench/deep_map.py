@@ -19,7 +19,8 @@ import numpy as np
 import record
 
 from surfaceflow.analytical import stopping_angle
-from surfaceflow.full import NO_LAYER_PRESSURE, sweep_full
+from surfaceflow.branch import sweep_full
+from surfaceflow.full import NO_LAYER_PRESSURE
 from surfaceflow.infra.files import write_text_atomic
 from surfaceflow.infra.plotting import new_figure, save_figure
 from surfaceflow.parameters import TheoryParameters

@@ -15,8 +15,9 @@ import numpy as np
 import record
 
 from surfaceflow.analytical import critical_stress_ratio, solve_analytical, stopping_angle
+from surfaceflow.branch import sweep_full
 from surfaceflow.constitutive import viscosity_function_dense
-from surfaceflow.full import solve_full, sweep_full
+from surfaceflow.full import solve_full
 from surfaceflow.parameters import TheoryParameters
 
 

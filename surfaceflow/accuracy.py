@@ -17,7 +17,7 @@ from surfaceflow.infra.files import write_text_atomic
 from surfaceflow.infra.plotting import new_figure, save_figure
 
 from .analytical import DEPTH_LEVELS, depth_key, solve_analytical
-from .full import sweep_full
+from .branch import sweep_full
 from .parameters import TheoryParameters
 
 TOLERANCES = (1e-2, 1e-3, 1e-4)

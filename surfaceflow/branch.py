@@ -29,20 +29,28 @@ exact max on the mesh with every interval halved: the relative change of holdup 
 meshes is the solution's mesh difference (it must stay below the collocation tolerance, else status 9).
 No reported number carries the smoothing. The angle's solution is the first crossing (the one
 continuation reaches); ``solutions``, ``holdup_spread`` and ``q_spread`` of the
-:class:`surfaceflow.full.FullSolution` and its :class:`BranchRecord` describe the others.
+:class:`surfaceflow.full.FullSolution` and its :class:`surfaceflow.full.BranchRecord` describe the others.
 """
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
 from . import constitutive as ct
 from .analytical import solve_analytical, stopping_angle
 from .continuation import BranchPoint, follow_branch, halved, locate_fold, solve_on_mesh, spline
-from .full import CONTINUOUS_G_COEFFICIENT, NO_LAYER_PRESSURE, FullSolution, _sweep_collocation, _System, solution_from
+from .full import (
+    CONTINUOUS_G_COEFFICIENT,
+    NO_LAYER_PRESSURE,
+    BranchRecord,
+    FullSolution,
+    FullSystem,
+    solution_from,
+    sweep_collocation,
+)
 from .parameters import TheoryParameters
 
 #: Nodes of the mesh in the atmosphere, geometric in ξ − ε from ε/50 to ``ATMOSPHERE_TOP`` (:func:`branch_mesh`).
@@ -99,8 +107,8 @@ def smoothed_correlation_length(f, delta: float):
     return np.where(x <= -delta, 1.0, np.where(x >= delta, x + 1.0, 1.0 + (x + delta) ** 2 / (4.0 * delta)))
 
 
-class _PathSystem(_System):
-    """:class:`surfaceflow.full._System` whose L = max(1, f) of Table I is joined over |f − 1| <
+class _PathSystem(FullSystem):
+    """:class:`surfaceflow.full.FullSystem` whose L = max(1, f) of Table I is joined over |f − 1| <
     ``smoothing`` (:func:`smoothed_correlation_length`; 0, the default: the exact max)."""
 
     smoothing = 0.0
@@ -137,16 +145,16 @@ class Free:
         self.system.smoothing = self.smoothing
 
     def fun(self, xi, y, p):
-        """dy/dξ (:meth:`surfaceflow.full._System.rhs`) at λ = p[1]."""
+        """dy/dξ (:meth:`surfaceflow.full.FullSystem.rhs`) at λ = p[1]."""
         self._at(p[1])
         return self.system.rhs(xi, y, p[:1])
 
     def bc(self, top, bed, p):
-        """The five boundary conditions (:meth:`surfaceflow.full._System.bc`) at λ = p[1]."""
+        """The five boundary conditions (:meth:`surfaceflow.full.FullSystem.bc`) at λ = p[1]."""
         self._at(p[1])
         return self.system.bc(top, bed, p[:1])
 
-    def system_at(self, value) -> _System:
+    def system_at(self, value) -> FullSystem:
         """The system at λ = ``value`` (for :func:`surfaceflow.full.solution_from`)."""
         self._at(value)
         return self.system
@@ -204,36 +212,6 @@ def _at_value(problem: Free, x, y, p, value):
     row = np.zeros(y.size + p.size)
     row[-1] = 1.0
     return solve_on_mesh(problem.fun, problem.bc, x, y, np.array([p[0], value]), row, value)
-
-
-@dataclass(frozen=True)
-class BranchRecord:
-    """How the branch's continuation found a solution (:func:`follow_in_angle`, :func:`follow_in_depth`):
-    ``route``, where it started and in what (from where collocation last converged); ``steps``, the arclength
-    steps of its last leg up to the first crossing (``seconds``: the wall time of that leg, every angle it
-    served together); ``holdups`` and ``qs`` of every distinct solution found there, in the order the branch
-    crossed it (the first is the one returned), each solved with the exact max on the branch mesh and again
-    on the halved mesh (``nodes`` nodes, the returned solution's), with ``mesh_differences``, the relative
-    change of holdup or q between the two meshes (the larger), and ``smoothing_changes``, between the path's
-    joined L and the exact max on the branch mesh; ``turning_points``, the values of the leg's parameter
-    where the branch turned (its local maxima and minima, :data:`TURN_DEPTH` deep), and ``largest``, the
-    largest value it reached."""
-
-    route: str
-    steps: int
-    seconds: float
-    holdups: tuple
-    qs: tuple
-    mesh_differences: tuple
-    smoothing_changes: tuple
-    nodes: int
-    turning_points: tuple
-    largest: float
-
-    @property
-    def mesh_difference(self) -> float:
-        """The returned solution's mesh difference."""
-        return self.mesh_differences[0]
 
 
 def turning_points(lam, depth: float = TURN_DEPTH) -> list[tuple[int, str]]:
@@ -294,7 +272,7 @@ def _closed(branch) -> bool:
 
 def _start(params: TheoryParameters, tan_thetas, results, lowest: float, options: dict):
     """(angle, converged flowing solution) to continue from: the highest one among ``results`` below
-    ``lowest``, else the highest of a collocation sweep (:func:`surfaceflow.full._sweep_collocation`: natural
+    ``lowest``, else the highest of a collocation sweep (:func:`surfaceflow.full.sweep_collocation`: natural
     continuation, then from the reference depth scale in W) over six angles from just above the stopping
     angle up to ``lowest``; (None, message) if there is none."""
     found = [(float(t), sol) for t, sol in zip(tan_thetas, results)
@@ -302,7 +280,7 @@ def _start(params: TheoryParameters, tan_thetas, results, lowest: float, options
     if not found:
         t_stop = float(stopping_angle(params))
         ladder = [float(t) for t in np.linspace(t_stop + 0.01 * (lowest - t_stop), lowest, 7)[:-1]]
-        found = [(t, sol) for t, sol in zip(ladder, _sweep_collocation(params, ladder, **options))
+        found = [(t, sol) for t, sol in zip(ladder, sweep_collocation(params, ladder, **options))
                  if sol.success and sol.p_0 >= NO_LAYER_PRESSURE]
     if not found:
         return None, "no converged flowing solution below the angle to continue from"
@@ -589,7 +567,7 @@ MAX_NODES = 10000
 
 
 def reach_by_branch(params: TheoryParameters, tan_thetas, results: list, **options) -> list[FullSolution]:
-    """``results`` (one per angle of ``tan_thetas``, from :func:`surfaceflow.full.sweep_full`) with every
+    """``results`` (one per angle of ``tan_thetas``, from :func:`sweep_full`) with every
     failed angle solved by :func:`follow_in_angle` from the highest converged flowing angle below the lowest
     failed one (or of a collocation sweep from the stopping angle up to it, :func:`_start`). Not tried
     with an option of ``DEFAULTS_ONLY`` away from its default, nor where the branch mesh at the highest
@@ -603,7 +581,7 @@ def reach_by_branch(params: TheoryParameters, tan_thetas, results: list, **optio
     tan_thetas : sequence of float
         The inclinations of ``results``.
     results : list of FullSolution
-        Collocation's solutions (:func:`surfaceflow.full._sweep_collocation`).
+        Collocation's solutions (:func:`surfaceflow.full.sweep_collocation`).
     **options
         solve_full's options (those of ``SUPPORTED`` are passed on).
 
@@ -634,3 +612,12 @@ def reach_by_branch(params: TheoryParameters, tan_thetas, results: list, **optio
     for i, sol in zip(failed, solved):
         results[i] = sol if sol.success else replace(sol, message=f"{results[i].message}; {sol.message}")
     return results
+
+
+def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **options) -> list[FullSolution]:
+    """Full solutions along increasing inclinations: by collocation and continuation
+    (:func:`surfaceflow.full.sweep_collocation`), and what fails there by pseudo-arclength continuation in tan θ through
+    the branch's folds (:func:`reach_by_branch`). A case that still fails is returned
+    with its status and message."""
+    return reach_by_branch(params, tan_thetas, sweep_collocation(params, tan_thetas, max_solves, **options),
+                           **options)

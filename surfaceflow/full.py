@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from scipy.integrate import cumulative_trapezoid, solve_bvp
@@ -31,9 +31,6 @@ from .analytical import DEPTH_LEVELS, NU_DENSE, as_tan_theta, depth_key, solve_a
 from .constitutive import G_DENSE_COEFFICIENT, NU_SINGULAR, NU_SWITCH
 from .parameters import TheoryParameters, internal_parameters
 from .wall_law import WallFrictionLaw
-
-if TYPE_CHECKING:
-    from .branch import BranchRecord
 
 #: Bed pressure below which a converged solution is the trivial one (no flowing layer: a thousandth of a
 #: particle's weight). Just above the stopping angle p₀ is ~1.8 (reference set), so the two never mix.
@@ -82,6 +79,37 @@ def atmosphere_exponent(e):
     return a / (1.0 - a)
 
 
+@dataclass(frozen=True)
+class BranchRecord:
+    """How the branch's continuation found a solution (:func:`surfaceflow.branch.follow_in_angle`,
+    :func:`surfaceflow.branch.follow_in_depth`):
+    ``route``, where it started and in what (from where collocation last converged); ``steps``, the arclength
+    steps of its last leg up to the first crossing (``seconds``: the wall time of that leg, every angle it
+    served together); ``holdups`` and ``qs`` of every distinct solution found there, in the order the branch
+    crossed it (the first is the one returned), each solved with the exact max on the branch mesh and again
+    on the halved mesh (``nodes`` nodes, the returned solution's), with ``mesh_differences``, the relative
+    change of holdup or q between the two meshes (the larger), and ``smoothing_changes``, between the path's
+    joined L and the exact max on the branch mesh; ``turning_points``, the values of the leg's parameter
+    where the branch turned (its local maxima and minima, :data:`surfaceflow.branch.TURN_DEPTH` deep), and ``largest``, the
+    largest value it reached."""
+
+    route: str
+    steps: int
+    seconds: float
+    holdups: tuple
+    qs: tuple
+    mesh_differences: tuple
+    smoothing_changes: tuple
+    nodes: int
+    turning_points: tuple
+    largest: float
+
+    @property
+    def mesh_difference(self) -> float:
+        """The returned solution's mesh difference."""
+        return self.mesh_differences[0]
+
+
 @dataclass
 class FullSolution:
     """Result of :func:`solve_full`, in the style of scipy's solve_bvp: success, status, message;
@@ -99,7 +127,7 @@ class FullSolution:
     ``solutions``: how many steady solutions were found at this angle (more than one only where the
     branch's continuation crossed the angle several times, :mod:`surfaceflow.branch`); ``holdup_spread``
     and ``q_spread``: (largest − smallest)/this solution's value over them; ``branch``: the continuation's
-    record (:class:`surfaceflow.branch.BranchRecord`), None for collocation."""
+    record (:class:`BranchRecord`), None for collocation."""
 
     success: bool
     status: int
@@ -130,7 +158,11 @@ class _Closures(NamedTuple):
     gamma: np.ndarray
 
 
-class _System:
+class FullSystem:
+    """The problem at one angle: the closures along a profile, dy/dξ (:meth:`rhs`, the module's equations) and
+    the five boundary conditions (:meth:`bc`) in solve_bvp's form, with p₀ the one unknown parameter; the branch's
+    continuation (:mod:`surfaceflow.branch`) adds tan θ as a second one."""
+
     def __init__(self, params: TheoryParameters, tan_theta: float, dense_coefficient: float,
                  wall_friction: bool, correlation_length: bool, density_gradient_flux: bool = False,
                  slope_blend: float = GD_SLOPE_BLEND, wall_friction_law: WallFrictionLaw | None = None,
@@ -231,7 +263,7 @@ def solve_full(params: TheoryParameters, tan_theta: float, cutoff: float = 1e-6,
     again at ``cutoff`` × 1e-3 and fails (status 6) unless holdup and q agree within
     ``CUTOFF_CHECK_TOLERANCE`` (at least 10 ``tol``)."""
     tan_theta = float(as_tan_theta(tan_theta)[0])
-    system = _System(params, tan_theta, dense_coefficient, wall_friction, correlation_length, density_gradient_flux,
+    system = FullSystem(params, tan_theta, dense_coefficient, wall_friction, correlation_length, density_gradient_flux,
                      slope_blend, wall_friction_law, wall_friction_on_p)
     sol = _solve_once(system, params, cutoff, tol, max_nodes, guess)
     if not (density_gradient_flux and sol.success):
@@ -251,7 +283,7 @@ def solve_full(params: TheoryParameters, tan_theta: float, cutoff: float = 1e-6,
     return replace(sol, message=f"{sol.message} Cutoff check: holdup and q within {change:.1g} at {cutoff * 1e-3:g}.")
 
 
-def _solve_once(system: _System, params: TheoryParameters, cutoff: float, tol: float, max_nodes: int,
+def _solve_once(system: FullSystem, params: TheoryParameters, cutoff: float, tol: float, max_nodes: int,
                 guess) -> FullSolution:
     tan_theta = system.tan
     xi = np.concatenate([np.geomspace(cutoff, 0.05, 40), np.linspace(0.05, 1.0, 60)[1:]])
@@ -271,7 +303,7 @@ def _solve_once(system: _System, params: TheoryParameters, cutoff: float, tol: f
     return solution_from(system, params, res.x, res.y, float(res.p[0]), res.message, float(np.max(res.rms_residuals)))
 
 
-def solution_from(system: _System, params: TheoryParameters, xi, states, p0: float, message: str,
+def solution_from(system: FullSystem, params: TheoryParameters, xi, states, p0: float, message: str,
                   residual: float) -> FullSolution:
     """The FullSolution of the profiles ``states`` = (s, u, ln T, Q) at the nodes ``xi`` with bed pressure ``p0``,
     solved by collocation (:func:`_solve_once`) or by the branch's continuation (:mod:`surfaceflow.branch`):
@@ -410,17 +442,7 @@ def _sweep_in_angle(params: TheoryParameters, tan_thetas, max_solves: int, **opt
     return results
 
 
-def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **options) -> list[FullSolution]:
-    """Full solutions along increasing inclinations: by collocation and continuation
-    (:func:`_sweep_collocation`), and what fails there by pseudo-arclength continuation in tan θ through
-    the branch's folds (:func:`surfaceflow.branch.reach_by_branch`). A case that still fails is returned
-    with its status and message."""
-    from .branch import reach_by_branch  # it builds on this module: imported here, not at the top
-    return reach_by_branch(params, tan_thetas, _sweep_collocation(params, tan_thetas, max_solves, **options),
-                           **options)
-
-
-def _sweep_collocation(params: TheoryParameters, tan_thetas, max_solves: int = 24, **options) -> list[FullSolution]:
+def sweep_collocation(params: TheoryParameters, tan_thetas, max_solves: int = 24, **options) -> list[FullSolution]:
     """Full solutions along increasing inclinations by continuation: each solves from the previous
     one; a failed step is retried by adaptive continuation in tan θ (:func:`_march`, at most
     ``max_solves`` solves per angle). Where that fails and the layer is deeper than the reference set's

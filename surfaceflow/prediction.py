@@ -11,7 +11,8 @@ import dataclasses
 import math
 
 from .analytical import REGIMES, solve_analytical, stopping_angle, stopping_height
-from .full import solve_with_wall_law, sweep_full
+from .branch import sweep_full
+from .full import solve_with_wall_law
 from .parameters import TheoryParameters
 
 #: the numbers of a solution row besides its angle and regime
@@ -65,7 +66,7 @@ def full_prediction(params: TheoryParameters, tan_theta, density_gradient_flux: 
         The wall-friction law (:class:`surfaceflow.wall_law.WallFrictionLaw`; each angle's law solution continued
         from its constant-μ_w one).
     **options
-        Go to the sweep and the wall law's continuation (:func:`surfaceflow.full.sweep_full`,
+        Go to the sweep and the wall law's continuation (:func:`surfaceflow.branch.sweep_full`,
         :func:`surfaceflow.full.solve_with_wall_law`: ``tol``, ``max_nodes``, ``max_solves``); the defaults are
         theirs.
 

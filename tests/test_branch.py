@@ -15,10 +15,10 @@ from surfaceflow.branch import (
     follow_in_angle,
     follow_in_depth,
     smoothed_correlation_length,
+    sweep_full,
     turning_points,
 )
 from surfaceflow.continuation import BranchPoint, follow_branch, locate_fold
-from surfaceflow.full import sweep_full
 from surfaceflow.parameters import TheoryParameters
 
 #: The fold of the Bratu problem u'' + λ eᵘ = 0, u(0) = u(1) = 0: λ* = 8 x²/cosh²(x) at the root of

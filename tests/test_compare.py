@@ -18,7 +18,7 @@ from analysis.profiles.profile_file import read_profiles
 from analysis.records import Parameter
 from dem_cases import builtin_scene_text, scene_from_mapping
 from liggghts_inputs.collisions import CollisionRecord
-from surfaceflow.full import sweep_full
+from surfaceflow.branch import sweep_full
 from surfaceflow.infra.timeseries import blocked_stderr, with_extra_variance
 from surfaceflow.parameters import TheoryParameters
 from surfaceflow.restitution import effective_restitution

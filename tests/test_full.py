@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from surfaceflow import constitutive as ct
+from surfaceflow.branch import sweep_full
 from surfaceflow.full import (
     CONTINUOUS_G_COEFFICIENT,
-    _System,
+    FullSystem,
     atmosphere_exponent,
     solve_full,
     solve_with_wall_stress,
-    sweep_full,
     volume_fraction,
 )
 from surfaceflow.parameters import TheoryParameters
@@ -54,7 +54,7 @@ def test_tolerance_refinement_converges():
 def test_global_energy_balance_closes(at_half):
     """∫ (s du/dy − Γ) dy over the layer equals the net flux through its boundaries, Q_top − Q_bed = −Q_0."""
     pr = at_half.profiles
-    system = _System(REF, 0.5, CONTINUOUS_G_COEFFICIENT, True, True)
+    system = FullSystem(REF, 0.5, CONTINUOUS_G_COEFFICIENT, True, True)
     c = system.closures(pr["p"], pr["T"], pr["s"])
     source = (pr["s"] ** 2 / c.eta - c.gamma) / (c.nu * system.cos)  # per unit p (dy = dp / (ν cos θ))
     produced = np.trapezoid(source, pr["p"])
@@ -77,7 +77,7 @@ def test_scaling_with_W_at_fixed_inclination():
 
 
 def test_the_solver_uses_the_constitutive_limits():
-    system = _System(REF, 0.5, CONTINUOUS_G_COEFFICIENT, True, True)
+    system = FullSystem(REF, 0.5, CONTINUOUS_G_COEFFICIENT, True, True)
     p, T = np.array([1e-7]), np.array([2.0])
     c = system.closures(p, T, np.array([0.0]))
     assert c.nu[0] == pytest.approx(p[0] / T[0], rel=1e-5)  # dilute: ν → p/T
@@ -188,10 +188,10 @@ def test_accuracy_table_and_files(tmp_path):
 def test_the_density_gradient_flux_enters_the_temperature_equation_exactly():
     # a made-up T(p): Q = −κ dT/dy − λ dν/dy with d/dy = −ν cos θ d/dp, then dT/dp back from Q
     from surfaceflow.constitutive import density_gradient_conductivity, radial_distribution
-    from surfaceflow.full import _System, volume_fraction
+    from surfaceflow.full import FullSystem, volume_fraction
 
     params = TheoryParameters()
-    system = _System(params, 0.55, CONTINUOUS_G_COEFFICIENT, True, True, density_gradient_flux=True)
+    system = FullSystem(params, 0.55, CONTINUOUS_G_COEFFICIENT, True, True, density_gradient_flux=True)
     p = np.linspace(0.05, 3.0, 400)
     def temperature(pp):
         return 0.3 + 0.2 * pp + 0.05 * pp ** 2
@@ -206,7 +206,7 @@ def test_the_density_gradient_flux_enters_the_temperature_equation_exactly():
                                         system.blend)
     Q = nu * system.cos * (c.kappa * dT + lam * dnu)
     assert np.allclose(system.temperature_slope(p, T, Q, c), dT, rtol=1e-5)
-    off = _System(params, 0.55, CONTINUOUS_G_COEFFICIENT, True, True)
+    off = FullSystem(params, 0.55, CONTINUOUS_G_COEFFICIENT, True, True)
     assert np.allclose(off.temperature_slope(p, T, nu * system.cos * c.kappa * dT, c), dT)
 
 

@@ -289,7 +289,8 @@ class CostStudy:
 
     # -- theory ---------------------------------------------------------------------------------
     def _theory(self, base_report: ComparisonReport, base: dict) -> dict:
-        from surfaceflow.full import solve_full, sweep_full
+        from surfaceflow.branch import sweep_full
+        from surfaceflow.full import solve_full
 
         par = {k: v.value for k, v in base_report.parameters.items()}
         tan = self.scene.tan_theta

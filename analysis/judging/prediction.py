@@ -24,7 +24,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from surfaceflow.analytical import NO_FLOW, REGIMES, solve_analytical, stopping_angle
-from surfaceflow.full import FullSolution, solve_full, sweep_full
+from surfaceflow.branch import sweep_full
+from surfaceflow.full import FullSolution, solve_full
 from surfaceflow.infra.errors import InvalidParameter
 from surfaceflow.parameters import TheoryParameters
 
