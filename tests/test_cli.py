@@ -1,5 +1,6 @@
 """The command line: JSON shape, table, figures, and bad input (one line, exit 2, no traceback)."""
 import json
+import os
 import subprocess
 import sys
 
@@ -157,3 +158,14 @@ def test_the_campaign_help_names_every_built_in_campaign():
     from surfaceflow.cli.campaign import BUILTIN_HELP
 
     assert BUILTIN_HELP == f"a built-in campaign name ({', '.join(sorted(builtin_campaign_names()))}) or a campaign TOML file"
+
+
+def test_a_reader_that_leaves_the_pipe_ends_the_command_quietly():
+    """`surfaceflow ... | head`: the reader is gone before the first write; no traceback, exit status 1."""
+    read, write = os.pipe()
+    os.close(read)
+    run = subprocess.run([sys.executable, "-m", "surfaceflow", "scene", "show", "default"], stdout=write,
+                         stderr=subprocess.PIPE, text=True)
+    os.close(write)
+    assert run.returncode == 1 and run.stderr == ""
+

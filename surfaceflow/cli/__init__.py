@@ -12,6 +12,7 @@ Bad input (a parameter out of range, a malformed option) prints one line on stde
 from __future__ import annotations
 
 import errno
+import os
 import sys
 
 from surfaceflow.infra.errors import InputError
@@ -21,6 +22,8 @@ from .parser import Parser, UsageError, flags_of, in_flags
 
 EXIT_BAD_INPUT = 2
 EXIT_NO_SPACE = 1
+#: the reader of the output left before the command ended (`surfaceflow ... | head`)
+EXIT_BROKEN_PIPE = 1
 
 #: the command groups, in the order their commands are listed
 GROUPS = (theory, scenes, data, verify, cost, campaign)
@@ -55,13 +58,19 @@ def main(argv: list[str] | None = None) -> int:
     Returns
     -------
     int
-        The command's exit status; ``EXIT_BAD_INPUT`` for bad input, ``EXIT_NO_SPACE`` for a full disk.
+        The command's exit status; ``EXIT_BAD_INPUT`` for bad input, ``EXIT_NO_SPACE`` for a full disk,
+        ``EXIT_BROKEN_PIPE`` where the output's reader left.
     """
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()  # a reader gone (`| head`) is met here, not at the interpreter's exit
+        return code
+    except BrokenPipeError:  # the reader left: stop quietly, as a pipeline's tools do
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     except UsageError as exc:
         print(f"surfaceflow: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_BAD_INPUT
