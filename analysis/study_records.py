@@ -357,8 +357,10 @@ class Exponent(Record):
     """The exponent b of n ∝ W^b over a campaign's gaps (:mod:`analysis.studies.scaling`): ``value`` ±
     ``stderr``; for the DEM ``chi2_per_dof`` of the points about the line (the error Birge-inflated above 1),
     for the theory None and ``terms`` the signed shift of b by each source of the theory's band; ``local`` the
-    exponents between neighbouring gaps; ``message`` why there is no value, or what the fit was."""
+    exponents between neighbouring gaps; ``gaps`` the gaps fitted over (those with a positive number and
+    error); ``message`` why there is no value, or what the fit was and which gaps were left out."""
 
+    gaps: list[float]
     value: float | None
     stderr: float | None
     chi2_per_dof: float | None
@@ -386,14 +388,17 @@ class ScalingCase(Record):
 @dataclass(frozen=True)
 class ScalingRecord(Record):
     """``scaling.json``: how a campaign's numbers scale with W (:mod:`analysis.studies.scaling`): the cases,
-    the pooled μ_w, and the exponent of each observable for the DEM and both theory variants."""
+    the pooled μ_w, and the exponent of each observable for the DEM and both theory variants, each over the
+    gaps where it has numbers; ``common``: variant → observable → the exponent over the gaps every variant
+    has, for the observables where those differ from a variant's own."""
 
     LAYOUT = "surfaceflow.scaling"
-    LAYOUT_VERSION = 1
+    LAYOUT_VERSION = 2
 
     campaign: str
     observables: list[str]
     cases: list[ScalingCase]
     pooled_mu_w: Parameter
     exponents: dict[str, dict[str, Exponent]]
+    common: dict[str, dict[str, Exponent]]
     excluded: dict[str, str]

@@ -56,11 +56,26 @@ def test_local_exponents_between_neighbouring_gaps_with_their_errors():
     assert [x.stderr for x in local] == pytest.approx(list(0.01 * math.sqrt(2) / np.diff(np.log(W))), rel=1e-10)
 
 
-def test_fewer_than_three_gaps_or_a_missing_number_is_a_status_never_a_number():
+def test_fewer_than_three_gaps_is_a_status_never_a_number():
     fit = exponent(W[:2], W[:2] ** 2, 0.01 * W[:2] ** 2)
-    assert fit.value is None and "3 gaps" in fit.message
-    fit = exponent(W, np.array([1.0, 2.0, np.nan, 4.0]), np.full(4, 0.1))
-    assert fit.value is None and "W = 10" in fit.message
+    assert fit.value is None and fit.stderr is None and "3 gaps" in fit.message and fit.gaps == [4.0, 6.0]
+
+
+def test_a_gap_without_a_positive_number_is_left_out_and_named_and_nothing_is_nan():
+    """A theory that stops at one gap (no flow: 0) is fitted over the others; 2 left are a status."""
+    values = 0.3 * W ** 2.4
+    stopped = np.where(W == 4.0, 0.0, values)
+    band = {"mu_w": 0.05 * values, "W = 14: e": np.where(W == 14.0, 0.02 * values, 0.0)}
+    fit = exponent(W, stopped, 0.01 * values, sources=band)
+    rest = W != 4.0
+    assert fit.gaps == [6.0, 10.0, 14.0] and "W = 4 left out" in fit.message
+    assert fit.value == pytest.approx(2.4, abs=1e-12)
+    weights = slope_weights(W[rest], 0.01 * values[rest], values[rest])
+    assert fit.stderr == pytest.approx(abs(weights[-1]) * 0.02, rel=1e-10)  # the coherent 5 % moves no slope
+    assert [x.W for x in fit.local] == [[6.0, 10.0], [10.0, 14.0]]
+    assert all(math.isfinite(x.value) and math.isfinite(x.stderr) for x in fit.local)
+    again = exponent(W, np.array([1.0, 2.0, np.nan, 0.0]), np.full(4, 0.1))
+    assert again.value is None and "W = 10, W = 14 left out" in again.message and again.gaps == [4.0, 6.0]
 
 
 def test_a_stored_scaling_case_gives_the_dem_and_both_theory_variants(tmp_path):
@@ -89,3 +104,21 @@ def test_a_stored_scaling_case_gives_the_dem_and_both_theory_variants(tmp_path):
     assert set(written) == {"scaling.json", "scaling.md"}
     assert ScalingRecord.read(tmp_path / "out" / "scaling.json") == record
     assert "pooled" in (tmp_path / "out" / "scaling.md").read_text()
+
+
+def test_the_stored_campaign_compares_every_variant_over_the_gaps_all_of_them_have(tmp_path):
+    """Where a variant has no number at a gap (the theory stops), each variant is fitted again over the gaps all
+    three share, so that DEM and theory exponents are one estimator over one range."""
+    record = scaling_study(ROOT / "docs" / "campaigns" / "scaling")
+    for k in record.observables:
+        gaps = {v: record.exponents[v][k].gaps for v in ("dem", "own", "pooled")}
+        shared = sorted(set.intersection(*(set(g) for g in gaps.values())))
+        if all(g == shared for g in gaps.values()):
+            assert k not in record.common.get("dem", {})
+        else:
+            assert all(record.common[v][k].gaps == shared for v in ("dem", "own", "pooled"))
+    write_scaling(record, tmp_path)
+    text = (tmp_path / "scaling.json").read_text()
+    assert "NaN" not in text and "Infinity" not in text
+    assert ScalingRecord.read(tmp_path / "scaling.json") == record
+

@@ -20,8 +20,9 @@ The ``own`` numbers and terms are those of the case's ``report.json`` (the verdi
 term added: that term is the theory's shift under the DEM's choice of bed, taken as the same at the pooled μ_w.
 
 The local exponents between neighbouring gaps, ln(n₂/n₁)/ln(W₂/W₁), carry their errors the same way.
-Fewer than 3 distinct gaps give no exponent, a missing or non-positive number none either: a status, never a
-number.
+A gap without a positive number (a theory that stops there: no flow) is left out of that variant's fit and
+named; where the variants' gaps then differ, each is fitted again over the gaps all share (``common``), one
+estimator over one range. Fewer than 3 distinct gaps give no exponent: a status, never a number.
 """
 from __future__ import annotations
 
@@ -69,16 +70,16 @@ def slope_weights(W, sigmas, values=None) -> np.ndarray:
     return w * (x - centre) / np.sum(w * (x - centre) ** 2)
 
 
-def _missing(W, values, sigmas) -> str | None:
-    """Why these numbers give no exponent (a gap whose number or error is missing or not positive), else None."""
-    bad = [f"W = {w:g}" for w, v, s in zip(W, values, sigmas)
-           if not (np.isfinite(v) and v > 0 and np.isfinite(s) and s > 0)]
-    return f"no positive number with a positive error at {', '.join(bad)}" if bad else None
+def _has_number(values, sigmas) -> np.ndarray:
+    """Which gaps have a positive number with a positive error (a theory that stops at a gap has 0 there)."""
+    return np.isfinite(values) & (values > 0) & np.isfinite(sigmas) & (sigmas > 0)
 
 
 def _carried(a: np.ndarray, values: np.ndarray, sources: dict) -> tuple[float, dict[str, float]]:
-    """The standard error of Σ a_i ln n_i and each source's signed shift of it (module docstring)."""
-    terms = {name: float(np.sum(a * np.nan_to_num(np.asarray(shift, dtype=float)) / values))
+    """The standard error of Σ a_i ln n_i and each source's signed shift of it (module docstring), over the
+    gaps a_i ≠ 0 alone."""
+    used = a != 0
+    terms = {name: float(np.sum(a[used] * np.nan_to_num(np.asarray(shift, dtype=float)[used]) / values[used]))
              for name, shift in sources.items()}
     return math.sqrt(sum(t * t for t in terms.values())), terms
 
@@ -102,14 +103,14 @@ def local_exponents(W, values, sigmas, sources: dict | None = None) -> list[Loca
     W, values, sigmas = (np.asarray(v, dtype=float) for v in (W, values, sigmas))
     out = []
     for i in range(len(W) - 1):
-        if W[i + 1] == W[i] or _missing(W[i:i + 2], values[i:i + 2], sigmas[i:i + 2]):
+        if W[i + 1] == W[i] or not _has_number(values[i:i + 2], sigmas[i:i + 2]).all():
             continue
         a = np.zeros(len(W))
         a[i], a[i + 1] = -1.0, 1.0
         a /= math.log(W[i + 1] / W[i])
         value = float(a @ np.log(np.where(values > 0, values, 1.0)))
         if sources is None:
-            stderr = math.sqrt(np.sum((a * sigmas / values)[i:i + 2] ** 2))
+            stderr = math.sqrt(np.sum((a[i:i + 2] * sigmas[i:i + 2] / values[i:i + 2]) ** 2))
         else:
             stderr, _ = _carried(a, values, sources)
         out.append(LocalExponent([float(W[i]), float(W[i + 1])], value, stderr))
@@ -134,26 +135,30 @@ def exponent(W, values, sigmas, sources: dict | None = None) -> Exponent:
     Returns
     -------
     Exponent
-        ``value`` and ``stderr`` None, with the reason in ``message``, for fewer than :data:`MIN_GAPS` distinct
-        gaps or a missing number.
+        Fitted over the gaps with a positive number and error (the others named in ``message``); ``value`` and
+        ``stderr`` None, with the reason in ``message``, where fewer than :data:`MIN_GAPS` distinct gaps are left.
     """
     W, values, sigmas = (np.asarray(v, dtype=float) for v in (W, values, sigmas))
     local = local_exponents(W, values, sigmas, sources)
-    missing = _missing(W, values, sigmas)
+    keep = _has_number(values, sigmas)
+    left_out = (f"; {', '.join(f'W = {w:g}' for w in W[~keep])} left out: no positive number with a positive error"
+                if not keep.all() else "")
+    W, values, sigmas = W[keep], values[keep], sigmas[keep]
     gaps = len(set(W.tolist()))
-    if missing or gaps < MIN_GAPS:
-        reason = missing or f"{gaps} distinct gap(s): an exponent needs at least {MIN_GAPS} gaps"
-        return Exponent(None, None, None, {}, local, reason)
+    if gaps < MIN_GAPS:
+        reason = f"{gaps} distinct gap(s) with a number: an exponent needs at least {MIN_GAPS} gaps{left_out}"
+        return Exponent(W.tolist(), None, None, None, {}, local, reason)
     if sources is not None:
         a = slope_weights(W, sigmas, values)
-        stderr, terms = _carried(a, values, sources)
-        return Exponent(float(a @ np.log(values)), stderr, None, terms, local,
-                        f"weighted slope over {gaps} gaps; error from {len(sources)} band source(s)")
+        stderr, terms = _carried(a, values, {name: np.asarray(shift, dtype=float)[keep]
+                                             for name, shift in sources.items()})
+        return Exponent(W.tolist(), float(a @ np.log(values)), stderr, None, terms, local,
+                        f"weighted slope over {gaps} gaps; error from {len(sources)} band source(s){left_out}")
     fit = weighted_least_squares(np.column_stack([np.ones(len(W)), np.log(W)]), np.log(values), sigmas / values)
     chi2 = fit.chi2 / fit.dof if fit.dof > 0 else None
     inflated = f", error inflated by the Birge ratio {fit.birge:.3g}" if fit.birge is not None and fit.birge > 1 else ""
-    return Exponent(float(fit.coefficients[1]), float(fit.stderr[1]), chi2, {}, local,
-                    f"weighted least squares over {gaps} gaps, chi2/dof = {fmt(chi2, 3)}{inflated}")
+    return Exponent(W.tolist(), float(fit.coefficients[1]), float(fit.stderr[1]), chi2, {}, local,
+                    f"weighted least squares over {gaps} gaps, chi2/dof = {fmt(chi2, 3)}{inflated}{left_out}")
 
 
 def _numbers(prediction, observables, extra_terms: dict | None = None) -> tuple[dict, dict, str]:
@@ -219,16 +224,22 @@ def scaling_study(directory, observables=OBSERVABLES) -> ScalingRecord:
                                  float(mu.uncertainty), {"dem": dem, "own": own, "pooled": pooled_numbers},
                                  {"own": own_message, "pooled": pooled_message}))
     W = np.array([c.W for c in cases])
-    exponents = {}
-    for variant in VARIANTS:
-        exponents[variant] = {}
-        for k in observables:
-            dem_sigma = np.array([c.numbers["dem"][k][1] for c in cases], dtype=float)
-            values = np.array([np.nan if c.numbers[variant][k][0] is None else c.numbers[variant][k][0]
-                               for c in cases], dtype=float)
-            sources = None if variant == "dem" else _sources(cases, terms[variant], k, coherent=variant == "pooled")
-            exponents[variant][k] = exponent(W, values, dem_sigma, sources)
-    return ScalingRecord(campaign.name, list(observables), cases, pooled, exponents, excluded)
+    exponents, common = {v: {} for v in VARIANTS}, {v: {} for v in VARIANTS}
+    for k in observables:
+        dem_sigma = np.array([c.numbers["dem"][k][1] for c in cases], dtype=float)
+        values = {v: np.array([np.nan if c.numbers[v][k][0] is None else c.numbers[v][k][0] for c in cases],
+                              dtype=float) for v in VARIANTS}
+        sources = {v: None if v == "dem" else _sources(cases, terms[v], k, coherent=v == "pooled") for v in VARIANTS}
+        has = {v: _has_number(values[v], dem_sigma) for v in VARIANTS}
+        shared = np.logical_and.reduce(list(has.values()))
+        for v in VARIANTS:
+            exponents[v][k] = exponent(W, values[v], dem_sigma, sources[v])
+            if any((h != shared).any() for h in has.values()):  # one estimator over one range as well
+                common[v][k] = exponent(W[shared], values[v][shared], dem_sigma[shared],
+                                        None if sources[v] is None else
+                                        {name: shift[shared] for name, shift in sources[v].items()})
+    return ScalingRecord(campaign.name, list(observables), cases, pooled, exponents,
+                         {v: fits for v, fits in common.items() if fits}, excluded)
 
 
 def _sources(cases, terms: list[dict], observable: str, coherent: bool) -> dict:
@@ -271,13 +282,18 @@ def markdown_lines(record: ScalingRecord) -> list[str]:
             cells.append(" / ".join(f"{fmt(c.numbers[v][k][0], 4)} ± {fmt(c.numbers[v][k][1], 2)}" for v in VARIANTS))
         lines.append(f"| {c.label} | {c.W:g} | {c.tan_theta:g} | {fmt(c.mu_w, 3)} ± {fmt(c.mu_w_uncertainty, 2)} | "
                      + " | ".join(cells) + " |")
-    lines += ["", "| observable | variant | exponent | local exponents (W₁–W₂: b) | how |", "|---|---|---|---|---|"]
+    lines += [""] + [f"- {c.label}, {v}: {c.messages[v]}" for c in record.cases for v in ("own", "pooled")
+                     if c.messages[v] != "full solution"]
+    lines += ["", "| observable | variant | gaps | exponent | local exponents (W₁–W₂: b) | how |",
+              "|---|---|---|---|---|---|"]
     for k in record.observables:
-        for v in VARIANTS:
-            e = record.exponents[v][k]
+        rows = [(v, record.exponents[v][k]) for v in VARIANTS]
+        rows += [(f"{v}, gaps all share", record.common[v][k]) for v in VARIANTS if k in record.common.get(v, {})]
+        for v, e in rows:
             value = f"{fmt(e.value, 3)} ± {fmt(e.stderr, 2)}" if e.value is not None else "—"
             local = "; ".join(f"{x.W[0]:g}–{x.W[1]:g}: {fmt(x.value, 3)} ± {fmt(x.stderr, 2)}" for x in e.local)
-            lines.append(f"| {k} | {v} | {value} | {local or '—'} | {e.message} |")
+            lines.append(f"| {k} | {v} | {', '.join(f'{w:g}' for w in e.gaps)} | {value} | {local or '—'} | "
+                         f"{e.message} |")
     if record.excluded:
         lines += excluded_lines(record.excluded)
     return lines
