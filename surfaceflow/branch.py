@@ -30,6 +30,9 @@ meshes is the solution's mesh difference (it must stay below the collocation tol
 No reported number carries the smoothing. The angle's solution is the first crossing (the one
 continuation reaches); ``solutions``, ``holdup_spread`` and ``q_spread`` of the
 :class:`surfaceflow.full.FullSolution` and its :class:`surfaceflow.full.BranchRecord` describe the others.
+
+:func:`sweep_full`, the sweep the rest of the suite calls, joins the two: collocation first
+(:func:`surfaceflow.full.sweep_collocation`), then this branch for every angle it fails.
 """
 from __future__ import annotations
 
