@@ -619,8 +619,23 @@ def reach_by_branch(params: TheoryParameters, tan_thetas, results: list, **optio
 
 def sweep_full(params: TheoryParameters, tan_thetas, max_solves: int = 24, **options) -> list[FullSolution]:
     """Full solutions along increasing inclinations: by collocation and continuation
-    (:func:`surfaceflow.full.sweep_collocation`), and what fails there by pseudo-arclength continuation in tan θ through
-    the branch's folds (:func:`reach_by_branch`). A case that still fails is returned
-    with its status and message."""
+    (:func:`surfaceflow.full.sweep_collocation`), and what fails there by pseudo-arclength continuation in tan θ
+    through the branch's folds (:func:`reach_by_branch`).
+
+    Parameters
+    ----------
+    params : TheoryParameters
+    tan_thetas : sequence of float
+        The inclinations, in any order.
+    max_solves : int, optional
+        Collocation solves per angle in its continuation.
+    **options
+        :func:`surfaceflow.full.solve_full`'s options.
+
+    Returns
+    -------
+    list of FullSolution
+        One per angle of ``tan_thetas``; a case that still fails with its status and message.
+    """
     return reach_by_branch(params, tan_thetas, sweep_collocation(params, tan_thetas, max_solves, **options),
                            **options)
