@@ -1,5 +1,6 @@
 """Typed records of the studies beyond the verdicts (:class:`surfaceflow.infra.records.Record`): Table I
-height by height, the wall law, the calibration, the replicas and the compensation study.
+height by height, the wall law, the calibration, the replicas, the compensation study, the W-scaling and
+what one campaign axis does.
 
 Each is a frozen dataclass read with its layout and version checked, so a reader fails at load with
 one line naming the file and the field.
@@ -7,10 +8,11 @@ one line naming the file and the field.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from surfaceflow.infra.records import Record
 
-from .records import Parameter
+from .records import OrderSummary, Parameter
 
 
 @dataclass(frozen=True)
@@ -402,3 +404,54 @@ class ScalingRecord(Record):
     exponents: dict[str, dict[str, Exponent]]
     common: dict[str, dict[str, Exponent]]
     excluded: dict[str, str]
+
+
+@dataclass(frozen=True)
+class FactorCase(Record):
+    """One case of :mod:`analysis.studies.factors`: ``fields`` the physical fields that vary over the campaign at
+    their values here; ``numbers`` observable → {``dem``, ``theory``, ``agreement`` = DEM/theory} as [value, 1σ]
+    (None where there is none); ``order`` its flowing layer's order (None for profiles without it)."""
+
+    label: str
+    directory: str
+    fields: dict[str, Any]
+    numbers: dict[str, dict[str, list[float | None]]]
+    order: OrderSummary | None
+
+
+@dataclass(frozen=True)
+class FactorEffect(Record):
+    """One observable across a pair of cases: the second's over the first's for the DEM, for the theory with each
+    case's measured inputs, and for their agreement DEM/theory, each [ratio, 1σ] (None where a number is missing)."""
+
+    observable: str
+    dem: list[float | None]
+    theory: list[float | None]
+    agreement: list[float | None]
+
+
+@dataclass(frozen=True)
+class FactorPair(Record):
+    """Two cases that differ in ``field`` alone, from ``low`` (``cases[0]``) to ``high`` (``cases[1]``)."""
+
+    field: str
+    low: Any
+    high: Any
+    cases: list[str]
+    effects: list[FactorEffect]
+
+
+@dataclass(frozen=True)
+class FactorsRecord(Record):
+    """``factors.json``: what each axis of a campaign does to the DEM, to the theory and to their agreement
+    (:mod:`analysis.studies.factors`), over its done, steady cases."""
+
+    LAYOUT = "surfaceflow.factors"
+    LAYOUT_VERSION = 1
+
+    campaign: str
+    observables: list[str]
+    cases: list[FactorCase]
+    pairs: list[FactorPair]
+    excluded: dict[str, str]
+

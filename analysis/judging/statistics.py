@@ -1,5 +1,5 @@
-"""The statistics every room shares: Student's factor at the suite's confidence, and the 1/σ²-weighted
-least-squares fit with its Birge inflation.
+"""The statistics every room shares: Student's factor at the suite's confidence, the 1/σ²-weighted
+least-squares fit with its Birge inflation, and the ratio of two independent numbers.
 
 The weighted fit of values y_j ± σ_j to a design matrix X (one row per point, one column per coefficient)
 minimises χ²(β) = Σ_j (y_j − X_j β)²/σ_j²: with A = X/σ and b = y/σ, β = (AᵀA)⁻¹ Aᵀb and the covariance
@@ -129,3 +129,25 @@ def weighted_mean(values, sigmas) -> WeightedFit | None:
     if not ok.any():
         return None
     return weighted_least_squares(np.ones((int(ok.sum()), 1)), values[ok], sigmas[ok])
+
+
+def ratio(numerator, denominator) -> list[float | None]:
+    """n/d of two independent numbers [value, 1σ] with its first-order error √((σ_n/d)² + (n σ_d/d²)²), which is
+    |n/d|·√((σ_n/n)² + (σ_d/d)²) for n ≠ 0.
+
+    Parameters
+    ----------
+    numerator, denominator : sequence of two float or None
+        [value, standard error].
+
+    Returns
+    -------
+    list
+        [ratio, standard error]; [None, None] where a value or error is missing or the denominator is not positive.
+    """
+    (n, sn), (d, sd) = numerator, denominator
+    if n is None or d is None or sn is None or sd is None or not d > 0:
+        return [None, None]
+    value = n / d
+    return [value, math.hypot(sn / d, n * sd / d ** 2)]
+

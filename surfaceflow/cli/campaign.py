@@ -67,6 +67,11 @@ def add_commands(commands: Parser) -> None:
     scaling.add_argument("directory")
     scaling.add_argument("-o", "--output", default=None, help="directory for the results (default: the campaign's)")
     scaling.set_defaults(func=_cmd_scaling)
+    factors = campaign.add_command("factors", "what each axis does, one field at a time: DEM, theory and their "
+                                              "agreement between cases that differ in it alone (factors.{json,md})")
+    factors.add_argument("directory")
+    factors.add_argument("-o", "--output", default=None, help="directory for the results (default: the campaign's)")
+    factors.set_defaults(func=_cmd_factors)
 
 
 def _cmd_plan(args) -> int:
@@ -217,3 +222,21 @@ def _cmd_status(args) -> int:
 
     _print_status(status(load_campaign_directory(args.directory), Path(args.directory)))
     return 0
+
+
+def _cmd_factors(args) -> int:
+    from analysis.markdown import fmt
+    from analysis.studies.factors import factors_study, write_factors
+
+    record = factors_study(args.directory)
+    output = args.output or args.directory
+    written = write_factors(record, output)
+    print(f"{len(record.cases)} case(s), {len(record.pairs)} pair(s), {len(record.excluded)} excluded")
+    for p in record.pairs:
+        q = {e.observable: e for e in p.effects}.get("flow_rate")
+        if q is not None:
+            print(f"  {p.field} {p.low} -> {p.high} ({p.cases[0]} -> {p.cases[1]}): q x{fmt(q.dem[0], 3)} in the DEM, "
+                  f"x{fmt(q.theory[0], 3)} in the theory; agreement x{fmt(q.agreement[0], 3)} ± {fmt(q.agreement[1], 2)}")
+    print(f"wrote {output}/{{{','.join(written)}}}")
+    return 0
+

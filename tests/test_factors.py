@@ -1,0 +1,62 @@
+"""What one campaign axis does (analysis.studies.factors): the pairs of cases that differ in one physical field,
+ratios with exact first-order errors, and the study of a stored campaign."""
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from analysis.judging.statistics import ratio
+from analysis.studies.factors import factors_study, one_field_pairs, write_factors
+from analysis.study_records import FactorsRecord
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_pairs_differ_in_one_physical_field_alone_and_neighbour_along_it():
+    fields = {
+        "a": {"material.friction": 0.0, "inclination.tan_theta": 0.6, "sizing.e": 0.9},
+        "b": {"material.friction": 0.5, "inclination.tan_theta": 0.6, "sizing.e": 0.74},  # sizing only sizes
+        "c": {"material.friction": 0.0, "inclination.tan_theta": 0.65, "sizing.e": 0.9},
+        "d": {"material.friction": 0.5, "inclination.tan_theta": 0.65, "sizing.e": 0.74},
+        "e": {"material.friction": 0.0, "inclination.tan_theta": 0.7, "sizing.e": 0.9},
+    }
+    pairs = one_field_pairs(fields)
+    assert sorted(pairs) == sorted([("a", "b", "material.friction"), ("c", "d", "material.friction"),
+                                    ("a", "c", "inclination.tan_theta"), ("c", "e", "inclination.tan_theta"),
+                                    ("b", "d", "inclination.tan_theta")])  # a-e are not neighbours along tan θ
+
+
+def test_a_ratio_of_independent_numbers_carries_their_relative_errors_in_quadrature():
+    value, stderr = ratio([6.0, 0.3], [2.0, 0.04])
+    assert value == pytest.approx(3.0) and stderr == pytest.approx(3.0 * math.hypot(0.05, 0.02), rel=1e-12)
+    assert ratio([0.0, 0.1], [2.0, 0.1]) == pytest.approx([0.0, 0.05])  # a zero keeps its error
+    assert ratio([6.0, 0.3], [0.0, 0.1]) == [None, None] and ratio([None, None], [2.0, 0.1]) == [None, None]
+
+
+def test_the_confounded_campaign_gives_each_axis_at_the_others_fixed(tmp_path):
+    """The first scaling campaign is a grid of W x tan θ: each pair differs in W or in tan θ alone, and its
+    ratios are those of its cases' reports."""
+    root = ROOT / "docs" / "campaigns" / "scaling-confounded"
+    record = factors_study(root, observables=("flow_rate",))
+    assert {p.field for p in record.pairs} == {"sidewalls.gap", "inclination.tan_theta"}
+    reports = {c.label: json.loads((root / c.directory / "report.json").read_text()) for c in record.cases}
+    for pair in record.pairs:
+        a, b = ({x["name"]: x for x in reports[label]["comparisons"]}["flow_rate"] for label in pair.cases)
+        (effect,) = pair.effects
+        assert effect.dem[0] == pytest.approx(b["dem"] / a["dem"], rel=1e-12)
+        assert effect.theory[0] == pytest.approx(b["theory"] / a["theory"], rel=1e-12)
+        assert effect.agreement[0] == pytest.approx(effect.dem[0] / effect.theory[0], rel=1e-12)
+        assert effect.dem[1] == pytest.approx(effect.dem[0] * math.hypot(a["dem_stderr"] / a["dem"],
+                                                                         b["dem_stderr"] / b["dem"]), rel=1e-12)
+        assert pair.low < pair.high
+    shown = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "factors", str(root), "-o", str(tmp_path)],
+                           capture_output=True, text=True, check=True).stdout
+    assert f"{len(record.cases)} case(s), {len(record.pairs)} pair(s)" in shown
+    assert FactorsRecord.read(tmp_path / "factors.json").pairs == factors_study(root).pairs
+    written = write_factors(record, tmp_path)
+    assert set(written) == {"factors.json", "factors.md"}
+    assert FactorsRecord.read(tmp_path / "factors.json") == record
+    assert "NaN" not in (tmp_path / "factors.json").read_text()
