@@ -359,8 +359,8 @@ class Exponent(Record):
     """The exponent b of n ∝ W^b over a campaign's gaps (:mod:`analysis.studies.scaling`): ``value`` ±
     ``stderr``; for the DEM ``chi2_per_dof`` of the points about the line (the error Birge-inflated above 1),
     for the theory None and ``terms`` the signed shift of b by each source of the theory's band; ``local`` the
-    exponents between neighbouring gaps; ``gaps`` the gaps fitted over (those with a positive number and
-    error); ``message`` why there is no value, or what the fit was and which gaps were left out."""
+    exponents between neighbouring gaps; ``gaps`` those with a positive number and error (the fit's, where
+    there is one); ``message`` why there is no value, or what the fit was and which gaps were left out."""
 
     gaps: list[float]
     value: float | None

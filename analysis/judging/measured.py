@@ -288,6 +288,29 @@ def _wall_friction(results: CoarseGrainResults, dem: dict, errors: dict, e: Para
 BED_TERM = "bed definition"
 
 
+def coherent_term(name: str, inputs) -> bool:
+    """Whether a band term is common to the cases of a campaign rather than each case's own: the bed definition
+    (every case's theory shifted under the same other choice of bed), and an input not measured from the
+    case's own run (e mapped from the material, the reference c); the inputs measured from the run (α, μ_w) and
+    the discretisation are the case's own.
+
+    Parameters
+    ----------
+    name : str
+        A key of :attr:`analysis.records.Prediction.band_terms`.
+    inputs : mapping
+        The case's inputs (:class:`analysis.records.Parameter` by name).
+
+    Returns
+    -------
+    bool
+    """
+    if name == BED_TERM:
+        return True
+    parameter = inputs.get(name)
+    return parameter is not None and not (parameter.source or "").startswith("measured")
+
+
 def bed_definition_term(results: CoarseGrainResults, dem: dict, inputs: dict[str, Parameter], theory: Prediction,
                         tan_theta: float, W: float) -> Prediction:
     """``theory`` with the bed-definition term in its band: where the flow ends is a definition (the DEM's

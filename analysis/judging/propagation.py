@@ -11,12 +11,18 @@ difference from the centre, f(x ± σ_i e_i) − f(x), stands for δ_i (the same
 side: the difference of one σ taken once, where the central one halves a difference of two). Where both
 sides fail the input is *failed*: it has no shift, and :class:`Propagation` names it beside the one-sided
 ones, so a band lacking a term says so. An input whose σ is 0 or None is exact: not shifted, not named.
+
+Across cases (a ratio of two cases, an exponent in W), a combination Σ_i a_i ln n_i carries the same terms:
+a term common to the cases shifts them together, a case's own term that case alone
+(:func:`band_sources`, :func:`log_combination_error`).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
 
 #: the sides of one input, in the order :func:`sides` lists them
 SIGNS = (1.0, -1.0)
@@ -141,3 +147,63 @@ def propagate(evaluate: Callable[[str, float], Mapping[str, Any] | None], sigmas
         As :func:`combine` gives it.
     """
     return combine(central, sigmas, [evaluate(name, delta) for name, delta in sides(sigmas)])
+
+
+def band_sources(term_sets: Sequence[Mapping[str, Mapping[str, float]]], observable: str,
+                 coherent: Callable[[int, str], bool], labels: Sequence[str]) -> dict[str, np.ndarray]:
+    """The independent sources of the theory's band over several cases, as signed shifts of one observable.
+
+    Parameters
+    ----------
+    term_sets : sequence of mapping, one per case
+        Each case's band terms (:attr:`analysis.records.Prediction.band_terms`): term → observable → shift.
+    observable : str
+    coherent : callable (case index, term) → bool
+        Whether the term is common to the cases (the same input or definition moves them all).
+    labels : sequence of str
+        Names of the cases, for the keys of their own sources.
+
+    Returns
+    -------
+    dict
+        Source → (cases,) shifts: a coherent term is one source over every case (key: the term), any other one
+        source per case (key: ``"<label>: <term>"``, one non-zero entry). Missing or non-finite shifts are 0.
+    """
+    sources: dict[str, np.ndarray] = {}
+    for i, terms in enumerate(term_sets):
+        for name, shifts in terms.items():
+            value = shifts.get(observable)
+            if value is None or not math.isfinite(value):
+                continue
+            key = name if coherent(i, name) else f"{labels[i]}: {name}"
+            sources.setdefault(key, np.zeros(len(term_sets)))[i] += value
+    return sources
+
+
+def log_combination_error(weights, values, sources: Mapping[str, Any]) -> tuple[float, dict[str, float]]:
+    """The first-order standard error of Σ_i a_i ln n_i from independent sources of signed shifts.
+
+    Each source s shifts the numbers by δ_s,i, so the combination by Σ_i a_i δ_s,i / n_i; the sources add in
+    quadrature. Cases with a_i = 0 do not enter (their numbers may be missing).
+
+    Parameters
+    ----------
+    weights : array_like, shape (cases,)
+        a_i.
+    values : array_like, shape (cases,)
+        n_i, positive where a_i ≠ 0.
+    sources : mapping
+        Source → (cases,) shifts (:func:`band_sources`).
+
+    Returns
+    -------
+    stderr : float
+    terms : dict
+        Source → its signed shift of the combination.
+    """
+    a, n = np.asarray(weights, dtype=float), np.asarray(values, dtype=float)
+    used = a != 0
+    terms = {name: float(np.sum(a[used] * np.nan_to_num(np.asarray(shift, dtype=float)[used]) / n[used]))
+             for name, shift in sources.items()}
+    return math.sqrt(sum(t * t for t in terms.values())), terms
+

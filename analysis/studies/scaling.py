@@ -11,9 +11,11 @@ carried exactly to first order:
 
 - the DEM's from its independent σ_i, inflated by the Birge ratio √(χ²/dof) where the points scatter about
   the line by more than their errors (a curve that is not a power law over the range);
-- the theory's from its band's terms: each source s shifts the numbers by δ_s,i, hence b by Σ_i a_i δ_s,i/n_i;
-  the sources are independent — each case's inputs, discretisation and bed definition on their own, the
-  pooled μ_w once, coherently over every case — and add in quadrature.
+- the theory's from its band's terms: each source s shifts the numbers by δ_s,i, hence b by Σ_i a_i δ_s,i/n_i
+  (:func:`analysis.judging.propagation.log_combination_error`); a term common to the cases — the bed
+  definition, an input not measured from the run, the pooled μ_w (:func:`analysis.judging.measured.coherent_term`)
+  — is one source over every case, each case's measured inputs and discretisation its own; they add in
+  quadrature.
 
 The ``own`` numbers and terms are those of the case's ``report.json`` (the verdict's theory and band); the
 ``pooled`` ones are solved again (:func:`analysis.judging.prediction.predict`) with the report's bed-definition
@@ -32,8 +34,9 @@ from pathlib import Path
 import numpy as np
 
 from ..campaigns.campaign import load_campaign_directory
-from ..judging.measured import BED_TERM
+from ..judging.measured import BED_TERM, coherent_term
 from ..judging.prediction import predict
+from ..judging.propagation import band_sources, log_combination_error
 from ..judging.statistics import weighted_least_squares, weighted_mean
 from ..markdown import fmt, write_with_markdown
 from ..records import ComparisonReport, Parameter
@@ -46,17 +49,15 @@ VARIANTS = ("dem", "own", "pooled")
 MIN_GAPS = 3
 
 
-def slope_weights(W, sigmas, values=None) -> np.ndarray:
+def slope_weights(W, relative_errors) -> np.ndarray:
     """The weights a_i of the weighted least-squares slope b = Σ_i a_i ln n_i of ln n against ln W.
 
     Parameters
     ----------
     W : array_like, shape (cases,)
         The gaps.
-    sigmas : array_like, shape (cases,)
-        The standard errors σ(n_i) that weight the fit (relative to ``values``).
-    values : array_like, shape (cases,), optional
-        The numbers n_i the σ are errors of; default: σ are already relative.
+    relative_errors : array_like, shape (cases,)
+        σ_i/n_i, the DEM numbers' relative standard errors, which weight the fit.
 
     Returns
     -------
@@ -64,60 +65,51 @@ def slope_weights(W, sigmas, values=None) -> np.ndarray:
         a = [(XᵀΣ⁻¹X)⁻¹ XᵀΣ⁻¹]₁ with X = [1, ln W] and Σ = diag(σ_i²/n_i²); Σ a_i = 0 and Σ a_i ln W_i = 1.
     """
     x = np.log(np.asarray(W, dtype=float))
-    rel = np.asarray(sigmas, dtype=float) / (1.0 if values is None else np.asarray(values, dtype=float))
-    w = 1.0 / rel ** 2
+    w = 1.0 / np.asarray(relative_errors, dtype=float) ** 2
     centre = np.sum(w * x) / np.sum(w)
     return w * (x - centre) / np.sum(w * (x - centre) ** 2)
 
 
-def _has_number(values, sigmas) -> np.ndarray:
+def _has_number(values, relative_errors) -> np.ndarray:
     """Which gaps have a positive number with a positive error (a theory that stops at a gap has 0 there)."""
-    return np.isfinite(values) & (values > 0) & np.isfinite(sigmas) & (sigmas > 0)
+    return np.isfinite(values) & (values > 0) & np.isfinite(relative_errors) & (relative_errors > 0)
 
 
-def _carried(a: np.ndarray, values: np.ndarray, sources: dict) -> tuple[float, dict[str, float]]:
-    """The standard error of Σ a_i ln n_i and each source's signed shift of it (module docstring), over the
-    gaps a_i ≠ 0 alone."""
-    used = a != 0
-    terms = {name: float(np.sum(a[used] * np.nan_to_num(np.asarray(shift, dtype=float)[used]) / values[used]))
-             for name, shift in sources.items()}
-    return math.sqrt(sum(t * t for t in terms.values())), terms
-
-
-def local_exponents(W, values, sigmas, sources: dict | None = None) -> list[LocalExponent]:
+def local_exponents(W, values, relative_errors, sources: dict | None = None) -> list[LocalExponent]:
     """The exponents between neighbouring distinct gaps, ln(n₂/n₁)/ln(W₂/W₁), with their errors.
 
     Parameters
     ----------
-    W, values, sigmas : array_like, shape (cases,)
-        Gaps in increasing order, numbers and their standard errors (the DEM's, independent).
+    W, values, relative_errors : array_like, shape (cases,)
+        Gaps in increasing order, numbers and the DEM's relative standard errors (independent).
     sources : dict, optional
-        Name → (cases,) signed shifts of the numbers (the theory's band terms); given, the errors come from them
-        instead of ``sigmas``.
+        Name → (cases,) signed shifts of the numbers (the theory's band terms,
+        :func:`analysis.judging.propagation.band_sources`); given, the
+        errors come from them instead of ``relative_errors``.
 
     Returns
     -------
     list of LocalExponent
         One per pair of neighbouring distinct gaps (none where a number of the pair is missing).
     """
-    W, values, sigmas = (np.asarray(v, dtype=float) for v in (W, values, sigmas))
+    W, values, rel = (np.asarray(v, dtype=float) for v in (W, values, relative_errors))
     out = []
     for i in range(len(W) - 1):
-        if W[i + 1] == W[i] or not _has_number(values[i:i + 2], sigmas[i:i + 2]).all():
+        if W[i + 1] == W[i] or not _has_number(values[i:i + 2], rel[i:i + 2]).all():
             continue
         a = np.zeros(len(W))
         a[i], a[i + 1] = -1.0, 1.0
         a /= math.log(W[i + 1] / W[i])
-        value = float(a @ np.log(np.where(values > 0, values, 1.0)))
+        value = float(a[i:i + 2] @ np.log(values[i:i + 2]))
         if sources is None:
-            stderr = math.sqrt(np.sum((a[i:i + 2] * sigmas[i:i + 2] / values[i:i + 2]) ** 2))
+            stderr = math.sqrt(np.sum((a[i:i + 2] * rel[i:i + 2]) ** 2))
         else:
-            stderr, _ = _carried(a, values, sources)
+            stderr, _ = log_combination_error(a, values, sources)
         out.append(LocalExponent([float(W[i]), float(W[i + 1])], value, stderr))
     return out
 
 
-def exponent(W, values, sigmas, sources: dict | None = None) -> Exponent:
+def exponent(W, values, relative_errors, sources: dict | None = None) -> Exponent:
     """The exponent b of n ∝ W^b fitted over the cases, with its error (module docstring).
 
     Parameters
@@ -126,8 +118,8 @@ def exponent(W, values, sigmas, sources: dict | None = None) -> Exponent:
         The gaps, in increasing order.
     values : array_like, shape (cases,)
         The numbers n_i.
-    sigmas : array_like, shape (cases,)
-        The DEM's standard errors of n_i, which weight the fit.
+    relative_errors : array_like, shape (cases,)
+        The DEM's relative standard errors σ_i/n_i, which weight the fit (and are the DEM's errors).
     sources : dict, optional
         Name → (cases,) signed shifts of ``values`` (the theory's band terms, each source independent of the
         others); given, ``values`` are the theory's, b's error is carried from the sources and no χ² is formed.
@@ -138,27 +130,59 @@ def exponent(W, values, sigmas, sources: dict | None = None) -> Exponent:
         Fitted over the gaps with a positive number and error (the others named in ``message``); ``value`` and
         ``stderr`` None, with the reason in ``message``, where fewer than :data:`MIN_GAPS` distinct gaps are left.
     """
-    W, values, sigmas = (np.asarray(v, dtype=float) for v in (W, values, sigmas))
-    local = local_exponents(W, values, sigmas, sources)
-    keep = _has_number(values, sigmas)
+    W, values, rel = (np.asarray(v, dtype=float) for v in (W, values, relative_errors))
+    local = local_exponents(W, values, rel, sources)
+    keep = _has_number(values, rel)
     left_out = (f"; {', '.join(f'W = {w:g}' for w in W[~keep])} left out: no positive number with a positive error"
                 if not keep.all() else "")
-    W, values, sigmas = W[keep], values[keep], sigmas[keep]
+    W, values, rel = W[keep], values[keep], rel[keep]
     gaps = len(set(W.tolist()))
     if gaps < MIN_GAPS:
         reason = f"{gaps} distinct gap(s) with a number: an exponent needs at least {MIN_GAPS} gaps{left_out}"
         return Exponent(W.tolist(), None, None, None, {}, local, reason)
     if sources is not None:
-        a = slope_weights(W, sigmas, values)
-        stderr, terms = _carried(a, values, {name: np.asarray(shift, dtype=float)[keep]
-                                             for name, shift in sources.items()})
+        kept = {name: np.asarray(shift, dtype=float)[keep] for name, shift in sources.items()}
+        kept = {name: shift for name, shift in kept.items() if np.any(shift)}  # a left-out gap's own terms go
+        a = slope_weights(W, rel)
+        stderr, terms = log_combination_error(a, values, kept)
         return Exponent(W.tolist(), float(a @ np.log(values)), stderr, None, terms, local,
-                        f"weighted slope over {gaps} gaps; error from {len(sources)} band source(s){left_out}")
-    fit = weighted_least_squares(np.column_stack([np.ones(len(W)), np.log(W)]), np.log(values), sigmas / values)
+                        f"weighted slope over {gaps} gaps; error from {len(kept)} band source(s){left_out}")
+    fit = weighted_least_squares(np.column_stack([np.ones(len(W)), np.log(W)]), np.log(values), rel)
     chi2 = fit.chi2 / fit.dof if fit.dof > 0 else None
     inflated = f", error inflated by the Birge ratio {fit.birge:.3g}" if fit.birge is not None and fit.birge > 1 else ""
     return Exponent(W.tolist(), float(fit.coefficients[1]), float(fit.stderr[1]), chi2, {}, local,
                     f"weighted least squares over {gaps} gaps, chi2/dof = {fmt(chi2, 3)}{inflated}{left_out}")
+
+
+def variant_exponents(W, relative_errors, values: dict, sources: dict) -> tuple[dict, dict]:
+    """Each variant's exponent over the gaps where it has numbers and, where those differ between variants, each
+    variant's over the gaps all share.
+
+    Parameters
+    ----------
+    W, relative_errors : array_like, shape (cases,)
+        The gaps in increasing order and the DEM's relative errors, which weight every fit.
+    values : dict
+        Variant → (cases,) numbers (NaN or 0 where it has none).
+    sources : dict
+        Variant → its band sources (None: errors from ``relative_errors``, the DEM).
+
+    Returns
+    -------
+    own : dict
+        Variant → :class:`Exponent` over its own gaps.
+    common : dict
+        Variant → :class:`Exponent` over the shared gaps; empty where every variant has every gap it has.
+    """
+    W, rel = np.asarray(W, dtype=float), np.asarray(relative_errors, dtype=float)
+    has = {v: _has_number(np.asarray(x, dtype=float), rel) for v, x in values.items()}
+    shared = np.logical_and.reduce(list(has.values()))
+    own = {v: exponent(W, values[v], rel, sources[v]) for v in values}
+    if all((h == shared).all() for h in has.values()):
+        return own, {}
+    return own, {v: exponent(W[shared], np.asarray(values[v], dtype=float)[shared], rel[shared],
+                             None if sources[v] is None else {n: x[shared] for n, x in sources[v].items()})
+                 for v in values}
 
 
 def _numbers(prediction, observables, extra_terms: dict | None = None) -> tuple[dict, dict, str]:
@@ -224,36 +248,24 @@ def scaling_study(directory, observables=OBSERVABLES) -> ScalingRecord:
                                  float(mu.uncertainty), {"dem": dem, "own": own, "pooled": pooled_numbers},
                                  {"own": own_message, "pooled": pooled_message}))
     W = np.array([c.W for c in cases])
+    labels = [f"W = {c.W:g}" for c in cases]
     exponents, common = {v: {} for v in VARIANTS}, {v: {} for v in VARIANTS}
     for k in observables:
-        dem_sigma = np.array([c.numbers["dem"][k][1] for c in cases], dtype=float)
+        dem = np.array([c.numbers["dem"][k][0] for c in cases], dtype=float)
+        rel = np.array([c.numbers["dem"][k][1] for c in cases], dtype=float) / dem
         values = {v: np.array([np.nan if c.numbers[v][k][0] is None else c.numbers[v][k][0] for c in cases],
                               dtype=float) for v in VARIANTS}
-        sources = {v: None if v == "dem" else _sources(cases, terms[v], k, coherent=v == "pooled") for v in VARIANTS}
-        has = {v: _has_number(values[v], dem_sigma) for v in VARIANTS}
-        shared = np.logical_and.reduce(list(has.values()))
+        sources = {"dem": None, "own": band_sources(terms["own"], k, lambda i, name: coherent_term(name, found[i].inputs),
+                                                    labels),
+                   "pooled": band_sources(terms["pooled"], k, lambda i, name: coherent_term(
+                       name, {**found[i].inputs, "mu_w": pooled}), labels)}
+        own, shared = variant_exponents(W, rel, values, sources)
         for v in VARIANTS:
-            exponents[v][k] = exponent(W, values[v], dem_sigma, sources[v])
-            if any((h != shared).any() for h in has.values()):  # one estimator over one range as well
-                common[v][k] = exponent(W[shared], values[v][shared], dem_sigma[shared],
-                                        None if sources[v] is None else
-                                        {name: shift[shared] for name, shift in sources[v].items()})
+            exponents[v][k] = own[v]
+            if v in shared:
+                common[v][k] = shared[v]
     return ScalingRecord(campaign.name, list(observables), cases, pooled, exponents,
                          {v: fits for v, fits in common.items() if fits}, excluded)
-
-
-def _sources(cases, terms: list[dict], observable: str, coherent: bool) -> dict:
-    """The independent sources of a theory variant's band as (cases,) shifts: each case's own inputs and
-    discretisation alone; with ``coherent`` μ_w one source over every case (the pooled value is common)."""
-    sources = {}
-    for i, (case, case_terms) in enumerate(zip(cases, terms)):
-        for name, shift in case_terms.items():
-            value = shift.get(observable)
-            if value is None or not np.isfinite(value):
-                continue
-            key = "pooled mu_w" if coherent and name == "mu_w" else f"W = {case.W:g}: {name}"
-            sources.setdefault(key, np.zeros(len(cases)))[i] += value
-    return sources
 
 
 def markdown_lines(record: ScalingRecord) -> list[str]:
@@ -288,7 +300,7 @@ def markdown_lines(record: ScalingRecord) -> list[str]:
               "|---|---|---|---|---|---|"]
     for k in record.observables:
         rows = [(v, record.exponents[v][k]) for v in VARIANTS]
-        rows += [(f"{v}, gaps all share", record.common[v][k]) for v in VARIANTS if k in record.common.get(v, {})]
+        rows += [(f"{v}, shared gaps", record.common[v][k]) for v in VARIANTS if k in record.common.get(v, {})]
         for v, e in rows:
             value = f"{fmt(e.value, 3)} ± {fmt(e.stderr, 2)}" if e.value is not None else "—"
             local = "; ".join(f"{x.W[0]:g}–{x.W[1]:g}: {fmt(x.value, 3)} ± {fmt(x.stderr, 2)}" for x in e.local)

@@ -209,10 +209,11 @@ def _cmd_scaling(args) -> int:
     print(f"{len(record.cases)} case(s), {len(record.excluded)} excluded; pooled mu_w = {fmt(p.value, 4)} "
           f"± {fmt(p.uncertainty, 2)}")
     for k in record.observables:
-        for v in VARIANTS:
-            e = record.exponents[v][k]
+        rows = [(v, record.exponents[v][k]) for v in VARIANTS]
+        rows += [(f"{v}, shared gaps", record.common[v][k]) for v in VARIANTS if k in record.common.get(v, {})]
+        for v, e in rows:
             value = f"W^{fmt(e.value, 3)} ± {fmt(e.stderr, 2)}" if e.value is not None else e.message
-            print(f"  {k:12s} {v:7s} {value}")
+            print(f"  {k:12s} {v:20s} W = {', '.join(f'{w:g}' for w in e.gaps):14s} {value}")
     print(f"wrote {output}/{{{','.join(written)}}}")
     return 0
 
