@@ -30,6 +30,21 @@ def fmt(x, digits: int = 4, missing: str = "—") -> str:
     return f"{x:.{digits}g}"
 
 
+def fmt_pm(value, stderr, digits: int = 4, error_digits: int = 2) -> str:
+    """``value ± stderr``, each by :func:`fmt` (``—`` for a missing one).
+
+    Parameters
+    ----------
+    value, stderr : float or None
+    digits, error_digits : int, optional
+
+    Returns
+    -------
+    str
+    """
+    return f"{fmt(value, digits)} ± {fmt(stderr, error_digits)}"
+
+
 def write_with_markdown(record, directory, name: str, markdown: str) -> list[str]:
     """``record`` as ``<name>.json`` and ``markdown`` as ``<name>.md`` in ``directory``, each atomically.
 

@@ -408,14 +408,17 @@ class ScalingRecord(Record):
 
 @dataclass(frozen=True)
 class FactorCase(Record):
-    """One case of :mod:`analysis.studies.factors`: ``fields`` the physical fields that vary over the campaign at
+    """One case of :mod:`analysis.studies.factors`: ``fields`` the fields that vary over the study's cases, at
     their values here; ``numbers`` observable → {``dem``, ``theory``, ``agreement`` = DEM/theory} as [value, 1σ]
-    (None where there is none); ``order`` its flowing layer's order (None for profiles without it)."""
+    (None where there is none); ``solution`` the theory's (full | analytical | none); ``particles`` of its pile;
+    ``order`` its flowing layer's order (None for profiles without it)."""
 
     label: str
     directory: str
     fields: dict[str, Any]
     numbers: dict[str, dict[str, list[float | None]]]
+    solution: str
+    particles: int | None
     order: OrderSummary | None
 
 
@@ -432,13 +435,15 @@ class FactorEffect(Record):
 
 @dataclass(frozen=True)
 class FactorPair(Record):
-    """Two cases that differ in ``field`` alone, from ``low`` (``cases[0]``) to ``high`` (``cases[1]``)."""
+    """Two cases that differ in ``field`` alone, from ``low`` (``cases[0]``) to ``high`` (``cases[1]``); ``note``
+    why a ratio is not formed (empty where all are)."""
 
     field: str
     low: Any
     high: Any
     cases: list[str]
     effects: list[FactorEffect]
+    note: str
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from surfaceflow.infra.files import atomic_path, directory_lock, refuse_links, w
 
 from .records import RunRecord, StageRecord, SteadyState
 from .render import RenderedRun, chunk_file, render, render_flow
-from .steady import MIN_WINDOW, chunk_decision, steady_state
+from .steady import chunk_decision, steady_state, steady_window
 from .thermo import failure_reason, join_on_step, liggghts_version, thermo_table
 
 INSTALL_HINT = "install it with: apt-get update && apt-get install -y liggghts"
@@ -376,7 +376,7 @@ def _continue_in_chunks(rendered: RenderedRun, scene: Scene, out_dir: Path, np_r
         decision = chunk_decision(*_thermo_series(thermo, per_unit), scene["numerics.steady_tolerance"],
                                   plan.target_stderr, done / per_unit,
                                   plan.max_flow_steps / per_unit, plan.thermo_every / per_unit, len(chunks),
-                                  scene["numerics.min_steady_window"] or MIN_WINDOW)
+                                  steady_window(scene))
         stages["flow"] = _sum_chunks(chunks)
         record = record.replace(steady=decision.steady, chunks=list(chunks), stop_reason=decision.reason)
         if decision.action == "fail":

@@ -52,6 +52,21 @@ WINDOW = 10.0
 MIN_WINDOW = MIN_STEADY_FLOW_TIME
 
 
+def steady_window(scene) -> float:
+    """The shortest steady window a scene's chunked run stops on: numerics.min_steady_window, else ``MIN_WINDOW``.
+
+    Parameters
+    ----------
+    scene : dem_cases.scene.Scene
+
+    Returns
+    -------
+    float
+        (d/g)^½.
+    """
+    return scene["numerics.min_steady_window"] or MIN_WINDOW
+
+
 def window_state(time, series: dict, tolerance: float = STEADY_TOLERANCE,
                  confidence: float = CONFIDENCE) -> SteadyState:
     """The trend test of the window time[0]..time[-1] on each series of ``series``.

@@ -1,5 +1,6 @@
 """Campaigns: stable planning and hashing, resume after a kill mid-case (real LIGGGHTS)."""
 import json
+import math
 import os
 import shutil
 import signal
@@ -13,6 +14,7 @@ import pytest
 from analysis.campaigns.campaign import layout, machine_cores, plan_rows
 from dem_cases.campaign import campaign_from_mapping
 from liggghts_inputs.render import render
+from liggghts_inputs.steady import MIN_WINDOW
 from surfaceflow.infra.errors import InputError, InvalidParameter
 
 TINY = """
@@ -64,6 +66,10 @@ def test_a_chunked_case_is_planned_from_its_shortest_steady_window_to_its_cap(tm
     assert (f"{sum(r['atom_steps'] for r in rows):.3e} to {sum(r['max_atom_steps'] for r in rows):.3e} atom-steps"
             in shown)
     assert f"{rows[0]['steps']:10d} {rows[0]['max_steps']:10d}" in shown
+    default = TINY.replace("flow_time = 6.0", "flow_time = 40.0\nmax_flow_time = 200.0\nsteady_state = true")
+    for row, case in zip(plan_rows(campaign_from_mapping(tomllib.loads(default))), campaign.cases):
+        plan = render(case.scene).plan  # without min_steady_window: the shortest steady window, one chunk of 40
+        assert row["steps"] == plan.settle_steps + math.ceil(MIN_WINDOW / 40.0) * plan.flow_steps
 
 
 @pytest.mark.parametrize("edit, message", [

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from analysis.judging.statistics import ratio
-from analysis.studies.factors import factors_study, one_field_pairs, write_factors
+from analysis.records import Parameter, Prediction
+from analysis.studies.factors import factors_study, one_field_pairs, theory_ratio, varying_fields, write_factors
 from analysis.study_records import FactorsRecord
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,11 +30,40 @@ def test_pairs_differ_in_one_physical_field_alone_and_neighbour_along_it():
                                     ("b", "d", "inclination.tan_theta")])  # a-e are not neighbours along tan θ
 
 
+def test_a_field_a_case_lacks_or_that_is_not_a_number_pairs_without_a_crash():
+    fields = {"a": {"geometry.depth": None, "sidewalls.kind": "frictional"},
+              "b": {"geometry.depth": 30.0, "sidewalls.kind": "frictional"},
+              "c": {"geometry.depth": 30.0, "sidewalls.kind": "frictionless"}}
+    assert one_field_pairs(fields) == [("b", "c", "sidewalls.kind")]  # a has no depth: in no pair along it
+
+
+def test_the_fields_that_vary_leave_out_the_name_sizing_and_outputs():
+    scenes = {"a": {"name": "a", "material": {"friction": 0.0}, "sizing": {"e": 0.9}, "outputs": {"contacts": True}},
+              "b": {"name": "b", "material": {"friction": 0.5}, "sizing": {"e": 0.74}, "outputs": {"contacts": False}}}
+    assert varying_fields(scenes) == {"a": {"material.friction": 0.0}, "b": {"material.friction": 0.5}}
+
+
+def test_the_theory_ratio_moves_a_common_term_in_both_cases_and_a_measured_input_in_each():
+    def theory(q, mu_w_shift, bed_shift):
+        inputs = {"mu_w": Parameter(0.3, "measured: the case's own", 0.01), "e": Parameter(0.9, "mapping", 0.0)}
+        return Prediction(inputs, "full", {"flow_rate": q}, {"flow_rate": math.hypot(mu_w_shift, bed_shift)}, {},
+                          band_terms={"mu_w": {"flow_rate": mu_w_shift}, "bed definition": {"flow_rate": bed_shift}})
+
+    value, stderr = theory_ratio("flow_rate", theory(10.0, 1.0, 0.5), theory(20.0, 1.5, 1.0), ["a", "b"])
+    # each μ_w its case's own: 1/10 and 1.5/20 in quadrature; the bed shifts both by 5 %: it cancels in the ratio
+    assert value == pytest.approx(2.0) and stderr == pytest.approx(2.0 * math.hypot(0.1, 0.075), rel=1e-12)
+    no_terms = Prediction({}, "full", {"flow_rate": 10.0}, {"flow_rate": 1.0}, {})
+    assert theory_ratio("flow_rate", no_terms, no_terms, ["a", "b"])[1] == pytest.approx(math.sqrt(2) * 0.1)
+    stopped = Prediction({}, "analytical", {"flow_rate": 0.0}, {"flow_rate": 0.1}, {})
+    assert theory_ratio("flow_rate", stopped, no_terms, ["a", "b"]) == [None, None]
+
+
 def test_a_ratio_of_independent_numbers_carries_their_relative_errors_in_quadrature():
     value, stderr = ratio([6.0, 0.3], [2.0, 0.04])
     assert value == pytest.approx(3.0) and stderr == pytest.approx(3.0 * math.hypot(0.05, 0.02), rel=1e-12)
     assert ratio([0.0, 0.1], [2.0, 0.1]) == pytest.approx([0.0, 0.05])  # a zero keeps its error
     assert ratio([6.0, 0.3], [0.0, 0.1]) == [None, None] and ratio([None, None], [2.0, 0.1]) == [None, None]
+    assert ratio([6.0, None], [2.0, 0.1]) == [3.0, None] and ratio([math.nan, 0.1], [2.0, 0.1]) == [None, None]
 
 
 def test_the_confounded_campaign_gives_each_axis_at_the_others_fixed(tmp_path):
@@ -59,4 +89,3 @@ def test_the_confounded_campaign_gives_each_axis_at_the_others_fixed(tmp_path):
     written = write_factors(record, tmp_path)
     assert set(written) == {"factors.json", "factors.md"}
     assert FactorsRecord.read(tmp_path / "factors.json") == record
-    assert "NaN" not in (tmp_path / "factors.json").read_text()

@@ -21,7 +21,7 @@ from dem_cases.campaign import Campaign, load_campaign
 from liggghts_inputs.records import RunRecord
 from liggghts_inputs.render import render
 from liggghts_inputs.run import RUN_FILE, check_ranks
-from liggghts_inputs.steady import MIN_WINDOW
+from liggghts_inputs.steady import steady_window
 from surfaceflow.infra.errors import InputError, InvalidParameter, check_positive_int
 from surfaceflow.infra.files import directory_lock, lock_held, write_text_atomic
 
@@ -55,7 +55,8 @@ def plan_rows(campaign: Campaign) -> list[dict]:
     """One row per case: label, directory, particles and the cost estimate in steps and atom-steps.
 
     A case run in chunks (numerics.max_flow_time) is planned from its shortest possible run, the chunks of
-    flow_time that first hold numerics.min_steady_window, to its longest, the cap; a single flow stage has one cost.
+    flow_time that first hold its steady window (a lower bound: a flow steady from its start that meets its
+    target at once), to its longest, the cap; a single flow stage has one cost.
 
     Parameters
     ----------
@@ -72,8 +73,7 @@ def plan_rows(campaign: Campaign) -> list[dict]:
         plan = render(case.scene).plan
         shortest = longest = plan.flow_steps
         if plan.max_flow_steps is not None:
-            window = case.scene["numerics.min_steady_window"] or MIN_WINDOW
-            chunks = math.ceil(window / case.scene["numerics.flow_time"])
+            chunks = math.ceil(steady_window(case.scene) / case.scene["numerics.flow_time"])
             shortest, longest = min(chunks * plan.flow_steps, plan.max_flow_steps), plan.max_flow_steps
         n = plan.pile.particles
         rows.append({"label": case.label, "directory": case.directory, "particles": n,

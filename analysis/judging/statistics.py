@@ -143,11 +143,13 @@ def ratio(numerator, denominator) -> list[float | None]:
     Returns
     -------
     list
-        [ratio, standard error]; [None, None] where a value or error is missing or the denominator is not positive.
+        [ratio, standard error]: [None, None] where a value is missing or not finite or the denominator is not
+        positive; [ratio, None] where only an error is.
     """
     (n, sn), (d, sd) = numerator, denominator
-    if n is None or d is None or sn is None or sd is None or not d > 0:
+    if n is None or d is None or not (math.isfinite(n) and math.isfinite(d)) or not d > 0:
         return [None, None]
     value = n / d
+    if sn is None or sd is None or not (math.isfinite(sn) and math.isfinite(sd)):
+        return [value, None]
     return [value, math.hypot(sn / d, n * sd / d ** 2)]
-
