@@ -38,7 +38,7 @@ from ..judging.measured import BED_TERM, coherent_term
 from ..judging.prediction import predict
 from ..judging.propagation import band_sources, log_combination_error
 from ..judging.statistics import weighted_least_squares, weighted_mean
-from ..markdown import fmt, write_with_markdown
+from ..markdown import fmt, fmt_pm, write_with_markdown
 from ..records import ComparisonReport, Parameter
 from ..study_records import Exponent, LocalExponent, ScalingCase, ScalingRecord
 from .calibration_cases import OBSERVABLES, campaign_cases, excluded_lines
@@ -283,7 +283,7 @@ def markdown_lines(record: ScalingRecord) -> list[str]:
     lines = [f"# The W-scaling of campaign `{record.campaign}`", "",
              "Exponent b of n ∝ W^b: the weighted least-squares slope of ln n against ln W (weights from the DEM's "
              "errors, the same for every variant); the theory with each case's own measured inputs (`own`) and "
-             f"with one pooled μ_w = {fmt(p.value, 4)} ± {fmt(p.uncertainty, 2)} (`pooled`; {p.source}). "
+             f"with one pooled μ_w = {fmt_pm(p.value, p.uncertainty)} (`pooled`; {p.source}). "
              "Errors: the DEM's from its standard errors (Birge-inflated), the theory's from its band's sources "
              "(`analysis.studies.scaling`).", "",
              "| case | W | tan θ | μ_w | " + " | ".join(f"{k}: DEM / own / pooled" for k in record.observables) + " |",
@@ -291,8 +291,8 @@ def markdown_lines(record: ScalingRecord) -> list[str]:
     for c in record.cases:
         cells = []
         for k in record.observables:
-            cells.append(" / ".join(f"{fmt(c.numbers[v][k][0], 4)} ± {fmt(c.numbers[v][k][1], 2)}" for v in VARIANTS))
-        lines.append(f"| {c.label} | {c.W:g} | {c.tan_theta:g} | {fmt(c.mu_w, 3)} ± {fmt(c.mu_w_uncertainty, 2)} | "
+            cells.append(" / ".join(fmt_pm(*c.numbers[v][k]) for v in VARIANTS))
+        lines.append(f"| {c.label} | {c.W:g} | {c.tan_theta:g} | {fmt_pm(c.mu_w, c.mu_w_uncertainty, 3)} | "
                      + " | ".join(cells) + " |")
     lines += [""] + [f"- {c.label}, {v}: {c.messages[v]}" for c in record.cases for v in ("own", "pooled")
                      if c.messages[v] != "full solution"]
@@ -302,8 +302,8 @@ def markdown_lines(record: ScalingRecord) -> list[str]:
         rows = [(v, record.exponents[v][k]) for v in VARIANTS]
         rows += [(f"{v}, shared gaps", record.common[v][k]) for v in VARIANTS if k in record.common.get(v, {})]
         for v, e in rows:
-            value = f"{fmt(e.value, 3)} ± {fmt(e.stderr, 2)}" if e.value is not None else "—"
-            local = "; ".join(f"{x.W[0]:g}–{x.W[1]:g}: {fmt(x.value, 3)} ± {fmt(x.stderr, 2)}" for x in e.local)
+            value = fmt_pm(e.value, e.stderr, 3) if e.value is not None else "—"
+            local = "; ".join(f"{x.W[0]:g}–{x.W[1]:g}: {fmt_pm(x.value, x.stderr, 3)}" for x in e.local)
             lines.append(f"| {k} | {v} | {', '.join(f'{w:g}' for w in e.gaps)} | {value} | {local or '—'} | "
                          f"{e.message} |")
     if record.excluded:
