@@ -2,6 +2,7 @@
 ratios with exact first-order errors, and the study of a stored campaign."""
 import json
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -89,3 +90,22 @@ def test_the_confounded_campaign_gives_each_axis_at_the_others_fixed(tmp_path):
     written = write_factors(record, tmp_path)
     assert set(written) == {"factors.json", "factors.md"}
     assert FactorsRecord.read(tmp_path / "factors.json") == record
+
+
+def test_no_theory_ratio_is_formed_across_two_solvers(tmp_path):
+    stored = ROOT / "docs" / "campaigns" / "scaling-confounded"
+    root = tmp_path / "grid"
+    root.mkdir()
+    shutil.copy(stored / "campaign.toml", root)
+    names = [p.name for p in sorted(stored.iterdir()) if p.name.startswith(("gap-10_tan_theta-0p45", "gap-10_tan_theta-0p5-"))]
+    for name in names:
+        shutil.copytree(stored / name, root / name)
+    report = root / names[0] / "report.json"
+    data = json.loads(report.read_text())
+    data["theory"]["solution"] = "analytical"  # as where the full solution fails and the analytical one stands in
+    report.write_text(json.dumps(data))
+    (pair,) = factors_study(root, observables=("flow_rate",)).pairs
+    (effect,) = pair.effects
+    assert effect.theory == [None, None] and effect.agreement == [None, None] and effect.dem[0] is not None
+    assert "analytical" in pair.note and "full" in pair.note
+
