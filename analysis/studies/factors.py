@@ -20,7 +20,6 @@ independent: T's measured inputs come from the same run, but the DEM's noise is 
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 from ..campaigns.campaign import load_campaign_directory
@@ -47,6 +46,11 @@ def _flat(table: dict, prefix: str = "") -> dict:
     return out
 
 
+def _physical(fields: dict) -> dict:
+    """``fields`` without those of :data:`NOT_PHYSICAL` tables."""
+    return {k: v for k, v in fields.items() if k.split(".")[0] not in NOT_PHYSICAL}
+
+
 def varying_fields(scenes: dict) -> dict:
     """The physical fields that take more than one value over the cases, at each case's value.
 
@@ -60,8 +64,7 @@ def varying_fields(scenes: dict) -> dict:
     dict
         Label → {dotted field → value}.
     """
-    flat = {label: {k: v for k, v in _flat(tables).items() if k.split(".")[0] not in NOT_PHYSICAL}
-            for label, tables in scenes.items()}
+    flat = {label: _physical(_flat(tables)) for label, tables in scenes.items()}
     keys = sorted({k for fields in flat.values() for k in fields})
     varying = [k for k in keys if len({repr(fields.get(k)) for fields in flat.values()}) > 1]
     return {label: {k: fields.get(k) for k in varying} for label, fields in flat.items()}
@@ -81,8 +84,7 @@ def one_field_pairs(fields: dict) -> list[tuple[str, str, str]]:
         (label at the lower value, label at the next higher one, field): numbers in their order, other values
         after them by their text; a case without the field is in no pair along it.
     """
-    physical = {label: {k: v for k, v in f.items() if k.split(".")[0] not in NOT_PHYSICAL}
-                for label, f in fields.items()}
+    physical = {label: _physical(f) for label, f in fields.items()}
     keys = sorted({k for f in physical.values() for k in f})
     pairs = []
     for key in keys:
@@ -153,13 +155,6 @@ def factors_study(directory, observables=OBSERVABLES) -> FactorsRecord:
     return FactorsRecord(campaign.name, list(observables), cases, pairs, excluded)
 
 
-def _relative(number) -> float | None:
-    value, stderr = number
-    if value is None or stderr is None or not value > 0:
-        return None
-    return stderr / value
-
-
 def theory_ratio(k: str, first, second, labels) -> list[float | None]:
     """The theory's T_b/T_a of one observable with its error carried term by term (module docstring).
 
@@ -184,22 +179,14 @@ def theory_ratio(k: str, first, second, labels) -> list[float | None]:
         sources = band_sources([first.band_terms, second.band_terms], k,
                                lambda i, name: coherent_term(name, inputs[i]), labels)
         relative, _ = log_combination_error([-1.0, 1.0], [ta, tb], sources)
-    elif sa is None or sb is None:
-        return [tb / ta, None]
-    else:
-        relative = math.hypot(sa / ta, sb / tb)
-    return [tb / ta, tb / ta * relative]
+        return [tb / ta, tb / ta * relative]
+    return ratio([tb, sb], [ta, sa])
 
 
 def _effect(k: str, first: dict, second: dict, theory_a, theory_b, labels, same_solver: bool) -> FactorEffect:
     dem = ratio(second["dem"], first["dem"])
     theory = theory_ratio(k, theory_a, theory_b, labels) if same_solver else [None, None]
-    if dem[0] is None or theory[0] is None or not theory[0] > 0:
-        return FactorEffect(k, dem, theory, [None, None])
-    parts = [_relative(first["dem"]), _relative(second["dem"]),
-             None if theory[1] is None else theory[1] / theory[0]]
-    value = dem[0] / theory[0]
-    return FactorEffect(k, dem, theory, [value, None if None in parts else value * math.hypot(*parts)])
+    return FactorEffect(k, dem, theory, ratio(dem, theory))  # the two runs' DEM independent of the theory's band
 
 
 def markdown_lines(record: FactorsRecord) -> list[str]:

@@ -268,6 +268,24 @@ def scaling_study(directory, observables=OBSERVABLES) -> ScalingRecord:
                          {v: fits for v, fits in common.items() if fits}, excluded)
 
 
+def exponent_rows(record: ScalingRecord, observable: str) -> list[tuple[str, Exponent]]:
+    """One observable's exponents as (label, Exponent): each variant over its own gaps, then, where they differ,
+    each over the gaps all share ("<variant>, shared gaps").
+
+    Parameters
+    ----------
+    record : ScalingRecord
+    observable : str
+
+    Returns
+    -------
+    list of (str, Exponent)
+    """
+    rows = [(v, record.exponents[v][observable]) for v in VARIANTS]
+    return rows + [(f"{v}, shared gaps", record.common[v][observable]) for v in VARIANTS
+                   if observable in record.common.get(v, {})]
+
+
 def markdown_lines(record: ScalingRecord) -> list[str]:
     """``scaling.md``: the cases and the exponents, DEM against both theory variants.
 
@@ -299,9 +317,7 @@ def markdown_lines(record: ScalingRecord) -> list[str]:
     lines += ["", "| observable | variant | gaps | exponent | local exponents (W₁–W₂: b) | how |",
               "|---|---|---|---|---|---|"]
     for k in record.observables:
-        rows = [(v, record.exponents[v][k]) for v in VARIANTS]
-        rows += [(f"{v}, shared gaps", record.common[v][k]) for v in VARIANTS if k in record.common.get(v, {})]
-        for v, e in rows:
+        for v, e in exponent_rows(record, k):
             value = fmt_pm(e.value, e.stderr, 3) if e.value is not None else "—"
             local = "; ".join(f"{x.W[0]:g}–{x.W[1]:g}: {fmt_pm(x.value, x.stderr, 3)}" for x in e.local)
             lines.append(f"| {k} | {v} | {', '.join(f'{w:g}' for w in e.gaps)} | {value} | {local or '—'} | "

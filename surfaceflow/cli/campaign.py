@@ -199,20 +199,18 @@ def _cmd_wall_law(args) -> int:
 
 
 def _cmd_scaling(args) -> int:
-    from analysis.markdown import fmt
-    from analysis.studies.scaling import VARIANTS, scaling_study, write_scaling
+    from analysis.markdown import fmt_pm
+    from analysis.studies.scaling import exponent_rows, scaling_study, write_scaling
 
     record = scaling_study(args.directory)
     output = args.output or args.directory
     written = write_scaling(record, output)
     p = record.pooled_mu_w
-    print(f"{len(record.cases)} case(s), {len(record.excluded)} excluded; pooled mu_w = {fmt(p.value, 4)} "
-          f"± {fmt(p.uncertainty, 2)}")
+    print(f"{len(record.cases)} case(s), {len(record.excluded)} excluded; pooled mu_w = "
+          f"{fmt_pm(p.value, p.uncertainty)}")
     for k in record.observables:
-        rows = [(v, record.exponents[v][k]) for v in VARIANTS]
-        rows += [(f"{v}, shared gaps", record.common[v][k]) for v in VARIANTS if k in record.common.get(v, {})]
-        for v, e in rows:
-            value = f"W^{fmt(e.value, 3)} ± {fmt(e.stderr, 2)}" if e.value is not None else e.message
+        for v, e in exponent_rows(record, k):
+            value = f"W^{fmt_pm(e.value, e.stderr, 3)}" if e.value is not None else e.message
             print(f"  {k:12s} {v:20s} W = {', '.join(f'{w:g}' for w in e.gaps):14s} {value}")
     print(f"wrote {output}/{{{','.join(written)}}}")
     return 0
@@ -226,7 +224,7 @@ def _cmd_status(args) -> int:
 
 
 def _cmd_factors(args) -> int:
-    from analysis.markdown import fmt
+    from analysis.markdown import fmt, fmt_pm
     from analysis.studies.factors import factors_study, write_factors
 
     record = factors_study(args.directory)
@@ -237,7 +235,7 @@ def _cmd_factors(args) -> int:
         q = {e.observable: e for e in p.effects}.get("flow_rate")
         if q is not None:
             print(f"  {p.field} {p.low} -> {p.high} ({p.cases[0]} -> {p.cases[1]}): q x{fmt(q.dem[0], 3)} in the DEM, "
-                  f"x{fmt(q.theory[0], 3)} in the theory; agreement x{fmt(q.agreement[0], 3)} ± {fmt(q.agreement[1], 2)}")
+                  f"x{fmt(q.theory[0], 3)} in the theory; agreement x{fmt_pm(*q.agreement, 3)}")
     print(f"wrote {output}/{{{','.join(written)}}}")
     return 0
 
