@@ -245,11 +245,13 @@ class CalibrationRecord(Record):
     (:mod:`analysis.studies.calibration`). status: 0 converged; 1 not converged; 2 the full solution failed at the
     fit for some case; 3 a parameter on its bound; 4 the numbers do not constrain every parameter (its
     errors null). ``model_error``: per observable, the fitted fractional model error (empty where none was
-    fitted); χ², ``dof`` and the p-value with it, ``chi2_stated`` with the stated errors alone at the same fit;
+    fitted), ``model_error_note`` why none was where one was asked for; χ², ``dof`` and the p-value with it,
+    ``chi2_stated`` with the stated errors alone at the same fit;
     ``passes``: the times the covariance (and the model error) was evaluated and the inputs fitted again."""
 
     LAYOUT = "surfaceflow.calibration"
-    LAYOUT_VERSION = 3  # 2: each case's loo_solution and dem_correlation; 3: model_error, chi2_stated, passes
+    LAYOUT_VERSION = 4  # 2: each case's loo_solution and dem_correlation; 3: model_error, chi2_stated, passes;
+    # 4: model_error_note
 
     campaign: str
     success: bool
@@ -262,6 +264,7 @@ class CalibrationRecord(Record):
     covariance: list[list[float | None]]
     correlation: list[list[float | None]]
     model_error: dict[str, ModelError]
+    model_error_note: str
     chi2: float
     chi2_stated: float
     dof: int

@@ -30,6 +30,8 @@ from analysis.studies.calibration_fit import (
     whitening,
 )
 from analysis.studies.calibration_model import BOUNDS
+from analysis.studies.calibration_report import markdown_lines
+from analysis.studies.model_error import unidentified
 from analysis.study_records import CalibrationRecord
 from dem_cases.campaign import campaign_from_mapping, load_campaign
 from surfaceflow.infra.errors import InputError, InvalidParameter
@@ -121,6 +123,22 @@ def test_a_planted_model_error_is_recovered_with_the_inputs_and_an_absent_one_is
     assert record.chi2_stated / record.dof > 10 and record.p_value > 0.05
 
 
+def test_a_model_error_is_fitted_only_where_the_numbers_leave_more_degrees_of_freedom_than_it_takes():
+    # three ε from 3n numbers less 2 fitted inputs: one case leaves 1, two leave 4 (one beyond the three ε)
+    assert unidentified(3, 2, 3) == ("not fitted: 3 numbers less 2 fitted inputs leave 1 degree(s) of freedom, "
+                                     "not more than the 3 model errors")
+    assert "leave 3 degree(s)" in unidentified(5, 2, 3)
+    assert unidentified(6, 2, 3) is None and unidentified(4, 0, 3) is None
+
+
+def test_one_case_gives_the_stated_errors_fit_and_says_why_it_has_no_model_error():
+    record = calibrate(synthetic_cases()[:1], workers=1, campaign="one")
+    assert record.model_error == {} and record.chi2 == record.chi2_stated and record.dof == 1
+    assert record.model_error_note.startswith("not fitted: 3 numbers less 2 fitted inputs leave 1 degree(s)")
+    assert all(p.stderr_scaled is not None for p in record.parameters.values())  # the Birge ratio's column
+    assert "model error: not fitted" in "\n".join(markdown_lines(record))
+
+
 def test_one_input_moving_all_three_numbers_is_one_correlated_error_not_three():
     # C = I + g gᵀ with g = (1, 1, 0): χ² of d = (1, 1, 0) is dᵀC⁻¹d = 2 − 4/3 = 2/3 (Sherman–Morrison);
     # the diagonal approximation (variances 2, 2, 1) would give 1
@@ -155,7 +173,7 @@ def test_a_campaign_made_by_the_theory_gives_back_its_parameters_through_the_cli
     assert out.returncode == 0, out.stderr
     record = CalibrationRecord.read(campaign / "calibration.json")
     # without a model error the stated errors alone, and the inputs' errors scaled by the Birge ratio beside them
-    assert record.model_error == {} and record.chi2 == record.chi2_stated
+    assert record.model_error == {} and record.chi2 == record.chi2_stated and record.model_error_note == ""
     assert all(p.stderr_scaled == p.stderr for p in record.parameters.values())  # χ²/dof < 1: no scaling
     assert list(record.excluded) == ["gap-10_tan_theta-0p7"] and "not steady" in record.excluded["gap-10_tan_theta-0p7"]
     assert record.success and record.status == 0, record.message

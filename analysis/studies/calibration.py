@@ -83,7 +83,7 @@ from .calibration_fit import (
     whitening,
 )
 from .calibration_model import CampaignModel, NoPool, clip
-from .model_error import fit_model_error, model_error_intervals
+from .model_error import fit_model_error, model_error_intervals, unidentified
 
 #: the most times the covariance (G at the inputs reached, and the model error) is evaluated and the inputs
 #: fitted again; the passes end when a fit takes no step
@@ -146,8 +146,9 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
     excluded : dict, optional
         Label → why, of the cases already left out; the cases the full solution cannot start from join them.
     model_error : bool
-        Fit the theory's fractional model error per observable beside the inputs (False: the stated errors
-        alone, the inputs' errors also scaled by the Birge ratio).
+        Fit the theory's fractional model error per observable beside the inputs where the numbers can
+        (:func:`~analysis.studies.model_error.unidentified`; False: the stated errors alone, the inputs' errors
+        also scaled by the Birge ratio).
 
     Returns
     -------
@@ -189,6 +190,8 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
         if len(keep) < len(cases):
             model, f0, solutions = model.restricted(keep), f0[keep], [solutions[i] for i in keep]
         cases = model.cases
+        note = unidentified(len(cases) * len(OBSERVABLES), len(fit), len(OBSERVABLES)) if model_error else None
+        model_error = model_error and note is None
         dem = np.array([[c.dem[k][0] for k in OBSERVABLES] for c in cases], dtype=float)
         dem_err = np.array([[c.dem[k][1] for k in OBSERVABLES] for c in cases], dtype=float)
         R = np.array([np.eye(len(OBSERVABLES)) if c.dem_correlation is None else c.dem_correlation for c in cases])
@@ -247,7 +250,7 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
     return CalibrationRecord(
         campaign=campaign, success=status == 0, status=status, message=message, fitted=list(fit),
         measured=[k for k in INPUTS if k not in fit], observables=list(OBSERVABLES), parameters=parameters,
-        covariance=cov.tolist(), correlation=corr.tolist(), model_error=errors, chi2=chi2,
+        covariance=cov.tolist(), correlation=corr.tolist(), model_error=errors, model_error_note=note or "", chi2=chi2,
         chi2_stated=residuals(f, dem, whitening(dem_err, G, R))[1], dof=dof, chi2_per_dof=chi2_per_dof,
         p_value=p_value, meaning=meaning(chi2_per_dof, p_value, dof, status, model_error), cases=record_cases,
         excluded=excluded, trends=trends(cases, ratio, ratio_err), iterations=passes.iterations,

@@ -73,6 +73,8 @@ def markdown_lines(record: CalibrationRecord) -> list[str]:
                   for k, e in record.model_error.items()]
         lines += ["", "| parameter | value | ± (the stated errors and the model error) | start |", "|---|---|---|---|"]
     else:
+        if record.model_error_note:
+            lines += [f"The theory's model error: {record.model_error_note}.", ""]
         lines += ["| parameter | value | ± (errors as stated) | ± (scaled by √(χ²/dof) where above 1) | start |",
                   "|---|---|---|---|---|"]
     for name, p in record.parameters.items():

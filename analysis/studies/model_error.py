@@ -20,6 +20,10 @@ fixed while θ is fitted (the "t₀ prescription" for multiplicative errors, Bal
 scale that moved with θ inside the fit would pull θ toward smaller numbers); the calibration alternates θ at
 fixed C and ε at fixed θ until θ stays.
 
+Where it is fitted: only where the numbers, less the inputs fitted, leave more degrees of freedom than there are
+ε (:func:`unidentified`): one case's three numbers less e and c leave one, which cannot say how good the theory
+is for three observables (ε would be fitted to nothing but the residuals' own noise, its interval unbounded).
+
 Uncertainty, from the profile likelihood ℓ_k(ε_k) (the other ε minimised again, θ at its fit: to first order
 the inputs and the variances are independent): the 68.3 % interval where ℓ_k − ℓ_min ≤ 1, and the
 likelihood-ratio test of ε_k = 0, p = ½ P(χ²₁ > ℓ_k(0) − ℓ_min) (the null on the boundary of ε ≥ 0: a 50:50
@@ -50,6 +54,30 @@ class ModelErrorFit:
     upper: np.ndarray
     p_zero: np.ndarray
     deviance: float
+
+
+def unidentified(numbers: int, fitted: int, observables: int) -> str | None:
+    """Why the model error cannot be fitted, or None where it can (module docstring).
+
+    Parameters
+    ----------
+    numbers : int
+        The numbers of the calibration (cases × observables).
+    fitted : int
+        The inputs fitted to every case.
+    observables : int
+        The model errors, one per observable.
+
+    Returns
+    -------
+    str or None
+        None where numbers − fitted > observables; else why not, for the record.
+    """
+    left = numbers - fitted
+    if left > observables:
+        return None
+    return (f"not fitted: {numbers} numbers less {fitted} fitted inputs leave {left} degree(s) of freedom, "
+            f"not more than the {observables} model errors")
 
 
 def deviance(eps, residual, base, scale, J) -> float:

@@ -170,6 +170,8 @@ def _cmd_calibrate(args) -> int:
     for name, e in record.model_error.items():
         print(f"model error of {name}: {100 * e.value:.3g} % (68.3 % interval {100 * e.lower:.2g}-{100 * e.upper:.2g} %, "
               f"p of none = {e.p_zero:.2g})")
+    if record.model_error_note:
+        print(f"model error: {record.model_error_note}")
     print(f"{record.meaning}; {len(record.cases)} case(s), {len(record.excluded)} excluded; {record.message}; "
           f"{record.solves} full solutions in {record.wall_time_s:.1f} s")
     for t in record.trends:
