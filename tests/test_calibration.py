@@ -31,7 +31,6 @@ from analysis.studies.calibration_fit import (
 )
 from analysis.studies.calibration_model import BOUNDS
 from analysis.studies.calibration_report import markdown_lines
-from analysis.studies.model_error import unidentified
 from analysis.study_records import CalibrationRecord
 from dem_cases.campaign import campaign_from_mapping, load_campaign
 from surfaceflow.infra.errors import InputError, InvalidParameter
@@ -121,14 +120,6 @@ def test_a_planted_model_error_is_recovered_with_the_inputs_and_an_absent_one_is
         assert p.stderr_scaled is None and abs(p.value - value) < 2 * p.stderr, (name, p)
     # with the stated 1 % errors alone the 10 % and 5 % discrepancies are far beyond χ²'s reach
     assert record.chi2_stated / record.dof > 10 and record.p_value > 0.05
-
-
-def test_a_model_error_is_fitted_only_where_the_numbers_leave_more_degrees_of_freedom_than_it_takes():
-    # three ε from 3n numbers less 2 fitted inputs: one case leaves 1, two leave 4 (one beyond the three ε)
-    assert unidentified(3, 2, 3) == ("not fitted: 3 numbers less 2 fitted inputs leave 1 degree(s) of freedom, "
-                                     "not more than the 3 model errors")
-    assert "leave 3 degree(s)" in unidentified(5, 2, 3)
-    assert unidentified(6, 2, 3) is None and unidentified(4, 0, 3) is None
 
 
 def test_one_case_gives_the_stated_errors_fit_and_says_why_it_has_no_model_error():

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from analysis.studies.model_error import INTERVAL_RISE, deviance, fit_model_error, model_error_intervals
+from analysis.studies.model_error import INTERVAL_RISE, deviance, fit_model_error, model_error_intervals, unidentified
 
 SIGMA = 0.01
 
@@ -38,3 +38,11 @@ def test_a_scatter_within_the_stated_errors_gives_no_model_error_and_an_upper_li
     fit = model_error_intervals(eps, *args)
     assert eps[0] == pytest.approx(0.0, abs=1e-6) and fit.lower[0] == 0.0 and fit.p_zero[0] == 1.0
     assert deviance([fit.upper[0]], *args) - fit.deviance == pytest.approx(INTERVAL_RISE, abs=1e-6)
+
+
+def test_a_model_error_is_fitted_only_where_the_numbers_leave_more_degrees_of_freedom_than_it_takes():
+    # three ε from 3n numbers less 2 fitted inputs: one case leaves 1, two leave 4 (one beyond the three ε)
+    assert unidentified(3, 2, 3) == ("not fitted: 3 numbers less 2 fitted inputs leave 1 degree(s) of freedom, "
+                                     "not more than the 3 model errors")
+    assert "leave 3 degree(s)" in unidentified(5, 2, 3)
+    assert unidentified(6, 2, 3) is None and unidentified(4, 0, 3) is None
