@@ -212,7 +212,8 @@ class CalibratedCase(Record):
     """A case of a calibration: its inputs at the fit (fitted ones marked in their source), the solution
     that gave its numbers ('full', or 'analytical' where the full solution failed), its numbers, and the
     solution of its leave-one-out prediction ('full'; 'unconstrained', 'analytical' or 'none': no
-    prediction), and the correlation of its DEM numbers (observables' order) that the fit used."""
+    prediction), the correlation of its DEM numbers (observables' order) that the fit used, and the particles'
+    friction."""
 
     label: str
     directory: str
@@ -223,6 +224,7 @@ class CalibratedCase(Record):
     numbers: dict[str, CalibratedNumber]
     loo_solution: str
     dem_correlation: list[list[float]]
+    friction: float
 
 
 @dataclass(frozen=True)
@@ -251,7 +253,7 @@ class CalibrationRecord(Record):
 
     LAYOUT = "surfaceflow.calibration"
     LAYOUT_VERSION = 4  # 2: each case's loo_solution and dem_correlation; 3: model_error, chi2_stated, passes;
-    # 4: model_error_note
+    # 4: model_error_note, each case's friction
 
     campaign: str
     success: bool

@@ -314,6 +314,19 @@ def test_a_trend_is_significant_exactly_when_its_slope_exceeds_students_factor_t
         assert not by["flow_rate", "tan_theta"].significant
 
 
+def test_a_ratio_that_falls_with_the_particles_friction_is_a_trend_in_friction_not_in_the_angle():
+    # the friction-angle grid: ratios 1.6 frictionless and 0.5 frictional at both angles, 2 % errors:
+    # slope −2.2 per unit of friction exactly, the change −1.1 across 0–0.5; nothing left for tan θ
+    grid = [(0.0, 0.6), (0.0, 0.65), (0.5, 0.6), (0.5, 0.65)]
+    cases = [CaseData(str(i), str(i), t, 10.0, {}, {}, friction=mu) for i, (mu, t) in enumerate(grid)]
+    ratio = np.array([[1.0, 1.6 if mu == 0 else 0.5, 1.0] for mu, _ in grid])
+    by = {(t.observable, t.variable): t for t in trends(cases, ratio, 0.02 * ratio)}
+    assert by["flow_rate", "friction"].slope == pytest.approx(-2.2, rel=1e-12)
+    assert by["flow_rate", "friction"].change == pytest.approx(-1.1, rel=1e-12)
+    assert by["flow_rate", "friction"].significant and not by["flow_rate", "tan_theta"].significant
+    assert by["flow_rate", "W"].slope is None
+
+
 def test_a_variable_with_one_value_has_no_trend_however_its_weighted_spread_rounds():
     # three cases at W = 6: the weighted mean of 6.0 rounds away from 6.0, which must not become a slope
     cases = [CaseData(str(i), str(i), t, 6.0, {}, {}) for i, t in enumerate((0.45, 0.5, 0.55))]

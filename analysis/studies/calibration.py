@@ -244,7 +244,7 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
         inputs = {k: (Parameter(float(theta[fit.index(k)]), "fitted to the campaign",
                                 parameters[k].stderr or 0.0) if k in fit else c.inputs[k]) for k in INPUTS}
         record_cases.append(CalibratedCase(c.label, c.directory, c.tan_theta, c.W, inputs, solutions[i], numbers,
-                                           loo[2][i], R[i].tolist()))
+                                           loo[2][i], R[i].tolist(), c.friction))
     with np.errstate(divide="ignore", invalid="ignore"):
         corr = cov / np.outer(stderr, stderr)
     return CalibrationRecord(

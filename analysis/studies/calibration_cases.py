@@ -30,7 +30,8 @@ OBSERVABLES = ("holdup", "flow_rate", "depth_paper")
 class CaseData:
     """One case as the fit sees it: ``dem`` maps each observable to (value, stderr); ``inputs`` the
     case's measured :class:`Parameter`s (e, alpha, c, mu_w); ``dem_correlation`` (3, 3) the correlation
-    of its DEM numbers, in ``OBSERVABLES`` order (one run gives all three; None: independent)."""
+    of its DEM numbers, in ``OBSERVABLES`` order (one run gives all three; None: independent); ``friction`` the
+    particles' (material.friction)."""
 
     label: str
     directory: str
@@ -39,6 +40,7 @@ class CaseData:
     dem: dict
     inputs: dict
     dem_correlation: np.ndarray | None = None
+    friction: float = 0.0
 
 
 def steady_cases(campaign: Campaign, root) -> tuple[list, dict[str, str]]:
@@ -125,7 +127,7 @@ def campaign_cases(campaign: Campaign, root, fit=DEFAULT_FIT) -> tuple[list[Case
             excluded[case.label] = f"no DEM series to correlate its numbers ({exc})"
             continue
         cases.append(CaseData(case.label, case.directory, float(report.tan_theta), float(case.scene["sidewalls.gap"]),
-                              dem, inputs, correlation))
+                              dem, inputs, correlation, float(case.scene["material.friction"])))
     return cases, excluded
 
 

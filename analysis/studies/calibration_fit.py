@@ -26,7 +26,8 @@ STEP_TOLERANCE = 0.05
 CHI2_RESOLUTION = 0.01
 #: ... or an accepted step lowers χ² by less than this fraction
 CHI2_TOLERANCE = 1e-6
-TREND_VARIABLES = ("W", "tan_theta")
+#: what a campaign varies that a ratio DEM / theory may follow: the gap, the angle, the particles' friction
+TREND_VARIABLES = ("W", "tan_theta", "friction")
 #: χ² this far in the lower tail (p above 1 − this) says the stated errors are too large or correlated
 LOW_TAIL = 0.01
 
@@ -357,13 +358,14 @@ def leave_one_out(model, theta, r, A, J, var_in):
 
 
 def trends(cases: list[CaseData], ratio: np.ndarray, ratio_err: np.ndarray) -> list[Trend]:
-    """The ratio DEM / theory of each observable against W and tan θ, each slope tested at ``CONFIDENCE`` on
-    its own.
+    """The ratio DEM / theory of each observable against each of ``TREND_VARIABLES`` (W, tan θ, the particles'
+    friction), each slope tested at ``CONFIDENCE`` on its own.
 
     The slope is the weighted straight line's (:func:`analysis.judging.statistics.weighted_least_squares`,
-    its error inflated by the Birge ratio of the scatter about the line). With six slopes a set that explains
-    every case shows at least one significant in up to 1 − 0.95⁶ = 26 % of campaigns (fewer, as the three
-    ratios are correlated), so one marginal trend alone is weak evidence. A family-wise test (Bonferroni,
+    its error inflated by the Birge ratio of the scatter about the line). With m slopes tested (a variable
+    with one value has none) a set that explains every case shows at least one significant in up to
+    1 − 0.95^m of campaigns (:func:`chance_trend`; 26 % for six, fewer as the three ratios are correlated),
+    so one marginal trend alone is weak evidence. A family-wise test (Bonferroni,
     99.2 % each) was rejected: on a campaign of four cases (two degrees of freedom per slope) it misses a
     planted 20 % trend in q.
 
@@ -395,6 +397,21 @@ def trends(cases: list[CaseData], ratio: np.ndarray, ratio_err: np.ndarray) -> l
             factor = student_factor(line.dof)
             out.append(Trend(name, variable, slope, stderr, slope * float(np.ptp(x[ok])), bool(abs(slope) > factor * stderr)))
     return out
+
+
+def chance_trend(trends_: list[Trend]) -> float:
+    """The most often a set that explains every case shows a significant trend by chance: 1 − CONFIDENCE^m over
+    the m tested slopes (:func:`trends`; independent slopes, the upper bound).
+
+    Parameters
+    ----------
+    trends_ : list of Trend
+
+    Returns
+    -------
+    float
+    """
+    return 1.0 - CONFIDENCE ** sum(t.slope is not None for t in trends_)
 
 
 def fit_status(outcome: str, fallback: list[str], parameters: dict, iterations: int,

@@ -12,6 +12,7 @@ from ..criteria import CONFIDENCE
 from ..markdown import fmt, write_with_markdown
 from ..study_records import CalibrationRecord
 from .calibration_cases import excluded_lines
+from .calibration_fit import chance_trend
 
 CALIBRATION_FILE = "calibration.json"
 
@@ -97,9 +98,9 @@ def markdown_lines(record: CalibrationRecord) -> list[str]:
     lines += ["", "Each case: DEM ± σ, the calibrated theory ± band (pull), and the case predicted by the fit to "
               "the others (pull; that fit linearised: one Gauss–Newton step from the fit to all, exact for a "
               "linear model)" + ("; the bands include the model error." if record.model_error else "."), "",
-              "| case | W | tan θ | " + " | ".join(f"{LABELS[k]} DEM | theory | pull | left out | pull"
+              "| case | W | tan θ | friction | " + " | ".join(f"{LABELS[k]} DEM | theory | pull | left out | pull"
                                                    for k in record.observables) + " |",
-              "|---|---|---|" + "---|" * (5 * len(record.observables))]
+              "|---|---|---|---|" + "---|" * (5 * len(record.observables))]
     for c in record.cases:
         cells = []
         for k in record.observables:
@@ -109,10 +110,11 @@ def markdown_lines(record: CalibrationRecord) -> list[str]:
         mark = "" if c.solution == "full" else f" ({c.solution})"
         if c.loo_solution != "full":
             mark += f" (left out: {c.loo_solution})"
-        lines.append(f"| {c.label}{mark} | {c.W:g} | {c.tan_theta:g} | " + " | ".join(cells) + " |")
+        lines.append(f"| {c.label}{mark} | {c.W:g} | {c.tan_theta:g} | {c.friction:g} | " + " | ".join(cells) + " |")
     lines += ["", f"Trends left over (DEM / theory against each variable, its error the DEM's and the measured "
               f"inputs'; each slope significant at the {100 * CONFIDENCE:.0f} % level, so one of the "
-              f"{len(record.trends)} is by chance in up to a quarter of campaigns):", ""]
+              f"{sum(t.slope is not None for t in record.trends)} tested is by chance in up to "
+              f"{100 * chance_trend(record.trends):.0f} % of campaigns):", ""]
     for t in record.trends:
         if t.slope is None:
             values = {getattr(c, t.variable) for c in record.cases}
