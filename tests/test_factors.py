@@ -12,7 +12,7 @@ import pytest
 from analysis.judging.statistics import ratio
 from analysis.records import Parameter, Prediction
 from analysis.studies.factors import factors_study, one_field_pairs, theory_ratio, varying_fields, write_factors
-from analysis.study_records import FactorsRecord
+from analysis.study_records import CalibrationRecord, FactorsRecord
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -109,3 +109,23 @@ def test_no_theory_ratio_is_formed_across_two_solvers(tmp_path):
     assert effect.theory == [None, None] and effect.agreement == [None, None] and effect.dem[0] is not None
     assert "analytical" in pair.note and "full" in pair.note
 
+
+
+def test_the_stored_friction_angle_campaign_separates_friction_from_angle_as_the_findings_say():
+    """Its factors.json is its reports' study; at each angle friction lowers the DEM's q beyond the theory's
+    with its measured inputs, by more than five standard errors of the agreement; the calibration (c alone)
+    leaves a significant trend of DEM/theory in friction."""
+    root = ROOT / "docs" / "campaigns" / "friction-angle"
+    record = factors_study(root)
+    assert FactorsRecord.read(root / "factors.json").pairs == record.pairs
+    friction = [p for p in record.pairs if p.field == "material.friction"]
+    assert [(p.low, p.high) for p in record.pairs if p.field == "inclination.tan_theta"] == [(0.6, 0.65)] * 2
+    assert len(friction) == 2 and not any(c.order.ordered for c in record.cases)
+    for pair in friction:
+        q = {e.observable: e for e in pair.effects}["flow_rate"]
+        assert q.dem[0] < 0.3 < 0.6 < q.theory[0]
+        assert q.agreement[0] + 5 * q.agreement[1] < 1.0
+    calibration = CalibrationRecord.read(root / "calibration.json")
+    assert calibration.fitted == ["c"] and calibration.model_error["flow_rate"].lower > 0.3
+    trend = {(t.observable, t.variable): t for t in calibration.trends}["flow_rate", "friction"]
+    assert trend.significant and trend.change < -0.5
