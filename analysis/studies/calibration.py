@@ -36,10 +36,11 @@ Leave-one-case-out: the parameters refitted without case k, linearised (one Gaus
 fit with case k's rows removed; exact for a linear model), and case k solved there, its band from that
 refit's covariance, case k's own G and the model error: a real prediction of each case by the others.
 
-Trends: the ratio DEM / calibrated theory of each observable against W and against tan θ (weighted linear
-fit over the cases, each ratio's error the DEM's and its measured inputs'): a slope whose interval at
-``CONFIDENCE`` excludes zero is a trend the set does not explain
-(:func:`~analysis.studies.calibration_fit.trends` on the six tests' joint false-alarm rate).
+Trends: the ratio DEM / calibrated theory of each observable against W, tan θ and the particles' friction
+(weighted linear fit over the cases, each ratio's error the DEM's and its measured inputs'): a slope whose
+interval at ``CONFIDENCE`` excludes zero is a trend the set does not explain
+(:func:`~analysis.studies.calibration_fit.trends`; the tests' joint false-alarm rate,
+:func:`~analysis.studies.calibration_fit.chance_trend`).
 
 What χ² means (:func:`~analysis.studies.calibration_fit.meaning`): only a successful fit is tested; p below
 1 − ``CONFIDENCE`` rejects one set for every case, p above 1 − ``LOW_TAIL`` says the errors are overstated (or
