@@ -224,7 +224,7 @@ class CalibratedCase(Record):
     numbers: dict[str, CalibratedNumber]
     loo_solution: str
     dem_correlation: list[list[float]]
-    friction: float
+    friction: float | None
 
 
 @dataclass(frozen=True)

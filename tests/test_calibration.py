@@ -184,6 +184,9 @@ def test_a_campaign_made_by_the_theory_gives_back_its_parameters_through_the_cli
     assert "e = 0.700" in out.stdout and "chi2/dof" in out.stdout
     for name in ("calibration.md", "calibration_cases.png", "calibration_correlation.png"):
         assert (campaign / name).stat().st_size > 0
+    # each case's friction is its scene's (the frictional base: 0.5), one value: no trend in it
+    assert [c.friction for c in record.cases] == [0.5] * 3
+    assert "q against friction: not tested (one value of friction only)" in (campaign / "calibration.md").read_text()
     bad = subprocess.run([sys.executable, "-m", "surfaceflow", "campaign", "calibrate", str(campaign), "--fit", "e,gamma"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--fit=" in bad.stderr, bad.stderr

@@ -113,8 +113,9 @@ def test_no_theory_ratio_is_formed_across_two_solvers(tmp_path):
 
 def test_the_stored_friction_angle_campaign_separates_friction_from_angle_as_the_findings_say():
     """Its factors.json is its reports' study; at each angle friction lowers the DEM's q beyond the theory's
-    with its measured inputs, by more than five standard errors of the agreement; the calibration (c alone)
-    leaves a significant trend of DEM/theory in friction."""
+    with its measured inputs, by more than five standard errors of the agreement; and the stored calibration
+    (c alone; a check of the stored data the findings quote, not of ``calibrate``) leaves a significant trend of
+    DEM/theory in friction."""
     root = ROOT / "docs" / "campaigns" / "friction-angle"
     record = factors_study(root)
     assert FactorsRecord.read(root / "factors.json").pairs == record.pairs

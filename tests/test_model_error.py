@@ -41,8 +41,12 @@ def test_a_scatter_within_the_stated_errors_gives_no_model_error_and_an_upper_li
 
 
 def test_a_model_error_is_fitted_only_where_the_numbers_leave_more_degrees_of_freedom_than_it_takes():
-    # three ε from 3n numbers less 2 fitted inputs: one case leaves 1, two leave 4 (one beyond the three ε)
-    assert unidentified(3, 2, 3) == ("not fitted: 3 numbers less 2 fitted inputs leave 1 degree(s) of freedom, "
-                                     "not more than the 3 model errors")
-    assert "leave 3 degree(s)" in unidentified(5, 2, 3)
-    assert unidentified(6, 2, 3) is None and unidentified(4, 0, 3) is None
+    # three ε from 3n numbers less the fitted inputs: one case less e and c leaves 1, two cases 4 (one beyond the ε)
+    names = ("holdup", "flow_rate", "depth_paper")
+    one, two = dict.fromkeys(names, 1), dict.fromkeys(names, 2)
+    assert unidentified(one, 2) == ("not fitted: 3 numbers less 2 fitted inputs leave 1 degree(s) of freedom, "
+                                    "not more than the 3 model errors")
+    assert "leave 3 degree(s)" in unidentified(two, 3)  # the boundary: as many degrees of freedom as ε
+    assert unidentified(two, 2) is None
+    # a case without a q error: enough numbers, but q's ε would rest on one number
+    assert unidentified({**two, "flow_rate": 1, "holdup": 5}, 2) == "not fitted: flow_rate with fewer than two numbers"

@@ -20,9 +20,9 @@ gives all three: the block means of their series in ``profiles.h5`` at the slowe
 σ_m ∂f/∂x_m (:func:`analysis.judging.propagation.combine`: the central difference of ±σ_m, one-sided where a
 side leaves the case's solution), carries the uncertainty of the case's measured input x_m into the theory —
 one input moves all three numbers together, so C is not diagonal. E = diag(ε_k f_k) is the theory's model
-error (:mod:`analysis.studies.model_error`, docs/decisions/0024): the theory is good to a fraction ε_k of its
-number k over the campaign, ε fitted with the inputs by restricted maximum likelihood (``model_error``;
-without it E = 0). The minimiser is bounded least squares (:func:`~analysis.studies.calibration_fit.fit_inputs`:
+error (:mod:`analysis.studies.model_error`, docs/decisions/0027): the theory is good to a fraction ε_k of its
+number k over the campaign, ε fitted with the inputs by restricted maximum likelihood (``model_error``, where
+the numbers can tell it: :func:`~analysis.studies.model_error.unidentified`; without it E = 0). The minimiser is bounded least squares (:func:`~analysis.studies.calibration_fit.fit_inputs`:
 trust-region reflective inside ``BOUNDS``, forward-difference Jacobians) on the residuals whitened by C's
 Cholesky factor (:func:`~analysis.studies.calibration_fit.whitening`), C held fixed; then G and ε (at f
 there) are evaluated again and the inputs fitted again, pass by pass (the first without a model error),
@@ -33,8 +33,9 @@ the data pin the parameters, not as an error of a model that fits); with one the
 and there is no scaling.
 
 Leave-one-case-out: the parameters refitted without case k, linearised (one Gauss–Newton step from the
-fit with case k's rows removed; exact for a linear model), and case k solved there, its band from that
-refit's covariance, case k's own G and the model error: a real prediction of each case by the others.
+fit with case k's rows removed; exact for a linear model, and kept inside ``BOUNDS``, so that a parameter the
+fit put on its bound stays there when the others push it the same way), and case k solved there, its band from
+that refit's covariance, case k's own G and the model error: a prediction of each case by the others.
 
 Trends: the ratio DEM / calibrated theory of each observable against W, tan θ and the particles' friction
 (weighted linear fit over the cases, each ratio's error the DEM's and its measured inputs'): a slope whose
@@ -191,10 +192,11 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
         if len(keep) < len(cases):
             model, f0, solutions = model.restricted(keep), f0[keep], [solutions[i] for i in keep]
         cases = model.cases
-        note = unidentified(len(cases) * len(OBSERVABLES), len(fit), len(OBSERVABLES)) if model_error else None
-        model_error = model_error and note is None
         dem = np.array([[c.dem[k][0] for k in OBSERVABLES] for c in cases], dtype=float)
         dem_err = np.array([[c.dem[k][1] for k in OBSERVABLES] for c in cases], dtype=float)
+        finite = np.isfinite(dem) & np.isfinite(dem_err) & (dem_err > 0)
+        note = unidentified(dict(zip(OBSERVABLES, finite.sum(axis=0).tolist())), len(fit)) if model_error else None
+        model_error = model_error and note is None
         R = np.array([np.eye(len(OBSERVABLES)) if c.dem_correlation is None else c.dem_correlation for c in cases])
         passes = _fit_passes(model, start, f0, solutions, dem, dem_err, R, model_error)
         result, G, eps = passes.fit, passes.G, passes.eps

@@ -31,7 +31,7 @@ class CaseData:
     """One case as the fit sees it: ``dem`` maps each observable to (value, stderr); ``inputs`` the
     case's measured :class:`Parameter`s (e, alpha, c, mu_w); ``dem_correlation`` (3, 3) the correlation
     of its DEM numbers, in ``OBSERVABLES`` order (one run gives all three; None: independent); ``friction`` the
-    particles' (material.friction)."""
+    particles' (material.friction; None where no scene says)."""
 
     label: str
     directory: str
@@ -40,7 +40,7 @@ class CaseData:
     dem: dict
     inputs: dict
     dem_correlation: np.ndarray | None = None
-    friction: float = 0.0
+    friction: float | None = None
 
 
 def steady_cases(campaign: Campaign, root) -> tuple[list, dict[str, str]]:

@@ -380,16 +380,16 @@ def trends(cases: list[CaseData], ratio: np.ndarray, ratio_err: np.ndarray) -> l
     -------
     list of Trend
         Per variable and observable; slope None where fewer than three cases have a ratio or the variable
-        has one value only.
+        has one value only (or is unknown, None, for some case).
     """
     out = []
     for variable in TREND_VARIABLES:
-        x = np.array([getattr(c, variable) for c in cases], dtype=float)
+        x = np.array([np.nan if getattr(c, variable) is None else getattr(c, variable) for c in cases], dtype=float)
         for j, name in enumerate(OBSERVABLES):
             y, s = ratio[:, j], ratio_err[:, j]
             ok = np.isfinite(y) & np.isfinite(s) & (s > 0)
             # one value of the variable leaves no slope; its weighted spread is rounding, not zero
-            if ok.sum() < 3 or np.ptp(x[ok]) == 0:
+            if not np.all(np.isfinite(x)) or ok.sum() < 3 or np.ptp(x[ok]) == 0:
                 out.append(Trend(name, variable, None, None, None, False))
                 continue
             line = weighted_least_squares(np.column_stack([np.ones(int(ok.sum())), x[ok]]), y[ok], s[ok])

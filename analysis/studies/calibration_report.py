@@ -110,15 +110,18 @@ def markdown_lines(record: CalibrationRecord) -> list[str]:
         mark = "" if c.solution == "full" else f" ({c.solution})"
         if c.loo_solution != "full":
             mark += f" (left out: {c.loo_solution})"
-        lines.append(f"| {c.label}{mark} | {c.W:g} | {c.tan_theta:g} | {c.friction:g} | " + " | ".join(cells) + " |")
+        friction = "" if c.friction is None else f"{c.friction:g}"
+        lines.append(f"| {c.label}{mark} | {c.W:g} | {c.tan_theta:g} | {friction} | " + " | ".join(cells) + " |")
+    tested = sum(t.slope is not None for t in record.trends)
+    chance = (f"so one of the {tested} tested is by chance in up to {100 * chance_trend(record.trends):.0f} % of "
+              "campaigns" if tested else "none of them tested")
     lines += ["", f"Trends left over (DEM / theory against each variable, its error the DEM's and the measured "
-              f"inputs'; each slope significant at the {100 * CONFIDENCE:.0f} % level, so one of the "
-              f"{sum(t.slope is not None for t in record.trends)} tested is by chance in up to "
-              f"{100 * chance_trend(record.trends):.0f} % of campaigns):", ""]
+              f"inputs'; each slope significant at the {100 * CONFIDENCE:.0f} % level, {chance}):", ""]
     for t in record.trends:
         if t.slope is None:
             values = {getattr(c, t.variable) for c in record.cases}
-            why = f"one value of {t.variable} only" if len(values) < 2 else "fewer than three cases with a ratio"
+            why = (f"{t.variable} not known for every case" if None in values else
+                   f"one value of {t.variable} only" if len(values) < 2 else "fewer than three cases with a ratio")
             lines.append(f"- {LABELS[t.observable]} against {t.variable}: not tested ({why})")
         else:
             lines.append(f"- {LABELS[t.observable]} against {t.variable}: the ratio changes by {t.change:+.3g} across "

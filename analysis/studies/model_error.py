@@ -21,7 +21,7 @@ scale that moved with θ inside the fit would pull θ toward smaller numbers); t
 fixed C and ε at fixed θ until θ stays.
 
 Where it is fitted: only where the numbers, less the inputs fitted, leave more degrees of freedom than there are
-ε (:func:`unidentified`): one case's three numbers less e and c leave one, which cannot say how good the theory
+ε, and each ε has two numbers at least (:func:`unidentified`): one case's three numbers less e and c leave one, which cannot say how good the theory
 is for three observables (ε would be fitted to nothing but the residuals' own noise, its interval unbounded).
 
 Uncertainty, from the profile likelihood ℓ_k(ε_k) (the other ε minimised again, θ at its fit: to first order
@@ -56,28 +56,29 @@ class ModelErrorFit:
     deviance: float
 
 
-def unidentified(numbers: int, fitted: int, observables: int) -> str | None:
+def unidentified(counts: dict[str, int], fitted: int) -> str | None:
     """Why the model error cannot be fitted, or None where it can (module docstring).
 
     Parameters
     ----------
-    numbers : int
-        The numbers of the calibration (cases × observables).
+    counts : dict of str to int
+        Per observable (one ε each), its finite numbers over the cases.
     fitted : int
         The inputs fitted to every case.
-    observables : int
-        The model errors, one per observable.
 
     Returns
     -------
     str or None
-        None where numbers − fitted > observables; else why not, for the record.
+        None where every observable has two numbers or more and their sum less ``fitted`` exceeds the
+        observables' count; else why not, for the record.
     """
+    numbers, observables = sum(counts.values()), len(counts)
     left = numbers - fitted
-    if left > observables:
-        return None
-    return (f"not fitted: {numbers} numbers less {fitted} fitted inputs leave {left} degree(s) of freedom, "
-            f"not more than the {observables} model errors")
+    if left <= observables:
+        return (f"not fitted: {numbers} numbers less {fitted} fitted inputs leave {left} degree(s) of freedom, "
+                f"not more than the {observables} model errors")
+    single = [name for name, n in counts.items() if n < 2]
+    return f"not fitted: {', '.join(single)} with fewer than two numbers" if single else None
 
 
 def deviance(eps, residual, base, scale, J) -> float:
