@@ -22,8 +22,8 @@ side leaves the case's solution), carries the uncertainty of the case's measured
 one input moves all three numbers together, so C is not diagonal. E = diag(ε_k f_k) is the theory's model
 error (:mod:`analysis.studies.model_error`, docs/decisions/0027): the theory is good to a fraction ε_k of its
 number k over the campaign, ε fitted with the inputs by restricted maximum likelihood (``model_error``, where
-the numbers can tell it: :func:`~analysis.studies.model_error.unidentified`; without it E = 0). The minimiser is bounded least squares (:func:`~analysis.studies.calibration_fit.fit_inputs`:
-trust-region reflective inside ``BOUNDS``, forward-difference Jacobians) on the residuals whitened by C's
+the numbers can tell it: :func:`~analysis.studies.model_error.unidentified`; without it E = 0). The minimiser
+is bounded least squares (:func:`~analysis.studies.calibration_fit.fit_inputs`: trust-region reflective inside ``BOUNDS``, forward-difference Jacobians) on the residuals whitened by C's
 Cholesky factor (:func:`~analysis.studies.calibration_fit.whitening`), C held fixed; then G and ε (at f
 there) are evaluated again and the inputs fitted again, pass by pass (the first without a model error),
 until a fit takes no step (``MAX_PASSES`` at most). The covariance is (AᵀA)⁻¹ of the whitened Jacobian A;

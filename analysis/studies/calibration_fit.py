@@ -384,7 +384,7 @@ def trends(cases: list[CaseData], ratio: np.ndarray, ratio_err: np.ndarray) -> l
     """
     out = []
     for variable in TREND_VARIABLES:
-        x = np.array([np.nan if getattr(c, variable) is None else getattr(c, variable) for c in cases], dtype=float)
+        x = np.array([getattr(c, variable) for c in cases], dtype=float)  # None (unknown) becomes NaN
         for j, name in enumerate(OBSERVABLES):
             y, s = ratio[:, j], ratio_err[:, j]
             ok = np.isfinite(y) & np.isfinite(s) & (s > 0)
@@ -399,19 +399,20 @@ def trends(cases: list[CaseData], ratio: np.ndarray, ratio_err: np.ndarray) -> l
     return out
 
 
-def chance_trend(trends_: list[Trend]) -> float:
+def chance_trend(tested: int) -> float:
     """The most often a set that explains every case shows a significant trend by chance: 1 − CONFIDENCE^m over
-    the m tested slopes (:func:`trends`; independent slopes, the upper bound).
+    m tested slopes (:func:`trends`; independent slopes, the upper bound).
 
     Parameters
     ----------
-    trends_ : list of Trend
+    tested : int
+        The slopes tested (a :class:`Trend` with a slope).
 
     Returns
     -------
     float
     """
-    return 1.0 - CONFIDENCE ** sum(t.slope is not None for t in trends_)
+    return 1.0 - CONFIDENCE ** tested
 
 
 def fit_status(outcome: str, fallback: list[str], parameters: dict, iterations: int,

@@ -113,7 +113,7 @@ def markdown_lines(record: CalibrationRecord) -> list[str]:
         friction = "" if c.friction is None else f"{c.friction:g}"
         lines.append(f"| {c.label}{mark} | {c.W:g} | {c.tan_theta:g} | {friction} | " + " | ".join(cells) + " |")
     tested = sum(t.slope is not None for t in record.trends)
-    chance = (f"so one of the {tested} tested is by chance in up to {100 * chance_trend(record.trends):.0f} % of "
+    chance = (f"so one of the {tested} tested is by chance in up to {100 * chance_trend(tested):.0f} % of "
               "campaigns" if tested else "none of them tested")
     lines += ["", f"Trends left over (DEM / theory against each variable, its error the DEM's and the measured "
               f"inputs'; each slope significant at the {100 * CONFIDENCE:.0f} % level, {chance}):", ""]

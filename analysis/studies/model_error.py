@@ -21,8 +21,9 @@ scale that moved with θ inside the fit would pull θ toward smaller numbers); t
 fixed C and ε at fixed θ until θ stays.
 
 Where it is fitted: only where the numbers, less the inputs fitted, leave more degrees of freedom than there are
-ε, and each ε has two numbers at least (:func:`unidentified`): one case's three numbers less e and c leave one, which cannot say how good the theory
-is for three observables (ε would be fitted to nothing but the residuals' own noise, its interval unbounded).
+ε, and each ε has two numbers at least (:func:`unidentified`): one case's three numbers less e and c leave one,
+which cannot say how good the theory is for three observables (ε would be fitted to nothing but the residuals'
+own noise, its interval unbounded).
 
 Uncertainty, from the profile likelihood ℓ_k(ε_k) (the other ε minimised again, θ at its fit: to first order
 the inputs and the variances are independent): the 68.3 % interval where ℓ_k − ℓ_min ≤ 1, and the
