@@ -144,3 +144,22 @@ def test_the_stored_campaign_compares_every_variant_over_the_gaps_all_of_them_ha
     write_scaling(record, tmp_path)  # a non-finite number would refuse to be written
     assert ScalingRecord.read(tmp_path / "scaling.json") == record
 
+
+
+def test_the_stored_scaling_campaign_spans_four_gaps_as_the_findings_say():
+    """A check of the stored data the findings quote, not of the study: ``scaling.json`` is the study of the
+    stored cases, each steady without an ordered layer; the DEM's exponent of q is fitted over W = 4–14, the
+    theory's with its own μ_w lies within two of its σ, the pooled theory's is fitted over W = 6–14, and the
+    theory's q is below the DEM's at every gap."""
+    root = ROOT / "docs" / "campaigns" / "scaling"
+    record = scaling_study(root)
+    assert ScalingRecord.read(root / "scaling.json") == record and record.excluded == {}
+    for case in record.cases:
+        report = json.loads((root / case.directory / "report.json").read_text())
+        assert report["steady_state"]["steady"] and not report["order"]["ordered"]
+    q = {v: record.exponents[v]["flow_rate"] for v in ("dem", "own", "pooled")}
+    assert q["dem"].gaps == [4.0, 6.0, 10.0, 14.0] == q["own"].gaps and q["pooled"].gaps == [6.0, 10.0, 14.0]
+    assert abs(q["own"].value - q["dem"].value) < 2 * math.hypot(q["own"].stderr, q["dem"].stderr)
+    for case in record.cases:
+        dem, own = case.numbers["dem"]["flow_rate"][0], case.numbers["own"]["flow_rate"][0]
+        assert 0.39 < own / dem < 0.61
