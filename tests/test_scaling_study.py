@@ -149,8 +149,9 @@ def test_the_stored_campaign_compares_every_variant_over_the_gaps_all_of_them_ha
 def test_the_stored_scaling_campaign_spans_four_gaps_as_the_findings_say():
     """A check of the stored data the findings quote, not of the study: ``scaling.json`` is the study of the
     stored cases, each steady without an ordered layer; the DEM's exponent of q is fitted over W = 4–14, the
-    theory's with its own μ_w lies within two of its σ, the pooled theory's is fitted over W = 6–14, and the
-    theory's q is below the DEM's at every gap."""
+    theory's with its own μ_w lies within two of their combined σ, the pooled theory's is fitted over W = 6–14
+    and falls below the DEM's from W = 10 to 14, and the theory's q is 40–61 % low with its own μ_w at every gap,
+    26–35 % low with the pooled one where it flows."""
     root = ROOT / "docs" / "campaigns" / "scaling"
     record = scaling_study(root)
     assert ScalingRecord.read(root / "scaling.json") == record and record.excluded == {}
@@ -160,6 +161,10 @@ def test_the_stored_scaling_campaign_spans_four_gaps_as_the_findings_say():
     q = {v: record.exponents[v]["flow_rate"] for v in ("dem", "own", "pooled")}
     assert q["dem"].gaps == [4.0, 6.0, 10.0, 14.0] == q["own"].gaps and q["pooled"].gaps == [6.0, 10.0, 14.0]
     assert abs(q["own"].value - q["dem"].value) < 2 * math.hypot(q["own"].stderr, q["dem"].stderr)
+    dem_local, pooled_local = q["dem"].local[-1], q["pooled"].local[-1]
+    assert dem_local.W == pooled_local.W == [10.0, 14.0]
+    assert pooled_local.value + 4 * math.hypot(pooled_local.stderr, dem_local.stderr) < dem_local.value
     for case in record.cases:
-        dem, own = case.numbers["dem"]["flow_rate"][0], case.numbers["own"]["flow_rate"][0]
-        assert 0.39 < own / dem < 0.61
+        dem, own, pooled = (case.numbers[v]["flow_rate"][0] for v in ("dem", "own", "pooled"))
+        assert 0.385 < own / dem < 0.605
+        assert (pooled == 0.0) == (case.W == 4.0) and (pooled == 0.0 or 0.645 < pooled / dem < 0.745)
