@@ -5,7 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from analysis.judging.statistics import student_factor, variance_inflation, weighted_least_squares, weighted_mean
+from analysis.judging.statistics import (
+    student_factor,
+    variance_inflation,
+    weighted_least_squares,
+    weighted_mean,
+    with_error,
+)
 
 
 def test_a_line_through_exact_points_keeps_its_stated_covariance():
@@ -44,3 +50,10 @@ def test_a_design_that_does_not_determine_its_coefficients_is_refused():
 def test_students_factor_is_the_normal_one_without_degrees_of_freedom():
     assert student_factor(None) == pytest.approx(1.959963984540054, rel=1e-8)  # t at 1e9 dof
     assert student_factor(7) == pytest.approx(2.364624251592784, rel=1e-12)  # t(7) at 97.5 %
+
+
+def test_a_point_is_usable_only_with_a_finite_value_and_a_finite_positive_error():
+    values = np.array([[1.0, np.nan, 2.0], [3.0, 4.0, np.inf]])
+    sigmas = np.array([[0.1, 0.1, 0.0], [np.nan, -0.1, 0.2]])
+    assert with_error(values, sigmas).tolist() == [[True, False, False], [False, False, False]]
+    assert with_error([5.0], [1e-300]).tolist() == [True]

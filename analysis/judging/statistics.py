@@ -109,6 +109,23 @@ def weighted_least_squares(design, values, sigmas) -> WeightedFit:
                        math.sqrt(chi2 / dof) if dof > 0 else None)
 
 
+def with_error(values, sigmas) -> np.ndarray:
+    """The points with a finite value and a finite, positive standard error: the ones a weighted fit can use.
+
+    Parameters
+    ----------
+    values, sigmas : array_like
+        Of one shape.
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        That shape.
+    """
+    values, sigmas = np.asarray(values, dtype=float), np.asarray(sigmas, dtype=float)
+    return np.isfinite(values) & np.isfinite(sigmas) & (sigmas > 0)
+
+
 def weighted_mean(values, sigmas) -> WeightedFit | None:
     """The 1/σ²-weighted mean of the points with a finite value and a finite, positive σ: the one-column
     case of :func:`weighted_least_squares` (its standard error 1/√Σσ⁻², inflated by the Birge ratio where
@@ -125,7 +142,7 @@ def weighted_mean(values, sigmas) -> WeightedFit | None:
         One coefficient, the mean; None where no point is left.
     """
     values, sigmas = np.asarray(values, dtype=float), np.asarray(sigmas, dtype=float)
-    ok = np.isfinite(values) & np.isfinite(sigmas) & (sigmas > 0)
+    ok = with_error(values, sigmas)
     if not ok.any():
         return None
     return weighted_least_squares(np.ones((int(ok.sum()), 1)), values[ok], sigmas[ok])

@@ -23,9 +23,10 @@ one input moves all three numbers together, so C is not diagonal. E = diag(ε_k 
 error (:mod:`analysis.studies.model_error`, docs/decisions/0027): the theory is good to a fraction ε_k of its
 number k over the campaign, ε fitted with the inputs by restricted maximum likelihood (``model_error``, where
 the numbers can tell it: :func:`~analysis.studies.model_error.unidentified`; without it E = 0). The minimiser
-is bounded least squares (:func:`~analysis.studies.calibration_fit.fit_inputs`: trust-region reflective inside ``BOUNDS``, forward-difference Jacobians) on the residuals whitened by C's
-Cholesky factor (:func:`~analysis.studies.calibration_fit.whitening`), C held fixed; then G and ε (at f
-there) are evaluated again and the inputs fitted again, pass by pass (the first without a model error),
+is bounded least squares (:func:`~analysis.studies.calibration_fit.fit_inputs`: trust-region reflective inside
+``BOUNDS``, forward-difference Jacobians) on the residuals whitened by C's Cholesky factor
+(:func:`~analysis.studies.calibration_fit.whitening`), C held fixed; then G and ε (at f there) are evaluated
+again and the inputs fitted again, pass by pass (the first without a model error),
 until a fit takes no step (``MAX_PASSES`` at most). The covariance is (AᵀA)⁻¹ of the whitened Jacobian A;
 ``stderr`` is its diagonal (the stated errors, and the model error where fitted). Without a model error
 ``stderr_scaled`` is that times √(χ²/dof) when above 1 (as if the misfit were noise: read it as how loosely
@@ -68,6 +69,7 @@ from scipy.stats import chi2 as chi2_distribution
 from surfaceflow.infra.errors import InputError
 
 from ..campaigns.campaign import machine_cores
+from ..judging.statistics import with_error
 from ..records import Parameter
 from ..study_records import CalibratedCase, CalibratedNumber, CalibrationRecord, FittedParameter, ModelError
 from .calibration_cases import DEFAULT_FIT, INPUTS, OBSERVABLES, CaseData, check_fit, excluded_summary
@@ -194,8 +196,8 @@ def calibrate(cases: list[CaseData], fit=DEFAULT_FIT, workers: int | None = None
         cases = model.cases
         dem = np.array([[c.dem[k][0] for k in OBSERVABLES] for c in cases], dtype=float)
         dem_err = np.array([[c.dem[k][1] for k in OBSERVABLES] for c in cases], dtype=float)
-        finite = np.isfinite(dem) & np.isfinite(dem_err) & (dem_err > 0)
-        note = unidentified(dict(zip(OBSERVABLES, finite.sum(axis=0).tolist())), len(fit)) if model_error else None
+        counts = with_error(dem, dem_err).sum(axis=0).tolist()
+        note = unidentified(dict(zip(OBSERVABLES, counts)), len(fit)) if model_error else None
         model_error = model_error and note is None
         R = np.array([np.eye(len(OBSERVABLES)) if c.dem_correlation is None else c.dem_correlation for c in cases])
         passes = _fit_passes(model, start, f0, solutions, dem, dem_err, R, model_error)

@@ -11,7 +11,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..criteria import CONFIDENCE
-from ..judging.statistics import student_factor, weighted_least_squares
+from ..judging.statistics import student_factor, weighted_least_squares, with_error
 from ..study_records import Trend
 from .calibration_cases import OBSERVABLES, CaseData
 from .calibration_model import BOUNDS, STEPS, as_array, clip, step
@@ -387,7 +387,7 @@ def trends(cases: list[CaseData], ratio: np.ndarray, ratio_err: np.ndarray) -> l
         x = np.array([getattr(c, variable) for c in cases], dtype=float)  # None (unknown) becomes NaN
         for j, name in enumerate(OBSERVABLES):
             y, s = ratio[:, j], ratio_err[:, j]
-            ok = np.isfinite(y) & np.isfinite(s) & (s > 0)
+            ok = with_error(y, s)
             # one value of the variable leaves no slope; its weighted spread is rounding, not zero
             if not np.all(np.isfinite(x)) or ok.sum() < 3 or np.ptp(x[ok]) == 0:
                 out.append(Trend(name, variable, None, None, None, False))

@@ -63,7 +63,7 @@ from ..criteria import PROFILE_FRACTION, THEORY_Z
 from ..judging.compare import independent_points, steady_window
 from ..judging.measured import DEFAULT_MAPPING, particle_restitution
 from ..judging.origins import outside_range
-from ..judging.statistics import student_factor, weighted_mean
+from ..judging.statistics import student_factor, weighted_mean, with_error
 from ..profiles.coarse_grain import CoarseGrainResults
 from ..profiles.observables import measure
 from ..profiles.order import ordered_heights
@@ -218,7 +218,7 @@ def closure_tests(results: CoarseGrainResults, e: Parameter, c: float | None = N
             band = (np.abs(shifted[0][name][1] - shifted[1][name][1]) / 2.0 if shifted else np.zeros_like(y))
             relative_band = np.nan_to_num(band / np.abs(theory))
         outside = here & (nu >= NU_SINGULAR)
-        ok = here & np.isfinite(ratio) & np.isfinite(ratio_err) & (ratio_err > 0) & ~outside
+        ok = here & with_error(ratio, ratio_err) & ~outside
         within = np.abs(ratio - 1.0) <= t * ratio_err + THEORY_Z * relative_band
         points = int(ok.sum())
         fraction = float(np.sum(within & ok) / points) if points else None
