@@ -110,7 +110,6 @@ def test_no_theory_ratio_is_formed_across_two_solvers(tmp_path):
     assert "analytical" in pair.note and "full" in pair.note
 
 
-
 def test_the_stored_friction_angle_campaign_separates_friction_from_angle_as_the_findings_say():
     """Its factors.json is its reports' study; at each angle friction lowers the DEM's q beyond the theory's
     with its measured inputs, by more than five standard errors of the agreement; and the stored calibration
